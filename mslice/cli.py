@@ -1,0 +1,229 @@
+"""The ``mslice`` command line: wires the stages together and writes files.
+
+    $ mslice slice examples/sword.stl
+    $ mslice slice part.3mf -p fine --walls 3 --seam rear -o out/part.job
+    $ mslice profiles
+    $ mslice profiles show prototype
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .errors import MsliceError
+
+
+class Progress:
+    """Stage progress on stderr: one line per stage, updated in place on a terminal."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.stage = None
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if stage != self.stage:
+            if self.stage is not None and self.tty:
+                click.echo("", err=True)
+            self.stage = stage
+            self.last = 0.0
+            if not self.tty:
+                click.echo(f"mslice: {stage}" + (f" ({total})" if total > 1 else ""), err=True)
+        if self.tty and (now - self.last > 0.1 or done == total):
+            self.last = now
+            counter = f" {done}/{total}" if total > 1 else ""
+            click.echo(f"\rmslice: {stage}{counter}", err=True, nl=False)
+
+    def message(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self.stage is not None and self.tty:
+            click.echo("", err=True)
+        self.stage = None
+        click.echo(f"mslice: {text}", err=True)
+
+
+def reports_errors(command):
+    """Turn :class:`MsliceError` into one line on stderr and exit status 1."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except MsliceError as exc:
+            click.echo(f"mslice: error: {exc}", err=True)
+            sys.exit(1)
+
+    return wrapper
+
+
+def _numbers(text: str, count: tuple[int, ...], what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected {what}, got '{text}'") from None
+    if len(values) not in count or not all(math.isfinite(v) for v in values):
+        raise click.BadParameter(f"expected {what}, got '{text}'")
+    return values
+
+
+def _parse_set(values: tuple[str, ...]) -> dict:
+    overrides = {}
+    for item in values:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise click.BadParameter(f"expected section.key=value, got '{item}'", param_hint="--set")
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        overrides[key.strip()] = value
+    return overrides
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="mslice")
+def main():
+    """Slice models and compile them for projector-guided mobile 3D printing robots."""
+
+
+@main.command("slice")
+@click.argument("model", type=click.Path(path_type=Path, dir_okay=True))
+@click.option("-p", "--profile", "profile_name", default="prototype", show_default=True, help="Bundled profile name or path to a .toml file.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), help="Job directory to write [default: MODEL's name + .job, next to it].")
+@click.option("--layer-height", type=float, help="print.layer_height (mm).")
+@click.option("--first-layer-height", type=float, help="print.first_layer_height (mm).")
+@click.option("--walls", type=int, help="print.walls: wall loops per island.")
+@click.option("--bead-width", type=float, help="print.bead_width (mm).")
+@click.option("--seam", type=click.Choice(["aligned", "nearest", "rear", "random"]), help="print.seam.")
+@click.option("--seam-seed", type=int, help="print.seam_seed, for --seam random.")
+@click.option("--print-speed", type=float, help="print.print_speed (mm/s).")
+@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Any profile key; repeatable.")
+@click.option("--at", "at_text", default="0,0", show_default=True, metavar="X,Y", help="Floor position (mm) of the part's centre.")
+@click.option("--scale", type=float, default=1.0, show_default=True, help="Scale factor applied to the model.")
+@click.option("--rotate", "rotate_text", default="0", show_default=True, metavar="Z|X,Y,Z", help="Rotation in degrees: about z, or about x, y, z in turn.")
+@click.option("--preview-layer", type=int, help="Layer drawn in preview_layer.png [default: the middle one].")
+@click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@reports_errors
+def slice_command(model, profile_name, output, layer_height, first_layer_height, walls, bead_width, seam, seam_seed, print_speed,
+                  settings, at_text, scale, rotate_text, preview_layer, no_previews, quiet):
+    """Slice MODEL (STL, OBJ, PLY or 3MF) into wall loops and write a job directory.
+
+    \b
+    $ mslice slice examples/sword.stl
+    $ mslice slice part.stl --walls 3 --seam rear --at 200,0 -o part.job
+    """
+    from .job import slice_model, job_files
+    from .jobdir import write_job_dir
+    from .meshio import read_mesh
+    from .profile import load_profile
+
+    at = _numbers(at_text, (2,), "X,Y in mm")
+    angles = _numbers(rotate_text, (1, 3), "Z or X,Y,Z in degrees")
+    rotation = tuple(math.radians(a) for a in ((0.0, 0.0) + angles if len(angles) == 1 else angles))
+    overrides = _parse_set(settings)
+    named = {
+        "print.layer_height": layer_height,
+        "print.first_layer_height": first_layer_height,
+        "print.walls": walls,
+        "print.bead_width": bead_width,
+        "print.seam": seam,
+        "print.seam_seed": seam_seed,
+        "print.print_speed": print_speed,
+    }
+    overrides.update({k: v for k, v in named.items() if v is not None})
+    progress = Progress(quiet)
+    profile = load_profile(profile_name, overrides)
+    output = output or model.with_name(model.stem + ".job")
+
+    progress("reading", 0, 1)
+    try:
+        mesh = read_mesh(model)
+    except MsliceError as exc:
+        raise MsliceError(f"{model}: {exc}") from None
+    try:
+        job = slice_model(mesh, profile, source_name=model.name, scale=scale, rotation=rotation, at=at, progress=progress)
+    except MsliceError as exc:
+        raise MsliceError(f"{model}: {exc}") from None
+    for repair in job.repairs:
+        progress.message(f"repaired: {repair}")
+    files = job_files(job, previews=not no_previews, preview_layer=preview_layer, progress=progress)
+    write_job_dir(output, files)
+    for warning in job.warnings[:10]:
+        progress.message(f"warning: {warning}")
+    if len(job.warnings) > 10:
+        progress.message(f"warning: {len(job.warnings) - 10} more warnings in job.json")
+    length = sum(lw.length for lw in job.walls)
+    progress.message(f"wrote {output}: {len(job.walls)} layers, {length / 1000:.2f} m of wall, {len(job.warnings)} warnings")
+
+
+@main.group("profiles", invoke_without_command=True)
+@click.pass_context
+def profiles_group(ctx):
+    """List the bundled profiles; `show NAME` prints one resolved, `keys` documents every key."""
+    if ctx.invoked_subcommand is None:
+        from .profile import bundled_profiles
+
+        for name, description in bundled_profiles().items():
+            click.echo(f"{name:16} {description}")
+
+
+@profiles_group.command("show")
+@click.argument("name")
+@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a key before showing.")
+@reports_errors
+def profiles_show(name, settings):
+    """Print profile NAME (bundled name or .toml path) with every key resolved, with units."""
+    from .profile import key_specs, load_profile
+
+    profile = load_profile(name, _parse_set(settings))
+    click.echo(f"# {profile.name}: {profile.description}")
+    values = profile.as_dict()
+    section = None
+    for spec in key_specs():
+        if spec.section != section:
+            section = spec.section
+            click.echo(f"\n[{section}]")
+        value = values[spec.section][spec.name]
+        unit = f"  # {spec.unit}" if spec.unit else ""
+        click.echo(f"{spec.name} = {_toml_value(value)}{unit}")
+
+
+@profiles_group.command("keys")
+def profiles_keys():
+    """Print every profile key with unit, default, range and meaning, as a Markdown table."""
+    from .profile import key_specs
+
+    section = None
+    for spec in key_specs():
+        if spec.section != section:
+            section = spec.section
+            click.echo(f"\n## [{section}]\n\n| key | unit | default | range | meaning |\n|---|---|---|---|---|")
+        click.echo(f"| `{spec.name}` | {spec.unit or '-'} | `{_toml_value(spec.default)}` | {spec.range_text()} | {spec.doc} |")
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.6g}" if abs(value) < 1e6 else repr(value)
+    return str(value)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,165 @@
+"""A slicing job: the stages from mesh to walls wired together, and the files they make.
+
+``slice_model`` runs repair, placement, slicing and walls on triangles already
+read; ``job_files`` turns the result into the job directory's files (bytes),
+which the CLI writes with :func:`mslice.jobdir.write_job_dir`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from shapely.geometry import Polygon
+
+from . import __version__
+from .errors import MsliceError
+from .bead import bead_area, filament_length
+from .gcode import GcodeStats, walls_gcode
+from .jobdir import FORMAT_VERSION, JOB_FORMAT, dumps_json, walls_document
+from .mesh import Solid, place, repair
+from .meshio import MeshData
+from .profile import Profile
+from .slicing import slice_solid
+from .walls import LayerWalls, SliceWarning, plan_walls
+
+Progress = Callable[[str, int, int], None]
+
+PREVIEWS = ("preview_top.png", "preview_angle.png", "preview_layer.png")
+
+
+@dataclass(frozen=True, eq=False)
+class SliceJob:
+    """Everything ``mslice slice`` computed, before anything is written."""
+
+    source_name: str
+    source_sha256: str
+    profile: Profile
+    solid: Solid
+    repairs: tuple[str, ...]
+    walls: tuple[LayerWalls, ...]
+    warnings: tuple[SliceWarning, ...]
+
+
+def _quiet(stage: str, done: int, total: int) -> None:
+    """A progress callback that reports nothing."""
+
+
+def slice_model(
+    mesh: MeshData,
+    profile: Profile,
+    *,
+    source_name: str,
+    scale: float = 1.0,
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    at: tuple[float, float] = (0.0, 0.0),
+    progress: Progress = _quiet,
+) -> SliceJob:
+    """Repair, place, slice and wall a mesh with a resolved profile."""
+    p = profile.print
+    progress("repairing", 0, 1)
+    repaired = repair(mesh.vertices, mesh.faces)
+    progress("placing", 0, 1)
+    solid = place(
+        repaired,
+        floor=Polygon(profile.projector.floor_corners),
+        z_travel=profile.robot.z_travel,
+        scale=scale,
+        rotation=rotation,
+        at=at,
+    )
+    layers = slice_solid(
+        solid,
+        layer_height=p.layer_height,
+        first_layer_height=p.first_layer_height,
+        simplify_tolerance=p.simplify_tolerance,
+        progress=lambda done, total: progress("slicing", done, total),
+    )
+    walls, warnings = plan_walls(
+        layers,
+        bead_width=p.bead_width,
+        walls=p.walls,
+        seam=p.seam,
+        seam_seed=p.seam_seed,
+        seam_stagger=p.seam_stagger,
+        progress=lambda done, total: progress("walls", done, total),
+    )
+    return SliceJob(
+        source_name=source_name,
+        source_sha256=mesh.sha256,
+        profile=profile,
+        solid=solid,
+        repairs=repaired.repairs,
+        walls=walls,
+        warnings=warnings,
+    )
+
+
+def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None = None, progress: Progress = _quiet) -> dict[str, bytes]:
+    """The files of the job directory, by name."""
+    p = job.profile.print
+    progress("writing G-code", 0, 1)
+    gcode, stats = walls_gcode(job.walls, job.profile, source_name=job.source_name, source_sha256=job.source_sha256)
+    files = {"walls.json": walls_document(job.walls, p.bead_width), "walls.gcode": gcode.encode("ascii")}
+    if previews and job.walls:
+        from . import preview
+
+        progress("drawing previews", 0, 3)
+        title = job.source_name
+        index = len(job.walls) // 2 if preview_layer is None else preview_layer
+        if not 0 <= index < len(job.walls):
+            raise MsliceError(f"preview layer {index} does not exist: the job has layers 0 to {len(job.walls) - 1}")
+        files["preview_top.png"] = preview.top_view(job.walls, title)
+        progress("drawing previews", 1, 3)
+        files["preview_angle.png"] = preview.angle_view(job.walls, title)
+        progress("drawing previews", 2, 3)
+        files["preview_layer.png"] = preview.layer_view(job.walls[index], p.bead_width, title)
+        progress("drawing previews", 3, 3)
+    files["job.json"] = dumps_json(job_report(job, stats, sorted(files)))
+    return files
+
+
+def job_report(job: SliceJob, stats: GcodeStats, files: list[str]) -> dict:
+    """The content of ``job.json``."""
+    p = job.profile.print
+    per_layer = []
+    total_length = total_volume = 0.0
+    for lw in job.walls:
+        length = lw.length
+        volume = length * bead_area(p.bead_width, lw.layer.height)
+        total_length += length
+        total_volume += volume
+        per_layer.append(
+            {
+                "index": lw.layer.index,
+                "z": round(lw.layer.z, 6),
+                "height": round(lw.layer.height, 6),
+                "islands": len(lw.layer.outline.geoms),
+                "loops": len(lw.loops),
+                "wall_length": round(length, 3),
+                "volume": round(volume, 3),
+            }
+        )
+    bounds = job.solid.bounds
+    return {
+        "format": JOB_FORMAT,
+        "version": FORMAT_VERSION,
+        "mslice_version": __version__,
+        "source": {"file": job.source_name, "sha256": job.source_sha256, "repairs": list(job.repairs)},
+        "placement": [[round(v, 12) + 0.0 for v in row] for row in job.solid.placement.tolist()],
+        "profile": {"name": job.profile.name, "description": job.profile.description, **job.profile.as_dict()},
+        "part": {"bounds": [[round(v, 6) for v in row] for row in bounds.tolist()], "volume": round(job.solid.volume, 3)},
+        "layer_count": len(job.walls),
+        "layers": per_layer,
+        "totals": {
+            "wall_length": round(total_length, 3),
+            "volume": round(total_volume, 3),
+            "filament_length": round(filament_length(total_volume, p.filament_diameter), 3),
+            "mass": round(total_volume * p.filament_density / 1000.0, 3),
+            "gantry_time_estimate": round(stats.time, 1),
+            "travel_length": round(stats.travel_length, 3),
+        },
+        "units": {"length": "mm", "volume": "mm^3", "mass": "g", "time": "s", "angle": "rad"},
+        "files": files,
+        "warnings": [{"layer": w.layer, "x": round(w.x, 3), "y": round(w.y, 3), "message": w.message} for w in job.warnings],
+    }

@@ -1,0 +1,123 @@
+"""The job directory: writing it whole or not at all, and reading its walls back.
+
+Formats (docs/job-format.md):
+
+- ``job.json``: what was made, from what, with which resolved profile.
+- ``walls.json``: every layer's outline and wall loops, so that later stages
+  (``mslice split``) work from the sliced walls without slicing again.
+
+Only this module and the G-code and preview writers know what the files look
+like. Everything is written into a hidden temporary directory next to the
+target, which is renamed into place at the end, so an error never leaves a
+partial job behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from shapely.geometry import MultiPolygon, Polygon
+
+from .errors import MsliceError
+from .slicing import Layer
+from .walls import LayerWalls, Loop
+
+JOB_FORMAT = "mslice.job"
+WALLS_FORMAT = "mslice.walls"
+FORMAT_VERSION = 1
+
+
+def dumps_json(data: Any) -> bytes:
+    """Stable, readable JSON: sorted keys, fixed indentation, trailing newline."""
+    return (json.dumps(data, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n").encode("utf-8")
+
+
+def write_job_dir(target: Path, files: Mapping[str, bytes]) -> None:
+    """Replace ``target`` with a directory holding exactly ``files``, atomically.
+
+    An existing ``target`` is replaced only if it is an mslice job directory
+    (it holds a ``job.json``); anything else is refused, never deleted.
+    """
+    target = Path(target)
+    if target.exists() and not (target / "job.json").is_file():
+        raise MsliceError(f"{target}: exists and is not an mslice job directory; refusing to replace it")
+    parent = target.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise MsliceError(f"{target}: cannot create the job directory: {exc.strerror}") from None
+    retired = None
+    try:
+        for name, data in files.items():
+            (staging / name).write_bytes(data)
+        os.chmod(staging, 0o755)
+        if target.exists():
+            retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
+            os.rmdir(retired)
+            target.rename(retired)
+        staging.rename(target)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)
+        if retired is not None and retired.exists() and not target.exists():
+            retired.rename(target)
+        raise MsliceError(f"{target}: cannot write the job directory: {exc.strerror}") from None
+    if retired is not None:
+        shutil.rmtree(retired, ignore_errors=True)
+
+
+def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
+    """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm."""
+    layers = []
+    for lw in walls:
+        layer = lw.layer
+        islands = [[_coords(p.exterior.coords[:-1])] + [_coords(h.coords[:-1]) for h in p.interiors] for p in layer.outline.geoms]
+        loops = [
+            {"island": l.island, "wall": l.wall, "hole": l.hole, "length": round(l.length, 6), "points": _coords(l.points)}
+            for l in lw.loops
+        ]
+        layers.append({"index": layer.index, "z": round(layer.z, 6), "height": round(layer.height, 6), "outline": islands, "loops": loops})
+    return dumps_json({"format": WALLS_FORMAT, "version": FORMAT_VERSION, "units": "mm", "bead_width": bead_width, "layers": layers})
+
+
+def _coords(points) -> list[list[float]]:
+    return np.round(np.asarray(points, dtype=np.float64), 6).tolist()
+
+
+def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
+    """Read ``walls.json`` back: the layers with their loops, and the bead width."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MsliceError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MsliceError(f"{path}: cannot read walls: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != WALLS_FORMAT:
+        raise MsliceError(f"{path}: not an mslice walls file")
+    if data.get("version") != FORMAT_VERSION:
+        raise MsliceError(f"{path}: walls format version {data.get('version')!r}, this mslice reads {FORMAT_VERSION}")
+    try:
+        walls = []
+        for entry in data["layers"]:
+            outline = MultiPolygon([Polygon(rings[0], rings[1:]) for rings in entry["outline"]])
+            layer = Layer(index=int(entry["index"]), z=float(entry["z"]), height=float(entry["height"]), outline=outline)
+            loops = tuple(
+                Loop(
+                    layer=layer.index,
+                    island=int(l["island"]),
+                    wall=int(l["wall"]),
+                    hole=bool(l["hole"]),
+                    points=np.asarray(l["points"], dtype=np.float64).reshape(-1, 2),
+                )
+                for l in entry["loops"]
+            )
+            walls.append(LayerWalls(layer=layer, loops=loops))
+        return tuple(walls), float(data["bead_width"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MsliceError(f"{path}: malformed walls file ({type(exc).__name__}: {exc})") from None

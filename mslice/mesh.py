@@ -1,0 +1,315 @@
+"""Validate, repair and place a mesh: triangle arrays in, a closed solid on the floor out.
+
+``repair`` merges a triangle soup into a connected surface and fixes what can
+be fixed without guessing (duplicate and degenerate triangles, inconsistent
+winding, small holes, an inside-out surface), saying what it did; it refuses
+what cannot be made a closed solid. ``place`` scales, rotates and moves the
+solid onto the floor and checks it against the projected floor area and the
+z travel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import manifold3d
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from .errors import MsliceError
+
+MERGE_TOLERANCE = 1e-6
+"""Vertices closer than this (mm, per coordinate) are the same vertex."""
+
+MAX_HOLE_FRACTION = 0.02
+"""A hole is filled only if its patch is at most this fraction of the surface area."""
+
+
+@dataclass(frozen=True, eq=False)
+class RepairedMesh:
+    """A closed, consistently wound, outward-facing triangle surface.
+
+    vertices : (n, 3) float64;  faces : (m, 3) int64;  repairs : what was changed, in words.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    repairs: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Solid:
+    """A placed solid: floor coordinates, lowest point at z = 0.
+
+    placement : (4, 4) float64 mapping the file's coordinates to the floor's.
+    manifold : the same surface as a ``manifold3d.Manifold``, ready to slice.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    placement: np.ndarray
+    manifold: manifold3d.Manifold
+    volume: float
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3): lowest and highest corner."""
+        return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+
+def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
+    """Make a closed solid of a triangle mesh, or raise :class:`MsliceError` saying why not."""
+    repairs: list[str] = []
+    # Welding a triangle soup is how every STL is read, not a repair worth reporting.
+    vertices, faces = _merge_vertices(vertices, faces)
+
+    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    if not keep.all():
+        repairs.append(f"removed {int((~keep).sum())} degenerate triangles")
+        faces = faces[keep]
+    _, first = _unique_rows(np.sort(faces, axis=1), len(vertices), return_index=True)
+    if len(first) < len(faces):
+        repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
+        faces = faces[np.sort(first)]
+    if len(faces) < 4:
+        raise MsliceError(f"only {len(faces)} distinct triangles: not a closed solid")
+
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, first_edge, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
+    if (counts > 2).any():
+        n = int((counts > 2).sum())
+        x, y, z = vertices[edges[first_edge[np.argmax(counts > 2)], 0]]
+        raise MsliceError(
+            f"{n} edges are shared by more than two triangles (non-manifold), first near ({x:.3f}, {y:.3f}, {z:.3f}): "
+            "not a closed solid"
+        )
+
+    faces, flipped = _fix_winding(vertices, faces)
+    if flipped:
+        repairs.append(f"flipped {flipped} triangles to make the winding consistent")
+
+    if (counts == 1).any():
+        vertices, faces, filled = _fill_holes(vertices, faces)
+        repairs.append(f"filled {filled} holes")
+
+    volume = _signed_volume(vertices, faces)
+    scale = float(np.ptp(vertices, axis=0).max())
+    if abs(volume) <= 1e-9 * scale**3:
+        raise MsliceError("the surface encloses no volume (flat or folded onto itself)")
+    if volume < 0:
+        faces = faces[:, ::-1].copy()
+        repairs.append("the surface was inside out: turned all normals outward")
+    return RepairedMesh(vertices=vertices, faces=faces, repairs=tuple(repairs))
+
+
+def _merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weld vertices that agree within MERGE_TOLERANCE; drop unused ones."""
+    keys = np.round(vertices / MERGE_TOLERANCE).astype(np.int64)
+    order = np.lexsort(keys.T[::-1])
+    sorted_keys = keys[order]
+    new_group = np.ones(len(order), dtype=bool)
+    new_group[1:] = (sorted_keys[1:] != sorted_keys[:-1]).any(axis=1)
+    group_of_sorted = np.cumsum(new_group) - 1
+    group = np.empty(len(order), dtype=np.int64)
+    group[order] = group_of_sorted
+    representative = order[new_group]
+    used = np.zeros(len(representative), dtype=bool)
+    new_faces = group[faces]
+    used[new_faces.ravel()] = True
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        new_faces = remap[new_faces]
+        representative = representative[used]
+    return vertices[representative], new_faces
+
+
+def _fix_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Orient every connected surface consistently; return faces and how many were flipped."""
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    undirected = np.sort(directed, axis=1)
+    _, edge_id, counts = _unique_rows(undirected, len(vertices), return_inverse=True, return_counts=True)
+    edge_id = edge_id.reshape(-1)
+    shared = counts[edge_id] == 2
+    same = directed[:, 0] == undirected[:, 0]
+    order = np.argsort(edge_id[shared], kind="stable")
+    idx = np.flatnonzero(shared)[order]
+    pairs = idx.reshape(-1, 2)
+    face_a, face_b = pairs[:, 0] // 3, pairs[:, 1] // 3
+    # Two faces agree on a shared edge when they traverse it in opposite directions.
+    agree = same[pairs[:, 0]] != same[pairs[:, 1]]
+    if agree.all():
+        return faces, 0
+    n = len(faces)
+    neighbours: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
+    for a, b, ok in zip(face_a.tolist(), face_b.tolist(), agree.tolist()):
+        neighbours[a].append((b, ok))
+        neighbours[b].append((a, ok))
+    flip = np.zeros(n, dtype=bool)
+    seen = np.zeros(n, dtype=bool)
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start] = True
+        component, stack = [start], [start]
+        while stack:
+            f = stack.pop()
+            for g, ok in neighbours[f]:
+                if not seen[g]:
+                    seen[g] = True
+                    flip[g] = flip[f] if ok else not flip[f]
+                    component.append(g)
+                    stack.append(g)
+        # Keep the majority orientation of each surface as it came.
+        comp = np.array(component)
+        if flip[comp].sum() * 2 > len(comp):
+            flip[comp] = ~flip[comp]
+    faces = faces.copy()
+    faces[flip] = faces[flip][:, ::-1]
+    return faces, int(flip.sum())
+
+
+def _fill_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Close each boundary loop with a fan around its centroid, if the hole is small."""
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    undirected = np.sort(directed, axis=1)
+    _, inverse, counts = _unique_rows(undirected, len(vertices), return_inverse=True, return_counts=True)
+    boundary = directed[counts[inverse.reshape(-1)] == 1]
+    # A hole is walked against the direction of its border edges.
+    nxt: dict[int, int] = {}
+    for a, b in boundary.tolist():
+        if b in nxt:
+            x, y, z = vertices[b]
+            raise MsliceError(
+                f"an open surface that cannot be closed: the boundary touches itself near ({x:.3f}, {y:.3f}, {z:.3f})"
+            )
+        nxt[b] = a
+    surface = _area(vertices, faces)
+    new_vertices, new_faces, holes = [vertices], [faces], 0
+    count = len(vertices)
+    while nxt:
+        start = next(iter(nxt))
+        ring = [start]
+        while True:
+            step = nxt.pop(ring[-1], None)
+            if step is None:
+                x, y, z = vertices[ring[-1]]
+                raise MsliceError(
+                    f"an open surface that cannot be closed: a boundary ends near ({x:.3f}, {y:.3f}, {z:.3f})"
+                )
+            if step == start:
+                break
+            ring.append(step)
+        ring_arr = np.array(ring)
+        centre = vertices[ring_arr].mean(axis=0)
+        fan = np.column_stack([ring_arr, np.roll(ring_arr, -1), np.full(len(ring_arr), count)])
+        patch = _area(np.vstack([vertices, centre]), fan)
+        if patch > MAX_HOLE_FRACTION * surface:
+            x, y, z = centre
+            raise MsliceError(
+                f"an open surface that cannot be closed: a hole near ({x:.3f}, {y:.3f}, {z:.3f}) spans "
+                f"{patch:.1f} mm^2, {100 * patch / surface:.0f}% of the surface (at most {100 * MAX_HOLE_FRACTION:g}% is filled)"
+            )
+        new_vertices.append(centre[None, :])
+        new_faces.append(fan)
+        count += 1
+        holes += 1
+    return np.vstack(new_vertices), np.vstack(new_faces), holes
+
+
+def _unique_rows(rows: np.ndarray, n: int, **kwargs):
+    """``np.unique(rows, axis=0)`` for rows of indices below ``n``, through one int64 key per row when it fits."""
+    width = rows.shape[1]
+    if n ** width < 2**62:
+        keys = np.zeros(len(rows), dtype=np.int64)
+        for column in range(width):
+            keys = keys * n + rows[:, column]
+        return np.unique(keys, **kwargs)
+    return np.unique(rows, axis=0, **kwargs)
+
+
+def _area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+
+def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    centre = vertices.mean(axis=0)
+    a, b, c = (vertices[faces[:, i]] - centre for i in range(3))
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def placement_matrix(vertices: np.ndarray, *, scale: float, rotation: tuple[float, float, float], at: tuple[float, float]) -> np.ndarray:
+    """The 4x4 matrix that scales, rotates (rad, about x then y then z) and puts the part on the floor.
+
+    The rotated part's lowest point goes to z = 0 and its bounding-box centre to ``at``.
+    """
+    rx, ry, rz = rotation
+    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
+    rot = (
+        np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+        @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    )
+    linear = rot * scale
+    moved = vertices @ linear.T
+    low, high = moved.min(axis=0), moved.max(axis=0)
+    offset = np.array([at[0] - 0.5 * (low[0] + high[0]), at[1] - 0.5 * (low[1] + high[1]), -low[2]])
+    matrix = np.eye(4)
+    matrix[:3, :3] = linear
+    matrix[:3, 3] = offset
+    return matrix
+
+
+def place(
+    mesh: RepairedMesh,
+    *,
+    floor: Polygon,
+    z_travel: float,
+    scale: float = 1.0,
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    at: tuple[float, float] = (0.0, 0.0),
+) -> Solid:
+    """Put the repaired mesh on the floor and check that the robots can print it there.
+
+    ``floor`` is the projected floor area (mm); the part's footprint must lie
+    inside it, and its height must not exceed ``z_travel``.
+    """
+    if not (math.isfinite(scale) and scale > 0):
+        raise MsliceError(f"scale must be a positive number, got {scale}")
+    matrix = placement_matrix(mesh.vertices, scale=scale, rotation=rotation, at=at)
+    vertices = mesh.vertices @ matrix[:3, :3].T + matrix[:3, 3]
+    faces = mesh.faces
+    if np.linalg.det(matrix[:3, :3]) < 0:
+        faces = faces[:, ::-1].copy()
+    height = float(vertices[:, 2].max())
+    if height > z_travel:
+        raise MsliceError(f"the part is {height:.1f} mm tall, {height - z_travel:.1f} mm more than the z travel of {z_travel:g} mm")
+    _check_floor(vertices, floor)
+    solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint64)))
+    status = solid.status()
+    if status != manifold3d.Error.NoError:
+        raise MsliceError(f"not a closed solid ({status.name})")
+    return Solid(vertices=vertices, faces=faces, placement=matrix, manifold=solid, volume=float(solid.volume()))
+
+
+def _check_floor(vertices: np.ndarray, floor: Polygon) -> None:
+    footprint = shapely.convex_hull(shapely.multipoints(vertices[:, :2]))
+    if floor.covers(footprint):
+        return
+    fx0, fy0, fx1, fy1 = floor.bounds
+    px0, py0, px1, py1 = footprint.bounds
+    width, depth, floor_width, floor_depth = px1 - px0, py1 - py0, fx1 - fx0, fy1 - fy0
+    if width > floor_width or depth > floor_depth:
+        over = max(width - floor_width, depth - floor_depth)
+        raise MsliceError(
+            f"the part's footprint is {width:.1f} x {depth:.1f} mm, larger than the projected floor "
+            f"({floor_width:.1f} x {floor_depth:.1f} mm) by {over:.1f} mm"
+        )
+    outside = shapely.difference(footprint, floor)
+    far = max(floor.exterior.distance(shapely.points(p)) for p in shapely.get_coordinates(outside))
+    x, y = shapely.get_coordinates(outside.representative_point())[0]
+    raise MsliceError(
+        f"the part reaches {far:.1f} mm beyond the projected floor (near {x:.1f}, {y:.1f} mm); move it with --at X,Y"
+    )

@@ -1,0 +1,146 @@
+"""Preview pictures of sliced walls, as PNG bytes.
+
+- ``top_view``: all layers from above, coloured by height.
+- ``angle_view``: all layers seen obliquely, so the stack of walls shows.
+- ``layer_view``: one layer in detail: outline, loops coloured by wall, their
+  directions and seams.
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Sequence
+
+import numpy as np
+import shapely
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch
+from matplotlib.path import Path as MplPath
+
+from .walls import LayerWalls
+
+WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+
+
+def _figure(width_in: float = 10.0, height_in: float = 7.5) -> Figure:
+    figure = Figure(figsize=(width_in, height_in), dpi=100)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _png(figure: Figure) -> bytes:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", metadata={"Software": "mslice"})
+    return buffer.getvalue()
+
+
+def _closed(points: np.ndarray) -> np.ndarray:
+    return np.vstack([points, points[:1]])
+
+
+def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
+    """All wall loops from above, coloured by layer height."""
+    figure = _figure()
+    ax = figure.add_subplot()
+    segments, heights = [], []
+    for lw in walls:
+        for loop in lw.loops:
+            segments.append(_closed(loop.points))
+            heights.append(lw.layer.z)
+    if segments:
+        lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=0.6)
+        ax.add_collection(lines)
+        figure.colorbar(lines, ax=ax, label="layer top z (mm)")
+        ax.autoscale()
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_title(f"{title}: {len(walls)} layers from above")
+    ax.grid(True, linewidth=0.3)
+    return _png(figure)
+
+
+def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radians(-50), elevation: float = np.radians(30)) -> bytes:
+    """All wall loops seen from ``azimuth`` and ``elevation`` (rad), orthographic, z stretched to show the layers."""
+    figure = _figure()
+    ax = figure.add_subplot()
+    segments, heights = [], []
+    xy = [loop.points for lw in walls for loop in lw.loops]
+    span = np.ptp(np.vstack(xy), axis=0).max() if xy else 1.0
+    top = max((lw.layer.z for lw in walls), default=1.0)
+    stretch = max(1.0, 0.25 * span / top)
+    ca, sa, se, ce = np.cos(azimuth), np.sin(azimuth), np.sin(elevation), np.cos(elevation)
+    for lw in walls:
+        z = lw.layer.z * stretch
+        for loop in lw.loops:
+            p = _closed(loop.points)
+            u = p[:, 0] * ca - p[:, 1] * sa
+            depth = p[:, 0] * sa + p[:, 1] * ca
+            v = depth * se + z * ce
+            segments.append(np.column_stack([u, v]))
+            heights.append(lw.layer.z)
+    if segments:
+        lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=0.5)
+        ax.add_collection(lines)
+        figure.colorbar(lines, ax=ax, label="layer top z (mm)")
+        ax.autoscale()
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    note = f", z drawn x{stretch:.1f}" if stretch > 1.0 else ""
+    ax.set_title(f"{title}: {len(walls)} layers at an angle{note}")
+    return _png(figure)
+
+
+def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
+    """One layer: the whole layer, and a close-up of the first seam with the beads drawn to width."""
+    figure = _figure(10.0, 11.0)
+    whole, close = figure.add_subplot(2, 1, 1), figure.add_subplot(2, 1, 2)
+    for ax in (whole, close):
+        _draw_outline(ax, lw)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.grid(True, linewidth=0.3)
+    seams = np.asarray([loop.seam for loop in lw.loops]) if lw.loops else np.empty((0, 2))
+    for loop in lw.loops:
+        colour = WALL_COLOURS[loop.wall % len(WALL_COLOURS)]
+        p = _closed(loop.points)
+        whole.plot(p[:, 0], p[:, 1], color=colour, linewidth=1.0)
+        bead = shapely.buffer(shapely.linearrings(loop.points), 0.5 * bead_width)
+        _draw_polygons(close, bead, facecolor=colour, alpha=0.35, edgecolor="none")
+        close.plot(p[:, 0], p[:, 1], color=colour, linewidth=1.0)
+        step = np.diff(p, axis=0)
+        longest = int(np.argmax(np.linalg.norm(step, axis=1)))
+        mid = p[longest] + 0.5 * step[longest]
+        for ax in (whole, close):
+            ax.annotate("", xy=mid + 0.01 * step[longest], xytext=mid, arrowprops={"arrowstyle": "->", "color": colour})
+    for wall in sorted({l.wall for l in lw.loops}):
+        whole.plot([], [], color=WALL_COLOURS[wall % len(WALL_COLOURS)], label=f"wall {wall}")
+    for ax in (whole, close):
+        if len(seams):
+            ax.plot(seams[:, 0], seams[:, 1], "o", color="black", markersize=4, label="seam" if ax is whole else None)
+        ax.autoscale()
+    whole.legend(loc="upper right", fontsize="small")
+    whole.set_title(f"{title}: layer {lw.layer.index} at z = {lw.layer.z:.2f} mm, {len(lw.loops)} loops")
+    if len(seams):
+        half = 12.0 * bead_width
+        cx, cy = seams[0]
+        close.set_xlim(cx - 1.5 * half, cx + 1.5 * half)
+        close.set_ylim(cy - half, cy + half)
+    close.set_title(f"close-up at the first seam: beads {bead_width:g} mm wide")
+    return _png(figure)
+
+
+def _draw_outline(ax, lw: LayerWalls) -> None:
+    _draw_polygons(ax, lw.layer.outline, facecolor="#dddddd", edgecolor="#555555", linewidth=0.8)
+
+
+def _draw_polygons(ax, shape, **style) -> None:
+    for polygon in getattr(shape, "geoms", [shape]):
+        if polygon.is_empty:
+            continue
+        rings = [np.asarray(polygon.exterior.coords)] + [np.asarray(h.coords) for h in polygon.interiors]
+        codes = np.concatenate([[MplPath.MOVETO] + [MplPath.LINETO] * (len(r) - 2) + [MplPath.CLOSEPOLY] for r in rings])
+        ax.add_patch(PathPatch(MplPath(np.vstack(rings), codes), **style))

@@ -1,0 +1,342 @@
+"""Profiles: every setting of the machine and the print, typed and validated.
+
+A profile is a TOML file with the sections ``[print]``, ``[robot]``,
+``[projector]`` and ``[fleet]``. Every key has a default (the reference
+prototype's value), a unit, a range and a short description, all declared once
+here; the loader, ``mslice profiles show`` and ``docs/profiles.md`` all read
+these declarations. A profile may name another with ``inherits = "NAME"`` and
+change only some keys. Values are in mm, s and rad unless the unit says
+otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import MsliceError
+
+SEAM_MODES = ("aligned", "nearest", "rear", "random")
+CORNER_MODES = ("compensate", "fixed-arm")
+
+
+def _key(default, unit: str, doc: str, *, min=None, max=None, above=None, choices=None):
+    """Declare one profile key: default, unit, inclusive ``min``/``max`` or exclusive ``above``."""
+    return field(
+        default=default,
+        metadata={"unit": unit, "doc": doc, "min": min, "max": max, "above": above, "choices": choices},
+    )
+
+
+@dataclass(frozen=True)
+class PrintSettings:
+    """How the walls are laid down: beads, layers, speeds, temperatures."""
+
+    nozzle_diameter: float = _key(0.8, "mm", "Nozzle bore.", above=0.0, max=10.0)
+    bead_width: float = _key(1.0, "mm", "Width of one bead; walls are spaced by it.", above=0.0, max=20.0)
+    layer_height: float = _key(0.4, "mm", "Height of every layer above the first.", above=0.0, max=10.0)
+    first_layer_height: float = _key(0.4, "mm", "Height of the first layer.", above=0.0, max=10.0)
+    walls: int = _key(2, "", "Wall loops per island, outermost first.", min=1, max=100)
+    seam: str = _key("aligned", "", "Where each loop starts and ends.", choices=SEAM_MODES)
+    seam_seed: int = _key(0, "", "Seed of the `random` seam mode.", min=0)
+    seam_stagger: float = _key(3.0, "mm", "Distance along the loop between the seams of successive walls.", min=0.0)
+    simplify_tolerance: float = _key(
+        0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
+    )
+    print_speed: float = _key(20.0, "mm/s", "Nozzle speed along the walls.", above=0.0, max=1000.0)
+    first_layer_speed: float = _key(10.0, "mm/s", "Nozzle speed along the walls of the first layer.", above=0.0, max=1000.0)
+    travel_speed: float = _key(25.0, "mm/s", "Nozzle speed between walls, not extruding.", above=0.0, max=1000.0)
+    filament_diameter: float = _key(1.75, "mm", "Diameter of the filament fed to the hotend.", above=0.0, max=10.0)
+    filament_density: float = _key(1.24, "g/cm^3", "Density of the material, for the mass estimate.", above=0.0, max=25.0)
+    retract_length: float = _key(1.0, "mm", "Filament pulled back before a travel.", min=0.0, max=50.0)
+    retract_speed: float = _key(30.0, "mm/s", "Filament speed while retracting and priming.", above=0.0, max=500.0)
+    nozzle_temperature: float = _key(210.0, "degC", "Hotend temperature.", min=0.0, max=500.0)
+    first_layer_nozzle_temperature: float = _key(215.0, "degC", "Hotend temperature for the first layer.", min=0.0, max=500.0)
+    fan_speed: float = _key(1.0, "fraction", "Part cooling fan from the second layer on, 0 to 1.", min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """The printing robot: differential-drive base, revolute arm, lead-screw z axis."""
+
+    kind: str = _key("diff-drive-arm", "", "Kinematics of the robot.", choices=("diff-drive-arm",))
+    base_radius: float = _key(105.0, "mm", "Radius of the base's disc footprint.", above=0.0, max=5000.0)
+    clearance: float = _key(15.0, "mm", "Gap the base keeps from printed material.", min=0.0, max=1000.0)
+    wheel_separation: float = _key(160.0, "mm", "Distance between the two drive wheels.", above=0.0, max=5000.0)
+    arm_pivot: tuple[float, float] = _key((0.0, 0.0), "mm", "Arm joint position [x, y] in the robot frame (x forward).")
+    arm_reach: float = _key(200.0, "mm", "Horizontal distance from the arm joint to the nozzle.", above=0.0, max=10000.0)
+    phi_min: float = _key(-2 * math.pi, "rad", "Lowest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
+    phi_max: float = _key(2 * math.pi, "rad", "Highest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
+    max_arm_rate: float = _key(0.5, "rad/s", "Fastest arm joint rotation.", above=0.0, max=100.0)
+    max_arm_accel: float = _key(1.0, "rad/s^2", "Largest arm joint acceleration.", above=0.0, max=1000.0)
+    z_travel: float = _key(150.0, "mm", "Nozzle height range of the lead screw, from the floor up.", above=0.0, max=10000.0)
+    max_z_speed: float = _key(5.0, "mm/s", "Fastest lead-screw motion.", above=0.0, max=1000.0)
+    max_z_accel: float = _key(20.0, "mm/s^2", "Largest lead-screw acceleration.", above=0.0, max=10000.0)
+    max_speed: float = _key(25.0, "mm/s", "Fastest linear speed of the base.", above=0.0, max=10000.0)
+    max_angular_speed: float = _key(0.05, "rad/s", "Fastest turning rate of the base.", above=0.0, max=100.0)
+    max_accel: float = _key(50.0, "mm/s^2", "Largest linear acceleration of the base.", above=0.0, max=100000.0)
+    max_angular_accel: float = _key(0.1, "rad/s^2", "Largest angular acceleration of the base.", above=0.0, max=1000.0)
+    max_jerk: float = _key(200.0, "mm/s^3", "Largest linear jerk of the base.", above=0.0, max=1e7)
+    max_angular_jerk: float = _key(0.5, "rad/s^3", "Largest angular jerk of the base.", above=0.0, max=1e5)
+    max_wheel_speed: float = _key(30.0, "mm/s", "Fastest speed of either wheel over the floor.", above=0.0, max=10000.0)
+    corner_mode: str = _key("compensate", "", "How the base turns at a corner it pivots on.", choices=CORNER_MODES)
+
+
+@dataclass(frozen=True)
+class ProjectorSettings:
+    """The ceiling projector whose image on the floor guides the robots."""
+
+    resolution: tuple[int, int] = _key((800, 600), "px", "Image size [width, height].")
+    frame_rate: float = _key(30.0, "Hz", "Frames per second the projector plays.", above=0.0, max=1000.0)
+    floor_corners: tuple[tuple[float, float], ...] = _key(
+        ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
+        "mm",
+        "Floor positions [x, y] of the image corners: top-left, top-right, bottom-right, bottom-left.",
+    )
+
+
+@dataclass(frozen=True)
+class FleetSettings:
+    """Several robots on one floor."""
+
+    safety_distance: float = _key(50.0, "mm", "Least gap between the shapes of any two robots.", min=0.0, max=10000.0)
+    homes: tuple[tuple[float, float, float], ...] = _key(
+        ((-1000.0, -700.0, 0.0), (1000.0, 700.0, math.pi), (1000.0, -700.0, math.pi / 2), (-1000.0, 700.0, -math.pi / 2)),
+        "mm, mm, rad",
+        "Start and park poses [x, y, theta] of the robots, in order.",
+    )
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A resolved profile: every key has its value."""
+
+    name: str
+    description: str
+    print: PrintSettings = field(default_factory=PrintSettings)
+    robot: RobotSettings = field(default_factory=RobotSettings)
+    projector: ProjectorSettings = field(default_factory=ProjectorSettings)
+    fleet: FleetSettings = field(default_factory=FleetSettings)
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        """Sections and keys as plain JSON-ready values (tuples become lists)."""
+        return {name: _plain(dataclasses.asdict(getattr(self, name))) for name in SECTIONS}
+
+
+SECTIONS: dict[str, type] = {
+    "print": PrintSettings,
+    "robot": RobotSettings,
+    "projector": ProjectorSettings,
+    "fleet": FleetSettings,
+}
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One key as declared: for docs and listings."""
+
+    section: str
+    name: str
+    type: Any
+    default: Any
+    unit: str
+    doc: str
+    min: float | None
+    max: float | None
+    above: float | None
+    choices: tuple[str, ...] | None
+
+    def range_text(self) -> str:
+        if self.choices:
+            return " | ".join(self.choices)
+        low = f"> {self.above:g}" if self.above is not None else (f">= {self.min:g}" if self.min is not None else "")
+        high = f"<= {self.max:g}" if self.max is not None else ""
+        return ", ".join(part for part in (low, high) if part) or "any"
+
+
+def key_specs() -> list[KeySpec]:
+    """Every key of every section, in declaration order."""
+    specs = []
+    for section, cls in SECTIONS.items():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            specs.append(
+                KeySpec(section, f.name, hints[f.name], f.default, m["unit"], m["doc"], m["min"], m["max"], m["above"], m["choices"])
+            )
+    return specs
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def bundled_profiles() -> dict[str, str]:
+    """Names of the profiles shipped with mslice, mapped to their descriptions."""
+    names = {}
+    for entry in sorted(resources.files("mslice.profiles").iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            data = _parse_toml(entry.read_text(encoding="utf-8"), entry.name)
+            names[entry.name[: -len(".toml")]] = str(data.get("description", ""))
+    return names
+
+
+def _parse_toml(text: str, origin: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MsliceError(f"{origin}: not valid TOML: {exc}") from None
+
+
+def _read_profile_source(name_or_path: str) -> tuple[str, str, dict]:
+    """Find a profile by path or bundled name; return (name, origin, parsed TOML)."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise MsliceError(f"{name_or_path}: no such profile file")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise MsliceError(f"{name_or_path}: cannot read profile: {exc}") from None
+        return path.stem, str(path), _parse_toml(text, str(path))
+    entry = resources.files("mslice.profiles").joinpath(f"{name_or_path}.toml")
+    if not entry.is_file():
+        known = ", ".join(bundled_profiles())
+        raise MsliceError(f"{name_or_path}: no such profile (bundled: {known}; or give a path to a .toml file)")
+    return name_or_path, f"profiles/{name_or_path}.toml", _parse_toml(entry.read_text(encoding="utf-8"), name_or_path)
+
+
+def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] | None = None) -> Profile:
+    """Resolve a profile: declared defaults, then the inherited chain, the file, and ``overrides``.
+
+    ``overrides`` maps ``"section.key"`` to a value, as the command line gives
+    them. Every value is validated; an error names the file, section and key.
+    """
+    chain: list[tuple[str, dict]] = []
+    seen: set[str] = set()
+    name, origin, data = _read_profile_source(name_or_path)
+    top_name, description = name, ""
+    while True:
+        if origin in seen:
+            raise MsliceError(f"{origin}: profiles inherit from each other in a circle")
+        seen.add(origin)
+        unknown = set(data) - set(SECTIONS) - {"inherits", "description"}
+        if unknown:
+            raise MsliceError(f"{origin}: unknown section or key '{sorted(unknown)[0]}' (sections: {', '.join(SECTIONS)})")
+        if not description and isinstance(data.get("description"), str):
+            description = data["description"]
+        chain.append((origin, data))
+        parent = data.get("inherits")
+        if parent is None:
+            break
+        if not isinstance(parent, str):
+            raise MsliceError(f"{origin}: inherits must be a profile name or path, got {parent!r}")
+        name, origin, data = _read_profile_source(parent)
+
+    values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for origin, data in reversed(chain):
+        for section in SECTIONS:
+            table = data.get(section, {})
+            if not isinstance(table, dict):
+                raise MsliceError(f"{origin}: [{section}] must be a table of keys")
+            for key, raw in table.items():
+                values[section][key] = _validate(origin, section, key, raw)
+    for dotted, raw in (overrides or {}).items():
+        section, _, key = dotted.partition(".")
+        if section not in SECTIONS or not key:
+            raise MsliceError(f"command line: '{dotted}' is not section.key (sections: {', '.join(SECTIONS)})")
+        values[section][key] = _validate("command line", section, key, raw)
+
+    sections = {s: SECTIONS[s](**values[s]) for s in SECTIONS}
+    profile = Profile(name=top_name, description=description, **sections)
+    _check_consistent(profile, chain[0][0] if not overrides else f"{chain[0][0]} with command-line overrides")
+    return profile
+
+
+def _validate(origin: str, section: str, key: str, raw: Any) -> Any:
+    cls = SECTIONS[section]
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    where = f"{origin}: [{section}] {key}"
+    if key not in names:
+        close = difflib.get_close_matches(key, names, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise MsliceError(f"{origin}: [{section}] unknown key '{key}'{hint}")
+    f = names[key]
+    m = f.metadata
+    kind = typing.get_type_hints(cls)[key]
+    unit = f" {m['unit']}" if m["unit"] else ""
+    value = _coerce(where, kind, raw, unit)
+    if m["choices"] is not None and value not in m["choices"]:
+        raise MsliceError(f"{where}: '{value}' is not one of {', '.join(m['choices'])}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if m["above"] is not None and not value > m["above"]:
+            raise MsliceError(f"{where}: {value:g}{unit} must be more than {m['above']:g}{unit}")
+        if m["min"] is not None and value < m["min"]:
+            raise MsliceError(f"{where}: {value:g}{unit} is below the least allowed, {m['min']:g}{unit}")
+        if m["max"] is not None and value > m["max"]:
+            raise MsliceError(f"{where}: {value:g}{unit} is above the most allowed, {m['max']:g}{unit}")
+    return value
+
+
+def _coerce(where: str, kind: Any, raw: Any, unit: str) -> Any:
+    if kind is float:
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
+            raise MsliceError(f"{where}: expected a finite number in{unit or ' plain numbers'}, got {raw!r}")
+        return float(raw)
+    if kind is int:
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            raise MsliceError(f"{where}: expected a whole number, got {raw!r}")
+        return raw
+    if kind is str:
+        if not isinstance(raw, str):
+            raise MsliceError(f"{where}: expected a string, got {raw!r}")
+        return raw
+    origin = typing.get_origin(kind)
+    args = typing.get_args(kind)
+    if origin is tuple:
+        if not isinstance(raw, (list, tuple)):
+            raise MsliceError(f"{where}: expected a list, got {raw!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            if not raw:
+                raise MsliceError(f"{where}: expected at least one entry")
+            return tuple(_coerce(f"{where}[{i}]", args[0], item, unit) for i, item in enumerate(raw))
+        if len(raw) != len(args):
+            raise MsliceError(f"{where}: expected {len(args)} values, got {len(raw)}")
+        return tuple(_coerce(f"{where}[{i}]", a, item, unit) for i, (a, item) in enumerate(zip(args, raw)))
+    raise TypeError(f"unsupported profile type {kind!r}")
+
+
+def _check_consistent(profile: Profile, origin: str) -> None:
+    """Relations between keys that no single range can express."""
+    p, r, pr = profile.print, profile.robot, profile.projector
+    if p.layer_height > p.bead_width or p.first_layer_height > p.bead_width:
+        raise MsliceError(f"{origin}: [print] layer heights must not exceed bead_width ({p.bead_width:g} mm)")
+    if r.phi_min >= r.phi_max:
+        raise MsliceError(f"{origin}: [robot] phi_min ({r.phi_min:g} rad) must be below phi_max ({r.phi_max:g} rad)")
+    pivot = math.hypot(*r.arm_pivot)
+    if r.arm_reach <= r.base_radius + r.clearance - pivot:
+        raise MsliceError(
+            f"{origin}: [robot] arm_reach ({r.arm_reach:g} mm) must put the nozzle outside the base and its clearance "
+            f"(more than {r.base_radius + r.clearance - pivot:g} mm)"
+        )
+    if len(pr.floor_corners) != 4:
+        raise MsliceError(f"{origin}: [projector] floor_corners needs 4 corners, got {len(pr.floor_corners)}")
+    if any(v <= 0 for v in pr.resolution):
+        raise MsliceError(f"{origin}: [projector] resolution must be positive, got {list(pr.resolution)}")
+    if _shoelace(pr.floor_corners) == 0.0:
+        raise MsliceError(f"{origin}: [projector] floor_corners enclose no area")
+
+
+def _shoelace(points) -> float:
+    return 0.5 * sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(points, points[1:] + points[:1]))

@@ -1,0 +1,271 @@
+"""Walls: the nozzle centre-lines of every layer, as closed, oriented, seamed loops.
+
+For every island of a layer, wall 0 runs half a bead inside the outline and
+each further wall one bead further in, as long as there is room. Loops along
+an island's outside run counter-clockwise, loops along a hole clockwise, so
+the solid is always on the nozzle's left. Each loop starts and ends at its
+seam. Parts of the outline narrower than one bead get no wall and a warning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from .slicing import Layer
+
+MITRE_LIMIT = 4.0
+"""Inset corners are kept sharp up to this ratio of mitre length to offset distance."""
+
+CORNER_ANGLE = np.radians(30.0)
+"""A vertex turning by more than this is a corner where an aligned seam may hide."""
+
+
+@dataclass(frozen=True, eq=False)
+class Loop:
+    """One closed wall loop: the nozzle centre-line, starting at its seam.
+
+    points : (n, 2) float64, mm; the loop closes from the last point back to the first.
+    wall : 0 for the outermost wall, counting inwards.
+    hole : the loop runs along a hole of its island (clockwise) rather than its outside.
+    """
+
+    layer: int
+    island: int
+    wall: int
+    hole: bool
+    points: np.ndarray
+
+    @property
+    def length(self) -> float:
+        closed = np.vstack([self.points, self.points[:1]])
+        return float(np.linalg.norm(np.diff(closed, axis=0), axis=1).sum())
+
+    @property
+    def seam(self) -> np.ndarray:
+        return self.points[0]
+
+
+@dataclass(frozen=True)
+class SliceWarning:
+    """Something printed differently from the model, with where it happens."""
+
+    layer: int
+    x: float
+    y: float
+    message: str
+
+    def __str__(self) -> str:
+        return f"layer {self.layer} at ({self.x:.1f}, {self.y:.1f}) mm: {self.message}"
+
+
+@dataclass(frozen=True, eq=False)
+class LayerWalls:
+    """A layer with its loops in print order."""
+
+    layer: Layer
+    loops: tuple[Loop, ...]
+
+    @property
+    def length(self) -> float:
+        return sum(loop.length for loop in self.loops)
+
+
+def plan_walls(
+    layers: Sequence[Layer],
+    *,
+    bead_width: float,
+    walls: int,
+    seam: str = "aligned",
+    seam_seed: int = 0,
+    seam_stagger: float = 0.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[tuple[LayerWalls, ...], tuple[SliceWarning, ...]]:
+    """Walls of every layer, seams placed, loops in print order; and the warnings."""
+    planned, warnings = [], []
+    previous_seams: list[tuple[int, bool, np.ndarray]] = []
+    position = np.zeros(2)
+    for count, layer in enumerate(layers, start=1):
+        rings, layer_warnings = wall_rings(layer, bead_width=bead_width, walls=walls)
+        warnings.extend(layer_warnings)
+        if not rings and not layer.outline.is_empty:
+            x, y = layer.outline.representative_point().coords[0]
+            warnings.append(SliceWarning(layer.index, x, y, "no wall fits in this layer: nothing printed"))
+        loops, seams = [], []
+        for island, wall, hole, ring in _print_order(rings, position):
+            base = _seam_base(seam, ring, wall, hole, layer.index, len(loops), seam_seed, previous_seams, position)
+            points = _start_at(ring, base, wall * seam_stagger)
+            loops.append(Loop(layer=layer.index, island=island, wall=wall, hole=hole, points=points))
+            seams.append((wall, hole, base))
+            position = points[0]
+        previous_seams = seams
+        planned.append(LayerWalls(layer=layer, loops=tuple(loops)))
+        if progress is not None:
+            progress(count, len(layers))
+    return tuple(planned), tuple(warnings)
+
+
+def wall_rings(layer: Layer, *, bead_width: float, walls: int) -> tuple[list[tuple[int, int, bool, np.ndarray]], list[SliceWarning]]:
+    """Unseamed wall rings of one layer as (island, wall, hole, points), and thin-feature warnings."""
+    rings, warnings = [], []
+    for island, outline in enumerate(layer.outline.geoms):
+        region = _inset(outline, 0.5 * bead_width)
+        warnings.extend(_thin_features(layer.index, outline, region, bead_width))
+        for wall in range(walls):
+            if region.is_empty:
+                break
+            for polygon in _polygons(region):
+                rings.append((island, wall, False, _ring(polygon.exterior, ccw=True)))
+                rings.extend((island, wall, True, _ring(interior, ccw=False)) for interior in polygon.interiors)
+            region = _inset(region, bead_width)
+    return rings, warnings
+
+
+def _inset(shape, distance: float):
+    return shapely.buffer(shape, -distance, join_style="mitre", mitre_limit=MITRE_LIMIT)
+
+
+def _polygons(region) -> Iterable[Polygon]:
+    """The pieces of an inset region with real area, in a fixed order."""
+    pieces = [g for g in getattr(region, "geoms", [region]) if isinstance(g, Polygon) and not g.is_empty]
+    return sorted((p for p in pieces if p.area > 1e-6), key=lambda p: (round(p.bounds[1], 6), round(p.bounds[0], 6)))
+
+
+def _ring(ring, *, ccw: bool) -> np.ndarray:
+    points = np.asarray(ring.coords, dtype=np.float64)[:-1]
+    if (_signed_area(points) > 0) != ccw:
+        points = points[::-1]
+    return _drop_duplicates(points)
+
+
+def _drop_duplicates(points: np.ndarray) -> np.ndarray:
+    step = np.linalg.norm(points - np.roll(points, 1, axis=0), axis=1)
+    return points[step > 1e-9] if (step <= 1e-9).any() else points
+
+
+def _signed_area(points: np.ndarray) -> float:
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _thin_features(layer: int, outline: Polygon, region, bead_width: float) -> list[SliceWarning]:
+    """Parts of the outline that no bead of wall 0 covers: narrower than one bead."""
+    covered = shapely.buffer(region, 0.5 * bead_width, join_style="mitre", mitre_limit=MITRE_LIMIT)
+    missed = shapely.difference(outline, covered)
+    warnings = []
+    for piece in getattr(missed, "geoms", [missed]):
+        if piece.is_empty or piece.area < 0.25 * bead_width**2:
+            continue
+        # Width of the rectangle with the same area and perimeter.
+        width = 0.25 * (piece.length - np.sqrt(max(piece.length**2 - 16.0 * piece.area, 0.0)))
+        x, y = piece.representative_point().coords[0]
+        warnings.append(
+            SliceWarning(layer, x, y, f"a feature about {width:.2f} mm wide, narrower than one bead ({bead_width:g} mm): not printed")
+        )
+    return warnings
+
+
+def _print_order(rings, position: np.ndarray):
+    """Islands nearest-first from ``position``; in each, inner walls before outer, nearest-first."""
+    by_island: dict[int, list] = {}
+    for island, wall, hole, points in rings:
+        by_island.setdefault(island, []).append((island, wall, hole, points))
+    remaining = dict(by_island)
+    here = position
+    while remaining:
+        island = min(remaining, key=lambda i: (_distance_to(remaining[i], here), i))
+        group = remaining.pop(island)
+        for wall in sorted({w for _, w, _, _ in group}, reverse=True):
+            todo = [r for r in group if r[1] == wall]
+            while todo:
+                best = min(range(len(todo)), key=lambda j: float(np.min(np.linalg.norm(todo[j][3] - here, axis=1))))
+                ring = todo.pop(best)
+                yield ring
+                here = ring[3][0]
+
+
+def _distance_to(group, point: np.ndarray) -> float:
+    return min(float(np.min(np.linalg.norm(points - point, axis=1))) for _, _, _, points in group)
+
+
+def _seam_base(mode, ring, wall, hole, layer, serial, seed, previous, position) -> np.ndarray:
+    """The point a loop's seam is placed from, before staggering; on the ring."""
+    if mode == "nearest":
+        return _project(ring, position)[0]
+    if mode == "random":
+        rng = np.random.default_rng([seed, layer, serial])
+        return _point_at(ring, rng.uniform(0.0, _cumulative(ring)[-1]))
+    if mode == "rear":
+        return _rear(ring)
+    if mode == "aligned":
+        same = [p for w, h, p in previous if w == wall and h == hole]
+        if same:
+            target = min(same, key=lambda p: float(np.min(np.linalg.norm(ring - p, axis=1))))
+            return _project(ring, target)[0]
+        return _best_corner(ring)
+    raise ValueError(f"unknown seam mode {mode!r}")
+
+
+def _rear(ring: np.ndarray) -> np.ndarray:
+    """The point of the ring nearest a point far behind it (large y), above the ring's middle in x."""
+    span = float(np.ptp(ring, axis=0).max()) or 1.0
+    behind = np.array([0.5 * (ring[:, 0].min() + ring[:, 0].max()), ring[:, 1].max() + 100.0 * span])
+    return _project(ring, behind)[0]
+
+
+def _best_corner(ring: np.ndarray) -> np.ndarray:
+    """Sharpest concave corner (solid on the left, so a right turn), else sharpest convex, else rear."""
+    before = ring - np.roll(ring, 1, axis=0)
+    after = np.roll(ring, -1, axis=0) - ring
+    turn = np.arctan2(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0], np.einsum("ij,ij->i", before, after))
+    turn = np.round(turn, 6)
+    for score in (-turn, turn):
+        if score.max() > CORNER_ANGLE:
+            corners = ring[score == score.max()]
+            return corners[int(np.argmax(corners[:, 1] - 1e-6 * np.abs(corners[:, 0] - corners[:, 0].mean())))]
+    return _rear(ring)
+
+
+def _cumulative(ring: np.ndarray) -> np.ndarray:
+    """Arc length at each vertex and, last, the full length: (n + 1,)."""
+    closed = np.vstack([ring, ring[:1]])
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+
+
+def _project(ring: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
+    """Closest point of the closed ring to ``point``, and its arc length from the first vertex."""
+    a = ring
+    b = np.roll(ring, -1, axis=0)
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    i = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
+    return closest[i], float(_cumulative(ring)[i] + t[i] * np.sqrt(denom[i]))
+
+
+def _point_at(ring: np.ndarray, s: float) -> np.ndarray:
+    cumulative = _cumulative(ring)
+    s = s % cumulative[-1]
+    closed = np.vstack([ring, ring[:1]])
+    return np.array([np.interp(s, cumulative, closed[:, 0]), np.interp(s, cumulative, closed[:, 1])])
+
+
+def _start_at(ring: np.ndarray, base: np.ndarray, advance: float) -> np.ndarray:
+    """The ring re-started at the point ``advance`` mm along it from ``base`` (inserted if between vertices)."""
+    cumulative = _cumulative(ring)
+    s = (_project(ring, base)[1] + advance) % cumulative[-1]
+    i = int(np.searchsorted(cumulative, s, side="right") - 1)
+    i = min(i, len(ring) - 1)
+    seam = _point_at(ring, s)
+    if np.linalg.norm(seam - ring[i]) <= 1e-9:
+        return np.roll(ring, -i, axis=0)
+    nxt = (i + 1) % len(ring)
+    if np.linalg.norm(seam - ring[nxt]) <= 1e-9:
+        return np.roll(ring, -nxt, axis=0)
+    return np.vstack([seam, np.roll(ring, -(i + 1), axis=0)])
+

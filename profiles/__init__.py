@@ -1,0 +1,1 @@
+"""The profiles shipped with mslice, as TOML files; read through mslice.profile."""

@@ -1,0 +1,52 @@
+"""Canned shapes for the tests: polygons extruded into solids and written as mesh files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+import trimesh
+from shapely.geometry import Polygon, box
+
+from mslice.mesh import place, repair
+from mslice.profile import load_profile
+from mslice.slicing import slice_solid
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def extrude(shape, height: float) -> trimesh.Trimesh:
+    """A prism of ``height`` over a polygon or each polygon of a multipolygon."""
+    parts = [trimesh.creation.extrude_polygon(p, height) for p in getattr(shape, "geoms", [shape])]
+    return trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+
+
+def l_shape() -> Polygon:
+    return Polygon([(0, 0), (60, 0), (60, 20), (20, 20), (20, 50), (0, 50)])
+
+
+def square_with_hole_and_island() -> shapely.MultiPolygon:
+    """A 100 mm square with a 60 mm square hole, and a 20 mm square island inside the hole."""
+    frame = box(-50, -50, 50, 50).difference(box(-30, -30, 30, 30))
+    return shapely.MultiPolygon([frame, box(-10, -10, 10, 10)])
+
+
+def solid_of(mesh: trimesh.Trimesh, floor=None, z_travel: float = 1000.0):
+    floor = floor or box(-5000, -5000, 5000, 5000)
+    return place(repair(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)), floor=floor, z_travel=z_travel)
+
+
+def layers_of(mesh: trimesh.Trimesh, layer_height=0.4, first_layer_height=0.4, tolerance=0.0):
+    return slice_solid(solid_of(mesh), layer_height=layer_height, first_layer_height=first_layer_height, simplify_tolerance=tolerance)
+
+
+def write_mesh(path: Path, mesh: trimesh.Trimesh) -> Path:
+    mesh.export(path)
+    return path
+
+
+@pytest.fixture
+def prototype():
+    return load_profile("prototype")
