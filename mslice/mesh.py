@@ -74,7 +74,7 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
         repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
         faces = faces[np.sort(first)]
     if len(faces) < 4:
-        raise MsliceError(f"only {len(faces)} distinct triangles: not a closed solid")
+        raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
 
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, first_edge, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
@@ -92,7 +92,7 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
 
     if (counts == 1).any():
         vertices, faces, filled = _fill_holes(vertices, faces)
-        repairs.append(f"filled {filled} holes")
+        repairs.append(f"filled {filled} hole{'s' * (filled != 1)} in the surface")
 
     volume = _signed_volume(vertices, faces)
     scale = float(np.ptp(vertices, axis=0).max())

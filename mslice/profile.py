@@ -43,7 +43,7 @@ class PrintSettings:
     bead_width: float = _key(1.0, "mm", "Width of one bead; walls are spaced by it.", above=0.0, max=20.0)
     layer_height: float = _key(0.4, "mm", "Height of every layer above the first.", above=0.0, max=10.0)
     first_layer_height: float = _key(0.4, "mm", "Height of the first layer.", above=0.0, max=10.0)
-    walls: int = _key(2, "", "Wall loops per island, outermost first.", min=1, max=100)
+    walls: int = _key(2, "", "Wall loops per island; wall 0 is the outermost.", min=1, max=100)
     seam: str = _key("aligned", "", "Where each loop starts and ends.", choices=SEAM_MODES)
     seam_seed: int = _key(0, "", "Seed of the `random` seam mode.", min=0)
     seam_stagger: float = _key(3.0, "mm", "Distance along the loop between the seams of successive walls.", min=0.0)
@@ -155,7 +155,7 @@ class KeySpec:
 
     def range_text(self) -> str:
         if self.choices:
-            return " | ".join(self.choices)
+            return ", ".join(f"`{c}`" for c in self.choices)
         low = f"> {self.above:g}" if self.above is not None else (f">= {self.min:g}" if self.min is not None else "")
         high = f"<= {self.max:g}" if self.max is not None else ""
         return ", ".join(part for part in (low, high) if part) or "any"

@@ -1,0 +1,263 @@
+"""`mslice slice` and `mslice profiles` end to end: files, numbers, refusals, determinism."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+from shapely.geometry import LinearRing
+
+from mslice.bead import bead_area
+from mslice.cli import main
+from mslice.jobdir import read_walls
+
+from conftest import EXAMPLES
+
+ROOT = EXAMPLES.parent
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def sword_job(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sword") / "sword.job"
+    result = run("slice", EXAMPLES / "sword.stl", "-o", out, "-q")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_sword_job_directory(sword_job):
+    assert sorted(os.listdir(sword_job)) == ["job.json", "preview_angle.png", "preview_layer.png", "preview_top.png", "walls.gcode", "walls.json"]
+    job = json.loads((sword_job / "job.json").read_text())
+    assert job["format"] == "mslice.job" and job["version"] == 1
+    assert job["source"]["file"] == "sword.stl"
+    assert len(job["source"]["sha256"]) == 64
+    assert job["layer_count"] == 50
+    assert job["part"]["bounds"] == [[-400.0, -150.0, 0.0], [400.0, 150.0, 20.0]]
+    assert job["profile"]["print"]["bead_width"] == 1.0
+    # One 2 mm wall: wall 0 along the outside and along the hole, each half a bead in.
+    first = job["layers"][0]
+    assert first["loops"] == 2 and first["islands"] == 1
+    walls, bead = read_walls(sword_job / "walls.json")
+    outer = next(l for l in walls[0].loops if not l.hole)
+    inner = next(l for l in walls[0].loops if l.hole)
+    assert LinearRing(outer.points).is_ccw and not LinearRing(inner.points).is_ccw
+    assert first["wall_length"] == pytest.approx(outer.length + inner.length, abs=1e-3)
+    volume = sum(lw.length * bead_area(1.0, lw.layer.height) for lw in walls)
+    assert job["totals"]["volume"] == pytest.approx(volume, rel=1e-6)
+    assert job["totals"]["filament_length"] == pytest.approx(volume / (math.pi * 1.75**2 / 4), rel=1e-6)
+    assert job["totals"]["mass"] == pytest.approx(volume * 1.24e-3, rel=1e-5)
+    # Two beads fill the 2 mm wall of the model, less the rounded sides of each bead.
+    rounded = bead_area(1.0, 0.4) / (1.0 * 0.4)
+    assert job["totals"]["volume"] == pytest.approx(job["part"]["volume"] * rounded, rel=0.01)
+    assert job["warnings"] == []
+    assert np.array(job["placement"]) == pytest.approx(np.eye(4))
+
+
+def parse_gcode(text: str):
+    layers, extruded, moves = [], 0.0, []
+    z = None
+    for line in text.splitlines():
+        if line.startswith(";LAYER:"):
+            layers.append(int(line[7:]))
+        m = re.match(r"G1 Z([-\d.]+)", line)
+        if m:
+            z = float(m.group(1))
+        m = re.match(r"G1 X([-\d.]+) Y([-\d.]+) E([-\d.]+)", line)
+        if m:
+            extruded += float(m.group(3))
+            moves.append((float(m.group(1)), float(m.group(2)), z))
+    return layers, extruded, np.array(moves)
+
+
+def test_walls_gcode_reads_back(sword_job):
+    text = (sword_job / "walls.gcode").read_text()
+    job = json.loads((sword_job / "job.json").read_text())
+    layers, extruded, moves = parse_gcode(text)
+    assert layers == list(range(50))
+    assert extruded == pytest.approx(job["totals"]["filament_length"], rel=1e-5)
+    assert moves[:, 2].min() == pytest.approx(0.4) and moves[:, 2].max() == pytest.approx(20.0)
+    assert np.abs(moves[:, 0]).max() < 400 and np.abs(moves[:, 1]).max() < 150
+    header = text[:2000]
+    assert re.search(r"; estimated printing time \(normal mode\) = \d+h \d+m \d+s", header)
+    seconds = int(re.search(r";TIME:(\d+)", header).group(1))
+    # At least the wall length at print speed, plus the first layer at half speed.
+    least = job["totals"]["wall_length"] / 20.0 + job["layers"][0]["wall_length"] / 20.0
+    assert least <= seconds <= 1.3 * least
+    assert job["totals"]["gantry_time_estimate"] == pytest.approx(seconds, abs=1)
+
+
+def test_two_runs_give_identical_bytes(sword_job, tmp_path):
+    again = tmp_path / "sword.job"
+    assert run("slice", EXAMPLES / "sword.stl", "-o", again, "-q").exit_code == 0
+    for name in os.listdir(sword_job):
+        assert (sword_job / name).read_bytes() == (again / name).read_bytes(), name
+
+
+def test_overrides_reach_the_walls(tmp_path):
+    out = tmp_path / "c.job"
+    result = run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--layer-height", "0.3", "--first-layer-height", "0.5",
+                 "--bead-width", "0.5", "--walls", "3", "--seam", "rear", "--no-previews")
+    assert result.exit_code == 0, result.output
+    job = json.loads((out / "job.json").read_text())
+    assert sorted(os.listdir(out)) == ["job.json", "walls.gcode", "walls.json"]
+    # 30 mm: first layer 0.5, then 0.3 mm layers whose middle is inside the part.
+    assert job["layer_count"] == 1 + math.floor((30 - 0.5) / 0.3 + 0.5)
+    assert job["layers"][1]["height"] == 0.3
+    walls, _ = read_walls(out / "walls.json")
+    # A 2 mm wall holds four 0.5 mm beads: two walls from each side; the third finds no room.
+    assert len(walls[0].loops) == 4
+    assert sorted((l.wall, l.hole) for l in walls[0].loops) == [(0, False), (0, True), (1, False), (1, True)]
+
+
+def test_placement_options(tmp_path):
+    out = tmp_path / "moved.job"
+    result = run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--at", "300,-200", "--rotate", "90", "--scale", "2", "--no-previews")
+    assert result.exit_code == 0, result.output
+    job = json.loads((out / "job.json").read_text())
+    assert job["part"]["bounds"] == [[240.0, -300.0, 0.0], [360.0, -100.0, 60.0]]
+    matrix = np.array(job["placement"])
+    assert matrix[:3, :3] == pytest.approx(np.array([[0, -2, 0], [2, 0, 0], [0, 0, 2]]), abs=1e-12)
+    assert matrix @ [50, 30, 0, 1] == pytest.approx([240, -100, 0, 1])
+
+
+def test_thin_features_warn_with_layer_and_position(tmp_path):
+    fin = trimesh.creation.box((10, 0.6, 2))
+    fin.apply_translation([25, 0, 0])
+    model = trimesh.boolean.union([trimesh.creation.box((40, 40, 2)), fin], engine="manifold")
+    model.export(tmp_path / "fin.stl")
+    result = run("slice", tmp_path / "fin.stl", "-o", tmp_path / "fin.job", "--no-previews")
+    assert result.exit_code == 0
+    # The part is centred on the floor: x from -25 to 25, the fin from 15 to 25.
+    assert re.search(r"warning: layer 0 at \(2\d\.\d, 0\.0\) mm: a feature about 0.60 mm wide", result.stderr)
+    job = json.loads((tmp_path / "fin.job" / "job.json").read_text())
+    assert job["layer_count"] == 5
+    assert len(job["warnings"]) == 5
+    assert [w["layer"] for w in job["warnings"]] == [0, 1, 2, 3, 4]
+    assert all(15 <= w["x"] <= 25 and w["y"] == 0.0 for w in job["warnings"])
+
+
+BAD_INPUTS = {
+    "empty.stl": (b"", "the file is empty"),
+    "unknown.xyz": (b"1 2 3", "unknown mesh format '.xyz'"),
+    "garbage.obj": (b"not a mesh\n", "holds no triangles"),
+}
+
+
+def binary_stl_variants(tmp_path):
+    data = (EXAMPLES / "cuboid.stl").read_bytes()
+    lying = bytearray(data)
+    struct.pack_into("<I", lying, 80, 999)
+    nan = bytearray(data)
+    struct.pack_into("<f", nan, 84 + 12, float("nan"))
+    files = {"truncated.stl": (data[:-7], "truncated or corrupt"), "lying.stl": (bytes(lying), "header says 999 triangles"),
+             "nan.stl": (bytes(nan), "NaN or infinite coordinates")}
+    box = trimesh.creation.box((10, 10, 10))
+    top = np.all(box.vertices[box.faces][:, :, 2] > 4.9, axis=1)
+    open_box = trimesh.Trimesh(box.vertices, box.faces[~top], process=False)
+    files["open.stl"] = (open_box.export(file_type="stl"), "open surface that cannot be closed")
+    flat = trimesh.Trimesh([[0, 0, 0], [10, 0, 0], [0, 10, 0], [3, 3, 0]], [[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]], process=False)
+    files["flat.stl"] = (flat.export(file_type="stl"), "encloses no volume")
+    return files
+
+
+def test_bad_inputs_fail_cleanly(tmp_path):
+    cases = dict(BAD_INPUTS) | binary_stl_variants(tmp_path)
+    for name, (content, message) in cases.items():
+        work = tmp_path / name.replace(".", "_")
+        work.mkdir()
+        (work / name).write_bytes(content)
+        result = CliRunner().invoke(main, ["slice", str(work / name), "-q"])
+        assert result.exit_code == 1, name
+        assert result.exception is None or isinstance(result.exception, SystemExit), name
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1, (name, lines)
+        assert lines[0].startswith(f"mslice: error: {work / name}: ") and message in lines[0], (name, lines[0])
+        assert sorted(os.listdir(work)) == [name], name
+
+
+def test_missing_file_and_oversized_part(tmp_path):
+    result = CliRunner().invoke(main, ["slice", str(tmp_path / "none.stl")])
+    assert result.exit_code == 1 and "none.stl: no such file" in result.stderr
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "sword.stl"), "--scale", "4", "-o", str(tmp_path / "big.job")])
+    assert result.exit_code == 1
+    assert "3200.0 x 1200.0 mm, larger than the projected floor (2440.0 x 1820.0 mm) by 760.0 mm" in result.stderr
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "--rotate", "90,0,0", "--scale", "3", "-o", str(tmp_path / "tall.job")])
+    assert result.exit_code == 1 and "180.0 mm tall, 30.0 mm more than the z travel of 150 mm" in result.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_bad_profile_values_fail_before_anything_is_written(tmp_path):
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "x.job"), "--set", "print.walls=0"])
+    assert result.exit_code == 1
+    assert result.stderr.strip() == "mslice: error: command line: [print] walls: 0 is below the least allowed, 1"
+    profile = tmp_path / "p.toml"
+    profile.write_text("[robot]\nmax_speed = 'fast'\n")
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-p", str(profile), "-o", str(tmp_path / "x.job")])
+    assert result.exit_code == 1
+    assert f"{profile}: [robot] max_speed: expected a finite number in mm/s, got 'fast'" in result.stderr
+    assert sorted(os.listdir(tmp_path)) == ["p.toml"]
+
+
+def test_refuses_to_replace_a_directory_that_is_not_a_job(tmp_path):
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("keep me")
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(precious), "-q"])
+    assert result.exit_code == 1 and "is not an mslice job directory" in result.stderr
+    assert (precious / "thesis.tex").read_text() == "keep me"
+    assert sorted(os.listdir(tmp_path)) == ["precious"]
+
+
+def test_replaces_an_earlier_job(tmp_path):
+    out = tmp_path / "c.job"
+    assert run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q").exit_code == 0
+    assert run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--no-previews").exit_code == 0
+    assert sorted(os.listdir(out)) == ["job.json", "walls.gcode", "walls.json"]
+    assert sorted(os.listdir(tmp_path)) == ["c.job"]
+
+
+def test_progress_on_stderr_and_quiet(tmp_path):
+    loud = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "a.job"), "--no-previews"])
+    assert "mslice: slicing (75)" in loud.stderr and "wrote" in loud.stderr
+    assert loud.stdout == ""
+    quiet = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "b.job"), "-q"])
+    assert quiet.stderr == "" and quiet.stdout == ""
+
+
+def test_profiles_commands():
+    listing = run("profiles")
+    assert listing.exit_code == 0
+    assert re.search(r"^prototype\s+Reference prototype", listing.stdout, re.M)
+    shown = run("profiles", "show", "fine", "--set", "print.walls=3")
+    assert "bead_width = 0.45  # mm" in shown.stdout
+    assert "walls = 3" in shown.stdout
+    assert "max_angular_speed = 0.05  # rad/s" in shown.stdout
+    missing = CliRunner().invoke(main, ["profiles", "show", "nope"])
+    assert missing.exit_code == 1 and "nope: no such profile" in missing.stderr
+
+
+def test_quick_start_in_a_real_process(tmp_path):
+    """The README's first command, run as a person would: the console script on the bundled sword."""
+    examples = tmp_path / "examples"
+    examples.mkdir()
+    shutil.copy(EXAMPLES / "sword.stl", examples / "sword.stl")
+    script = Path(sys.executable).with_name("mslice")
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "mslice"]
+    done = subprocess.run(command + ["slice", "examples/sword.stl"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "wrote examples/sword.job: 50 layers" in done.stderr
+    assert (examples / "sword.job" / "walls.gcode").stat().st_size > 10_000
