@@ -83,7 +83,12 @@ def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
             for l in lw.loops
         ]
         layers.append({"index": layer.index, "z": round(layer.z, 6), "height": round(layer.height, 6), "outline": islands, "loops": loops})
-    return dumps_json({"format": WALLS_FORMAT, "version": FORMAT_VERSION, "units": "mm", "bead_width": bead_width, "layers": layers})
+    # One compact line per layer: readable enough, and json's C encoder only runs without indentation.
+    head = {"format": WALLS_FORMAT, "version": FORMAT_VERSION, "units": "mm", "bead_width": bead_width}
+    lines = [json.dumps(head, sort_keys=True)[:-1] + ', "layers": [']
+    lines.append(",\n".join(json.dumps(layer, sort_keys=True, separators=(",", ":"), allow_nan=False) for layer in layers))
+    lines.append("]}")
+    return ("\n".join(lines) + "\n").encode("utf-8")
 
 
 def _coords(points) -> list[list[float]]:

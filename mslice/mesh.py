@@ -20,9 +20,6 @@ from shapely.geometry import Polygon
 
 from .errors import MsliceError
 
-MERGE_TOLERANCE = 1e-6
-"""Vertices closer than this (mm, per coordinate) are the same vertex."""
-
 MAX_HOLE_FRACTION = 0.02
 """A hole is filled only if its patch is at most this fraction of the surface area."""
 
@@ -32,10 +29,12 @@ class RepairedMesh:
     """A closed, consistently wound, outward-facing triangle surface.
 
     vertices : (n, 3) float64;  faces : (m, 3) int64;  repairs : what was changed, in words.
+    manifold : the same surface as a ``manifold3d.Manifold``.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
+    manifold: manifold3d.Manifold
     repairs: tuple[str, ...]
 
 
@@ -76,6 +75,30 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
     if len(faces) < 4:
         raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
 
+    solid = _manifold(vertices, faces)
+    if solid.status() != manifold3d.Error.NoError:
+        vertices, faces = _close_and_orient(vertices, faces, repairs)
+        solid = _manifold(vertices, faces)
+        if solid.status() != manifold3d.Error.NoError:
+            raise MsliceError(f"not a closed solid after repair ({solid.status().name})")
+
+    volume = solid.volume()
+    scale = float(np.ptp(vertices, axis=0).max())
+    if abs(volume) <= 1e-9 * scale**3:
+        raise MsliceError("the surface encloses no volume (flat or folded onto itself)")
+    if volume < 0:
+        faces = faces[:, ::-1].copy()
+        solid = _manifold(vertices, faces)
+        repairs.append("the surface was inside out: turned all normals outward")
+    return RepairedMesh(vertices=vertices, faces=faces, manifold=solid, repairs=tuple(repairs))
+
+
+def _manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold:
+    return manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint64)))
+
+
+def _close_and_orient(vertices: np.ndarray, faces: np.ndarray, repairs: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The slow path, for a mesh manifold3d refused: diagnose, fix winding, fill holes."""
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, first_edge, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
     if (counts > 2).any():
@@ -85,44 +108,55 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
             f"{n} edges are shared by more than two triangles (non-manifold), first near ({x:.3f}, {y:.3f}, {z:.3f}): "
             "not a closed solid"
         )
-
     faces, flipped = _fix_winding(vertices, faces)
     if flipped:
         repairs.append(f"flipped {flipped} triangles to make the winding consistent")
-
     if (counts == 1).any():
         vertices, faces, filled = _fill_holes(vertices, faces)
         repairs.append(f"filled {filled} hole{'s' * (filled != 1)} in the surface")
-
-    volume = _signed_volume(vertices, faces)
-    scale = float(np.ptp(vertices, axis=0).max())
-    if abs(volume) <= 1e-9 * scale**3:
-        raise MsliceError("the surface encloses no volume (flat or folded onto itself)")
-    if volume < 0:
-        faces = faces[:, ::-1].copy()
-        repairs.append("the surface was inside out: turned all normals outward")
-    return RepairedMesh(vertices=vertices, faces=faces, repairs=tuple(repairs))
+    return vertices, faces
 
 
 def _merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Weld vertices that agree within MERGE_TOLERANCE; drop unused ones."""
-    keys = np.round(vertices / MERGE_TOLERANCE).astype(np.int64)
-    order = np.lexsort(keys.T[::-1])
-    sorted_keys = keys[order]
-    new_group = np.ones(len(order), dtype=bool)
-    new_group[1:] = (sorted_keys[1:] != sorted_keys[:-1]).any(axis=1)
-    group_of_sorted = np.cumsum(new_group) - 1
-    group = np.empty(len(order), dtype=np.int64)
-    group[order] = group_of_sorted
-    representative = order[new_group]
-    used = np.zeros(len(representative), dtype=bool)
+    """Weld vertices with identical coordinates, as a file's triangle soup repeats them; drop unused ones.
+
+    Works on the coordinates as stored (float32 for STL), and returns float64.
+    """
+    exact = np.ascontiguousarray(vertices + vertices.dtype.type(0))  # -0.0 and 0.0 are one position
+    keys = exact.view(np.uint32 if exact.dtype == np.float32 else np.uint64).reshape(len(exact), -1)
+    first, group = _groups(_hash_rows(keys))
+    if not np.array_equal(keys[first][group], keys):
+        _, first, group = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        group = group.reshape(-1)
     new_faces = group[faces]
+    used = np.zeros(len(first), dtype=bool)
     used[new_faces.ravel()] = True
     if not used.all():
-        remap = np.cumsum(used) - 1
-        new_faces = remap[new_faces]
-        representative = representative[used]
-    return vertices[representative], new_faces
+        new_faces = (np.cumsum(used) - 1)[new_faces]
+        first = first[used]
+    return vertices[first].astype(np.float64), new_faces
+
+
+def _hash_rows(keys: np.ndarray) -> np.ndarray:
+    """A well-mixed 64-bit hash of each row of integers (multiply, xor-shift, per column)."""
+    hashed = np.zeros(len(keys), dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for column in keys.T:
+            hashed = (hashed ^ column.astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
+            hashed ^= hashed >> np.uint64(31)
+    return hashed
+
+
+def _groups(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Like ``np.unique(values, return_index=True, return_inverse=True)[1:]`` with one unstable sort."""
+    order = np.argsort(values)
+    ordered = values[order]
+    starts = np.empty(len(values), dtype=bool)
+    starts[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    group = np.empty(len(values), dtype=np.int64)
+    group[order] = np.cumsum(starts) - 1
+    return order[starts], group
 
 
 def _fix_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
@@ -234,12 +268,6 @@ def _area(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
 
 
-def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
-    centre = vertices.mean(axis=0)
-    a, b, c = (vertices[faces[:, i]] - centre for i in range(3))
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
-
-
 def placement_matrix(vertices: np.ndarray, *, scale: float, rotation: tuple[float, float, float], at: tuple[float, float]) -> np.ndarray:
     """The 4x4 matrix that scales, rotates (rad, about x then y then z) and puts the part on the floor.
 
@@ -280,21 +308,18 @@ def place(
         raise MsliceError(f"scale must be a positive number, got {scale}")
     matrix = placement_matrix(mesh.vertices, scale=scale, rotation=rotation, at=at)
     vertices = mesh.vertices @ matrix[:3, :3].T + matrix[:3, 3]
-    faces = mesh.faces
-    if np.linalg.det(matrix[:3, :3]) < 0:
-        faces = faces[:, ::-1].copy()
     height = float(vertices[:, 2].max())
     if height > z_travel:
         raise MsliceError(f"the part is {height:.1f} mm tall, {height - z_travel:.1f} mm more than the z travel of {z_travel:g} mm")
     _check_floor(vertices, floor)
-    solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint64)))
-    status = solid.status()
-    if status != manifold3d.Error.NoError:
-        raise MsliceError(f"not a closed solid ({status.name})")
-    return Solid(vertices=vertices, faces=faces, placement=matrix, manifold=solid, volume=float(solid.volume()))
+    solid = mesh.manifold.transform(matrix[:3, :4])
+    return Solid(vertices=vertices, faces=mesh.faces, placement=matrix, manifold=solid, volume=float(solid.volume()))
 
 
 def _check_floor(vertices: np.ndarray, floor: Polygon) -> None:
+    low, high = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
+    if floor.covers(shapely.box(*low, *high)):
+        return
     footprint = shapely.convex_hull(shapely.multipoints(vertices[:, :2]))
     if floor.covers(footprint):
         return

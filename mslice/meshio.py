@@ -25,7 +25,7 @@ _STL_RECORD = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attr
 class MeshData:
     """Triangles as read from a file, before any repair.
 
-    vertices : (n, 3) float64, the file's own coordinates
+    vertices : (n, 3) float32 (binary STL) or float64, the file's own coordinates
     faces : (m, 3) int64 indices into ``vertices``
     """
 
@@ -91,7 +91,7 @@ def _parse_binary_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
             f"({len(data)} bytes; {84 + 50 * count} expected): truncated or corrupt"
         )
     records = np.frombuffer(data, dtype=_STL_RECORD, count=count, offset=84)
-    corners = records["corners"].reshape(-1, 3).astype(np.float64)
+    corners = records["corners"].reshape(-1, 3)
     faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
     return corners, faces
 

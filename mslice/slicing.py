@@ -77,9 +77,11 @@ def _outline(section, tolerance: float) -> MultiPolygon:
         areas = [_ring_area(r) for r in rings]
         outer = int(np.argmax(areas))
         holes = [r for i, r in enumerate(rings) if i != outer]
-        polygon = Polygon(rings[outer], holes)
-        if tolerance > 0:
-            polygon = shapely.simplify(polygon, tolerance, preserve_topology=True)
+        raw = Polygon(rings[outer], holes)
+        # Plain Douglas-Peucker is ten times faster; the topology-keeping kind only where it broke a ring.
+        polygon = shapely.simplify(raw, tolerance, preserve_topology=False) if tolerance > 0 else raw
+        if not polygon.is_valid:
+            polygon = shapely.simplify(raw, tolerance, preserve_topology=True)
         if not polygon.is_valid:
             polygon = shapely.make_valid(polygon)
         for piece in getattr(polygon, "geoms", [polygon]):

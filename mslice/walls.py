@@ -155,10 +155,13 @@ def _signed_area(points: np.ndarray) -> float:
 def _thin_features(layer: int, outline: Polygon, region, bead_width: float) -> list[SliceWarning]:
     """Parts of the outline that no bead of wall 0 covers: narrower than one bead."""
     covered = shapely.buffer(region, 0.5 * bead_width, join_style="mitre", mitre_limit=MITRE_LIMIT)
+    threshold = 0.25 * bead_width**2
+    if outline.area - covered.area < threshold:
+        return []
     missed = shapely.difference(outline, covered)
     warnings = []
     for piece in getattr(missed, "geoms", [missed]):
-        if piece.is_empty or piece.area < 0.25 * bead_width**2:
+        if piece.is_empty or piece.area < threshold:
             continue
         # Width of the rectangle with the same area and perimeter.
         width = 0.25 * (piece.length - np.sqrt(max(piece.length**2 - 16.0 * piece.area, 0.0)))
