@@ -31,14 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-import shapely
-import trimesh
-
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from mslice.jobdir import read_walls  # noqa: E402
 
 LAYER, BEAD, NOZZLE, FILAMENT = 0.4, 0.9, 0.8, 1.75
 CURA_DEFINITION = Path("/usr/share/cura/resources/definitions/fdmprinter.def.json")
@@ -55,7 +48,11 @@ def ensure_peers() -> None:
 
 
 def measure(command: list[str], log: Path) -> tuple[float, float]:
-    """Run a command; return its wall time (s) and peak resident memory (MB)."""
+    """Run a command; return its wall time (s) and peak resident memory (MB).
+
+    The peak comes from wait4's rusage, which also counts what the forking
+    process held, so this script keeps itself small until all runs are done.
+    """
     with log.open("wb") as out:
         start = time.perf_counter()
         process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
@@ -107,9 +104,11 @@ def cura_command(mesh: Path, out: Path) -> list[str]:
     return command + ["-l", str(mesh), "-o", str(out)]
 
 
-def prusa_perimeters(gcode: Path) -> dict[float, list[np.ndarray]]:
+def prusa_perimeters(gcode: Path) -> dict:
     """Extruding polylines per layer z from PrusaSlicer's G-code (absolute or relative E)."""
-    layers: dict[float, list[np.ndarray]] = {}
+    import numpy as np
+
+    layers: dict = {}
     x = y = z = e = 0.0
     relative = False
     path: list[tuple[float, float]] = []
@@ -153,6 +152,10 @@ def prusa_perimeters(gcode: Path) -> dict[float, list[np.ndarray]]:
 
 
 def hausdorff_by_layer(job: Path, prusa_gcode: Path) -> list[float]:
+    import shapely
+
+    from mslice.jobdir import read_walls
+
     walls, _ = read_walls(job / "walls.json")
     theirs = prusa_perimeters(prusa_gcode)
     distances = []
@@ -160,24 +163,34 @@ def hausdorff_by_layer(job: Path, prusa_gcode: Path) -> list[float]:
         key = round(lw.layer.z, 3)
         if key not in theirs or not lw.loops:
             continue
-        ours = shapely.MultiLineString([np.vstack([l.points, l.points[:1]]) for l in lw.loops])
+        ours = shapely.MultiLineString([list(map(tuple, l.points)) + [tuple(l.points[0])] for l in lw.loops])
         other = shapely.MultiLineString(theirs[key])
         distances.append(shapely.hausdorff_distance(ours, other, densify=0.05))
     return distances
 
 
+def make_torus(path: Path) -> None:
+    """The ~1M-triangle torus, written by a child process so that this one stays small."""
+    code = (
+        "import sys, trimesh; t = trimesh.creation.torus(major_radius=100, minor_radius=40, "
+        "major_sections=1000, minor_sections=500); t.apply_translation([0, 0, 40]); t.export(sys.argv[1])"
+    )
+    subprocess.run([sys.executable, "-c", code, str(path)], check=True)
+
+
+def triangles(stl: Path) -> int:
+    with stl.open("rb") as f:
+        return int.from_bytes(f.read(84)[80:84], "little")
+
+
 def make_meshes(work: Path) -> list[tuple[str, Path]]:
-    torus = trimesh.creation.torus(major_radius=100, minor_radius=40, major_sections=1000, minor_sections=500)
-    torus.apply_translation([0, 0, 40])
     torus_path = work / "torus-1m.stl"
-    torus.export(torus_path)
-    meshes = [("torus 1M", torus_path)]
-    for name in ("cuboid", "sword"):
-        meshes.append((name, ROOT / "examples" / f"{name}.stl"))
-    return meshes
+    make_torus(torus_path)
+    return [("torus 1M", torus_path)] + [(name, ROOT / "examples" / f"{name}.stl") for name in ("cuboid", "sword")]
 
 
 def main() -> int:
+    sys.path.insert(0, str(ROOT))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="keep the meshes and outputs in this directory")
     parser.add_argument("--skip-peers", action="store_true", help="time mslice alone")
@@ -188,18 +201,19 @@ def main() -> int:
     work.mkdir(parents=True, exist_ok=True)
     rows, verdicts = [], []
     for name, mesh in make_meshes(work):
-        triangles = len(trimesh.load(mesh, process=False).faces)
         stem = mesh.stem
         job = work / f"{stem}.job"
         ours = measure(mslice_command(mesh, job), work / f"{stem}.mslice.log")
         layers = json.loads((job / "job.json").read_text())["layer_count"]
-        row = {"mesh": name, "triangles": triangles, "layers": layers, "mslice": ours}
+        row = {"mesh": name, "triangles": triangles(mesh), "layers": layers, "mslice": ours, "job": job}
         if not args.skip_peers:
             row["prusa"] = measure(prusa_command(mesh, work / f"{stem}.prusa.gcode"), work / f"{stem}.prusa.log")
             row["cura"] = measure(cura_command(mesh, work / f"{stem}.cura.gcode"), work / f"{stem}.cura.log")
-            h = hausdorff_by_layer(job, work / f"{stem}.prusa.gcode")
-            row["hausdorff"] = (float(np.median(h)), float(np.max(h)), len(h)) if h else (float("nan"),) * 2 + (0,)
         rows.append(row)
+    for row in rows:
+        if "prusa" in row:
+            h = sorted(hausdorff_by_layer(row["job"], work / f"{row['job'].stem}.prusa.gcode"))
+            row["hausdorff"] = (h[len(h) // 2], h[-1], len(h)) if h else (float("nan"), float("nan"), 0)
 
     print(f"\nmeasured on {os.cpu_count()} cores; wall time (s) and peak memory (MB) per slicer\n")
     header = "| mesh | triangles | layers | mslice s | mslice MB | Prusa s | Prusa MB | Cura s | Cura MB | mslice/Prusa | mslice/Cura | Hausdorff median | Hausdorff max |"

@@ -68,10 +68,6 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
     if not keep.all():
         repairs.append(f"removed {int((~keep).sum())} degenerate triangles")
         faces = faces[keep]
-    _, first = _unique_rows(np.sort(faces, axis=1), len(vertices), return_index=True)
-    if len(first) < len(faces):
-        repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
-        faces = faces[np.sort(first)]
     if len(faces) < 4:
         raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
 
@@ -98,7 +94,13 @@ def _manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold:
 
 
 def _close_and_orient(vertices: np.ndarray, faces: np.ndarray, repairs: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The slow path, for a mesh manifold3d refused: diagnose, fix winding, fill holes."""
+    """The slow path, for a mesh manifold3d refused: duplicates, diagnosis, winding, holes."""
+    _, first = _unique_rows(np.sort(faces, axis=1), len(vertices), return_index=True)
+    if len(first) < len(faces):
+        repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
+        faces = faces[np.sort(first)]
+    if len(faces) < 4:
+        raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, first_edge, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
     if (counts > 2).any():
@@ -138,12 +140,15 @@ def _merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
 
 
 def _hash_rows(keys: np.ndarray) -> np.ndarray:
-    """A well-mixed 64-bit hash of each row of integers (multiply, xor-shift, per column)."""
+    """A well-mixed 64-bit hash of each row of integers (multiply, xor-shift, per column), in place."""
     hashed = np.zeros(len(keys), dtype=np.uint64)
+    shifted = np.empty_like(hashed)
     with np.errstate(over="ignore"):
         for column in keys.T:
-            hashed = (hashed ^ column.astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
-            hashed ^= hashed >> np.uint64(31)
+            np.bitwise_xor(hashed, column, out=hashed, casting="unsafe")
+            np.multiply(hashed, np.uint64(0x9E3779B97F4A7C15), out=hashed)
+            np.right_shift(hashed, np.uint64(31), out=shifted)
+            np.bitwise_xor(hashed, shifted, out=hashed)
     return hashed
 
 
@@ -154,8 +159,9 @@ def _groups(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     starts = np.empty(len(values), dtype=bool)
     starts[0] = True
     np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    del ordered
     group = np.empty(len(values), dtype=np.int64)
-    group[order] = np.cumsum(starts) - 1
+    group[order] = np.cumsum(starts, dtype=np.int64) - 1
     return order[starts], group
 
 
