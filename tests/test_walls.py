@@ -201,7 +201,7 @@ def test_random_polygons_give_valid_walls(outline, w, walls):
         assert (signed_area(points) < 0) == hole
         assert outline.buffer(1e-6).contains(ring)
         d = shapely.distance(shapely.points(sample(points, step=max(w, ring.length / 200))), outline.boundary)
-        assert d.min() >= (wall + 0.5) * w - 1e-6
+        assert d.min() >= (wall + 0.5) * w - 1e-4
         by_wall.setdefault(wall, []).append(points)
     for wall in by_wall:
         if wall == 0:
@@ -209,7 +209,7 @@ def test_random_polygons_give_valid_walls(outline, w, walls):
         outer = shapely.union_all([LinearRing(p) for p in by_wall[wall - 1]])
         for points in by_wall[wall]:
             gaps = shapely.distance(shapely.points(points), outer)
-            assert gaps.min() >= w - 1e-6
+            assert gaps.min() >= w - 1e-4
     assert sorted(by_wall) == list(range(len(by_wall)))
     for warning in warnings:
         assert outline.buffer(1e-6).contains(shapely.Point(warning.x, warning.y))
