@@ -6,7 +6,7 @@
   100 mm x 60 mm x 30 mm box shell with 2 mm walls (two 1 mm beads), open at
   top and bottom as the prototype printed walls only.
 - ``sword.stl``: the 800 mm x 300 mm sword outline of the two-robot experiment
-  with its corners (tip, cross-guard, grip, pommel), as a 2 mm wall 20 mm tall.
+  with its corners (tip, cross-guard, grip), as a 2 mm wall 20 mm tall.
 
 Both are written as binary STL; the script is deterministic.
 """
@@ -28,12 +28,16 @@ def shell(outline: Polygon, height: float) -> trimesh.Trimesh:
 
 
 def sword_outline() -> Polygon:
-    """Blade with a pointed tip, cross-guard, grip and pommel: 800 mm x 300 mm."""
+    """Blade with a pointed tip, cross-guard and grip: 800 mm x 300 mm.
+
+    The grip ends without a flared pommel: beside a pommel the corner between
+    it and the grip would leave no room for a robot's base (radius about
+    120 mm with its clearance) so near the guard.
+    """
     blade = Polygon([(-100, -40), (340, -40), (400, 0), (340, 40), (-100, 40)])
     guard = box(-130, -150, -100, 150)
-    grip = box(-330, -22, -130, 22)
-    pommel = box(-400, -45, -330, 45)
-    return shapely.union_all([blade, guard, grip, pommel]).normalize()
+    grip = box(-400, -25, -130, 25)
+    return shapely.union_all([blade, guard, grip]).normalize()
 
 
 def main() -> None:

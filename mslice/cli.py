@@ -170,6 +170,85 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     progress.message(f"wrote {output}: {len(job.walls)} layers, {length / 1000:.2f} m of wall, {len(job.warnings)} warnings")
 
 
+def _parse_homes(text: str | None):
+    if text is None:
+        return None
+    homes = []
+    for part in text.split(";"):
+        values = _numbers(part.strip(), (2, 3), "X,Y[,THETA] poses separated by ';' (mm, mm, degrees)")
+        homes.append((values[0], values[1], math.radians(values[2]) if len(values) == 3 else 0.0))
+    return homes
+
+
+@main.command("split")
+@click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("-n", "--robots", type=int, default=1, show_default=True, help="Number of robots sharing the print.")
+@click.option("--homes", metavar="X,Y[,DEG];...", help="Start and park poses, overriding [fleet] homes.")
+@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a robot, fleet or projector key.")
+@click.option("--preview-layer", type=int, help="Layer drawn in the robot previews [default: the middle one].")
+@click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@reports_errors
+def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, quiet):
+    """Compile the sliced walls of JOBDIR into robot motion: schedules, G-code, checked.
+
+    \b
+    $ mslice split examples/sword.job --robots 1
+    """
+    from .job import WALL_SHAPING, plan_job_files
+    from .jobdir import SCHEDULE_RESOLUTION, quantize, read_job, write_job_dir
+    from .plan import compile_plan
+    from .profile import profile_from_dict
+
+    progress = Progress(quiet)
+    overrides = _parse_set(settings)
+    for key in overrides:
+        if key in WALL_SHAPING:
+            raise MsliceError(f"command line: {key} shaped the walls; slice again to change it")
+    job, walls, bead, slice_files = read_job(jobdir)
+    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}", overrides)
+    plan = compile_plan(walls, bead, profile, robots=robots, homes=_parse_homes(homes), quantize=quantize,
+                        resolution=SCHEDULE_RESOLUTION, progress=progress)
+    if not plan.report.ok:
+        count = sum(plan.report.counts.values())
+        raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "
+                          f"({count} failing samples in all)")
+    progress("writing files", 0, 1)
+    files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer)
+    write_job_dir(jobdir, files)
+    progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h, checker clean "
+                     f"on {plan.report.samples} samples")
+
+
+@main.command("check")
+@click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("-q", "--quiet", is_flag=True, help="Print only violations.")
+@reports_errors
+def check_command(jobdir, quiet):
+    """Verify the invariants of DESIGN.md on the plan stored in JOBDIR; exit 1 if any fails.
+
+    \b
+    $ mslice check examples/sword.job
+    """
+    from .checker import check_plan
+    from .jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule
+    from .plan import check_params
+    from .profile import profile_from_dict
+
+    job, walls, bead, _ = read_job(jobdir)
+    if not job.get("robots"):
+        raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
+    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
+    trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
+    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION))
+    for violation in report.violations:
+        click.echo(str(violation))
+    if not report.ok:
+        raise MsliceError(f"{jobdir}: {sum(report.counts.values())} failing samples")
+    if not quiet:
+        click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(trajectories)} robot(s)")
+
+
 @main.group("profiles", invoke_without_command=True)
 @click.pass_context
 def profiles_group(ctx):

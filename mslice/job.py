@@ -119,6 +119,51 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
     return files
 
 
+WALL_SHAPING = ("print.bead_width", "print.layer_height", "print.first_layer_height", "print.walls", "print.seam",
+                "print.seam_seed", "print.seam_stagger", "print.simplify_tolerance")
+"""Keys that shaped the walls when slicing: changing them needs a new slice, not a new plan."""
+
+
+def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[str, bytes], *, previews: bool = True,
+                   preview_layer: int | None = None) -> dict[str, bytes]:
+    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated."""
+    from . import preview
+    from .gcode import robot_gcode
+    from .jobdir import schedule_csv
+    from .plan import robot_summary
+
+    files = {name: data for name, data in slice_files.items() if name != "job.json"}
+    robots = []
+    index = len(walls) // 2 if preview_layer is None else preview_layer
+    if not 0 <= index < len(walls):
+        raise MsliceError(f"preview layer {index} does not exist: the job has layers 0 to {len(walls) - 1}")
+    title = job["source"]["file"]
+    for robot in plan.robots:
+        name = f"robot{robot.robot}"
+        entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
+                 **robot_summary(robot, walls, profile)}
+        files[entry["schedule"]] = schedule_csv(robot.trajectory)
+        files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
+        if previews:
+            entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
+            files[entry["previews"][0]] = preview.robot_layer_view(robot.trajectory, walls[index], robot.robot, title)
+            files[entry["previews"][1]] = preview.robot_timeline(robot.trajectory, walls[index].layer.index, robot.robot, title)
+        robots.append(entry)
+    updated = dict(job)
+    updated["slice_files"] = job.get("slice_files", job.get("files", []))
+    updated["profile"] = {"name": profile.name, "description": profile.description, **profile.as_dict()}
+    updated["robots"] = robots
+    updated["plan"] = {
+        "robot_count": len(plan.robots),
+        "makespan": round(plan.makespan, 3),
+        "sample_rate": profile.robot.sample_rate,
+        "check": plan.report.summary(),
+    }
+    updated["files"] = sorted(set(files) | {"job.json"})
+    files["job.json"] = dumps_json(updated)
+    return files
+
+
 def job_report(job: SliceJob, stats: GcodeStats, files: list[str]) -> dict:
     """The content of ``job.json``."""
     p = job.profile.print

@@ -26,6 +26,7 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from .errors import MsliceError
 from .slicing import Layer
+from .timing import MOTIONS, Trajectory
 from .walls import LayerWalls, Loop
 
 JOB_FORMAT = "mslice.job"
@@ -126,3 +127,83 @@ def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
         return tuple(walls), float(data["bead_width"])
     except (KeyError, TypeError, ValueError) as exc:
         raise MsliceError(f"{path}: malformed walls file ({type(exc).__name__}: {exc})") from None
+
+
+SCHEDULE_COLUMNS = (
+    ("t", 6), ("x", 5), ("y", 5), ("theta", 7), ("v", 5), ("omega", 7), ("phi", 7), ("z", 5),
+    ("nozzle_x", 5), ("nozzle_y", 5), ("feed", 6),
+)
+"""Numeric schedule columns and the decimals each is written with."""
+
+
+SCHEDULE_RESOLUTION = {name: 10.0**-digits for name, digits in SCHEDULE_COLUMNS}
+"""Rounding step of each written column, for the checker."""
+
+
+def quantize(traj: Trajectory) -> Trajectory:
+    """The trajectory rounded to the precision of its schedule file, so that checks see what is written."""
+    rounded = {name: np.round(getattr(traj, name), digits) + 0.0 for name, digits in SCHEDULE_COLUMNS}
+    return Trajectory(extruding=traj.extruding, layer=traj.layer, motion=traj.motion, move=traj.move, **rounded)
+
+
+def schedule_csv(traj: Trajectory) -> bytes:
+    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock."""
+    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
+    fmt = ",".join(f"%.{digits}f" for _, digits in SCHEDULE_COLUMNS) + ",%d,%d,%s"
+    columns = [(np.round(getattr(traj, name), digits) + 0.0).tolist() for name, digits in SCHEDULE_COLUMNS]
+    columns += [traj.extruding.tolist(), traj.layer.tolist(), [MOTIONS[m] for m in traj.motion.tolist()]]
+    lines = [",".join(names)]
+    lines.extend(fmt % row for row in zip(*columns))
+    return ("\n".join(lines) + "\n").encode("ascii")
+
+
+def read_schedule(path: Path) -> Trajectory:
+    """Read ``robotN.schedule.csv`` back (for ``mslice check``)."""
+    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
+    try:
+        with open(path, encoding="ascii") as f:
+            header = f.readline().strip().split(",")
+    except FileNotFoundError:
+        raise MsliceError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MsliceError(f"{path}: cannot read: {exc}") from None
+    if header != names:
+        raise MsliceError(f"{path}: not an mslice schedule (header {','.join(header[:4])}...)")
+    count = len(SCHEDULE_COLUMNS)
+    try:
+        numbers = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(count + 2), ndmin=2)
+        kinds = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[count + 2], dtype=str, ndmin=1)
+        motion = np.array([MOTIONS.index(k) for k in kinds], dtype=np.int8) if len(kinds) else np.zeros(0, np.int8)
+    except ValueError as exc:
+        raise MsliceError(f"{path}: malformed schedule ({exc})") from None
+    if len(numbers) == 0:
+        raise MsliceError(f"{path}: the schedule has no rows")
+    extruding = numbers[:, count].astype(np.int8)
+    layer = numbers[:, count + 1].astype(np.int64)
+    rows = numbers
+    columns = {name: numbers[:, i] for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
+    return Trajectory(extruding=extruding, layer=layer, motion=motion, move=np.zeros(len(rows), dtype=np.int64), **columns)
+
+
+def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[str, bytes]]:
+    """A job directory's ``job.json``, its walls, bead width, and the bytes of the files slicing wrote."""
+    jobdir = Path(jobdir)
+    path = jobdir / "job.json"
+    try:
+        job = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MsliceError(f"{jobdir}: not a job directory (no job.json); make one with mslice slice") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MsliceError(f"{path}: cannot read: {exc}") from None
+    if not isinstance(job, dict) or job.get("format") != JOB_FORMAT:
+        raise MsliceError(f"{path}: not an mslice job file")
+    if job.get("version") != FORMAT_VERSION:
+        raise MsliceError(f"{path}: job format version {job.get('version')!r}, this mslice reads {FORMAT_VERSION}")
+    walls, bead = read_walls(jobdir / "walls.json")
+    kept = {}
+    for name in job.get("slice_files", job.get("files", [])):
+        try:
+            kept[name] = (jobdir / name).read_bytes()
+        except OSError as exc:
+            raise MsliceError(f"{jobdir / name}: cannot read: {exc.strerror}") from None
+    return job, walls, bead, kept

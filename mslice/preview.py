@@ -122,7 +122,8 @@ def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
         if len(seams):
             ax.plot(seams[:, 0], seams[:, 1], "o", color="black", markersize=4, label="seam" if ax is whole else None)
         ax.autoscale()
-    whole.legend(loc="upper right", fontsize="small")
+    if lw.loops:
+        whole.legend(loc="upper right", fontsize="small")
     whole.set_title(f"{title}: layer {lw.layer.index} at z = {lw.layer.z:.2f} mm, {len(lw.loops)} loops")
     if len(seams):
         half = 12.0 * bead_width
@@ -144,3 +145,52 @@ def _draw_polygons(ax, shape, **style) -> None:
         rings = [np.asarray(polygon.exterior.coords)] + [np.asarray(h.coords) for h in polygon.interiors]
         codes = np.concatenate([[MplPath.MOVETO] + [MplPath.LINETO] * (len(r) - 2) + [MplPath.CLOSEPOLY] for r in rings])
         ax.add_patch(PathPatch(MplPath(np.vstack(rings), codes), **style))
+
+
+def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
+    """One layer of one robot: nozzle path, base path, and where it pivots and arcs around corners."""
+    from .timing import MOTIONS
+
+    figure = _figure(10.0, 8.0)
+    ax = figure.add_subplot()
+    _draw_outline(ax, lw)
+    rows = traj.layer == lw.layer.index
+    motion = traj.motion[rows]
+    x, y, nx, ny = traj.x[rows], traj.y[rows], traj.nozzle_x[rows], traj.nozzle_y[rows]
+    ax.plot(x, y, color="#ff7f0e", linewidth=0.8, label="base centre")
+    printing = motion == MOTIONS.index("print")
+    ax.plot(np.where(printing, nx, np.nan), np.where(printing, ny, np.nan), color="#1f77b4", linewidth=1.2, label="nozzle, printing")
+    for kind, colour, marker in (("arc", "#2ca02c", "."), ("pivot", "#d62728", "o"), ("overprint", "#9467bd", "s")):
+        where = motion == MOTIONS.index(kind)
+        if where.any():
+            ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == "arc" else 4, linestyle="none",
+                    label=f"base during {kind}")
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
+    return _png(figure)
+
+
+def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
+    """Speed, turn rate, arm angle and filament feed over time while one robot prints one layer."""
+    figure = _figure(10.0, 9.0)
+    rows = np.flatnonzero(traj.layer == layer)
+    t = traj.t[rows]
+    series = [
+        (traj.v[rows], "base speed v (mm/s)"),
+        (traj.omega[rows], "turn rate omega (rad/s)"),
+        (traj.phi[rows], "arm angle phi (rad)"),
+        (traj.feed[rows], "filament feed (mm/s)"),
+    ]
+    axes = figure.subplots(len(series), 1, sharex=True)
+    for ax, (values, label) in zip(axes, series):
+        ax.plot(t, values, linewidth=0.8)
+        ax.set_ylabel(label, fontsize="small")
+        ax.grid(True, linewidth=0.3)
+    axes[-1].set_xlabel("time on the shared clock (s)")
+    axes[0].set_title(f"{title}: robot {robot}, layer {layer}")
+    return _png(figure)

@@ -47,6 +47,8 @@ class PrintSettings:
     seam: str = _key("aligned", "", "Where each loop starts and ends.", choices=SEAM_MODES)
     seam_seed: int = _key(0, "", "Seed of the `random` seam mode.", min=0)
     seam_stagger: float = _key(3.0, "mm", "Distance along the loop between the seams of successive walls.", min=0.0)
+    path_tolerance: float = _key(0.05, "mm", "How far the nozzle may be from the designed wall path while extruding.", above=0.0, max=5.0)
+    z_hop: float = _key(1.0, "mm", "Nozzle lift above everything printed, for travel.", min=0.0, max=100.0)
     simplify_tolerance: float = _key(
         0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
     )
@@ -86,6 +88,7 @@ class RobotSettings:
     max_jerk: float = _key(200.0, "mm/s^3", "Largest linear jerk of the base.", above=0.0, max=1e7)
     max_angular_jerk: float = _key(0.5, "rad/s^3", "Largest angular jerk of the base.", above=0.0, max=1e5)
     max_wheel_speed: float = _key(30.0, "mm/s", "Fastest speed of either wheel over the floor.", above=0.0, max=10000.0)
+    sample_rate: float = _key(50.0, "Hz", "Rows per second of the schedule: the shared clock's tick.", above=0.0, max=1000.0)
     corner_mode: str = _key("compensate", "", "How the base turns at a corner it pivots on.", choices=CORNER_MODES)
 
 
@@ -215,6 +218,26 @@ def _read_profile_source(name_or_path: str) -> tuple[str, str, dict]:
         known = ", ".join(bundled_profiles())
         raise MsliceError(f"{name_or_path}: no such profile (bundled: {known}; or give a path to a .toml file)")
     return name_or_path, f"profiles/{name_or_path}.toml", _parse_toml(entry.read_text(encoding="utf-8"), name_or_path)
+
+
+def profile_from_dict(data: Mapping[str, Any], origin: str, overrides: Mapping[str, Any] | None = None) -> Profile:
+    """Rebuild a resolved profile from its ``as_dict`` form (as job.json keeps it), validating every key."""
+    values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for section in SECTIONS:
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise MsliceError(f"{origin}: [{section}] must be a table of keys")
+        for key, raw in table.items():
+            values[section][key] = _validate(origin, section, key, raw)
+    for dotted, raw in (overrides or {}).items():
+        section, _, key = dotted.partition(".")
+        if section not in SECTIONS or not key:
+            raise MsliceError(f"command line: '{dotted}' is not section.key (sections: {', '.join(SECTIONS)})")
+        values[section][key] = _validate("command line", section, key, raw)
+    profile = Profile(name=str(data.get("name", "")), description=str(data.get("description", "")),
+                      **{s: SECTIONS[s](**values[s]) for s in SECTIONS})
+    _check_consistent(profile, origin)
+    return profile
 
 
 def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] | None = None) -> Profile:

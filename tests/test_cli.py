@@ -261,3 +261,69 @@ def test_quick_start_in_a_real_process(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "wrote examples/sword.job: 50 layers" in done.stderr
     assert (examples / "sword.job" / "walls.gcode").stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def cuboid_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cuboid") / "cuboid.job"
+    assert run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--layer-height", "1.0", "--first-layer-height", "1.0").exit_code == 0
+    result = run("split", out, "--robots", "1", "-q")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_split_writes_a_checked_plan(cuboid_plan):
+    job = json.loads((cuboid_plan / "job.json").read_text())
+    names = set(os.listdir(cuboid_plan))
+    assert {"robot1.schedule.csv", "robot1.gcode", "robot1_layer.png", "robot1_timeline.png", "walls.json"} <= names
+    assert job["plan"]["check"]["ok"] is True
+    robot = job["robots"][0]
+    # Two loops a layer (outside and hole), each arcing round its corners from outside, no pivots: three arcs a
+    # loop, since the aligned seam sits on the fourth corner, where the loop starts and ends.
+    assert job["layer_count"] == 30
+    assert robot["arcs"] == 2 * 3 * 30 and robot["pivots"] == 0 and robot["overprints"] == 0
+    assert robot["print_time"] == job["plan"]["makespan"] > 0
+    # The outer loop runs half a bead inside the 100 x 60 outline, the hole loop half a bead outside the 96 x 56 hole.
+    assert robot["print_length"] == pytest.approx(30 * (2 * (99 + 59) + 2 * (97 + 57)), rel=1e-9)
+    for key in ("base_radius", "clearance", "arm_reach", "arm_pivot", "max_speed", "max_angular_speed", "max_accel",
+                "phi_min", "phi_max"):
+        assert key in job["profile"]["robot"]
+    header = (cuboid_plan / "robot1.schedule.csv").read_text().splitlines()[0]
+    assert header == "t,x,y,theta,v,omega,phi,z,nozzle_x,nozzle_y,feed,extruding,layer,motion"
+    rows = (cuboid_plan / "robot1.schedule.csv").read_text().splitlines()[1:]
+    assert len(rows) == robot["samples"]
+    assert float(rows[1].split(",")[0]) == pytest.approx(1 / 50)
+    gcode = (cuboid_plan / "robot1.gcode").read_text()
+    assert ";BASE T=" in gcode and "M=arc" in gcode
+
+
+def test_check_passes_on_disk_and_catches_tampering(cuboid_plan, tmp_path):
+    result = run("check", cuboid_plan)
+    assert result.exit_code == 0 and "all invariants hold" in result.stdout
+    tampered = tmp_path / "tampered.job"
+    shutil.copytree(cuboid_plan, tampered)
+    path = tampered / "robot1.schedule.csv"
+    lines = path.read_text().splitlines()
+    fields = lines[len(lines) // 2].split(",")
+    fields[4] = "99.0"  # base speed far above 25 mm/s
+    lines[len(lines) // 2] = ",".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+    result = CliRunner().invoke(main, ["check", str(tampered)])
+    assert result.exit_code == 1
+    assert "invariant 3 (limits) fails for robot 1" in result.stdout
+    assert "failing samples" in result.stderr
+
+
+def test_split_refuses_bad_requests(cuboid_plan, tmp_path):
+    result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--robots", "0"])
+    assert result.exit_code == 1 and "--robots must be at least 1" in result.stderr
+    result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--set", "print.bead_width=1.0"])
+    assert result.exit_code == 1 and "shaped the walls; slice again" in result.stderr
+    result = CliRunner().invoke(main, ["split", str(tmp_path)])
+    assert result.exit_code == 1 and "not a job directory" in result.stderr
+    # An arm too short for the corners of a part that needs pivots: refused, nothing changed.
+    before = {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)}
+    result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--set", "robot.arm_reach=100", "--set", "robot.base_radius=60",
+                                       "--set", "robot.clearance=50"])
+    assert result.exit_code == 1
+    assert {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)} == before

@@ -1,0 +1,393 @@
+"""The invariant checker: verifies a sampled plan against DESIGN.md, independently of the planner.
+
+It reads only what a plan on disk holds (each robot's sampled schedule, the
+designed walls and the resolved profile) and reports every violation with
+the invariant, the robot, the time, the place and the size. Invariants
+checked here:
+
+1. While extruding, the nozzle is on the designed wall path (within
+   ``path_tolerance``), and the schedule's nozzle columns agree with its base
+   pose and arm angle through the kinematics.
+2. No base (disc grown by the clearance) comes within half a bead of
+   material printed before that instant, by any robot.
+3. Every limit holds: base speed, turn rate, accelerations, jerks, wheel
+   speeds, arm range, rate and acceleration, z range and speed.
+4. The base never moves sideways.
+5. Filament feed is proportional to nozzle speed while extruding and zero on
+   other motion (lifts may retract and prime); the total matches the design.
+8. The nozzle never moves through material standing higher than its tip.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import shapely
+
+from .bead import bead_area
+from .kinematics import DiffDriveArm
+from .timing import MOTIONS, Limits, Trajectory
+from .walls import LayerWalls
+
+NAMES = {
+    1: "nozzle on the wall path",
+    2: "base clear of printed material",
+    3: "limits",
+    4: "no sideways motion",
+    5: "feed proportional to nozzle speed",
+    8: "nozzle never through material",
+}
+
+KEEP = 20
+"""Violations kept per invariant and robot (all are counted)."""
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    """The resolved profile values the checker uses, in house units."""
+
+    kinematics: DiffDriveArm
+    limits: Limits
+    bead_width: float
+    filament_diameter: float
+    path_tolerance: float
+    z_travel: float
+    resolution: dict = field(default_factory=dict)
+    """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One breach of an invariant: where, when and by how much."""
+
+    invariant: int
+    robot: int
+    t: float
+    x: float
+    y: float
+    amount: float
+    unit: str
+    detail: str
+
+    def __str__(self) -> str:
+        return (f"invariant {self.invariant} ({NAMES[self.invariant]}) fails for robot {self.robot} at t = {self.t:.2f} s, "
+                f"({self.x:.1f}, {self.y:.1f}) mm: {self.detail} by {self.amount:.4g} {self.unit}")
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Every violation found (up to KEEP per invariant and robot) and how many there were."""
+
+    violations: tuple[Violation, ...]
+    counts: dict = field(default_factory=dict)
+    samples: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    def summary(self) -> dict:
+        return {
+            "ok": self.ok,
+            "samples": self.samples,
+            "invariants": {str(k): {"name": v, "violations": int(self.counts.get(k, 0))} for k, v in NAMES.items()},
+            "first": [str(v) for v in self.violations[:10]],
+        }
+
+
+class _Collector:
+    def __init__(self):
+        self.violations: list[Violation] = []
+        self.counts: dict[int, int] = {}
+
+    def add(self, invariant, robot, traj: Trajectory, mask, excess, unit, detail):
+        """Record the samples where ``mask`` holds; ``excess`` the size there."""
+        rows = np.flatnonzero(mask)
+        if len(rows) == 0:
+            return
+        self.counts[invariant] = self.counts.get(invariant, 0) + len(rows)
+        excess = np.broadcast_to(np.asarray(excess, dtype=np.float64), mask.shape)
+        for i in rows[:KEEP]:
+            self.violations.append(Violation(invariant, robot, float(traj.t[i]), float(traj.x[i]), float(traj.y[i]),
+                                             float(excess[i]), unit, detail))
+
+
+def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams) -> CheckReport:
+    """Verify invariants 1-5 and 8 on the sampled trajectories of all robots."""
+    out = _Collector()
+    for robot, traj in enumerate(trajectories, start=1):
+        _path(out, robot, traj, walls, params)
+        _limits(out, robot, traj, params)
+        _sideways(out, robot, traj)
+        _feed(out, robot, traj, walls, params)
+    material = _material(trajectories)
+    for robot, traj in enumerate(trajectories, start=1):
+        _clearance(out, robot, traj, material, params)
+        _through(out, robot, traj, material, params)
+    designed = design_filament(walls, params.bead_width, params.filament_diameter)
+    pushed = total_filament(trajectories)
+    if abs(pushed - designed) > 0.005 * designed + 1e-6:
+        last = trajectories[0]
+        end = np.zeros(len(last.t), dtype=bool)
+        end[-1] = True
+        out.add(5, 1, last, end, abs(pushed - designed), "mm of filament",
+                f"total filament {pushed:.1f} mm differs from the design's {designed:.1f} mm")
+    out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
+    return CheckReport(tuple(out.violations), dict(out.counts), sum(len(t.t) for t in trajectories))
+
+
+def _path(out, robot, traj, walls, params):
+    kin = params.kinematics
+    nozzle = kin.nozzle(traj.x, traj.y, traj.theta, traj.phi)
+    gap = np.hypot(nozzle[:, 0] - traj.nozzle_x, nozzle[:, 1] - traj.nozzle_y)
+    out.add(1, robot, traj, gap > 1e-4, gap, "mm", "nozzle columns disagree with base pose and arm angle")
+    by_layer = {lw.layer.index: lw for lw in walls}
+    extruding = traj.extruding.astype(bool)
+    distance = np.zeros(len(traj.t))
+    for layer in np.unique(traj.layer[extruding]):
+        rows = np.flatnonzero(extruding & (traj.layer == layer))
+        lw = by_layer.get(int(layer))
+        if lw is None or not lw.loops:
+            distance[rows] = math.inf
+            continue
+        segments = _loop_segments(lw)
+        tree = shapely.STRtree(segments)
+        points = shapely.points(traj.nozzle_x[rows], traj.nozzle_y[rows])
+        _, d = tree.query_nearest(points, return_distance=True, all_matches=False)
+        distance[rows] = d
+        wrong_z = np.abs(traj.z[rows] - lw.layer.z) > 1e-6
+        out.add(1, robot, traj, _mask(len(traj.t), rows[wrong_z]), np.abs(traj.z - lw.layer.z), "mm",
+                f"extruding at a height other than layer {int(layer)}'s")
+    tol = params.path_tolerance
+    out.add(1, robot, traj, extruding & (distance > tol), distance - tol, "mm", "extruding off the designed wall path")
+
+
+def _mask(n, rows):
+    mask = np.zeros(n, dtype=bool)
+    mask[rows] = True
+    return mask
+
+
+def _loop_segments(lw: LayerWalls) -> np.ndarray:
+    pieces = []
+    for loop in lw.loops:
+        closed = np.vstack([loop.points, loop.points[:1]])
+        pieces.append(np.stack([closed[:-1], closed[1:]], axis=1))
+    return shapely.linestrings(np.concatenate(pieces))
+
+
+def _rate(values, t):
+    dt = np.diff(t)
+    return np.diff(values) / np.where(dt > 0, dt, np.inf), dt
+
+
+def _limits(out, robot, traj, params):
+    lim, kin = params.limits, params.kinematics
+    eps = 1e-6
+    t = traj.t
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    res = params.resolution
+
+    def slack(column, order):
+        """How much rounding a column to its written precision can add to its order-th finite difference."""
+        return 2.0**order * res.get(column, 0.0) / dt**order
+
+    def over(values, limit, unit, what, rows=None, allowance=0.0):
+        values = np.abs(values)
+        mask = values > limit * (1 + eps) + allowance + 1e-9
+        full, excess = np.zeros(len(t), dtype=bool), np.zeros(len(t))
+        index = np.arange(len(values)) if rows is None else rows
+        full[index] = mask
+        excess[index] = values - limit
+        out.add(3, robot, traj, full, excess, unit, what)
+
+    over(traj.v, lim.max_speed, "mm/s", "base speed above max_speed")
+    over(traj.omega, lim.max_angular_speed, "rad/s", "turn rate above max_angular_speed")
+    left, right = kin.wheel_speeds(traj.v, traj.omega)
+    over(np.maximum(np.abs(left), np.abs(right)), lim.max_wheel_speed, "mm/s", "wheel speed above max_wheel_speed")
+    rows = np.arange(len(t) - 1)
+    accel, _ = _rate(traj.v, t)
+    over(accel, lim.max_accel, "mm/s^2", "base acceleration above max_accel", rows, slack("v", 1))
+    angular_accel, _ = _rate(traj.omega, t)
+    over(angular_accel, lim.max_angular_accel, "rad/s^2", "angular acceleration above max_angular_accel", rows,
+         slack("omega", 1))
+    arm_rate, _ = _rate(traj.phi, t)
+    over(arm_rate, lim.max_arm_rate, "rad/s", "arm rate above max_arm_rate", rows, slack("phi", 1))
+    z_rate, _ = _rate(traj.z, t)
+    over(z_rate, lim.max_z_speed, "mm/s", "z speed above max_z_speed", rows, slack("z", 1))
+    if len(t) > 2:
+        mid = 0.5 * (t[1:] + t[:-1])
+        rows2 = np.arange(1, len(t) - 1)
+        jerk, _ = _rate(accel, mid)
+        over(jerk, lim.max_jerk, "mm/s^3", "base jerk above max_jerk", rows2, slack("v", 2))
+        angular_jerk, _ = _rate(angular_accel, mid)
+        over(angular_jerk, lim.max_angular_jerk, "rad/s^3", "angular jerk above max_angular_jerk", rows2, slack("omega", 2))
+        arm_accel, _ = _rate(arm_rate, mid)
+        over(arm_accel, lim.max_arm_accel, "rad/s^2", "arm acceleration above max_arm_accel", rows2, slack("phi", 2))
+    low, high = kin.phi_min, kin.phi_max
+    out.add(3, robot, traj, (traj.phi < low - eps) | (traj.phi > high + eps),
+            np.maximum(low - traj.phi, traj.phi - high), "rad", "arm angle outside phi_min..phi_max")
+    out.add(3, robot, traj, (traj.z < -eps) | (traj.z > params.z_travel + eps),
+            np.maximum(-traj.z, traj.z - params.z_travel), "mm", "nozzle height outside the z travel")
+
+
+def _sideways(out, robot, traj):
+    if len(traj.t) < 2:
+        return
+    step_x, step_y = np.diff(traj.x), np.diff(traj.y)
+    heading = 0.5 * (traj.theta[1:] + traj.theta[:-1])
+    dt = np.diff(traj.t)
+    lateral = (-np.sin(heading) * step_x + np.cos(heading) * step_y) / np.where(dt > 0, dt, np.inf)
+    mask = np.zeros(len(traj.t), dtype=bool)
+    mask[:-1] = np.abs(lateral) > 0.01
+    excess = np.zeros(len(traj.t))
+    excess[:-1] = np.abs(lateral)
+    out.add(4, robot, traj, mask, excess, "mm/s", "base moving across its heading")
+
+
+def _feed(out, robot, traj, walls, params):
+    width = params.bead_width
+    filament_area = math.pi * params.filament_diameter**2 / 4
+    heights = {lw.layer.index: lw.layer.height for lw in walls}
+    extruding = traj.extruding.astype(bool)
+    k = np.array([bead_area(width, heights.get(int(layer), 0.0)) / filament_area if layer >= 0 else 0.0 for layer in traj.layer])
+    if len(traj.t) >= 2:
+        dt = np.diff(traj.t)
+        nozzle_step = np.hypot(np.diff(traj.nozzle_x), np.diff(traj.nozzle_y))
+        fed = 0.5 * (traj.feed[1:] + traj.feed[:-1]) * dt
+        both = extruding[1:] & extruding[:-1]
+        expected = k[1:] * nozzle_step
+        error = np.abs(fed - expected)
+        # Trapezoids of feed against chords of the path differ by up to jerk * dt^3 / 12 (in nozzle mm).
+        allowance = 5.0 * k[1:] * params.limits.max_jerk * dt**3 / 12.0
+        bad = both & (error > 0.01 * expected + allowance + 1e-4)
+        mask = np.zeros(len(traj.t), dtype=bool)
+        mask[:-1] = bad
+        excess = np.zeros(len(traj.t))
+        excess[:-1] = error
+        out.add(5, robot, traj, mask, excess, "mm of filament", "feed not proportional to nozzle speed")
+    lift = traj.motion == MOTIONS.index("lift")
+    stray = ~extruding & ~lift & (np.abs(traj.feed) > 1e-9)
+    out.add(5, robot, traj, stray, np.abs(traj.feed), "mm/s", "filament fed while not printing")
+
+
+def design_filament(walls: Sequence[LayerWalls], bead_width: float, filament_diameter: float) -> float:
+    """Filament length the walls need, by design."""
+    area = math.pi * filament_diameter**2 / 4
+    return sum(lw.length * bead_area(bead_width, lw.layer.height) for lw in walls) / area
+
+
+def total_filament(trajectories: Sequence[Trajectory]) -> float:
+    """Filament pushed while extruding, integrated over the samples (trapezoids)."""
+    total = 0.0
+    for traj in trajectories:
+        if len(traj.t) < 2:
+            continue
+        both = traj.extruding[1:].astype(bool) & traj.extruding[:-1].astype(bool)
+        total += float((0.5 * (traj.feed[1:] + traj.feed[:-1]) * np.diff(traj.t))[both].sum())
+    return total
+
+
+@dataclass(frozen=True, eq=False)
+class _Material:
+    """Printed material as short pieces: geometry, when each piece started and finished, its top height."""
+
+    pieces: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    top: np.ndarray
+    tree: shapely.STRtree
+    segments: dict
+
+
+PIECE = 25
+"""Samples per material piece: coarse pieces first, exact sample segments where timing matters."""
+
+
+def _material(trajectories: Sequence[Trajectory]) -> _Material:
+    pieces, first, last, top, segments = [], [], [], [], {}
+    for traj in trajectories:
+        extruding = traj.extruding.astype(bool)
+        both = np.flatnonzero(extruding[1:] & extruding[:-1])
+        if len(both) == 0:
+            continue
+        # Runs of consecutive printed intervals, cut into pieces of at most PIECE intervals.
+        breaks = np.flatnonzero(np.diff(both) != 1) + 1
+        for run in np.split(both, breaks):
+            for start in range(0, len(run), PIECE):
+                chunk = run[start:start + PIECE]
+                rows = np.append(chunk, chunk[-1] + 1)
+                xy = np.column_stack([traj.nozzle_x[rows], traj.nozzle_y[rows]])
+                segments[len(pieces)] = (xy, traj.t[rows])
+                pieces.append(shapely.linestrings(xy) if len(xy) >= 2 else shapely.points(xy[0]))
+                first.append(traj.t[rows[1]])
+                last.append(traj.t[rows[-1]])
+                top.append(float(traj.z[rows].max()))
+    pieces_arr = np.array(pieces, dtype=object)
+    return _Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments)
+
+
+def _near_material(material: _Material, x, y, t, distance, relevant=None):
+    """Pairs (sample, piece) where the piece is within ``distance`` of the point and some of it exists at t.
+
+    ``relevant(sample, piece)`` may narrow the pairs before the exact (slower) measurement.
+    """
+    if len(material.pieces) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+    points = shapely.points(x, y)
+    sample, piece = material.tree.query(points, predicate="dwithin", distance=distance)
+    exists = material.first[piece] <= t[sample]
+    if relevant is not None:
+        exists &= relevant(sample, piece)
+    sample, piece = sample[exists], piece[exists]
+    gap = shapely.distance(points[sample], material.pieces[piece])
+    # Where the piece was still being printed, measure only to what was already there.
+    partial = np.flatnonzero(material.last[piece] > t[sample])
+    for k in partial:
+        xy, times = material.segments[int(piece[k])]
+        done = np.flatnonzero(times[1:] <= t[sample[k]])
+        if len(done) == 0:
+            gap[k] = math.inf
+            continue
+        upto = xy[: done[-1] + 2]
+        gap[k] = shapely.distance(points[sample[k]], shapely.linestrings(upto))
+    keep = gap <= distance
+    return sample[keep], piece[keep], gap[keep]
+
+
+def _clearance(out, robot, traj, material, params):
+    kin = params.kinematics
+    need = kin.base_radius + kin.clearance + 0.5 * params.bead_width
+    sample, _, gap = _near_material(material, traj.x, traj.y, traj.t, need - 1e-6)
+    mask = np.zeros(len(traj.t), dtype=bool)
+    excess = np.zeros(len(traj.t))
+    mask[sample] = True
+    np.maximum.at(excess, sample, need - gap)
+    out.add(2, robot, traj, mask, excess, "mm", "base (with clearance) closer to printed walls than allowed")
+
+
+def _through(out, robot, traj, material, params):
+    if len(material.pieces) == 0:
+        return
+    # Only samples below the highest material printed so far can be inside material: find those first.
+    order = np.argsort(material.first, kind="stable")
+    highest = np.maximum.accumulate(material.top[order])
+    printed = np.searchsorted(material.first[order], traj.t, side="right")
+    below = np.flatnonzero((printed > 0) & (traj.z < highest[np.maximum(printed - 1, 0)] - 1e-6))
+    if len(below) == 0:
+        return
+    z = traj.z[below]
+
+    def higher_than_nozzle(sample, piece):
+        return material.top[piece] > z[sample] + 1e-6
+
+    sample, piece, _ = _near_material(material, traj.nozzle_x[below], traj.nozzle_y[below], traj.t[below],
+                                      0.5 * params.bead_width, higher_than_nozzle)
+    mask = np.zeros(len(traj.t), dtype=bool)
+    excess = np.zeros(len(traj.t))
+    mask[below[sample]] = True
+    np.maximum.at(excess, below[sample], material.top[piece] - z[sample])
+    out.add(8, robot, traj, mask, excess, "mm", "nozzle below the top of printed material it is over")

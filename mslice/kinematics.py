@@ -1,0 +1,87 @@
+"""Kinematics of the printing robot: where the nozzle is for a pose, where the base goes for a nozzle point.
+
+The robot is a differential-drive base (pose x, y, theta: it drives along
+its heading or turns in place, never sideways) carrying a revolute arm (angle
+phi relative to the heading) of fixed horizontal reach, and a z axis:
+
+    nozzle = base + R(theta) @ pivot + reach * (cos(theta + phi), sin(theta + phi))
+
+Another robot type implements the same small interface and is returned by
+:func:`kinematics_for`, keyed by the profile's ``robot.kind``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MsliceError
+from .profile import RobotSettings
+
+
+@dataclass(frozen=True)
+class DiffDriveArm:
+    """A differential-drive base with one revolute arm joint of fixed reach."""
+
+    base_radius: float
+    clearance: float
+    wheel_separation: float
+    pivot: tuple[float, float]
+    reach: float
+    phi_min: float
+    phi_max: float
+
+    def nozzle(self, x, y, theta, phi) -> np.ndarray:
+        """Nozzle positions (n, 2) for base poses and arm angles (arrays of n)."""
+        x, y, theta, phi = (np.asarray(a, dtype=np.float64) for a in (x, y, theta, phi))
+        c, s = np.cos(theta), np.sin(theta)
+        px, py = self.pivot
+        return np.column_stack(
+            [
+                x + c * px - s * py + self.reach * np.cos(theta + phi),
+                y + s * px + c * py + self.reach * np.sin(theta + phi),
+            ]
+        )
+
+    def base_for(self, nozzle, alpha) -> np.ndarray:
+        """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm pointing along ``alpha`` (world, rad).
+
+        Only defined when the arm joint is on the base's rotation centre: that is
+        what lets the base turn in place while the arm keeps the nozzle still.
+        """
+        nozzle = np.asarray(nozzle, dtype=np.float64).reshape(-1, 2)
+        alpha = np.asarray(alpha, dtype=np.float64).reshape(-1)
+        return nozzle - self.reach * np.column_stack([np.cos(alpha), np.sin(alpha)])
+
+    def wheel_speeds(self, v, omega) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right wheel speeds over the floor (mm/s) for base speed and turn rate."""
+        half = 0.5 * self.wheel_separation
+        v, omega = np.asarray(v, dtype=np.float64), np.asarray(omega, dtype=np.float64)
+        return v - half * omega, v + half * omega
+
+    @property
+    def keep_out(self) -> float:
+        """Least distance from the base centre to any printed material's edge."""
+        return self.base_radius + self.clearance
+
+
+def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
+    """The kinematics model the profile names."""
+    if robot.kind == "diff-drive-arm":
+        if math.hypot(*robot.arm_pivot) > 1e-9:
+            raise MsliceError(
+                f"[robot] arm_pivot {list(robot.arm_pivot)}: rotation compensation needs the arm joint on the base's "
+                "rotation centre ([0, 0]); an offset arm is not supported yet"
+            )
+        return DiffDriveArm(
+            base_radius=robot.base_radius,
+            clearance=robot.clearance,
+            wheel_separation=robot.wheel_separation,
+            pivot=tuple(robot.arm_pivot),
+            reach=robot.arm_reach,
+            phi_min=robot.phi_min,
+            phi_max=robot.phi_max,
+        )
+    raise MsliceError(f"[robot] kind '{robot.kind}' has no kinematics")

@@ -1,0 +1,397 @@
+"""From wall loops to motion primitives for one robot: corners, base side, travel.
+
+Each loop is printed with the base on one side of the wall: outside the part
+(the right of an outer loop, the left of a hole loop, reaching across the
+wall). Along a straight piece the arm direction alpha is at a right angle to
+the wall, unless an end of the piece is a corner that bulges away from the
+base: there the base must stand on the corner's bisector, so alpha blends
+towards it. At each vertex the nozzle stands still while the robot changes
+from one piece's state to the next's:
+
+- a corner bulging towards the base: arc-around (alpha sweeps, base circles);
+- a corner bulging away: pivot with rotation compensation, at the bisector,
+  where the base can come no closer to the walls than reach * cos(turn / 2);
+- between, pivots align the heading wherever the next primitive needs it.
+
+Between loops the nozzle lifts (retracting), the base drives a shortest path
+through free floor (outside all printed material grown by the base radius and
+clearance), and the nozzle lowers again (priming).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
+
+from .bead import bead_area
+from .errors import MsliceError
+from .kinematics import DiffDriveArm
+from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintLine
+from .walls import LayerWalls, Loop
+
+ANGLE_EPS = 1e-9
+
+TRAVEL_MARGIN = 1.0
+"""Extra distance (mm) travel keeps beyond the clearance."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Base pose, arm angle and nozzle height: the robot's configuration between moves."""
+
+    x: float
+    y: float
+    theta: float
+    phi: float
+    z: float
+
+    @property
+    def base(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+
+@dataclass(frozen=True)
+class PrintSettingsForMotion:
+    """What motion planning needs to know about the print, in house units."""
+
+    bead_width: float
+    filament_area: float
+    z_hop: float
+    retract_length: float
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _nearest_branch(angle: float, reference: float, period: float) -> float:
+    """``angle + k * period`` closest to ``reference``."""
+    return angle + period * round((reference - angle) / period)
+
+
+def _heading(raw: float, alpha: float, phi_preferred: float, current: float) -> float:
+    """The heading ``raw + k * pi`` to drive along: the arm angle alpha - heading as near ``phi_preferred``
+    (modulo a turn) as the choice allows, and of those the one nearest ``current``."""
+    base = _nearest_branch(raw, current, math.pi)
+    options = [base + k * math.pi for k in (-2, -1, 0, 1, 2)]
+    return min(options, key=lambda h: (round(abs(_wrap(alpha - h - phi_preferred)), 6), abs(h - current)))
+
+
+def _pose_after(move: Move) -> Pose:
+    s = move.state(np.array([move.length]))
+    return Pose(float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
+
+
+def loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+               theta_hint: float, phi_hint: float, blocked=None) -> list[Move]:
+    """The moves that print one loop, with the arm's angles over the whole loop inside its range.
+
+    See :func:`_loop_moves`; this shifts the arm angle by whole turns where
+    that keeps it within ``phi_min`` .. ``phi_max``.
+    """
+    moves = _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint, blocked)
+    low, high = _phi_span(moves)
+    if low >= kin.phi_min and high <= kin.phi_max:
+        return moves
+    turn = 2 * math.pi * round((0.5 * (kin.phi_min + kin.phi_max) - 0.5 * (low + high)) / (2 * math.pi))
+    if high - low > kin.phi_max - kin.phi_min or turn == 0.0:
+        x, y = loop.points[0]
+        raise MsliceError(f"layer {loop.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
+                          f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
+    return _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True)
+
+
+def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
+    values = np.concatenate([m.state(np.linspace(0.0, m.length, 9)).phi for m in moves])
+    return float(values.min()), float(values.max())
+
+
+def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+                theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False) -> list[Move]:
+    """The moves that print one loop, starting with the nozzle on its seam and the base in place.
+
+    The heading starts as near ``theta_hint`` and the arm angle as near
+    ``phi_hint`` as the loop allows, so that both stay continuous from the
+    robot's previous state. ``blocked`` is where the base centre must not go
+    while printing. Raises :class:`MsliceError` for a corner the base cannot
+    reach from its side.
+    """
+    points = loop.points
+    n = len(points)
+    side = -1.0 if loop.hole else 1.0  # +1: base on the right of the direction of travel
+    nxt = np.roll(points, -1, axis=0)
+    step = nxt - points
+    lengths = np.linalg.norm(step, axis=1)
+    directions = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
+    turns = np.array([_wrap(directions[i] - directions[i - 1]) for i in range(n)])
+    perpendicular = directions + side * math.pi / 2
+    # Choose the turn of the arm angle (alpha minus heading) nearest phi_hint.
+    first_heading = _nearest_branch(float(directions[0]), theta_hint, math.pi)
+    phi = _nearest_branch(perpendicular[0] - first_heading, phi_hint, 2 * math.pi)
+    middle = 0.5 * (kin.phi_min + kin.phi_max)
+    if not pin_phi and abs(phi - middle) > 0.5 * (kin.phi_max - kin.phi_min) - math.pi:
+        phi = _nearest_branch(phi, middle, 2 * math.pi)
+    shift = phi - (perpendicular[0] - first_heading)
+    directions = directions + shift
+    perpendicular = perpendicular + shift
+    feed = bead_area(settings.bead_width, height) / settings.filament_area
+    need = kin.keep_out + 0.5 * settings.bead_width
+
+    # Alpha at each vertex where a corner bulges away from the base: on the bisector.
+    away = side * turns < -ANGLE_EPS
+    bisector = {}
+    for i in np.flatnonzero(away):
+        best = kin.reach * math.cos(0.5 * turns[i])
+        if best < need - 1e-9:
+            x, y = points[i]
+            reach = need / math.cos(0.5 * turns[i])
+            raise MsliceError(
+                f"layer {loop.layer} at ({x:.1f}, {y:.1f}) mm: a corner turning {math.degrees(abs(turns[i])):.1f} deg away "
+                f"from the base is too sharp from that side: with reach {kin.reach:g} mm the base centre stays at most "
+                f"{best:.1f} mm from the walls, it needs {need:.1f} mm (base radius + clearance + half a bead); "
+                f"a reach of {reach:.1f} mm or a clearance of {max(kin.clearance - (need - best), 0):.1f} mm would make it possible"
+            )
+        bisector[i] = perpendicular[i] - 0.5 * turns[i]
+
+    moves: list[Move] = []
+    theta = theta_hint
+    alpha = None
+    for e in range(n):
+        if lengths[e] <= 1e-9:
+            continue
+        start_alpha = bisector.get(e)
+        end_alpha = bisector.get((e + 1) % n)
+        if e == n - 1 and end_alpha is not None:
+            end_alpha = _nearest_branch(end_alpha, perpendicular[e], 2 * math.pi)
+        pieces = _edge_pieces(loop.layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                              float(perpendicular[e]), end_alpha, alpha, kin, blocked)
+        if alpha is not None:
+            moves += _vertex(loop.layer, points[e], alpha, pieces[0][2], theta, kin, z, side * math.pi / 2)
+            if moves:
+                theta = _pose_after(moves[-1]).theta
+        for start, length, alpha0, alpha1 in pieces:
+            line = _print_line(loop.layer, start, float(directions[e]), length, alpha0, alpha1, kin, z, feed, theta,
+                               side * math.pi / 2)
+            first = float(line.state(np.array([0.0])).theta[0])
+            if abs(first - theta) > ANGLE_EPS and moves:
+                moves.append(Pivot(loop.layer, kin.base_for(start, alpha0)[0], theta, first - theta, alpha0 - theta,
+                                   kin.reach, z, compensate=True))
+            moves.append(line)
+            theta = _pose_after(line).theta
+        alpha = pieces[-1][3]
+    return moves
+
+
+BLEND_FRACTIONS = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.08)
+"""Shares of a wall piece over which alpha may blend towards a corner's bisector, longest first."""
+
+DEVIATIONS = np.radians([0, 10, -10, 20, -20, 30, -30, 45, -45, 60, -60])
+"""Turns of the arm away from a right angle to the wall that may keep the base clear, least first."""
+
+
+def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, alpha_end, alpha_before, kin, blocked):
+    """Split a straight piece of wall into print lines, (start, length, alpha0, alpha1) each.
+
+    Along the piece alpha is at a right angle to the wall, turned by as little
+    as keeps the base out of ``blocked``. Where an end is a corner that bulges
+    away from the base, alpha must be the corner's bisector there (``alpha_start``,
+    ``alpha_end``) and blends over as long a share of the piece as stays clear.
+    The arc-around from ``alpha_before`` at the start vertex must stay clear too.
+    """
+    d = np.array([math.cos(direction), math.sin(direction)])
+    for deviation in DEVIATIONS:
+        middle = perpendicular + float(deviation)
+        first = middle if alpha_start is None else alpha_start
+        last = middle if alpha_end is None else alpha_end
+        if blocked is not None and alpha_before is not None and not _arc_clear(start, alpha_before, first, kin, blocked):
+            continue
+        blend_in, blend_out = abs(first - middle) > ANGLE_EPS, abs(last - middle) > ANGLE_EPS
+        for fraction in BLEND_FRACTIONS if (blend_in or blend_out) else (1.0,):
+            share = fraction / 2 if blend_in and blend_out else fraction
+            cuts = [0.0, share * length if blend_in else 0.0, length - (share * length if blend_out else 0.0), length]
+            alphas = [first, middle, middle, last]
+            pieces = [(start + a * d, b - a, alphas[k], alphas[k + 1])
+                      for k, (a, b) in enumerate(zip(cuts, cuts[1:])) if b - a > 1e-9]
+            if blocked is None or all(_clear(p, direction, kin, blocked) for p in pieces):
+                return pieces
+    x, y = start
+    raise MsliceError(
+        f"layer {layer} at ({x:.1f}, {y:.1f}) mm: no arm direction keeps the base clear of printed walls along the "
+        f"{length:.1f} mm of wall from there; a longer reach or a smaller clearance may"
+    )
+
+
+def _arc_clear(vertex, alpha0, alpha1, kin, blocked) -> bool:
+    steps = max(2, int(abs(alpha1 - alpha0) / math.radians(2.0)) + 2)
+    base = kin.base_for(np.tile(vertex, (steps, 1)), np.linspace(alpha0, alpha1, steps))
+    return not shapely.contains_xy(blocked, base[:, 0], base[:, 1]).any()
+
+
+def _clear(piece, direction, kin, blocked) -> bool:
+    start, length, alpha0, alpha1 = piece
+    u = np.linspace(0.0, length, 48)
+    nozzle = start[None, :] + u[:, None] * np.array([math.cos(direction), math.sin(direction)])[None, :]
+    base = kin.base_for(nozzle, alpha0 + (alpha1 - alpha0) * u / length)
+    return not shapely.contains_xy(blocked, base[:, 0], base[:, 1]).any()
+
+
+def _print_line(layer, start, direction, length, alpha0, alpha1, kin, z, feed, theta, phi_preferred) -> PrintLine:
+    """A print line whose starting heading keeps the arm angle near ``phi_preferred`` and the turn from ``theta`` short."""
+    line = PrintLine(layer=layer, start=start, direction=direction, length=length, alpha0=alpha0, alpha1=alpha1,
+                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta)
+    first = float(line.state(np.array([0.0])).theta[0])
+    best = _heading(first, alpha0, phi_preferred, theta)
+    if abs(best - first) < 1e-6:
+        return line
+    return PrintLine(layer=layer, start=start, direction=direction, length=length, alpha0=alpha0, alpha1=alpha1,
+                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=best)
+
+
+def _vertex(layer: int, vertex: np.ndarray, alpha_in: float, alpha_out: float, theta: float, kin: DiffDriveArm,
+            z: float, phi_preferred: float) -> list[Move]:
+    """Nozzle still at ``vertex``: from arm direction ``alpha_in`` to ``alpha_out`` (pivots and an arc-around)."""
+    sweep = alpha_out - alpha_in
+    if abs(sweep) <= ANGLE_EPS:
+        return []
+    sign = 1.0 if sweep > 0 else -1.0
+    # The base circles the vertex along its heading, forward or backward, the arm across it.
+    heading = _heading(alpha_in - sign * math.pi / 2, alpha_in, phi_preferred, theta)
+    moves: list[Move] = []
+    if abs(heading - theta) > ANGLE_EPS:
+        moves.append(Pivot(layer, kin.base_for(vertex, alpha_in)[0], theta, heading - theta, alpha_in - theta,
+                           kin.reach, z, compensate=True))
+    moves.append(ArcAround(layer, vertex.copy(), alpha_in, sweep, kin.reach, z, heading))
+    return moves
+
+
+def free_path(start: np.ndarray, goal: np.ndarray, blocked) -> list[np.ndarray]:
+    """Shortest polyline from ``start`` to ``goal`` that stays out of ``blocked`` (a shapely area), both ends included.
+
+    A visibility graph over the corners of ``blocked`` grown by a millimetre.
+    """
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    if blocked is None or blocked.is_empty or not LineString([start, goal]).intersects(blocked):
+        return [start, goal]
+    for point, name in ((start, "start"), (goal, "end")):
+        if blocked.contains(Point(point)):
+            raise MsliceError(f"travel {name} ({point[0]:.1f}, {point[1]:.1f}) mm lies within the clearance of printed walls")
+    grown = shapely.simplify(shapely.buffer(blocked, 1.0, join_style="mitre", mitre_limit=2.0), 0.3)
+    corners = np.vstack([np.asarray(r.coords)[:-1] for p in getattr(grown, "geoms", [grown])
+                         for r in [p.exterior, *p.interiors]])
+    nodes = np.vstack([start, goal, corners])
+    count = len(nodes)
+    i, j = np.triu_indices(count, k=1)
+    segments = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
+    shapely.prepare(blocked)
+    visible = ~shapely.intersects(blocked, segments)
+    graph: list[list[tuple[int, float]]] = [[] for _ in range(count)]
+    for a, b in zip(i[visible].tolist(), j[visible].tolist()):
+        d = float(np.linalg.norm(nodes[a] - nodes[b]))
+        graph[a].append((b, d))
+        graph[b].append((a, d))
+    best = [math.inf] * count
+    previous = [-1] * count
+    best[0] = 0.0
+    queue = [(0.0, 0)]
+    while queue:
+        d, a = heapq.heappop(queue)
+        if a == 1:
+            break
+        if d > best[a]:
+            continue
+        for b, w in graph[a]:
+            if d + w < best[b]:
+                best[b], previous[b] = d + w, a
+                heapq.heappush(queue, (d + w, b))
+    if math.isinf(best[1]):
+        raise MsliceError(
+            f"no free path for the base from ({start[0]:.1f}, {start[1]:.1f}) to ({goal[0]:.1f}, {goal[1]:.1f}) mm: "
+            "printed walls enclose one of them"
+        )
+    path, k = [], 1
+    while k != -1:
+        path.append(nodes[k])
+        k = previous[k]
+    return path[::-1]
+
+
+def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+                 retract: bool) -> list[Move]:
+    """Lift (retracting), drive through free floor, turn arm and base into ``target``, lower (priming)."""
+    moves: list[Move] = []
+    high = max(here.z, target.z) + settings.z_hop
+    retraction = settings.retract_length if retract else 0.0
+    if high > here.z:
+        moves.append(Lift(layer, here.base, here.theta, here.phi, kin.reach, here.z, high, -retraction))
+    theta, phi = here.theta, here.phi
+    path = free_path(here.base, target.base, blocked)
+    for a, b in zip(path, path[1:]):
+        leg = b - a
+        distance = float(np.linalg.norm(leg))
+        if distance <= 1e-9:
+            continue
+        heading = _nearest_branch(math.atan2(leg[1], leg[0]), theta, math.pi)
+        if abs(heading - theta) > ANGLE_EPS:
+            moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False, kind="travel"))
+            theta = heading
+        forward = math.cos(heading) * leg[0] + math.sin(heading) * leg[1] > 0
+        moves.append(Drive(layer, a, heading, distance if forward else -distance, phi, kin.reach, high))
+    # End exactly on the target's own heading and arm angle, so that both stay continuous.
+    if abs(target.theta - theta) > ANGLE_EPS:
+        moves.append(Pivot(layer, target.base, theta, target.theta - theta, phi, kin.reach, high, compensate=False,
+                           kind="travel"))
+        theta = target.theta
+    if abs(target.phi - phi) > ANGLE_EPS:
+        moves.append(ArmTurn(layer, target.base, theta, phi, target.phi - phi, kin.reach, high))
+    if target.z < high:
+        moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
+    return moves
+
+
+def entry_pose(moves: Sequence[Move]) -> Pose:
+    """The configuration a list of moves starts from."""
+    s = moves[0].state(np.array([0.0]))
+    return Pose(float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
+
+
+def material_outline(loops: Sequence[Loop], bead_width: float):
+    """Floor area covered by the beads of ``loops``."""
+    rings = [shapely.linearrings(np.vstack([l.points, l.points[:1]])) for l in loops]
+    return shapely.union_all(shapely.buffer(rings, 0.5 * bead_width, quad_segs=4)) if rings else None
+
+
+def plan_moves(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion, home: Pose,
+               ) -> list[Move]:
+    """Every move of one robot printing all ``walls``, from ``home`` back to ``home``."""
+    moves: list[Move] = []
+    here = home
+    printed = None
+    # Polygons approximate the round keep-out from inside; a millimetre more covers the chords.
+    grow = kin.keep_out + TRAVEL_MARGIN
+    for lw in walls:
+        # While printing, the base keeps clear of what is printed and of this layer's walls (which, but for
+        # the very first layer, stand on the same walls below).
+        layer_material = material_outline(lw.loops, settings.bead_width)
+        around = layer_material if printed is None else shapely.union(printed, layer_material)
+        printing_blocked = shapely.buffer(around, grow, quad_segs=8) if around is not None else None
+        if printing_blocked is not None:
+            shapely.prepare(printing_blocked)
+        for loop in lw.loops:
+            body = loop_moves(loop, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, printing_blocked)
+            start = entry_pose(body)
+            blocked = shapely.buffer(printed, grow, quad_segs=8) if printed is not None else None
+            moves += travel_moves(lw.layer.index, here, start, blocked, kin, settings, retract=printed is not None)
+            moves += body
+            here = _pose_after(body[-1])
+            bead = material_outline([loop], settings.bead_width)
+            printed = bead if printed is None else shapely.union(printed, bead)
+    blocked = shapely.buffer(printed, grow, quad_segs=8) if printed is not None else None
+    park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), here.phi, here.z)
+    moves += travel_moves(-1, here, park, blocked, kin, settings, retract=True)
+    return moves

@@ -1,0 +1,311 @@
+"""Motion primitives: each a fixed geometric path of the whole robot, parameterised by u.
+
+A move says where the base, the arm and the nozzle are for every u in
+[0, length], and how fast each of them moves per unit of u (its rates).
+Timing (how u runs in time) is decided later, by :mod:`mslice.timing`, so
+that one speed planner serves every primitive.
+
+Primitives (DESIGN.md, kinematic redundancy):
+
+- ``PrintLine``: the nozzle runs along a straight piece of wall, extruding,
+  while the arm direction alpha stays fixed (the base drives parallel to the
+  wall) or blends linearly from one value to another (the base drives a curve).
+- ``ArcAround``: the nozzle stands on a vertex while alpha sweeps; the base
+  drives a circle of radius reach around it, the arm fixed across its heading.
+- ``Pivot``: the base turns in place. With compensation the arm turns the
+  other way and the nozzle stands still; without, the arm is fixed and the
+  (lifted) nozzle swings.
+- ``Drive``: the base drives straight with the arm fixed (travel, nozzle lifted).
+- ``Lift``: only z moves (and the filament is retracted or primed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class State:
+    """Robot state at a set of u values; every field an array of the same length."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    z: np.ndarray
+    nozzle_x: np.ndarray
+    nozzle_y: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Rates:
+    """Derivatives per unit of u: signed base speed, turn rate, arm rate, z rate, nozzle speed, filament."""
+
+    v: np.ndarray
+    omega: np.ndarray
+    phi: np.ndarray
+    z: np.ndarray
+    nozzle: np.ndarray
+    feed: np.ndarray
+
+
+def _unit(angle):
+    return np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+def _const(value, n):
+    return np.full(n, float(value))
+
+
+@dataclass(frozen=True, eq=False)
+class PrintLine:
+    """Nozzle from ``start`` along ``direction`` for ``length`` mm, alpha from ``alpha0`` to ``alpha1``."""
+
+    layer: int
+    start: np.ndarray
+    direction: float
+    length: float
+    alpha0: float
+    alpha1: float
+    reach: float
+    z: float
+    feed_per_mm: float
+    theta_hint: float
+    kind: str = "print"
+    extruding: bool = True
+    _grid: tuple = field(default=(), repr=False)
+
+    def __post_init__(self):
+        u = np.linspace(0.0, self.length, 257)
+        raw = self._base_direction_raw(u)
+        # The heading follows the base's path; it may drive backwards through a cusp, so unwrap modulo pi.
+        theta = np.unwrap(raw, period=math.pi)
+        theta += math.pi * np.round((self.theta_hint - theta[0]) / math.pi)
+        object.__setattr__(self, "_grid", (u, theta))
+
+    def _base_velocity(self, u):
+        u = np.asarray(u, dtype=np.float64)
+        rate = (self.alpha1 - self.alpha0) / self.length
+        alpha = self.alpha0 + rate * u
+        d = np.array([math.cos(self.direction), math.sin(self.direction)])
+        return d[None, :] + self.reach * rate * np.column_stack([np.sin(alpha), -np.cos(alpha)])
+
+    def _base_direction_raw(self, u):
+        b = self._base_velocity(u)
+        return np.arctan2(b[:, 1], b[:, 0])
+
+    def _theta(self, u):
+        grid_u, grid_theta = self._grid
+        guess = np.interp(u, grid_u, grid_theta)
+        raw = self._base_direction_raw(u)
+        return raw + math.pi * np.round((guess - raw) / math.pi)
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        d = np.array([math.cos(self.direction), math.sin(self.direction)])
+        nozzle = self.start[None, :] + u[:, None] * d[None, :]
+        alpha = self.alpha0 + (self.alpha1 - self.alpha0) * u / self.length
+        base = nozzle - self.reach * _unit(alpha)
+        theta = self._theta(u)
+        return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
+
+    def rates(self, u) -> Rates:
+        u = np.asarray(u, dtype=np.float64)
+        n = len(u)
+        theta = self._theta(u)
+        b = self._base_velocity(u)
+        v = b[:, 0] * np.cos(theta) + b[:, 1] * np.sin(theta)
+        eps = 1e-4 * max(self.length, 1e-6)
+        lo, hi = np.clip(u - eps, 0, self.length), np.clip(u + eps, 0, self.length)
+        omega = (self._theta(hi) - self._theta(lo)) / np.maximum(hi - lo, 1e-12)
+        alpha_rate = (self.alpha1 - self.alpha0) / self.length
+        return Rates(v, omega, alpha_rate - omega, np.zeros(n), np.ones(n), _const(self.feed_per_mm, n))
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.start + self.length * np.array([math.cos(self.direction), math.sin(self.direction)])
+
+
+@dataclass(frozen=True, eq=False)
+class ArcAround:
+    """Nozzle still at ``vertex``; alpha sweeps by ``sweep`` rad; u is the swept angle, 0 to |sweep|."""
+
+    layer: int
+    vertex: np.ndarray
+    alpha0: float
+    sweep: float
+    reach: float
+    z: float
+    theta0: float
+    kind: str = "arc"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return abs(self.sweep)
+
+    @property
+    def sign(self) -> float:
+        return 1.0 if self.sweep >= 0 else -1.0
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        alpha = self.alpha0 + self.sign * u
+        base = self.vertex[None, :] - self.reach * _unit(alpha)
+        theta = self.theta0 + self.sign * u
+        n = len(u)
+        return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, n), _const(self.vertex[0], n), _const(self.vertex[1], n))
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        # The base moves along its heading at reach per radian, forward or backward as theta0 says.
+        heading = np.array([math.cos(self.theta0), math.sin(self.theta0)])
+        tangent = self.sign * self.reach * np.array([math.sin(self.alpha0), -math.cos(self.alpha0)])
+        v = float(np.dot(heading, tangent))
+        return Rates(_const(v, n), _const(self.sign, n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+
+
+@dataclass(frozen=True, eq=False)
+class Pivot:
+    """Base turns in place by ``turn`` rad from ``theta0``; u is the turned angle, 0 to |turn|.
+
+    With ``compensate`` the arm turns the other way (phi = alpha - theta) and
+    the nozzle stands still; otherwise phi stays ``phi0`` and the nozzle swings.
+    """
+
+    layer: int
+    base: np.ndarray
+    theta0: float
+    turn: float
+    phi0: float
+    reach: float
+    z: float
+    compensate: bool
+    kind: str = "pivot"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return abs(self.turn)
+
+    @property
+    def sign(self) -> float:
+        return 1.0 if self.turn >= 0 else -1.0
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        n = len(u)
+        theta = self.theta0 + self.sign * u
+        phi = self.phi0 - self.sign * u if self.compensate else _const(self.phi0, n)
+        nozzle = self.base[None, :] + self.reach * _unit(theta + phi)
+        return State(_const(self.base[0], n), _const(self.base[1], n), theta, phi, _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        arm = -self.sign if self.compensate else 0.0
+        nozzle = 0.0 if self.compensate else self.reach
+        return Rates(np.zeros(n), _const(self.sign, n), _const(arm, n), np.zeros(n), _const(nozzle, n), np.zeros(n))
+
+
+@dataclass(frozen=True, eq=False)
+class Drive:
+    """Base drives straight from ``base`` along ``theta`` for ``length`` mm (negative: backwards), arm fixed."""
+
+    layer: int
+    base: np.ndarray
+    theta: float
+    distance: float
+    phi: float
+    reach: float
+    z: float
+    kind: str = "travel"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return abs(self.distance)
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        n = len(u)
+        step = math.copysign(1.0, self.distance)
+        heading = np.array([math.cos(self.theta), math.sin(self.theta)])
+        base = self.base[None, :] + step * u[:, None] * heading[None, :]
+        nozzle = base + self.reach * _unit(_const(self.theta + self.phi, n))
+        return State(base[:, 0], base[:, 1], _const(self.theta, n), _const(self.phi, n), _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        return Rates(_const(math.copysign(1.0, self.distance), n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n))
+
+
+@dataclass(frozen=True, eq=False)
+class Lift:
+    """Only z moves, from ``z0`` to ``z1``; the filament moves ``filament`` mm meanwhile (negative: retract)."""
+
+    layer: int
+    base: np.ndarray
+    theta: float
+    phi: float
+    reach: float
+    z0: float
+    z1: float
+    filament: float
+    kind: str = "lift"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return abs(self.z1 - self.z0)
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        n = len(u)
+        z = self.z0 + math.copysign(1.0, self.z1 - self.z0) * u
+        nozzle = self.base + self.reach * np.array([math.cos(self.theta + self.phi), math.sin(self.theta + self.phi)])
+        return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), _const(self.phi, n), z,
+                     _const(nozzle[0], n), _const(nozzle[1], n))
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        feed = self.filament / self.length if self.length > 0 else 0.0
+        return Rates(np.zeros(n), np.zeros(n), np.zeros(n), _const(math.copysign(1.0, self.z1 - self.z0), n), np.zeros(n),
+                     _const(feed, n))
+
+
+@dataclass(frozen=True, eq=False)
+class ArmTurn:
+    """Only the arm turns, by ``turn`` rad from ``phi0``; base still, the (lifted) nozzle swings."""
+
+    layer: int
+    base: np.ndarray
+    theta: float
+    phi0: float
+    turn: float
+    reach: float
+    z: float
+    kind: str = "travel"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return abs(self.turn)
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        n = len(u)
+        phi = self.phi0 + math.copysign(1.0, self.turn) * u
+        nozzle = self.base[None, :] + self.reach * _unit(self.theta + phi)
+        return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), phi, _const(self.z, n),
+                     nozzle[:, 0], nozzle[:, 1])
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        return Rates(np.zeros(n), np.zeros(n), _const(math.copysign(1.0, self.turn), n), np.zeros(n), _const(self.reach, n),
+                     np.zeros(n))
+
+
+Move = PrintLine | ArcAround | Pivot | Drive | Lift | ArmTurn

@@ -1,0 +1,235 @@
+"""Speed planning: put every move on one clock with jerk-limited motion, and sample it.
+
+Each move is run from rest to rest along its own parameter u with a
+jerk-limited profile from ruckig. Its limits on u follow from the robot's
+limits and the move's rates (base speed, turn rate, arm rate, z rate, nozzle
+speed per unit of u), so that every limit holds at once: for moves whose
+rates are constant that is exact; for the blended print lines, whose rates
+vary, the profile is checked on a fine grid and slowed until it holds.
+
+The sampled trajectory has one row per tick of the shared clock (the
+profile's ``robot.sample_rate``), plus the final instant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Trajectory as RuckigTrajectory
+
+from .errors import MsliceError
+from .moves import Move, PrintLine
+from .profile import Profile
+
+MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Every limit the speed planner must respect, in house units."""
+
+    max_speed: float
+    max_angular_speed: float
+    max_accel: float
+    max_angular_accel: float
+    max_jerk: float
+    max_angular_jerk: float
+    max_wheel_speed: float
+    half_track: float
+    max_arm_rate: float
+    max_arm_accel: float
+    max_z_speed: float
+    max_z_accel: float
+    travel_speed: float
+    print_speed: float
+    first_layer_speed: float
+
+    @classmethod
+    def from_profile(cls, profile: Profile) -> "Limits":
+        r, p = profile.robot, profile.print
+        return cls(r.max_speed, r.max_angular_speed, r.max_accel, r.max_angular_accel, r.max_jerk, r.max_angular_jerk,
+                   r.max_wheel_speed, 0.5 * r.wheel_separation, r.max_arm_rate, r.max_arm_accel, r.max_z_speed,
+                   r.max_z_accel, p.travel_speed, p.print_speed, p.first_layer_speed)
+
+
+@dataclass(frozen=True, eq=False)
+class Profile1D:
+    """A rest-to-rest jerk-limited profile of u: seven phases of constant jerk."""
+
+    duration: float
+    starts: np.ndarray
+    jerk: np.ndarray
+    a: np.ndarray
+    v: np.ndarray
+    p: np.ndarray
+
+    def at(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """u, du/dt, d2u/dt2 at local times ``tau`` (s)."""
+        tau = np.clip(np.asarray(tau, dtype=np.float64), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.starts, tau, side="right") - 1, 0, len(self.jerk) - 1)
+        s = tau - self.starts[k]
+        j, a, v, p = self.jerk[k], self.a[k], self.v[k], self.p[k]
+        return p + v * s + a * s**2 / 2 + j * s**3 / 6, v + a * s + j * s**2 / 2, a + j * s
+
+
+_OTG = Ruckig(1)
+
+
+def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Profile1D:
+    """ruckig's time-optimal profile of u from 0 to ``length``, at rest at both ends."""
+    if length <= 0.0:
+        return Profile1D(0.0, np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(2))
+    inp = InputParameter(1)
+    inp.current_position = [0.0]
+    inp.target_position = [float(length)]
+    inp.max_velocity = [float(v_max)]
+    inp.max_acceleration = [float(a_max)]
+    inp.max_jerk = [float(j_max)]
+    trajectory = RuckigTrajectory(1)
+    result = _OTG.calculate(inp, trajectory)
+    if result not in (Result.Working, Result.Finished):
+        raise MsliceError(f"speed planning failed for a move of length {length:g} ({result.name})")
+    profile = trajectory.profiles[0][0]
+    phases = np.asarray(profile.t, dtype=np.float64)
+    starts = np.concatenate([[0.0], np.cumsum(phases)[:-1]])
+    return Profile1D(float(trajectory.duration), starts, np.asarray(profile.j, float), np.asarray(profile.a, float),
+                     np.asarray(profile.v, float), np.asarray(profile.p, float))
+
+
+def _limit(value: float, rate: float) -> float:
+    return value / rate if rate > 1e-12 else math.inf
+
+
+def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
+    """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
+    grid = np.linspace(0.0, move.length, 33) if isinstance(move, PrintLine) else np.zeros(1)
+    r = move.rates(grid)
+    v, w, arm, z, nozzle = (float(np.abs(a).max()) for a in (r.v, r.omega, r.phi, r.z, r.nozzle))
+    wheel = float((np.abs(r.v) + limits.half_track * np.abs(r.omega)).max())
+    if move.extruding:
+        cap = limits.first_layer_speed if move.layer == 0 else limits.print_speed
+    else:
+        cap = limits.travel_speed
+    v_max = min(_limit(limits.max_speed, v), _limit(limits.max_angular_speed, w), _limit(limits.max_wheel_speed, wheel),
+                _limit(limits.max_arm_rate, arm), _limit(limits.max_z_speed, z), _limit(cap, nozzle))
+    a_max = min(_limit(limits.max_accel, v), _limit(limits.max_angular_accel, w), _limit(limits.max_arm_accel, arm),
+                _limit(limits.max_z_accel, z))
+    j_max = min(_limit(limits.max_jerk, v), _limit(limits.max_angular_jerk, w))
+    if math.isinf(a_max):
+        a_max = 10.0 * v_max
+    if math.isinf(j_max):
+        j_max = 10.0 * a_max
+    return scale * v_max, scale * a_max, scale * j_max
+
+
+def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
+    """Whether a profile over a move with varying rates breaks a speed or acceleration limit, on a fine grid."""
+    tau = np.linspace(0.0, profile.duration, max(401, int(profile.duration / 0.005) + 1))
+    u, du, _ = profile.at(tau)
+    r = move.rates(u)
+    v, w, arm = r.v * du, r.omega * du, r.phi * du
+    dt = tau[1] - tau[0] if len(tau) > 1 else 1.0
+    checks = [
+        (np.abs(v), limits.max_speed), (np.abs(w), limits.max_angular_speed), (np.abs(arm), limits.max_arm_rate),
+        (np.abs(v) + limits.half_track * np.abs(w), limits.max_wheel_speed),
+        (np.abs(np.diff(v)) / dt, limits.max_accel), (np.abs(np.diff(w)) / dt, limits.max_angular_accel),
+        (np.abs(np.diff(arm)) / dt, limits.max_arm_accel),
+    ]
+    if len(tau) > 2:
+        checks += [(np.abs(np.diff(v, 2)) / dt**2, limits.max_jerk), (np.abs(np.diff(w, 2)) / dt**2, limits.max_angular_jerk)]
+    # A little margin: the schedule's own samples fall elsewhere than this grid's.
+    return any(float(values.max(initial=0.0)) > 0.97 * limit for values, limit in checks)
+
+
+def plan_profile(move: Move, limits: Limits) -> Profile1D:
+    """The fastest rest-to-rest profile for ``move`` that keeps every limit."""
+    scale = 1.0
+    for _ in range(12):
+        profile = rest_to_rest(move.length, *move_limits(move, limits, scale))
+        if not isinstance(move, PrintLine) or move.alpha0 == move.alpha1 or not _violates(move, profile, limits):
+            return profile
+        scale *= 0.8
+    raise MsliceError(f"layer {move.layer}: no speed keeps the limits on a print line starting at "
+                      f"({move.start[0]:.1f}, {move.start[1]:.1f}) mm")
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One robot's motion sampled on the shared clock; every field an (n,) array.
+
+    ``motion`` holds indices into :data:`MOTIONS`; ``move`` the index of the
+    move each sample belongs to.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    phi: np.ndarray
+    z: np.ndarray
+    nozzle_x: np.ndarray
+    nozzle_y: np.ndarray
+    feed: np.ndarray
+    extruding: np.ndarray
+    layer: np.ndarray
+    motion: np.ndarray
+    move: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class TimedMoves:
+    """Moves with their start times and profiles."""
+
+    moves: tuple[Move, ...]
+    starts: np.ndarray
+    profiles: tuple[Profile1D, ...]
+
+    @property
+    def duration(self) -> float:
+        return float(self.starts[-1] + self.profiles[-1].duration) if self.moves else 0.0
+
+
+def time_moves(moves: Sequence[Move], limits: Limits) -> TimedMoves:
+    """Give each move its profile and start time, one after another."""
+    profiles = tuple(plan_profile(m, limits) for m in moves)
+    durations = np.array([p.duration for p in profiles])
+    starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]]) if len(durations) else np.zeros(0)
+    return TimedMoves(tuple(moves), starts, profiles)
+
+
+def sample(timed: TimedMoves, dt: float) -> Trajectory:
+    """The robot's state at t = 0, dt, 2 dt, ... and at the very end."""
+    total = timed.duration
+    ticks = np.arange(0.0, total, dt) if total > 0 else np.zeros(0)
+    t = np.append(ticks, total)
+    index = np.clip(np.searchsorted(timed.starts, t, side="right") - 1, 0, max(len(timed.moves) - 1, 0))
+    n = len(t)
+    columns = {name: np.zeros(n) for name in ("x", "y", "theta", "v", "omega", "phi", "z", "nozzle_x", "nozzle_y", "feed")}
+    extruding = np.zeros(n, dtype=np.int8)
+    layer = np.full(n, -1, dtype=np.int64)
+    motion = np.zeros(n, dtype=np.int8)
+    bounds = np.searchsorted(index, np.arange(len(timed.moves) + 1))
+    for k, move in enumerate(timed.moves):
+        rows = slice(bounds[k], bounds[k + 1])
+        if bounds[k] == bounds[k + 1]:
+            continue
+        u, du, _ = timed.profiles[k].at(t[rows] - timed.starts[k])
+        state, rates = move.state(u), move.rates(u)
+        for name in ("x", "y", "theta", "phi", "z", "nozzle_x", "nozzle_y"):
+            columns[name][rows] = getattr(state, name)
+        columns["v"][rows] = rates.v * du
+        columns["omega"][rows] = rates.omega * du
+        columns["feed"][rows] = rates.feed * du
+        extruding[rows] = 1 if move.extruding else 0
+        layer[rows] = move.layer
+        motion[rows] = MOTIONS.index(move.kind)
+    return Trajectory(t=t, extruding=extruding, layer=layer, motion=motion, move=index, **columns)

@@ -1,0 +1,216 @@
+"""Compiling walls into one robot's motion: primitives against hand-computed geometry, and the checker."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, MultiPolygon, Polygon, box
+
+from mslice.checker import design_filament, total_filament
+from mslice.errors import MsliceError
+from mslice.plan import compile_plan
+from mslice.profile import load_profile
+from mslice.slicing import Layer
+from mslice.timing import MOTIONS
+from mslice.walls import plan_walls
+
+PROTOTYPE = load_profile("prototype")
+W = PROTOTYPE.print.bead_width
+REACH = PROTOTYPE.robot.arm_reach
+KEEP = PROTOTYPE.robot.base_radius + PROTOTYPE.robot.clearance + 0.5 * W
+
+
+def walls_of(shape, layers=1, walls=1, seam="rear"):
+    geoms = list(getattr(shape, "geoms", [shape]))
+    stack = [Layer(index=i, z=0.4 * (i + 1), height=0.4, outline=MultiPolygon(geoms)) for i in range(layers)]
+    planned, _ = plan_walls(stack, bead_width=W, walls=walls, seam=seam)
+    return planned
+
+
+def compiled(walls, profile=PROTOTYPE, homes=((-900.0, -600.0, 0.0),)):
+    return compile_plan(walls, W, profile, homes=homes)
+
+
+def rows_of(traj, kind):
+    return traj.motion == MOTIONS.index(kind)
+
+
+@pytest.fixture(scope="module")
+def square_plan():
+    return compiled(walls_of(box(-50, -50, 50, 50), layers=2))
+
+
+def test_a_square_from_outside_is_four_arcs_around_the_corners(square_plan):
+    plan = square_plan
+    assert plan.report.ok, plan.report.violations[:3]
+    robot = plan.robots[0]
+    moves = [m for m in robot.timed.moves if m.layer == 0 and m.kind in ("print", "arc", "pivot")]
+    assert [m.kind for m in moves].count("arc") == 4
+    assert [m.kind for m in moves].count("pivot") == 0
+    traj = robot.trajectory
+    arcs = rows_of(traj, "arc")
+    nozzle = np.column_stack([traj.nozzle_x[arcs], traj.nozzle_y[arcs]])
+    base = np.column_stack([traj.x[arcs], traj.y[arcs]])
+    # The nozzle stands on a corner (inset half a bead) and the base circles it at the arm's reach.
+    corner = np.sign(nozzle) * 49.5
+    assert nozzle == pytest.approx(corner, abs=1e-6)
+    assert np.linalg.norm(base - nozzle, axis=1) == pytest.approx(np.full(arcs.sum(), REACH), abs=1e-6)
+    # The arm stays at a right angle to the heading while printing and arcing.
+    working = arcs | rows_of(traj, "print")
+    assert np.unique(np.round(np.mod(traj.phi[working], 2 * math.pi), 9)).tolist() == [round(math.pi / 2, 9)]
+    # Along an edge the base drives parallel to the wall, reach away from it.
+    printing = rows_of(traj, "print")
+    assert np.abs(traj.omega[printing]).max() == 0.0
+
+
+def test_limits_feed_and_volume(square_plan):
+    traj = square_plan.robots[0].trajectory
+    assert np.abs(traj.v).max() == pytest.approx(PROTOTYPE.robot.max_speed)
+    assert np.abs(traj.omega).max() <= PROTOTYPE.robot.max_angular_speed * (1 + 1e-9)
+    # Feed follows nozzle speed with one constant while extruding: k = bead area / filament area.
+    k = ((W - 0.4) * 0.4 + math.pi * 0.16 / 4) / (math.pi * 1.75**2 / 4)
+    moving = (traj.extruding == 1)
+    robot = square_plan.robots[0]
+    speeds = []
+    for move, start, profile in zip(robot.timed.moves, robot.timed.starts, robot.timed.profiles):
+        if move.extruding:
+            tau = np.linspace(0.05, 0.95, 7) * profile.duration
+            u, du, _ = profile.at(tau)
+            speeds.append(move.rates(u).feed * du / du)
+    assert np.concatenate(speeds) == pytest.approx(k)
+    assert traj.feed[~moving & ~rows_of(traj, "lift")].max() == 0.0
+    walls = walls_of(box(-50, -50, 50, 50), layers=2)
+    assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75), rel=1e-3)
+    assert design_filament(walls, W, 1.75) == pytest.approx(2 * 4 * 99.0 * ((W - 0.4) * 0.4 + math.pi * 0.04) / (math.pi * 1.75**2 / 4))
+
+
+def l_walls():
+    return walls_of(Polygon([(0, 0), (300, 0), (300, 120), (120, 120), (120, 300), (0, 300)]))
+
+
+def test_an_l_shape_pivots_with_compensation_at_its_inner_corner():
+    plan = compiled(l_walls())
+    assert plan.report.ok, plan.report.violations[:3]
+    traj = plan.robots[0].trajectory
+    pivots = rows_of(traj, "pivot")
+    assert pivots.any()
+    # The inner corner (120, 120): the wall's vertex is half a bead inside it, on the mitre.
+    vertex = np.array([119.5, 119.5])
+    nozzle = np.column_stack([traj.nozzle_x[pivots], traj.nozzle_y[pivots]])
+    at_vertex = np.linalg.norm(nozzle - vertex, axis=1) < 1e-6
+    assert at_vertex.sum() > 10
+    base = np.column_stack([traj.x[pivots][at_vertex], traj.y[pivots][at_vertex]])
+    assert np.ptp(base, axis=0) == pytest.approx([0, 0], abs=1e-9)
+    assert np.ptp(traj.theta[pivots][at_vertex]) > 0.3
+    # Clearance at the corner: at least what the robot needs, at most reach * sin(beta / 2) for the 90 deg wedge.
+    walls = [LineString([(119.5, 119.5), (119.5, 299.5)]), LineString([(119.5, 119.5), (299.5, 119.5)])]
+    gap = min(shapely.distance(shapely.Point(base[0]), w) for w in walls)
+    assert KEEP <= gap <= REACH * math.sin(math.pi / 4) + 1e-6
+    assert gap == pytest.approx(REACH * math.sin(math.pi / 4), abs=1e-6)
+
+
+def test_a_corner_too_sharp_from_outside_is_refused_with_what_would_work():
+    # A 60 deg V-notch: from outside the base meets a corner turning 120 deg away from it.
+    half = 100 * math.tan(math.radians(30))
+    notch = Polygon([(0, 0), (300, 0), (300, 200), (150 + half, 200), (150, 100), (150 - half, 200), (0, 200)])
+    with pytest.raises(MsliceError) as caught:
+        compiled(walls_of(notch))
+    message = str(caught.value)
+    assert message.startswith("layer 0 at (150.0, 99.")
+    assert "turning 120.0 deg away from the base is too sharp from that side" in message
+    # reach * cos(60 deg) must reach base radius + clearance + half a bead = 120.5 mm.
+    assert "stays at most 100.0 mm from the walls, it needs 120.5 mm" in message
+    assert "a reach of 241.0 mm" in message
+
+
+def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
+    frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
+    plan = compiled(walls_of(frame, layers=3))
+    assert plan.report.ok, plan.report.violations[:3]
+    traj = plan.robots[0].trajectory
+    first_layer = (traj.extruding == 1) & (traj.layer == 0)
+    done = traj.t[first_layer].max()
+    travel = rows_of(traj, "travel") & (traj.t > done)
+    assert travel.sum() > 100
+    # Distance from the base centre to the first layer's nozzle path: at least base radius + clearance + half a bead.
+    printed = shapely.multipoints(np.column_stack([traj.nozzle_x[first_layer], traj.nozzle_y[first_layer]]))
+    d = shapely.distance(shapely.points(traj.x[travel], traj.y[travel]), printed)
+    assert d.min() >= KEEP - 0.01
+    # Every travel sample has the nozzle above the highest layer printed before it.
+    top = np.maximum.accumulate(np.where(traj.extruding == 1, traj.z, 0.0))
+    assert (traj.z[travel] > top[travel]).all()
+
+
+def test_the_checker_catches_planted_violations(square_plan):
+    from mslice.checker import check_plan
+
+    traj = square_plan.robots[0].trajectory
+    walls = walls_of(box(-50, -50, 50, 50), layers=2)
+    params = square_plan.params
+    printing = np.flatnonzero(traj.extruding == 1)
+    i = printing[len(printing) // 2]
+
+    def planted(**changes):
+        fields = {f.name: getattr(traj, f.name).copy() for f in dataclasses.fields(traj)}
+        for name, edit in changes.items():
+            edit(fields[name])
+        return dataclasses.replace(traj, **fields)
+
+    def shift(delta, rows):
+        def edit(column):
+            column[rows] += delta
+        return edit
+
+    def failing(trajectory):
+        return {v.invariant for v in check_plan([trajectory], walls, params).violations}
+
+    assert failing(traj) == set()
+    # 1: the whole robot 0.3 mm off the path while printing.
+    assert 1 in failing(planted(x=shift(0.3, i), nozzle_x=shift(0.3, i)))
+    # 2: the base pushed into the printed wall (late in the print, when walls exist).
+    late, early = printing[-10], printing[10]
+    dx, dy = traj.nozzle_x[early] + 50.0 - traj.x[late], traj.nozzle_y[early] - traj.y[late]
+    assert 2 in failing(planted(x=shift(dx, late), y=shift(dy, late), nozzle_x=shift(dx, late), nozzle_y=shift(dy, late)))
+    # 3: a speed above the limit.
+    assert 3 in failing(planted(v=shift(10.0, i)))
+    # 4: the base stepping sideways (the nozzle with it, so that only the base's motion is wrong).
+    side = np.array([-math.sin(traj.theta[i]), math.cos(traj.theta[i])]) * 0.5
+    assert 4 in failing(planted(x=shift(side[0], slice(i, None)), y=shift(side[1], slice(i, None)),
+                                nozzle_x=shift(side[0], slice(i, None)), nozzle_y=shift(side[1], slice(i, None))))
+    # 5: extra filament on some samples.
+    assert 5 in failing(planted(feed=shift(1.0, printing[100:110])))
+    # 8: the nozzle lowered into the walls while travelling over them (second layer, after the first).
+    travel = np.flatnonzero(rows_of(traj, "travel") & (traj.t > traj.t[printing[len(printing) // 2 + 5]]))
+    over = [k for k in travel if np.min(np.hypot(traj.nozzle_x[printing] - traj.nozzle_x[k],
+                                                  traj.nozzle_y[printing] - traj.nozzle_y[k])) < 0.3]
+    assume_over = over[:1] or [int(printing[-1])]
+    assert 8 in failing(planted(z=shift(-traj.z[assume_over[0]], assume_over[0])))
+
+
+@st.composite
+def star_parts(draw):
+    """Random star-shaped parts 200 to 500 mm across, with mild corners."""
+    n = draw(st.integers(4, 9))
+    angles = np.sort(np.array(draw(st.lists(st.floats(0, 2 * math.pi, exclude_max=True), min_size=n, max_size=n, unique=True))))
+    assume(np.min(np.diff(np.concatenate([angles, [angles[0] + 2 * math.pi]]))) > 0.3)
+    radii = np.array(draw(st.lists(st.floats(100.0, 250.0), min_size=n, max_size=n)))
+    return Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(star_parts())
+def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
+    assume(part.is_valid)
+    fast = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
+    try:
+        plan = compile_plan(walls_of(part), W, fast, homes=((-1100.0, -800.0, 0.0),))
+    except MsliceError as exc:
+        assert "too sharp from that side" in str(exc) or "no free path" in str(exc)
+        return
+    assert plan.report.ok, plan.report.violations[:3]
