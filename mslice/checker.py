@@ -251,9 +251,12 @@ def _sideways(out, robot, traj):
 def _feed(out, robot, traj, walls, params):
     width = params.bead_width
     filament_area = math.pi * params.filament_diameter**2 / 4
-    heights = {lw.layer.index: lw.layer.height for lw in walls}
     extruding = traj.extruding.astype(bool)
-    k = np.array([bead_area(width, heights.get(int(layer), 0.0)) / filament_area if layer >= 0 else 0.0 for layer in traj.layer])
+    top = max([lw.layer.index for lw in walls] + [int(traj.layer.max(initial=0))]) + 1
+    per_layer = np.zeros(top + 1)
+    for lw in walls:
+        per_layer[lw.layer.index] = bead_area(width, lw.layer.height) / filament_area
+    k = per_layer[np.where(traj.layer >= 0, traj.layer, top)]
     if len(traj.t) >= 2:
         dt = np.diff(traj.t)
         nozzle_step = np.hypot(np.diff(traj.nozzle_x), np.diff(traj.nozzle_y))
@@ -303,7 +306,7 @@ class _Material:
     segments: dict
 
 
-PIECE = 25
+PIECE = 100
 """Samples per material piece: coarse pieces first, exact sample segments where timing matters."""
 
 

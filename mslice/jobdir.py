@@ -19,7 +19,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, BinaryIO, Callable, Mapping, Sequence
 
 import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
@@ -39,8 +39,11 @@ def dumps_json(data: Any) -> bytes:
     return (json.dumps(data, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n").encode("utf-8")
 
 
-def write_job_dir(target: Path, files: Mapping[str, bytes]) -> None:
+def write_job_dir(target: Path, files: Mapping[str, "bytes | Callable[[BinaryIO], None]"]) -> None:
     """Replace ``target`` with a directory holding exactly ``files``, atomically.
+
+    A file's content is bytes, or a function that writes it to a binary file
+    (for schedules too large to hold as one string).
 
     An existing ``target`` is replaced only if it is an mslice job directory
     (it holds a ``job.json``); anything else is refused, never deleted.
@@ -57,7 +60,11 @@ def write_job_dir(target: Path, files: Mapping[str, bytes]) -> None:
     retired = None
     try:
         for name, data in files.items():
-            (staging / name).write_bytes(data)
+            with open(staging / name, "wb") as out:
+                if callable(data):
+                    data(out)
+                else:
+                    out.write(data)
         os.chmod(staging, 0o755)
         if target.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
@@ -141,20 +148,35 @@ SCHEDULE_RESOLUTION = {name: 10.0**-digits for name, digits in SCHEDULE_COLUMNS}
 
 
 def quantize(traj: Trajectory) -> Trajectory:
-    """The trajectory rounded to the precision of its schedule file, so that checks see what is written."""
-    rounded = {name: np.round(getattr(traj, name), digits) + 0.0 for name, digits in SCHEDULE_COLUMNS}
-    return Trajectory(extruding=traj.extruding, layer=traj.layer, motion=traj.motion, move=traj.move, **rounded)
+    """Round the trajectory to the precision of its schedule file, so that checks see what is written.
+
+    Rounds the arrays in place (a long schedule is too large to copy) and returns the same trajectory.
+    """
+    for name, digits in SCHEDULE_COLUMNS:
+        column = getattr(traj, name)
+        np.round(column, digits, out=column)
+        column += 0.0
+    return traj
 
 
-def schedule_csv(traj: Trajectory) -> bytes:
-    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock."""
+def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
+    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock.
+
+    Returned as a writer that formats the rows in blocks, so that a schedule
+    of millions of rows never sits in memory as text.
+    """
     names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
     fmt = ",".join(f"%.{digits}f" for _, digits in SCHEDULE_COLUMNS) + ",%d,%d,%s"
-    columns = [(np.round(getattr(traj, name), digits) + 0.0).tolist() for name, digits in SCHEDULE_COLUMNS]
-    columns += [traj.extruding.tolist(), traj.layer.tolist(), [MOTIONS[m] for m in traj.motion.tolist()]]
-    lines = [",".join(names)]
-    lines.extend(fmt % row for row in zip(*columns))
-    return ("\n".join(lines) + "\n").encode("ascii")
+
+    def write(out: BinaryIO, block: int = 65536) -> None:
+        out.write((",".join(names) + "\n").encode("ascii"))
+        for start in range(0, len(traj.t), block):
+            rows = slice(start, start + block)
+            columns = [(np.round(getattr(traj, name)[rows], digits) + 0.0).tolist() for name, digits in SCHEDULE_COLUMNS]
+            columns += [traj.extruding[rows].tolist(), traj.layer[rows].tolist(), [MOTIONS[m] for m in traj.motion[rows].tolist()]]
+            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
+
+    return write
 
 
 def read_schedule(path: Path) -> Trajectory:
