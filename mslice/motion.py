@@ -20,6 +20,7 @@ clearance), and the nozzle lowers again (priming).
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ from shapely.geometry import LineString, Point
 from .bead import bead_area
 from .errors import MsliceError
 from .kinematics import DiffDriveArm
-from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintLine
+from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintArc, PrintLine
 from .walls import LayerWalls, Loop
 
 ANGLE_EPS = 1e-9
@@ -64,6 +65,7 @@ class PrintSettingsForMotion:
     filament_area: float
     z_hop: float
     retract_length: float
+    arc_tolerance: float
 
 
 def _wrap(angle: float) -> float:
@@ -162,8 +164,28 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
     moves: list[Move] = []
     theta = theta_hint
     alpha = None
-    for e in range(n):
+    e = 0
+    while e < n:
         if lengths[e] <= 1e-9:
+            e += 1
+            continue
+        end = _arc_run(points, turns, e, settings.arc_tolerance)
+        arc = None
+        if end is not None:
+            arc = _print_arc(loop.layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked)
+        if arc is not None:
+            if alpha is not None:
+                moves += _vertex(loop.layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, side * math.pi / 2)
+                if moves:
+                    theta = _pose_after(moves[-1]).theta
+            arc = _turned(arc, theta, side * math.pi / 2)
+            if abs(arc.theta0 - theta) > ANGLE_EPS and moves:
+                moves.append(Pivot(loop.layer, kin.base_for(points[e], float(arc.alpha_at(0.0)))[0], theta,
+                                   arc.theta0 - theta, float(arc.alpha_at(0.0)) - theta, kin.reach, z, compensate=True))
+            moves.append(arc)
+            theta = _pose_after(arc).theta
+            alpha = float(arc.alpha_at(arc.length))
+            e = end
             continue
         start_alpha = bisector.get(e)
         end_alpha = bisector.get((e + 1) % n)
@@ -185,7 +207,99 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
             moves.append(line)
             theta = _pose_after(line).theta
         alpha = pieces[-1][3]
+        e += 1
     return moves
+
+
+MAX_ARC_TURN = math.radians(12.0)
+"""Vertices turning less than this, all the same way, may belong to one fitted arc."""
+
+MAX_ARC_SWEEP = math.radians(270.0)
+
+
+def _arc_run(points: np.ndarray, turns: np.ndarray, start: int, tolerance: float) -> int | None:
+    """The last vertex of the longest arc from vertex ``start`` that a circle fits within ``tolerance``, or None.
+
+    The arc covers the edges from ``start`` on; its inner vertices turn the
+    same way by less than MAX_ARC_TURN each. At least three edges.
+    """
+    n = len(points)
+    sign = np.sign(turns[(start + 1) % n])
+    best = None
+    swept = 0.0
+    for end in range(start + 2, n + 1):
+        inner = turns[(end - 1) % n]
+        if end - 1 > start and (np.sign(inner) != sign or abs(inner) > MAX_ARC_TURN or abs(inner) < 1e-6):
+            break
+        swept += abs(inner)
+        if swept > MAX_ARC_SWEEP:
+            break
+        if end - start >= 3:
+            fit = _fit_arc(points, start, end)
+            if fit is None or fit[2] > tolerance:
+                break
+            best = end
+    return best
+
+
+def _fit_arc(points: np.ndarray, start: int, end: int):
+    """Circle through points ``start`` and ``end`` (mod n) closest to those between: (centre, radius, worst gap)."""
+    n = len(points)
+    idx = np.arange(start, end + 1) % n
+    a, b = points[idx[0]], points[idx[-1]]
+    chord = b - a
+    length = float(np.linalg.norm(chord))
+    if length < 1e-9:
+        return None
+    mid = 0.5 * (a + b)
+    normal = np.array([-chord[1], chord[0]]) / length
+    inner = points[idx[1:-1]]
+    rel = inner - mid
+    h2 = 0.25 * length * length
+    along = rel @ normal
+    if float(np.dot(along, along)) < 1e-18:
+        return None
+    t = float(np.dot(np.einsum("ij,ij->i", rel, rel) - h2, along) / (2.0 * np.dot(along, along)))
+    centre = mid + t * normal
+    radius = math.sqrt(h2 + t * t)
+    # Gaps at the vertices and at the middles of the edges (the chords bulge least there).
+    probes = np.vstack([points[idx], 0.5 * (points[idx[:-1]] + points[idx[1:]])])
+    gap = float(np.abs(np.linalg.norm(probes - centre, axis=1) - radius).max())
+    return centre, radius, gap
+
+
+def _print_arc(layer, points, start, end, side, direction, alpha_before, kin, z, feed, theta, blocked):
+    """The fitted arc from vertex ``start`` to ``end`` as a PrintArc, arm turned as little as keeps the base clear."""
+    n = len(points)
+    centre, radius, _ = _fit_arc(points, start, end)
+    idx = np.arange(start, end + 1) % n
+    rel = points[idx] - centre
+    psi = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
+    sweep = float(psi[-1] - psi[0])
+    sign = 1.0 if sweep >= 0 else -1.0
+    # Keep the branch of the tangent near the straight edge's direction, so alpha stays continuous.
+    psi0 = _nearest_branch(float(psi[0]), direction - sign * math.pi / 2, 2 * math.pi)
+    for deviation in DEVIATIONS:
+        arc = PrintArc(layer, centre, radius, psi0, sweep, side * math.pi / 2 + float(deviation), kin.reach, z, feed, theta)
+        alpha0 = float(arc.alpha_at(0.0))
+        b = arc.base_velocity()
+        if float(np.linalg.norm(b)) < 0.05:
+            continue
+        if blocked is not None:
+            if alpha_before is not None and not _arc_clear(points[start], alpha_before, alpha0, kin, blocked):
+                continue
+            s = arc.state(np.linspace(0.0, arc.length, 64))
+            if shapely.contains_xy(blocked, s.x, s.y).any():
+                continue
+        return arc
+    return None
+
+
+def _turned(arc: PrintArc, theta: float, phi_preferred: float) -> PrintArc:
+    """The arc with the starting heading that keeps the arm near ``phi_preferred`` and the turn from ``theta`` short."""
+    b = arc.base_velocity()
+    heading = _heading(math.atan2(b[1], b[0]), float(arc.alpha_at(0.0)), phi_preferred, theta)
+    return dataclasses.replace(arc, theta0=heading)
 
 
 BLEND_FRACTIONS = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.08)

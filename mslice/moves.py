@@ -10,6 +10,8 @@ Primitives (DESIGN.md, kinematic redundancy):
 - ``PrintLine``: the nozzle runs along a straight piece of wall, extruding,
   while the arm direction alpha stays fixed (the base drives parallel to the
   wall) or blends linearly from one value to another (the base drives a curve).
+- ``PrintArc``: the nozzle runs along a circular piece of wall, extruding,
+  the whole robot turning rigidly about the circle's centre.
 - ``ArcAround``: the nozzle stands on a vertex while alpha sweeps; the base
   drives a circle of radius reach around it, the arm fixed across its heading.
 - ``Pivot``: the base turns in place. With compensation the arm turns the
@@ -127,6 +129,64 @@ class PrintLine:
     @property
     def end(self) -> np.ndarray:
         return self.start + self.length * np.array([math.cos(self.direction), math.sin(self.direction)])
+
+
+@dataclass(frozen=True, eq=False)
+class PrintArc:
+    """Nozzle along a circular arc of a wall, extruding; u is the arc length.
+
+    The arm keeps a fixed angle ``offset`` to the arc's tangent, so the whole
+    robot turns rigidly about the arc's centre: the base drives a concentric
+    circle at constant speed and turn rate, the arm fixed.
+    """
+
+    layer: int
+    centre: np.ndarray
+    radius: float
+    psi0: float
+    sweep: float
+    offset: float
+    reach: float
+    z: float
+    feed_per_mm: float
+    theta0: float
+    kind: str = "print"
+    extruding: bool = True
+
+    @property
+    def length(self) -> float:
+        return abs(self.sweep) * self.radius
+
+    @property
+    def sign(self) -> float:
+        return 1.0 if self.sweep >= 0 else -1.0
+
+    def alpha_at(self, u) -> np.ndarray:
+        psi = self.psi0 + self.sign * np.asarray(u, dtype=np.float64) / self.radius
+        return psi + self.sign * math.pi / 2 + self.offset
+
+    def base_velocity(self) -> np.ndarray:
+        """Base velocity per mm of nozzle travel at u = 0."""
+        tangent = self.psi0 + self.sign * math.pi / 2
+        alpha = tangent + self.offset
+        rate = self.sign / self.radius
+        return np.array([math.cos(tangent), math.sin(tangent)]) + self.reach * rate * np.array([math.sin(alpha), -math.cos(alpha)])
+
+    def state(self, u) -> State:
+        u = np.asarray(u, dtype=np.float64)
+        psi = self.psi0 + self.sign * u / self.radius
+        nozzle = self.centre[None, :] + self.radius * _unit(psi)
+        alpha = self.alpha_at(u)
+        base = nozzle - self.reach * _unit(alpha)
+        theta = self.theta0 + self.sign * u / self.radius
+        return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
+
+    def rates(self, u) -> Rates:
+        n = len(np.asarray(u))
+        b = self.base_velocity()
+        v = b[0] * math.cos(self.theta0) + b[1] * math.sin(self.theta0)
+        return Rates(_const(v, n), _const(self.sign / self.radius, n), np.zeros(n), np.zeros(n), np.ones(n),
+                     _const(self.feed_per_mm, n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,4 +368,4 @@ class ArmTurn:
                      np.zeros(n))
 
 
-Move = PrintLine | ArcAround | Pivot | Drive | Lift | ArmTurn
+Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn

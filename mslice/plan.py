@@ -93,7 +93,8 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     kin = kinematics_for(profile.robot)
     p = profile.print
     settings = PrintSettingsForMotion(bead_width=bead_width, filament_area=math.pi * p.filament_diameter**2 / 4,
-                                      z_hop=p.z_hop, retract_length=p.retract_length)
+                                      z_hop=p.z_hop, retract_length=p.retract_length,
+                                      arc_tolerance=0.5 * p.path_tolerance)
     limits = Limits.from_profile(profile)
     report = progress or (lambda stage, done, total: None)
     plans = []

@@ -197,13 +197,13 @@ def test_the_checker_catches_planted_violations(square_plan):
 def star_parts(draw):
     """Random star-shaped parts 200 to 500 mm across, with mild corners."""
     n = draw(st.integers(4, 9))
-    angles = np.sort(np.array(draw(st.lists(st.floats(0, 2 * math.pi, exclude_max=True), min_size=n, max_size=n, unique=True))))
-    assume(np.min(np.diff(np.concatenate([angles, [angles[0] + 2 * math.pi]]))) > 0.3)
+    gaps = np.array(draw(st.lists(st.floats(1.0, 3.0), min_size=n, max_size=n)))
+    angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
     radii = np.array(draw(st.lists(st.floats(100.0, 250.0), min_size=n, max_size=n)))
     return Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(star_parts())
 def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
     assume(part.is_valid)
