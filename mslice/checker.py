@@ -13,8 +13,9 @@ checked here:
 3. Every limit holds: base speed, turn rate, accelerations, jerks, wheel
    speeds, arm range, rate and acceleration, z range and speed.
 4. The base never moves sideways.
-5. Filament feed is proportional to nozzle speed while extruding and zero on
-   other motion (lifts may retract and prime); the total matches the design.
+5. Filament feed is proportional to nozzle speed while extruding (in
+   overprint passes by ``overprint_flow`` of that) and zero on other motion
+   (lifts may retract and prime); the total matches the design.
 8. The nozzle never moves through material standing higher than its tip.
 """
 
@@ -55,6 +56,7 @@ class CheckParams:
     filament_diameter: float
     path_tolerance: float
     z_travel: float
+    overprint_flow: float = 0.0
     resolution: dict = field(default_factory=dict)
     """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
 
@@ -257,6 +259,8 @@ def _feed(out, robot, traj, walls, params):
     for lw in walls:
         per_layer[lw.layer.index] = bead_area(width, lw.layer.height) / filament_area
     k = per_layer[np.where(traj.layer >= 0, traj.layer, top)]
+    # Overprint passes are declared extra material: a share of a bead, as the profile says.
+    k = np.where(traj.motion == MOTIONS.index("overprint"), k * params.overprint_flow, k)
     if len(traj.t) >= 2:
         dt = np.diff(traj.t)
         nozzle_step = np.hypot(np.diff(traj.nozzle_x), np.diff(traj.nozzle_y))
@@ -283,13 +287,16 @@ def design_filament(walls: Sequence[LayerWalls], bead_width: float, filament_dia
     return sum(lw.length * bead_area(bead_width, lw.layer.height) for lw in walls) / area
 
 
-def total_filament(trajectories: Sequence[Trajectory]) -> float:
-    """Filament pushed while extruding, integrated over the samples (trapezoids)."""
+def total_filament(trajectories: Sequence[Trajectory], overprint: bool = False) -> float:
+    """Filament pushed while printing walls (or, with ``overprint``, in overprint passes), by trapezoids."""
     total = 0.0
+    kind = MOTIONS.index("overprint")
     for traj in trajectories:
         if len(traj.t) < 2:
             continue
         both = traj.extruding[1:].astype(bool) & traj.extruding[:-1].astype(bool)
+        passes = (traj.motion[1:] == kind) & (traj.motion[:-1] == kind)
+        both &= passes if overprint else ~passes
         total += float((0.5 * (traj.feed[1:] + traj.feed[:-1]) * np.diff(traj.t))[both].sum())
     return total
 

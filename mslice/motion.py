@@ -66,6 +66,11 @@ class PrintSettingsForMotion:
     z_hop: float
     retract_length: float
     arc_tolerance: float
+    overprint_length: float = 0.0
+    overprint_angle: float = math.pi
+    overprint_flow: float = 0.0
+    overprint_passes: int = 1
+    overprint_skip: tuple = ()
 
 
 def _wrap(angle: float) -> float:
@@ -207,8 +212,44 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
             moves.append(line)
             theta = _pose_after(line).theta
         alpha = pieces[-1][3]
+        corner = (e + 1) % n
+        if _overprinted(points[corner], turns[corner], settings):
+            extra = _overprint(loop.layer, points[corner], float(directions[e]), min(settings.overprint_length, lengths[e]),
+                               alpha, kin, z, feed * settings.overprint_flow, theta, settings.overprint_passes, blocked)
+            moves += extra
+            if extra:
+                theta = _pose_after(extra[-1]).theta
         e += 1
     return moves
+
+
+def _overprinted(vertex: np.ndarray, turn: float, settings: PrintSettingsForMotion) -> bool:
+    """Whether the corner at ``vertex`` gets an overprint pass."""
+    if settings.overprint_length <= 0 or abs(turn) < settings.overprint_angle:
+        return False
+    return all(math.hypot(vertex[0] - x, vertex[1] - y) > OVERPRINT_SKIP_RADIUS for x, y in settings.overprint_skip)
+
+
+OVERPRINT_SKIP_RADIUS = 5.0
+"""A corner within this distance (mm) of an ``overprint_skip`` point gets no overprint."""
+
+
+def _overprint(layer, vertex, direction, length, alpha, kin, z, feed, theta, passes, blocked) -> list[Move]:
+    """Back along the wall from ``vertex`` and forward again, ``passes`` times, laying extra material.
+
+    The arm keeps its direction, so the base drives backwards and forwards along
+    a straight track; nothing is added where that track is not clear.
+    """
+    if length <= 1e-6:
+        return []
+    back = vertex - length * np.array([math.cos(direction), math.sin(direction)])
+    out = PrintLine(layer=layer, start=vertex, direction=direction + math.pi, length=length, alpha0=alpha, alpha1=alpha,
+                    reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind="overprint")
+    home = PrintLine(layer=layer, start=back, direction=direction, length=length, alpha0=alpha, alpha1=alpha,
+                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind="overprint")
+    if blocked is not None and not _clear((back, length, alpha, alpha), direction, kin, blocked):
+        return []
+    return [out, home] * passes
 
 
 MAX_ARC_TURN = math.radians(12.0)

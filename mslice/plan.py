@@ -65,6 +65,7 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         bead_width=bead_width,
         filament_diameter=profile.print.filament_diameter,
         path_tolerance=profile.print.path_tolerance,
+        overprint_flow=profile.print.overprint_flow,
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
     )
@@ -94,7 +95,9 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     p = profile.print
     settings = PrintSettingsForMotion(bead_width=bead_width, filament_area=math.pi * p.filament_diameter**2 / 4,
                                       z_hop=p.z_hop, retract_length=p.retract_length,
-                                      arc_tolerance=0.5 * p.path_tolerance)
+                                      arc_tolerance=0.5 * p.path_tolerance, overprint_length=p.overprint_length,
+                                      overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
+                                      overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip))
     limits = Limits.from_profile(profile)
     report = progress or (lambda stage, done, total: None)
     plans = []
@@ -119,6 +122,7 @@ def robot_summary(plan: RobotPlan, walls: Sequence[LayerWalls], profile: Profile
     """Per-robot numbers for job.json."""
     traj = plan.trajectory
     filament = total_filament([traj])
+    overprint = total_filament([traj], overprint=True)
     area = math.pi * profile.print.filament_diameter**2 / 4
     counts = plan.counts()
     return {
@@ -128,6 +132,8 @@ def robot_summary(plan: RobotPlan, walls: Sequence[LayerWalls], profile: Profile
         "filament_length": round(filament, 3),
         "volume": round(filament * area, 3),
         "mass": round(filament * area * profile.print.filament_density / 1000.0, 3),
+        "overprint_filament": round(overprint, 3),
+        "overprint_volume": round(overprint * area, 3),
         "samples": int(len(traj.t)),
         "moves": len(plan.timed.moves),
         "pivots": counts["pivot"],

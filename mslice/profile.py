@@ -49,6 +49,13 @@ class PrintSettings:
     seam_stagger: float = _key(3.0, "mm", "Distance along the loop between the seams of successive walls.", min=0.0)
     path_tolerance: float = _key(0.05, "mm", "How far the nozzle may be from the designed wall path while extruding.", above=0.0, max=5.0)
     z_hop: float = _key(1.0, "mm", "Nozzle lift above everything printed, for travel.", min=0.0, max=100.0)
+    overprint_length: float = _key(0.0, "mm", "Wall retraced at each sharp corner with extra material; 0 for none.", min=0.0, max=1000.0)
+    overprint_angle: float = _key(0.785398, "rad", "Corners turning more than this get an overprint pass.", min=0.0, max=3.15)
+    overprint_flow: float = _key(0.5, "fraction", "Material of an overprint pass, as a share of a full bead.", above=0.0, max=2.0)
+    overprint_passes: int = _key(1, "", "Back-and-forth overprint passes at each corner.", min=1, max=20)
+    overprint_skip: tuple[tuple[float, float], ...] = _key(
+        (), "mm", "Corners [x, y] on the floor that get no overprint (points such as a sword's tip), within 5 mm."
+    )
     simplify_tolerance: float = _key(
         0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
     )
@@ -331,8 +338,6 @@ def _coerce(where: str, kind: Any, raw: Any, unit: str) -> Any:
         if not isinstance(raw, (list, tuple)):
             raise MsliceError(f"{where}: expected a list, got {raw!r}")
         if len(args) == 2 and args[1] is Ellipsis:
-            if not raw:
-                raise MsliceError(f"{where}: expected at least one entry")
             return tuple(_coerce(f"{where}[{i}]", args[0], item, unit) for i, item in enumerate(raw))
         if len(raw) != len(args):
             raise MsliceError(f"{where}: expected {len(args)} values, got {len(raw)}")
@@ -353,6 +358,8 @@ def _check_consistent(profile: Profile, origin: str) -> None:
             f"{origin}: [robot] arm_reach ({r.arm_reach:g} mm) must put the nozzle outside the base and its clearance "
             f"(more than {r.base_radius + r.clearance - pivot:g} mm)"
         )
+    if not profile.fleet.homes:
+        raise MsliceError(f"{origin}: [fleet] homes needs at least one pose")
     if len(pr.floor_corners) != 4:
         raise MsliceError(f"{origin}: [projector] floor_corners needs 4 corners, got {len(pr.floor_corners)}")
     if any(v <= 0 for v in pr.resolution):

@@ -214,3 +214,40 @@ def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
         assert "too sharp from that side" in str(exc) or "no free path" in str(exc)
         return
     assert plan.report.ok, plan.report.violations[:3]
+
+
+def test_a_round_wall_is_printed_as_arcs_without_stopping_at_every_vertex():
+    disc = shapely.Point(0, 0).buffer(150, quad_segs=64)
+    walls = walls_of(disc, layers=2)
+    assert len(walls[0].loops[0].points) > 200
+    plan = compiled(walls)
+    assert plan.report.ok, plan.report.violations[:3]
+    moves = [m for m in plan.robots[0].timed.moves if m.layer == 0 and m.extruding]
+    # Fitted arcs of at most 270 degrees: two or three moves cover the whole loop.
+    assert 2 <= len(moves) <= 4
+    traj = plan.robots[0].trajectory
+    printing = traj.extruding == 1
+    # On an arc the base drives a concentric circle (radius 149.5 + reach) at one steady turn rate.
+    r = np.hypot(traj.x[printing], traj.y[printing])
+    assert r == pytest.approx(np.full(printing.sum(), 149.5 + REACH), abs=0.05)
+
+
+def test_corner_overprint_passes_are_declared_and_skip_marked_points():
+    walls = walls_of(box(-50, -50, 50, 50))
+    settings = dataclasses.replace(PROTOTYPE.print, overprint_length=10.0, overprint_flow=0.5, overprint_passes=2,
+                                   overprint_skip=((49.5, 49.5),))
+    profile = dataclasses.replace(PROTOTYPE, print=settings)
+    plan = compiled(walls, profile)
+    assert plan.report.ok, plan.report.violations[:3]
+    robot = plan.robots[0]
+    passes = [m for m in robot.timed.moves if m.kind == "overprint"]
+    # Four corners, one marked as a point: three corners, two back-and-forth passes of 10 mm each.
+    assert len(passes) == 3 * 2 * 2
+    assert sum(m.length for m in passes) == pytest.approx(3 * 2 * 2 * 10.0)
+    traj = robot.trajectory
+    over = rows_of(traj, "overprint")
+    assert (traj.v[over] < -1e-6).any() and (traj.v[over] > 1e-6).any()  # the base backs up and comes forward
+    bead = (W - 0.4) * 0.4 + math.pi * 0.04
+    filament = math.pi * 1.75**2 / 4
+    assert total_filament([traj], overprint=True) == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
+    assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75), rel=1e-3)
