@@ -249,7 +249,12 @@ def _overprint(layer, vertex, direction, length, alpha, kin, z, feed, theta, pas
                      reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind="overprint")
     if blocked is not None and not _clear((back, length, alpha, alpha), direction, kin, blocked):
         return []
-    return [out, home] * passes
+    moves: list[Move] = []
+    heading = float(out.state(np.array([0.0])).theta[0])
+    if abs(heading - theta) > ANGLE_EPS:
+        moves.append(Pivot(layer, kin.base_for(vertex, alpha)[0], theta, heading - theta, alpha - theta, kin.reach, z,
+                           compensate=True))
+    return moves + [out, home] * passes
 
 
 MAX_ARC_TURN = math.radians(12.0)
