@@ -19,7 +19,7 @@ import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from .errors import MsliceError
 
@@ -229,21 +229,27 @@ def _read_profile_source(name_or_path: str) -> tuple[str, str, dict]:
 
 def profile_from_dict(data: Mapping[str, Any], origin: str, overrides: Mapping[str, Any] | None = None) -> Profile:
     """Rebuild a resolved profile from its ``as_dict`` form (as job.json keeps it), validating every key."""
+    return _resolve([(origin, data)], overrides, str(data.get("name", "")), str(data.get("description", "")), origin)
+
+
+def _resolve(tables: Sequence[tuple[str, Mapping[str, Any]]], overrides: Mapping[str, Any] | None, name: str,
+             description: str, origin: str) -> Profile:
+    """Declared defaults, then each (origin, TOML data) in turn, then ``overrides``: validated and checked."""
     values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
-    for section in SECTIONS:
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise MsliceError(f"{origin}: [{section}] must be a table of keys")
-        for key, raw in table.items():
-            values[section][key] = _validate(origin, section, key, raw)
+    for where, data in tables:
+        for section in SECTIONS:
+            table = data.get(section, {})
+            if not isinstance(table, dict):
+                raise MsliceError(f"{where}: [{section}] must be a table of keys")
+            for key, raw in table.items():
+                values[section][key] = _validate(where, section, key, raw)
     for dotted, raw in (overrides or {}).items():
         section, _, key = dotted.partition(".")
         if section not in SECTIONS or not key:
             raise MsliceError(f"command line: '{dotted}' is not section.key (sections: {', '.join(SECTIONS)})")
         values[section][key] = _validate("command line", section, key, raw)
-    profile = Profile(name=str(data.get("name", "")), description=str(data.get("description", "")),
-                      **{s: SECTIONS[s](**values[s]) for s in SECTIONS})
-    _check_consistent(profile, origin)
+    profile = Profile(name=name, description=description, **{s: SECTIONS[s](**values[s]) for s in SECTIONS})
+    _check_consistent(profile, origin if not overrides else f"{origin} with command-line overrides")
     return profile
 
 
@@ -274,24 +280,7 @@ def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] |
             raise MsliceError(f"{origin}: inherits must be a profile name or path, got {parent!r}")
         name, origin, data = _read_profile_source(parent)
 
-    values: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
-    for origin, data in reversed(chain):
-        for section in SECTIONS:
-            table = data.get(section, {})
-            if not isinstance(table, dict):
-                raise MsliceError(f"{origin}: [{section}] must be a table of keys")
-            for key, raw in table.items():
-                values[section][key] = _validate(origin, section, key, raw)
-    for dotted, raw in (overrides or {}).items():
-        section, _, key = dotted.partition(".")
-        if section not in SECTIONS or not key:
-            raise MsliceError(f"command line: '{dotted}' is not section.key (sections: {', '.join(SECTIONS)})")
-        values[section][key] = _validate("command line", section, key, raw)
-
-    sections = {s: SECTIONS[s](**values[s]) for s in SECTIONS}
-    profile = Profile(name=top_name, description=description, **sections)
-    _check_consistent(profile, chain[0][0] if not overrides else f"{chain[0][0]} with command-line overrides")
-    return profile
+    return _resolve(list(reversed(chain)), overrides, top_name, description, chain[0][0])
 
 
 def _validate(origin: str, section: str, key: str, raw: Any) -> Any:
