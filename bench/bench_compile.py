@@ -19,24 +19,13 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from measure import measure  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_RATE = 1000.0
 TARGET_MEMORY_MB = 2048.0
-
-
-def measure(command: list[str], log: Path) -> tuple[float, float]:
-    """Wall time (s) and peak resident memory (MB) of a child process (this process stays small)."""
-    with log.open("wb") as out:
-        start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(process.pid, 0)
-        elapsed = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{command[:3]} failed; see {log}")
-    return elapsed, usage.ru_maxrss / 1024.0
 
 
 def make_ring(path: Path, layers: int) -> None:

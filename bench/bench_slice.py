@@ -28,8 +28,9 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from measure import measure  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,23 +46,6 @@ def ensure_peers() -> None:
     subprocess.run(["apt-get", "update", "-qq"], check=True, env=env)
     subprocess.run(["apt-get", "install", "-y", "-qq", "prusa-slicer", "cura-engine", "cura"], check=True, env=env,
                    stdout=subprocess.DEVNULL)
-
-
-def measure(command: list[str], log: Path) -> tuple[float, float]:
-    """Run a command; return its wall time (s) and peak resident memory (MB).
-
-    The peak comes from wait4's rusage, which also counts what the forking
-    process held, so this script keeps itself small until all runs are done.
-    """
-    with log.open("wb") as out:
-        start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(process.pid, 0)
-        elapsed = time.perf_counter() - start
-    process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode != 0:
-        raise RuntimeError(f"{command[0]} failed ({process.returncode}); see {log}")
-    return elapsed, usage.ru_maxrss / 1024.0
 
 
 def mslice_command(mesh: Path, out: Path) -> list[str]:

@@ -1,0 +1,25 @@
+"""Timing and peak memory of a child process, shared by the bench scripts."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+
+def measure(command: list[str], log: Path) -> tuple[float, float]:
+    """Run a command; return its wall time (s) and peak resident memory (MB).
+
+    The peak comes from wait4's rusage, which also counts what the forking
+    process held, so the calling script keeps itself small until all runs are done.
+    """
+    with log.open("wb") as out:
+        start = time.perf_counter()
+        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(process.pid, 0)
+        elapsed = time.perf_counter() - start
+    code = os.waitstatus_to_exitcode(status)
+    if code != 0:
+        raise RuntimeError(f"{command[0]} failed ({code}); see {log}")
+    return elapsed, usage.ru_maxrss / 1024.0
