@@ -531,27 +531,62 @@ def plan_moves(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSe
     """Every move of one robot printing all ``walls``, from ``home`` back to ``home``."""
     moves: list[Move] = []
     here = home
-    printed = None
     # Polygons approximate the round keep-out from inside; a millimetre more covers the chords.
     grow = kin.keep_out + TRAVEL_MARGIN
+    footprint = _Footprint(settings.bead_width, grow)
     for lw in walls:
         # While printing, the base keeps clear of what is printed and of this layer's walls (which, but for
         # the very first layer, stand on the same walls below).
-        layer_material = material_outline(lw.loops, settings.bead_width)
-        around = layer_material if printed is None else shapely.union(printed, layer_material)
-        printing_blocked = shapely.buffer(around, grow, quad_segs=8) if around is not None else None
-        if printing_blocked is not None:
-            shapely.prepare(printing_blocked)
+        printing_blocked = footprint.blocked_with(lw.loops)
         for loop in lw.loops:
             body = loop_moves(loop, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, printing_blocked)
-            start = entry_pose(body)
-            blocked = shapely.buffer(printed, grow, quad_segs=8) if printed is not None else None
-            moves += travel_moves(lw.layer.index, here, start, blocked, kin, settings, retract=printed is not None)
+            moves += travel_moves(lw.layer.index, here, entry_pose(body), footprint.blocked, kin, settings,
+                                  retract=footprint.blocked is not None)
             moves += body
             here = _pose_after(body[-1])
-            bead = material_outline([loop], settings.bead_width)
-            printed = bead if printed is None else shapely.union(printed, bead)
-    blocked = shapely.buffer(printed, grow, quad_segs=8) if printed is not None else None
+            footprint.add([loop])
     park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), here.phi, here.z)
-    moves += travel_moves(-1, here, park, blocked, kin, settings, retract=True)
+    moves += travel_moves(-1, here, park, footprint.blocked, kin, settings, retract=True)
     return moves
+
+
+class _Footprint:
+    """The floor printed so far, and where the base centre may not go because of it.
+
+    Walls stacked on the same walls below add nothing to the footprint, so new
+    material already covered (within FOOTPRINT_TOLERANCE) is not merged again:
+    polygon unions of long curved walls are the costliest step of planning.
+    """
+
+    def __init__(self, bead_width: float, grow: float):
+        self.bead_width, self.grow = bead_width, grow
+        self.printed = None
+        self.blocked = None
+        self.covered = None
+
+    def _merged(self, loops: Sequence[Loop]):
+        bead = material_outline(loops, self.bead_width)
+        if bead is None or (self.covered is not None and shapely.covers(self.covered, bead)):
+            return self.printed, False
+        return (bead if self.printed is None else shapely.union(self.printed, bead)), True
+
+    def _grown(self, area, distance):
+        grown = shapely.buffer(area, distance, quad_segs=8)
+        shapely.prepare(grown)
+        return grown
+
+    def blocked_with(self, loops: Sequence[Loop]):
+        """Where the base may not go while printing ``loops``: the printed floor and the loops themselves, grown."""
+        area, changed = self._merged(loops)
+        return self._grown(area, self.grow + FOOTPRINT_TOLERANCE) if changed else self.blocked
+
+    def add(self, loops: Sequence[Loop]) -> None:
+        area, changed = self._merged(loops)
+        if changed:
+            self.printed = area
+            self.blocked = self._grown(area, self.grow + FOOTPRINT_TOLERANCE)
+            self.covered = self._grown(area, FOOTPRINT_TOLERANCE)
+
+
+FOOTPRINT_TOLERANCE = 0.05
+"""New walls within this distance (mm) of printed ones add nothing to the footprint; clearances grow by it."""
