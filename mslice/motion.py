@@ -365,9 +365,11 @@ def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, al
     The arc-around from ``alpha_before`` at the start vertex must stay clear too.
     """
     d = np.array([math.cos(direction), math.sin(direction)])
-    for deviation in DEVIATIONS:
+    # Where the start is free, alpha may also go on as it came and blend from there.
+    starts = [None] if alpha_start is not None or alpha_before is None else [None, alpha_before]
+    for deviation, carried in ((dev, c) for c in starts for dev in DEVIATIONS):
         middle = perpendicular + float(deviation)
-        first = middle if alpha_start is None else alpha_start
+        first = alpha_start if alpha_start is not None else (middle if carried is None else carried)
         last = middle if alpha_end is None else alpha_end
         if blocked is not None and alpha_before is not None and not _arc_clear(start, alpha_before, first, kin, blocked):
             continue
@@ -381,9 +383,16 @@ def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, al
             if blocked is None or all(_clear(p, direction, kin, blocked) for p in pieces):
                 return pieces
     x, y = start
+    u = np.linspace(0.0, length, 48)
+    nozzle = start[None, :] + u[:, None] * d[None, :]
+    base = kin.base_for(nozzle, np.full(len(u), perpendicular))
+    inside = shapely.contains_xy(blocked, base[:, 0], base[:, 1])
+    depth = float(shapely.distance(shapely.points(base[inside]), blocked.boundary).max()) if inside.any() else 0.0
+    why = (f"at a right angle to the wall it would come {depth:.1f} mm too close" if depth > 0 else
+           "the arm cannot turn round the corner there without the base crossing them")
     raise MsliceError(
         f"layer {layer} at ({x:.1f}, {y:.1f}) mm: no arm direction keeps the base clear of printed walls along the "
-        f"{length:.1f} mm of wall from there; a longer reach or a smaller clearance may"
+        f"{length:.1f} mm of wall from there (walls of this or lower layers, or another island, stand in its way): {why}"
     )
 
 

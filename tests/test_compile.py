@@ -251,3 +251,14 @@ def test_corner_overprint_passes_are_declared_and_skip_marked_points():
     filament = math.pi * 1.75**2 / 4
     assert total_filament([traj], overprint=True) == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
     assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75), rel=1e-3)
+
+
+def test_a_part_whose_lower_layers_block_the_base_is_refused_with_where():
+    # A cone 240 mm across: near its tip the base would have to stand on the walls of lower layers.
+    layers = []
+    for i in range(40):
+        radius = 120.0 - 3.0 * i
+        layers.append(Layer(index=i, z=0.4 * (i + 1), height=0.4, outline=MultiPolygon([shapely.Point(0, 0).buffer(radius, quad_segs=16)])))
+    walls, _ = plan_walls(layers, bead_width=W, walls=1, seam="rear")
+    with pytest.raises(MsliceError, match=r"^layer \d+ at \(-?\d+\.\d, -?\d+\.\d\) mm: no arm direction keeps the base clear"):
+        compiled(walls)
