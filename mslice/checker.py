@@ -57,6 +57,7 @@ class CheckParams:
     path_tolerance: float
     z_travel: float
     overprint_flow: float = 0.0
+    pressure_advance: float = 0.0
     resolution: dict = field(default_factory=dict)
     """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
 
@@ -267,9 +268,16 @@ def _feed(out, robot, traj, walls, params):
         fed = 0.5 * (traj.feed[1:] + traj.feed[:-1]) * dt
         both = extruding[1:] & extruding[:-1]
         expected = k[1:] * nozzle_step
+        if params.pressure_advance > 0:
+            # The lead adds pressure_advance times the change of nozzle speed (central differences at the samples).
+            speed = np.zeros(len(traj.t))
+            speed[1:-1] = (nozzle_step[1:] + nozzle_step[:-1]) / np.maximum(dt[1:] + dt[:-1], 1e-12)
+            speed[~extruding] = 0.0
+            expected = expected + k[1:] * params.pressure_advance * np.diff(speed)
         error = np.abs(fed - expected)
         # Trapezoids of feed against chords of the path differ by up to jerk * dt^3 / 12 (in nozzle mm).
         allowance = 5.0 * k[1:] * params.limits.max_jerk * dt**3 / 12.0
+        allowance = allowance + k[1:] * params.pressure_advance * params.limits.max_jerk * dt**2
         bad = both & (error > 0.01 * expected + allowance + 1e-4)
         mask = np.zeros(len(traj.t), dtype=bool)
         mask[:-1] = bad

@@ -499,7 +499,10 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     if high > here.z:
         moves.append(Lift(layer, here.base, here.theta, here.phi, kin.reach, here.z, high, -retraction))
     theta, phi = here.theta, here.phi
-    path = free_path(here.base, target.base, blocked)
+    try:
+        path = free_path(here.base, target.base, blocked)
+    except MsliceError as exc:
+        raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     for a, b in zip(path, path[1:]):
         leg = b - a
         distance = float(np.linalg.norm(leg))

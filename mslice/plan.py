@@ -66,6 +66,7 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         filament_diameter=profile.print.filament_diameter,
         path_tolerance=profile.print.path_tolerance,
         overprint_flow=profile.print.overprint_flow,
+        pressure_advance=profile.print.pressure_advance,
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
     )
@@ -108,7 +109,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         moves = plan_moves(walls, kin, settings, home)
         report(f"robot {robot}: timing {len(moves)} moves", 0, 1)
         timed = time_moves(moves, limits)
-        trajectory = sample(timed, 1.0 / profile.robot.sample_rate)
+        trajectory = sample(timed, 1.0 / profile.robot.sample_rate, p.pressure_advance)
         if quantize is not None:
             trajectory = quantize(trajectory)
         plans.append(RobotPlan(robot, timed, trajectory))

@@ -64,6 +64,7 @@ class PrintSettings:
     travel_speed: float = _key(25.0, "mm/s", "Nozzle speed between walls, not extruding.", above=0.0, max=1000.0)
     filament_diameter: float = _key(1.75, "mm", "Diameter of the filament fed to the hotend.", above=0.0, max=10.0)
     filament_density: float = _key(1.24, "g/cm^3", "Density of the material, for the mass estimate.", above=0.0, max=25.0)
+    pressure_advance: float = _key(0.0, "s", "Feed leads nozzle speed by this times its acceleration; 0 for none.", min=0.0, max=2.0)
     retract_length: float = _key(1.0, "mm", "Filament pulled back before a travel.", min=0.0, max=50.0)
     retract_speed: float = _key(30.0, "mm/s", "Filament speed while retracting and priming.", above=0.0, max=500.0)
     nozzle_temperature: float = _key(210.0, "degC", "Hotend temperature.", min=0.0, max=500.0)

@@ -206,8 +206,12 @@ def time_moves(moves: Sequence[Move], limits: Limits) -> TimedMoves:
     return TimedMoves(tuple(moves), starts, profiles)
 
 
-def sample(timed: TimedMoves, dt: float) -> Trajectory:
-    """The robot's state at t = 0, dt, 2 dt, ... and at the very end."""
+def sample(timed: TimedMoves, dt: float, pressure_advance: float = 0.0) -> Trajectory:
+    """The robot's state at t = 0, dt, 2 dt, ... and at the very end.
+
+    While extruding, the feed leads the nozzle speed by ``pressure_advance``
+    (s): feed = k * (speed + pressure_advance * acceleration of the nozzle).
+    """
     total = timed.duration
     ticks = np.arange(0.0, total, dt) if total > 0 else np.zeros(0)
     t = np.append(ticks, total)
@@ -222,13 +226,13 @@ def sample(timed: TimedMoves, dt: float) -> Trajectory:
         rows = slice(bounds[k], bounds[k + 1])
         if bounds[k] == bounds[k + 1]:
             continue
-        u, du, _ = timed.profiles[k].at(t[rows] - timed.starts[k])
+        u, du, ddu = timed.profiles[k].at(t[rows] - timed.starts[k])
         state, rates = move.state(u), move.rates(u)
         for name in ("x", "y", "theta", "phi", "z", "nozzle_x", "nozzle_y"):
             columns[name][rows] = getattr(state, name)
         columns["v"][rows] = rates.v * du
         columns["omega"][rows] = rates.omega * du
-        columns["feed"][rows] = rates.feed * du
+        columns["feed"][rows] = rates.feed * (du + pressure_advance * ddu if move.extruding else du)
         extruding[rows] = 1 if move.extruding else 0
         layer[rows] = move.layer
         motion[rows] = MOTIONS.index(move.kind)

@@ -211,7 +211,9 @@ def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
     try:
         plan = compile_plan(walls_of(part), W, fast, homes=((-1100.0, -800.0, 0.0),))
     except MsliceError as exc:
-        assert "too sharp from that side" in str(exc) or "no free path" in str(exc)
+        reasons = ("too sharp from that side", "no free path", "keeps the base clear", "outside phi_min..phi_max")
+        assert any(reason in str(exc) for reason in reasons), str(exc)
+        assert str(exc).startswith("layer ")
         return
     assert plan.report.ok, plan.report.violations[:3]
 
@@ -262,3 +264,19 @@ def test_a_part_whose_lower_layers_block_the_base_is_refused_with_where():
     walls, _ = plan_walls(layers, bead_width=W, walls=1, seam="rear")
     with pytest.raises(MsliceError, match=r"^layer \d+ at \(-?\d+\.\d, -?\d+\.\d\) mm: no arm direction keeps the base clear"):
         compiled(walls)
+
+
+def test_pressure_advance_leads_the_feed_and_keeps_the_total():
+    walls = walls_of(box(-50, -50, 50, 50))
+    plain = compiled(walls)
+    ahead = compiled(walls, dataclasses.replace(PROTOTYPE, print=dataclasses.replace(PROTOTYPE.print, pressure_advance=0.2)))
+    assert ahead.report.ok, ahead.report.violations[:3]
+    a, b = plain.robots[0].trajectory, ahead.robots[0].trajectory
+    assert np.array_equal(a.t, b.t)
+    printing = a.extruding == 1
+    # While speeding up the feed runs ahead of the plain one, while slowing down behind it.
+    accelerating = printing & (np.gradient(a.v, a.t) > 1.0)
+    braking = printing & (np.gradient(a.v, a.t) < -1.0)
+    assert (b.feed[accelerating] > a.feed[accelerating]).all()
+    assert (b.feed[braking] < a.feed[braking]).all()
+    assert total_filament([b]) == pytest.approx(total_filament([a]), rel=1e-3)
