@@ -96,13 +96,14 @@ def _pose_after(move: Move) -> Pose:
 
 
 def loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
-               theta_hint: float, phi_hint: float, blocked=None) -> list[Move]:
+               theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False) -> list[Move]:
     """The moves that print one loop, with the arm's angles over the whole loop inside its range.
 
-    See :func:`_loop_moves`; this shifts the arm angle by whole turns where
-    that keeps it within ``phi_min`` .. ``phi_max``.
+    See :func:`_loop_moves` (``backwards``: the base drives the loop in
+    reverse, the arm on its other side); this shifts the arm angle by whole
+    turns where that keeps it within ``phi_min`` .. ``phi_max``.
     """
-    moves = _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint, blocked)
+    moves = _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards)
     low, high = _phi_span(moves)
     if low >= kin.phi_min and high <= kin.phi_max:
         return moves
@@ -111,7 +112,8 @@ def loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings:
         x, y = loop.points[0]
         raise MsliceError(f"layer {loop.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
                           f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
-    return _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True)
+    return _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True,
+                       backwards=backwards)
 
 
 def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
@@ -120,7 +122,8 @@ def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
 
 
 def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
-                theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False) -> list[Move]:
+                theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False,
+                backwards: bool = False) -> list[Move]:
     """The moves that print one loop, starting with the nozzle on its seam and the base in place.
 
     The heading starts as near ``theta_hint`` and the arm angle as near
@@ -132,6 +135,8 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
     points = loop.points
     n = len(points)
     side = -1.0 if loop.hole else 1.0  # +1: base on the right of the direction of travel
+    # Driving forwards the arm points across the heading to the wall's side; backwards, the other way.
+    preferred = (-side if backwards else side) * math.pi / 2
     nxt = np.roll(points, -1, axis=0)
     step = nxt - points
     lengths = np.linalg.norm(step, axis=1)
@@ -180,10 +185,10 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
             arc = _print_arc(loop.layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked)
         if arc is not None:
             if alpha is not None:
-                moves += _vertex(loop.layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, side * math.pi / 2)
+                moves += _vertex(loop.layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, preferred)
                 if moves:
                     theta = _pose_after(moves[-1]).theta
-            arc = _turned(arc, theta, side * math.pi / 2)
+            arc = _turned(arc, theta, preferred)
             if abs(arc.theta0 - theta) > ANGLE_EPS and moves:
                 moves.append(Pivot(loop.layer, kin.base_for(points[e], float(arc.alpha_at(0.0)))[0], theta,
                                    arc.theta0 - theta, float(arc.alpha_at(0.0)) - theta, kin.reach, z, compensate=True))
@@ -199,12 +204,12 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
         pieces = _edge_pieces(loop.layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
                               float(perpendicular[e]), end_alpha, alpha, kin, blocked)
         if alpha is not None:
-            moves += _vertex(loop.layer, points[e], alpha, pieces[0][2], theta, kin, z, side * math.pi / 2)
+            moves += _vertex(loop.layer, points[e], alpha, pieces[0][2], theta, kin, z, preferred)
             if moves:
                 theta = _pose_after(moves[-1]).theta
         for start, length, alpha0, alpha1 in pieces:
             line = _print_line(loop.layer, start, float(directions[e]), length, alpha0, alpha1, kin, z, feed, theta,
-                               side * math.pi / 2)
+                               preferred)
             first = float(line.state(np.array([0.0])).theta[0])
             if abs(first - theta) > ANGLE_EPS and moves:
                 moves.append(Pivot(loop.layer, kin.base_for(start, alpha0)[0], theta, first - theta, alpha0 - theta,
@@ -551,15 +556,32 @@ def plan_moves(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSe
         # the very first layer, stand on the same walls below).
         printing_blocked = footprint.blocked_with(lw.loops)
         for loop in lw.loops:
-            body = loop_moves(loop, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, printing_blocked)
-            moves += travel_moves(lw.layer.index, here, entry_pose(body), footprint.blocked, kin, settings,
-                                  retract=footprint.blocked is not None)
+            # Drive the loop forwards or backwards, whichever needs less turning on the way to it.
+            options = []
+            for backwards in (False, True):
+                try:
+                    body = loop_moves(loop, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi,
+                                      printing_blocked, backwards=backwards)
+                except MsliceError:
+                    if backwards and options:
+                        continue
+                    raise
+                travel = travel_moves(lw.layer.index, here, entry_pose(body), footprint.blocked, kin, settings,
+                                      retract=footprint.blocked is not None)
+                options.append((_turning(travel), len(options), travel, body))
+            _, _, travel, body = min(options, key=lambda option: option[:2])
+            moves += travel
             moves += body
             here = _pose_after(body[-1])
             footprint.add([loop])
     park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), here.phi, here.z)
     moves += travel_moves(-1, here, park, footprint.blocked, kin, settings, retract=True)
     return moves
+
+
+def _turning(moves: Sequence[Move]) -> float:
+    """Total angle (rad) the base and arm turn in ``moves``: what makes travel slow."""
+    return sum(m.length for m in moves if isinstance(m, (Pivot, ArmTurn)))
 
 
 class _Footprint:
