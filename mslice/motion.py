@@ -3,19 +3,23 @@
 Each loop is printed with the base on one side of the wall: outside the part
 (the right of an outer loop, the left of a hole loop, reaching across the
 wall). Along a straight piece the arm direction alpha is at a right angle to
-the wall, unless an end of the piece is a corner that bulges away from the
-base: there the base must stand on the corner's bisector, so alpha blends
-towards it. At each vertex the nozzle stands still while the robot changes
-from one piece's state to the next's:
+the wall, turned by up to 60 deg where that keeps the base clear of printed
+walls; where an end of the piece is a corner that bulges away from the base,
+the base must stand on the corner's bisector there, so alpha blends towards
+it. Curved runs of the wall are fitted with circular arcs, along which the
+robot turns rigidly about the arc's centre. At each vertex the nozzle stands
+still while the robot changes from one piece's state to the next's:
 
 - a corner bulging towards the base: arc-around (alpha sweeps, base circles);
 - a corner bulging away: pivot with rotation compensation, at the bisector,
   where the base can come no closer to the walls than reach * cos(turn / 2);
-- between, pivots align the heading wherever the next primitive needs it.
+- between, pivots align the heading wherever the next primitive needs it;
+- optionally, at sharp corners, overprint passes back and forth along the wall.
 
 Between loops the nozzle lifts (retracting), the base drives a shortest path
 through free floor (outside all printed material grown by the base radius and
-clearance), and the nozzle lowers again (priming).
+clearance), and the nozzle lowers again (priming). Each loop is driven
+forwards or backwards, whichever needs less turning to reach.
 """
 
 from __future__ import annotations
