@@ -16,6 +16,9 @@ checked here:
 5. Filament feed is proportional to nozzle speed while extruding (in
    overprint passes by ``overprint_flow`` of that) and zero on other motion
    (lifts may retract and prime); the total matches the design.
+6. The shapes of any two robots (base disc, arm capsule) keep at least the
+   fleet's safety distance at every instant; a robot whose schedule has
+   ended stays where it stopped.
 8. The nozzle never moves through material standing higher than its tip.
 """
 
@@ -39,6 +42,7 @@ NAMES = {
     3: "limits",
     4: "no sideways motion",
     5: "feed proportional to nozzle speed",
+    6: "robots keep the safety distance",
     8: "nozzle never through material",
 }
 
@@ -58,6 +62,7 @@ class CheckParams:
     z_travel: float
     overprint_flow: float = 0.0
     pressure_advance: float = 0.0
+    safety_distance: float = 0.0
     resolution: dict = field(default_factory=dict)
     """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
 
@@ -119,13 +124,16 @@ class _Collector:
 
 
 def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams) -> CheckReport:
-    """Verify invariants 1-5 and 8 on the sampled trajectories of all robots."""
+    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots."""
     out = _Collector()
     for robot, traj in enumerate(trajectories, start=1):
         _path(out, robot, traj, walls, params)
         _limits(out, robot, traj, params)
         _sideways(out, robot, traj)
         _feed(out, robot, traj, walls, params)
+    for first in range(len(trajectories)):
+        for second in range(first + 1, len(trajectories)):
+            _separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params)
     material = _material(trajectories)
     for robot, traj in enumerate(trajectories, start=1):
         _clearance(out, robot, traj, material, params)
@@ -409,3 +417,46 @@ def _through(out, robot, traj, material, params):
     mask[below[sample]] = True
     np.maximum.at(excess, below[sample], material.top[piece] - z[sample])
     out.add(8, robot, traj, mask, excess, "mm", "nozzle below the top of printed material it is over")
+
+
+def _held(traj: Trajectory, n: int) -> dict[str, np.ndarray]:
+    """Pose columns of ``traj`` over n samples of the shared clock, the last pose held after its end."""
+    rows = np.minimum(np.arange(n), len(traj.t) - 1)
+    return {name: getattr(traj, name)[rows] for name in ("x", "y", "theta", "phi")}
+
+
+def _point_segment(p, a, b):
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def _segment_segment(a, b, c, d):
+    """Least distance between segments ab and cd, row by row (they cross: zero)."""
+    def orient(p, q, r):
+        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
+
+    crossing = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
+    least = np.minimum.reduce([_point_segment(a, c, d), _point_segment(b, c, d), _point_segment(c, a, b), _point_segment(d, a, b)])
+    return np.where(crossing, 0.0, least)
+
+
+def _separation(out, first, second, one: Trajectory, other: Trajectory, params):
+    """Invariant 6 for one pair of robots, sample by sample of the shared clock."""
+    kin = params.kinematics
+    n = max(len(one.t), len(other.t))
+    a, b = _held(one, n), _held(other, n)
+    ca, cb = np.column_stack([a["x"], a["y"]]), np.column_stack([b["x"], b["y"]])
+    ja, na = kin.arm_segments(a["x"], a["y"], a["theta"], a["phi"])
+    jb, nb = kin.arm_segments(b["x"], b["y"], b["theta"], b["phi"])
+    base, arm = kin.base_radius, 0.5 * kin.arm_width
+    gap = np.minimum.reduce([
+        np.linalg.norm(ca - cb, axis=1) - 2 * base,
+        _point_segment(ca, jb, nb) - base - arm,
+        _point_segment(cb, ja, na) - base - arm,
+        _segment_segment(ja, na, jb, nb) - 2 * arm,
+    ])
+    shortfall = params.safety_distance - gap
+    longer = one if len(one.t) >= len(other.t) else other
+    rows = shortfall > 1e-6
+    out.add(6, first, longer, rows, shortfall, "mm", f"robots {first} and {second} closer than the safety distance")

@@ -32,6 +32,7 @@ class DiffDriveArm:
     reach: float
     phi_min: float
     phi_max: float
+    arm_width: float = 0.0
 
     def nozzle(self, x, y, theta, phi) -> np.ndarray:
         """Nozzle positions (n, 2) for base poses and arm angles (arrays of n)."""
@@ -61,6 +62,19 @@ class DiffDriveArm:
         v, omega = np.asarray(v, dtype=np.float64), np.asarray(omega, dtype=np.float64)
         return v - half * omega, v + half * omega
 
+    def arm_segments(self, x, y, theta, phi) -> tuple[np.ndarray, np.ndarray]:
+        """The arm as a segment from its joint to the nozzle, for each pose: two (n, 2) arrays.
+
+        With the base a disc of ``base_radius`` around (x, y), the arm a capsule
+        of half ``arm_width`` around this segment, these are the robot's shapes
+        for checks between robots.
+        """
+        x, y, theta = (np.asarray(a, dtype=np.float64) for a in (x, y, theta))
+        c, s = np.cos(theta), np.sin(theta)
+        px, py = self.pivot
+        joint = np.column_stack([x + c * px - s * py, y + s * px + c * py])
+        return joint, self.nozzle(x, y, theta, phi)
+
     @property
     def keep_out(self) -> float:
         """Least distance from the base centre to any printed material's edge."""
@@ -83,5 +97,6 @@ def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
             reach=robot.arm_reach,
             phi_min=robot.phi_min,
             phi_max=robot.phi_max,
+            arm_width=robot.arm_width,
         )
     raise MsliceError(f"[robot] kind '{robot.kind}' has no kinematics")

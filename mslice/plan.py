@@ -67,6 +67,7 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         path_tolerance=profile.print.path_tolerance,
         overprint_flow=profile.print.overprint_flow,
         pressure_advance=profile.print.pressure_advance,
+        safety_distance=profile.fleet.safety_distance,
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
     )

@@ -82,6 +82,7 @@ class RobotSettings:
     wheel_separation: float = _key(160.0, "mm", "Distance between the two drive wheels.", above=0.0, max=5000.0)
     arm_pivot: tuple[float, float] = _key((0.0, 0.0), "mm", "Arm joint position [x, y] in the robot frame (x forward).")
     arm_reach: float = _key(200.0, "mm", "Horizontal distance from the arm joint to the nozzle.", above=0.0, max=10000.0)
+    arm_width: float = _key(40.0, "mm", "Width of the arm from joint to nozzle, for checks between robots.", min=0.0, max=1000.0)
     phi_min: float = _key(-2 * math.pi, "rad", "Lowest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
     phi_max: float = _key(2 * math.pi, "rad", "Highest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
     max_arm_rate: float = _key(0.5, "rad/s", "Fastest arm joint rotation.", above=0.0, max=100.0)

@@ -280,3 +280,37 @@ def test_pressure_advance_leads_the_feed_and_keeps_the_total():
     assert (b.feed[accelerating] > a.feed[accelerating]).all()
     assert (b.feed[braking] < a.feed[braking]).all()
     assert total_filament([b]) == pytest.approx(total_filament([a]), rel=1e-3)
+
+
+def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
+    """A synthetic schedule: a robot driving straight from x0 to x1 at height y, arm across its heading."""
+    from mslice.timing import Trajectory
+
+    t = np.arange(0.0, seconds + dt / 2, dt)
+    n = len(t)
+    x = np.linspace(x0, x1, n)
+    phi = np.full(n, math.pi / 2)
+    nozzle = np.column_stack([x + REACH * np.cos(theta + phi), y + REACH * np.sin(theta + phi)])
+    zeros = np.zeros(n)
+    return Trajectory(t=t, x=x, y=np.full(n, y), theta=np.full(n, theta), v=np.full(n, (x1 - x0) / seconds), omega=zeros,
+                      phi=phi, z=np.full(n, 5.0), nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1], feed=zeros,
+                      extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, MOTIONS.index("travel"), dtype=np.int8),
+                      move=np.zeros(n, dtype=np.int64))
+
+
+def test_the_checker_finds_robots_that_come_too_close():
+    from mslice.checker import check_plan
+    from mslice.plan import check_params
+
+    params = check_params(PROTOTYPE, W)
+    walls = walls_of(box(-50, -50, 50, 50))
+    # Head-on along y = -600: the bases (radius 105) meet, 50 mm safety; arms point away (+y for the first, -y for the other).
+    one, other = _driving(-600.0, 0.0, -600.0, 0.0), _driving(600.0, 0.0, -600.0, math.pi)
+    found = [v for v in check_plan([one, other], walls, params).violations if v.invariant == 6]
+    assert found
+    # Centres approach at 60 mm/s from 1200 mm apart; trouble starts when they are 2 * 105 + 50 = 260 mm apart.
+    assert found[0].t == pytest.approx((1200 - 260) / 60.0, abs=0.05)
+    assert "robots 1 and 2 closer than the safety distance" in str(found[0])
+    # The same drive 700 mm apart sideways, arms pointing away from each other: no trouble.
+    far = _driving(600.0, 0.0, 100.0, math.pi)
+    assert not [v for v in check_plan([one, far], walls, params).violations if v.invariant == 6]
