@@ -209,7 +209,7 @@ def _seam_base(mode, ring, wall, hole, layer, serial, seed, previous, position) 
         if same:
             target = min(same, key=lambda p: float(np.min(np.linalg.norm(ring - p, axis=1))))
             return _project(ring, target)[0]
-        return _best_corner(ring)
+        return _best_corner(ring, position if serial > 0 else None)
     raise ValueError(f"unknown seam mode {mode!r}")
 
 
@@ -220,8 +220,11 @@ def _rear(ring: np.ndarray) -> np.ndarray:
     return _project(ring, behind)[0]
 
 
-def _best_corner(ring: np.ndarray) -> np.ndarray:
-    """Sharpest concave corner (solid on the left, so a right turn), else sharpest convex, else rear."""
+def _best_corner(ring: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
+    """Sharpest concave corner (solid on the left, so a right turn), else sharpest convex, else rear.
+
+    Of equally sharp corners: the one nearest ``near`` (where the nozzle is), or else the rear-most.
+    """
     before = ring - np.roll(ring, 1, axis=0)
     after = np.roll(ring, -1, axis=0) - ring
     turn = np.arctan2(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0], np.einsum("ij,ij->i", before, after))
@@ -229,6 +232,8 @@ def _best_corner(ring: np.ndarray) -> np.ndarray:
     for score in (-turn, turn):
         if score.max() > CORNER_ANGLE:
             corners = ring[score == score.max()]
+            if near is not None:
+                return corners[int(np.argmin(np.round(np.linalg.norm(corners - near, axis=1), 6)))]
             return corners[int(np.argmax(corners[:, 1] - 1e-6 * np.abs(corners[:, 0] - corners[:, 0].mean())))]
     return _rear(ring)
 
