@@ -249,6 +249,76 @@ def check_command(jobdir, quiet):
         click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(trajectories)} robot(s)")
 
 
+@main.group("projector")
+def projector_group():
+    """The ceiling projector: the floor-to-pixel mapping."""
+
+
+@projector_group.command("fit")
+@click.option("-p", "--profile", "profile_name", default="prototype", show_default=True, help="Profile with the projector.")
+@click.option("--corners", metavar="X,Y;X,Y;X,Y;X,Y", help="Measured floor positions (mm) of the image corners: "
+              "top-left, top-right, bottom-right, bottom-left [default: the profile's floor_corners].")
+@reports_errors
+def projector_fit(profile_name, corners):
+    """Fit the homography from the floor positions of the image's four corners; print it and the pixel size.
+
+    \b
+    $ mslice projector fit --corners "-1220,910;1220,910;1220,-910;-1220,-910"
+    """
+    from .profile import load_profile
+    from .projector import fit_homography
+
+    profile = load_profile(profile_name)
+    if corners is None:
+        points = profile.projector.floor_corners
+    else:
+        points = [_numbers(part.strip(), (2,), "four X,Y corners in mm separated by ';'") for part in corners.split(";")]
+        if len(points) != 4:
+            raise click.BadParameter(f"expected four corners, got {len(points)}", param_hint="--corners")
+    homography = fit_homography(points, profile.projector.resolution)
+    smallest, mean, largest = homography.pixel_size(profile.projector.resolution)
+    rows = ", ".join("[" + ", ".join(f"{v:.10g}" for v in row) + "]" for row in homography.matrix)
+    click.echo(f"homography = [{rows}]")
+    click.echo(f"# one pixel covers {mean:.3f} mm of floor ({smallest:.3f} to {largest:.3f} mm over the image)")
+
+
+@main.command("calib-pattern")
+@click.option("-p", "--profile", "profile_name", default="prototype", show_default=True, help="Profile with the projector.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("calibration"), show_default=True,
+              help="Path prefix: writes PREFIX.png and PREFIX.csv.")
+@click.option("--dots", type=int, default=10000, show_default=True, help="Number of dots.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the dots' places and colours.")
+@click.option("--radius", type=float, default=2.0, show_default=True, help="Dot radius in projector pixels.")
+@reports_errors
+def calib_pattern(profile_name, output, dots, seed, radius):
+    """Write a calibration pattern: random coloured dots over the projected floor, and where each one is.
+
+    \b
+    $ mslice calib-pattern -o calibration --dots 10000 --seed 0
+    """
+    import io
+
+    from matplotlib.image import imsave
+
+    from .jobdir import write_file
+    from .profile import load_profile
+    from .projector import calibration_pattern, homography_for, render_dots
+
+    if not radius > 0:
+        raise click.BadParameter(f"must be positive, got {radius}", param_hint="--radius")
+    profile = load_profile(profile_name)
+    resolution = profile.projector.resolution
+    pattern = calibration_pattern(homography_for(profile.projector), resolution, dots=dots, seed=seed, radius=radius)
+    buffer = io.BytesIO()
+    imsave(buffer, render_dots(pattern, resolution), format="png", metadata={"Software": "mslice"})
+    lines = ["dot,floor_x,floor_y,pixel_x,pixel_y,red,green,blue"]
+    lines += [f"{i},{fx:.4f},{fy:.4f},{u:.4f},{v:.4f},{r},{g},{b}"
+              for i, ((fx, fy), (u, v), (r, g, b)) in enumerate(zip(pattern.floor, pattern.pixels, pattern.colours.tolist()))]
+    write_file(output.with_name(output.name + ".csv"), ("\n".join(lines) + "\n").encode("ascii"))
+    write_file(output.with_name(output.name + ".png"), buffer.getvalue())
+    click.echo(f"mslice: wrote {output}.png and {output}.csv: {dots} dots", err=True)
+
+
 @main.group("profiles", invoke_without_command=True)
 @click.pass_context
 def profiles_group(ctx):

@@ -80,6 +80,22 @@ def write_job_dir(target: Path, files: Mapping[str, "bytes | Callable[[BinaryIO]
         shutil.rmtree(retired, ignore_errors=True)
 
 
+def write_file(path: Path, data: bytes) -> None:
+    """Write one file whole or not at all: into a temporary file beside it, then renamed."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(handle, "wb") as out:
+            out.write(data)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except OSError as exc:
+        if "temporary" in locals() and os.path.exists(temporary):
+            os.unlink(temporary)
+        raise MsliceError(f"{path}: cannot write: {exc.strerror}") from None
+
+
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
     """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm."""
     layers = []

@@ -107,6 +107,9 @@ class ProjectorSettings:
 
     resolution: tuple[int, int] = _key((800, 600), "px", "Image size [width, height].")
     frame_rate: float = _key(30.0, "Hz", "Frames per second the projector plays.", above=0.0, max=1000.0)
+    homography: tuple[tuple[float, float, float], ...] = _key(
+        (), "", "Floor (mm) to pixel matrix, 3 rows of 3; empty: fitted to floor_corners."
+    )
     floor_corners: tuple[tuple[float, float], ...] = _key(
         ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
         "mm",

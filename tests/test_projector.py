@@ -1,0 +1,87 @@
+"""The projector: homography fitted from measured corners, and the calibration pattern."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from matplotlib.image import imread
+
+from mslice.cli import main
+from mslice.errors import MsliceError
+from mslice.profile import load_profile
+from mslice.projector import Homography, calibration_pattern, fit_homography, homography_for
+
+RESOLUTION = (800, 600)
+
+
+def test_fit_from_four_corners_reproduces_a_known_projection():
+    # A projector tilted over the floor: a real perspective, not just scale and shift.
+    known = Homography(np.array([[0.31, 0.02, 410.0], [0.015, -0.34, 290.0], [2e-5, -3e-5, 1.0]]))
+    image_corners = np.array([[0.0, 0.0], [800.0, 0.0], [800.0, 600.0], [0.0, 600.0]])
+    floor_corners = known.to_floor(image_corners)
+    fitted = fit_homography(floor_corners, RESOLUTION)
+    rng = np.random.default_rng(3)
+    floor = known.to_floor(np.column_stack([rng.uniform(0, 800, 500), rng.uniform(0, 600, 500)]))
+    assert np.abs(fitted.to_pixels(floor) - known.to_pixels(floor)).max() < 1e-6
+    assert np.abs(fitted.to_floor(fitted.to_pixels(floor)) - floor).max() < 1e-6
+
+
+def test_prototype_floor_maps_to_the_whole_image():
+    projector = load_profile("prototype").projector
+    h = homography_for(projector)
+    corners = h.to_pixels(projector.floor_corners)
+    assert corners == pytest.approx(np.array([[0, 0], [800, 0], [800, 600], [0, 600]]), abs=1e-6)
+    smallest, mean, largest = h.pixel_size(RESOLUTION)
+    assert smallest == pytest.approx(1820 / 600, rel=1e-6) and largest == pytest.approx(2440 / 800, rel=1e-6)
+
+
+@pytest.mark.parametrize("corners, message", [
+    ([(0, 0), (100, 0), (200, 0), (0, 100)], "do not define a projection"),
+    ([(0, 0), (100, 100), (100, 0), (0, 100)], "in order round the image"),
+])
+def test_bad_corners_are_refused(corners, message):
+    with pytest.raises(MsliceError, match=message):
+        fit_homography(corners, RESOLUTION)
+
+
+def test_projector_fit_command():
+    result = CliRunner().invoke(main, ["projector", "fit", "--corners", "-1000,800;1000,800;1000,-700;-1000,-700"])
+    assert result.exit_code == 0, result.output
+    first = result.stdout.splitlines()[0]
+    assert first.startswith("homography = [[0.4")
+    assert "one pixel covers" in result.stdout
+    bad = CliRunner().invoke(main, ["projector", "fit", "--corners", "0,0;1,1"])
+    assert bad.exit_code == 2 and "expected four corners" in bad.output
+
+
+def test_calibration_pattern_dots_are_where_the_file_says(tmp_path):
+    prefix = tmp_path / "calib"
+    result = CliRunner().invoke(main, ["calib-pattern", "-o", str(prefix), "--dots", "2000", "--seed", "7"])
+    assert result.exit_code == 0, result.output
+    rows = np.loadtxt(tmp_path / "calib.csv", delimiter=",", skiprows=1)
+    assert len(rows) == 2000
+    image = np.round(imread(tmp_path / "calib.png")[:, :, :3] * 255).astype(int)
+    assert image.shape == (600, 800, 3)
+    floor, pixels, colours = rows[:, 1:3], rows[:, 3:5], rows[:, 5:8].astype(int)
+    h = homography_for(load_profile("prototype").projector)
+    assert np.abs(h.to_pixels(floor) - pixels).max() < 1e-3
+    # Each dot's centre pixel shows its colour, unless a later dot painted over it.
+    for i in range(len(rows)):
+        u, v = np.floor(pixels[i]).astype(int)
+        shown = image[v, u]
+        if not np.array_equal(shown, colours[i]):
+            later = np.flatnonzero(np.hypot(*(pixels[i + 1:] - pixels[i]).T) < 2 * 2.0 + 2) + i + 1
+            assert any(np.array_equal(shown, colours[j]) for j in later), i
+    again = tmp_path / "again"
+    CliRunner().invoke(main, ["calib-pattern", "-o", str(again), "--dots", "2000", "--seed", "7"])
+    assert (tmp_path / "again.png").read_bytes() == (tmp_path / "calib.png").read_bytes()
+    assert (tmp_path / "again.csv").read_bytes() == (tmp_path / "calib.csv").read_bytes()
+
+
+def test_calibration_pattern_is_seeded():
+    h = homography_for(load_profile("prototype").projector)
+    a = calibration_pattern(h, RESOLUTION, dots=100, seed=1)
+    b = calibration_pattern(h, RESOLUTION, dots=100, seed=2)
+    assert not np.allclose(a.pixels, b.pixels)
+    assert ((a.pixels > 0) & (a.pixels < [800, 600])).all()
