@@ -141,7 +141,7 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
     for robot in plan.robots:
         name = f"robot{robot.robot}"
         entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
-                 **robot_summary(robot, walls, profile)}
+                 **robot_summary(robot, profile)}
         files[entry["schedule"]] = schedule_csv(robot.trajectory)
         files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
         if previews:

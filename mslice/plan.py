@@ -120,7 +120,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     return Plan(tuple(plans), verdict, params)
 
 
-def robot_summary(plan: RobotPlan, walls: Sequence[LayerWalls], profile: Profile) -> dict:
+def robot_summary(plan: RobotPlan, profile: Profile) -> dict:
     """Per-robot numbers for job.json."""
     traj = plan.trajectory
     filament = total_filament([traj])
