@@ -119,18 +119,24 @@ def _coords(points) -> list[list[float]]:
     return np.round(np.asarray(points, dtype=np.float64), 6).tolist()
 
 
+def _read_document(path: Path, fmt: str, what: str, missing: str) -> dict:
+    """A JSON file of ours: parsed, its format and version checked; errors name the file."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MsliceError(missing) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MsliceError(f"{path}: cannot read {what}: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        raise MsliceError(f"{path}: not an mslice {what} file")
+    if data.get("version") != FORMAT_VERSION:
+        raise MsliceError(f"{path}: {what} format version {data.get('version')!r}, this mslice reads {FORMAT_VERSION}")
+    return data
+
+
 def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
     """Read ``walls.json`` back: the layers with their loops, and the bead width."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MsliceError(f"{path}: cannot read walls: {exc}") from None
-    if not isinstance(data, dict) or data.get("format") != WALLS_FORMAT:
-        raise MsliceError(f"{path}: not an mslice walls file")
-    if data.get("version") != FORMAT_VERSION:
-        raise MsliceError(f"{path}: walls format version {data.get('version')!r}, this mslice reads {FORMAT_VERSION}")
+    data = _read_document(Path(path), WALLS_FORMAT, "walls", f"{path}: no such file")
     try:
         walls = []
         for entry in data["layers"]:
@@ -226,17 +232,8 @@ def read_schedule(path: Path) -> Trajectory:
 def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[str, bytes]]:
     """A job directory's ``job.json``, its walls, bead width, and the bytes of the files slicing wrote."""
     jobdir = Path(jobdir)
-    path = jobdir / "job.json"
-    try:
-        job = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MsliceError(f"{jobdir}: not a job directory (no job.json); make one with mslice slice") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MsliceError(f"{path}: cannot read: {exc}") from None
-    if not isinstance(job, dict) or job.get("format") != JOB_FORMAT:
-        raise MsliceError(f"{path}: not an mslice job file")
-    if job.get("version") != FORMAT_VERSION:
-        raise MsliceError(f"{path}: job format version {job.get('version')!r}, this mslice reads {FORMAT_VERSION}")
+    job = _read_document(jobdir / "job.json", JOB_FORMAT, "job",
+                         f"{jobdir}: not a job directory (no job.json); make one with mslice slice")
     walls, bead = read_walls(jobdir / "walls.json")
     kept = {}
     for name in job.get("slice_files", job.get("files", [])):
