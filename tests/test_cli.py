@@ -327,3 +327,18 @@ def test_split_refuses_bad_requests(cuboid_plan, tmp_path):
                                        "--set", "robot.clearance=50"])
     assert result.exit_code == 1
     assert {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)} == before
+
+
+def test_split_refuses_damaged_job_files(tmp_path):
+    out = tmp_path / "c.job"
+    assert run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--no-previews").exit_code == 0
+    job = json.loads((out / "job.json").read_text())
+    (out / "job.json").write_text(json.dumps(dict(job, version=99)))
+    result = CliRunner().invoke(main, ["split", str(out)])
+    assert result.exit_code == 1 and "job format version 99, this mslice reads 1" in result.stderr
+    (out / "job.json").write_text(json.dumps(job))
+    (out / "walls.json").write_text("{not json")
+    result = CliRunner().invoke(main, ["split", str(out)])
+    assert result.exit_code == 1 and "walls.json: cannot read walls" in result.stderr
+    result = CliRunner().invoke(main, ["check", str(out)])
+    assert result.exit_code == 1
