@@ -19,6 +19,9 @@ checked here:
 6. The shapes of any two robots (base disc, arm capsule) keep at least the
    fleet's safety distance at every instant; a robot whose schedule has
    ended stays where it stopped.
+7. Each robot's pattern track is its schedule's base pose at the same
+   instant through the homography (within half a pixel); no pattern dot ever
+   leaves the projected image or falls on a robot's base or arm.
 8. The nozzle never moves through material standing higher than its tip.
 """
 
@@ -33,6 +36,8 @@ import shapely
 
 from .bead import bead_area
 from .kinematics import DiffDriveArm
+from .pattern import Track, base_pose_at, dots_on_floor, pattern_pose
+from .projector import Homography
 from .timing import MOTIONS, Limits, Trajectory
 from .walls import LayerWalls
 
@@ -43,6 +48,7 @@ NAMES = {
     4: "no sideways motion",
     5: "feed proportional to nozzle speed",
     6: "robots keep the safety distance",
+    7: "patterns on the shared clock, in the image, off the robots",
     8: "nozzle never through material",
 }
 
@@ -123,9 +129,23 @@ class _Collector:
                                              float(excess[i]), unit, detail))
 
 
-def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams) -> CheckReport:
-    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots."""
+@dataclass(frozen=True, eq=False)
+class PatternParams:
+    """What invariant 7 needs: the projector and the servo pattern, in house units."""
+
+    homography: Homography
+    resolution: tuple[int, int]
+    layout: np.ndarray
+    offset: tuple[float, float]
+    dot_size: float
+
+
+def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
+               tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None) -> CheckReport:
+    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 given their pattern tracks."""
     out = _Collector()
+    if tracks is not None and pattern is not None:
+        _patterns(out, trajectories, tracks, params, pattern)
     for robot, traj in enumerate(trajectories, start=1):
         _path(out, robot, traj, walls, params)
         _limits(out, robot, traj, params)
@@ -460,3 +480,75 @@ def _separation(out, first, second, one: Trajectory, other: Trajectory, params):
     longer = one if len(one.t) >= len(other.t) else other
     rows = shortfall > 1e-6
     out.add(6, first, longer, rows, shortfall, "mm", f"robots {first} and {second} closer than the safety distance")
+
+
+FRAME_CHUNK = 100_000
+"""Frames checked at once for invariant 7 (bounds the memory of long prints)."""
+
+
+def _frame_violation(out, robot, t, x, y, amount, unit, detail, count):
+    out.counts[7] = out.counts.get(7, 0) + count
+    if sum(1 for v in out.violations if v.invariant == 7 and v.robot == robot) < KEEP:
+        out.violations.append(Violation(7, robot, float(t), float(x), float(y), float(amount), unit, detail))
+
+
+def _patterns(out, trajectories, tracks, params, pattern):
+    """Invariant 7: tracks follow the schedules; dots stay in the image and off every robot."""
+    kin = params.kinematics
+    width, height = pattern.resolution
+    radius = 0.5 * pattern.dot_size
+    for robot, (traj, track) in enumerate(zip(trajectories, tracks), start=1):
+        x, y, theta = base_pose_at(traj, track.t)
+        centre, heading = pattern_pose(x, y, theta, pattern.offset)
+        expected = pattern.homography.to_pixels(centre)
+        miss = np.hypot(expected[:, 0] - track.u, expected[:, 1] - track.v)
+        off = np.flatnonzero(miss > 0.5)
+        if len(off):
+            i = off[0]
+            _frame_violation(out, robot, track.t[i], track.x[i], track.y[i], miss[i] - 0.5, "px",
+                             f"pattern frame {int(track.frame[i])} is off the schedule's pose", len(off))
+        turned = np.abs(np.angle(np.exp(1j * (heading - track.theta))))
+        if (turned > 1e-3).any():
+            i = int(np.argmax(turned > 1e-3))
+            _frame_violation(out, robot, track.t[i], track.x[i], track.y[i], turned[i], "rad",
+                             f"pattern frame {int(track.frame[i])} turned from the schedule's heading", int((turned > 1e-3).sum()))
+    for start in range(0, max((len(tr.t) for tr in tracks), default=0), FRAME_CHUNK):
+        _pattern_chunk(out, trajectories, tracks, params, pattern, slice(start, start + FRAME_CHUNK), kin, width, height, radius)
+
+
+def _pattern_chunk(out, trajectories, tracks, params, pattern, rows, kin, width, height, radius):
+    poses = []
+    for traj, track in zip(trajectories, tracks):
+        t = track.t[rows]
+        x, y, theta = base_pose_at(traj, t)
+        phi = np.interp(np.clip(t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
+        joint, nozzle = kin.arm_segments(x, y, theta, phi)
+        poses.append((np.column_stack([x, y]), joint, nozzle))
+    for robot, track in enumerate(tracks, start=1):
+        part = Track(*(getattr(track, f)[rows] for f in ("frame", "t", "x", "y", "theta", "u", "v", "angle")))
+        if len(part.t) == 0:
+            continue
+        dots = dots_on_floor(part, pattern.layout)
+        frames, count = dots.shape[:2]
+        flat = dots.reshape(-1, 2)
+        pixels = pattern.homography.to_pixels(flat)
+        # A dot's radius in pixels, from the local scale of the mapping.
+        scale = np.linalg.norm(pattern.homography.to_pixels(flat + [radius, 0.0]) - pixels, axis=1)
+        outside = np.maximum.reduce([scale - pixels[:, 0], pixels[:, 0] + scale - width, scale - pixels[:, 1],
+                                     pixels[:, 1] + scale - height])
+        bad = np.flatnonzero(outside > 0)
+        if len(bad):
+            i = bad[0]
+            u, v = pixels[i]
+            _frame_violation(out, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
+                             f"a pattern dot leaves the projected image (at pixel {u:.1f}, {v:.1f})", len(bad))
+        for other, (base, joint, nozzle) in enumerate(poses, start=1):
+            base, joint, nozzle = (np.repeat(a, count, axis=0) for a in (base, joint, nozzle))
+            on_base = np.linalg.norm(flat - base, axis=1) - kin.base_radius - radius
+            on_arm = _point_segment(flat, joint, nozzle) - 0.5 * kin.arm_width - radius
+            covered = np.flatnonzero(np.minimum(on_base, on_arm) < 0)
+            if len(covered):
+                i = covered[0]
+                whose = "its own" if other == robot else f"robot {other}'s"
+                _frame_violation(out, robot, part.t[i // count], flat[i, 0], flat[i, 1], -min(on_base[i], on_arm[i]), "mm",
+                                 f"a pattern dot falls on {whose} body", len(covered))

@@ -231,8 +231,8 @@ def check_command(jobdir, quiet):
     $ mslice check examples/sword.job
     """
     from .checker import check_plan
-    from .jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule
-    from .plan import check_params
+    from .jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule, read_track
+    from .plan import check_params, pattern_params
     from .profile import profile_from_dict
 
     job, walls, bead, _ = read_job(jobdir)
@@ -240,7 +240,9 @@ def check_command(jobdir, quiet):
         raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
-    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION))
+    tracks = [read_track(jobdir / entry["pattern"]) for entry in job["robots"]]
+    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION), tracks,
+                        pattern_params(profile))
     for violation in report.violations:
         click.echo(str(violation))
     if not report.ok:

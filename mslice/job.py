@@ -129,7 +129,8 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
     """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated."""
     from . import preview
     from .gcode import robot_gcode
-    from .jobdir import schedule_csv
+    from .jobdir import schedule_csv, track_csv
+    from .pattern import robot_colour
     from .plan import robot_summary
 
     files = {name: data for name, data in slice_files.items() if name != "job.json"}
@@ -141,8 +142,10 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
     for robot in plan.robots:
         name = f"robot{robot.robot}"
         entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
+                 "pattern": f"{name}.pattern.csv", "pattern_colour": list(robot_colour(robot.robot, len(plan.robots))),
                  **robot_summary(robot, profile)}
         files[entry["schedule"]] = schedule_csv(robot.trajectory)
+        files[entry["pattern"]] = track_csv(robot.track)
         files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
         if previews:
             entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
@@ -157,6 +160,7 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
         "robot_count": len(plan.robots),
         "makespan": round(plan.makespan, 3),
         "sample_rate": profile.robot.sample_rate,
+        "frame_rate": profile.projector.frame_rate,
         "check": plan.report.summary(),
     }
     updated["files"] = sorted(set(files) | {"job.json"})

@@ -26,6 +26,7 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from .errors import MsliceError
 from .slicing import Layer
+from .pattern import Track
 from .timing import MOTIONS, Trajectory
 from .walls import LayerWalls, Loop
 
@@ -242,3 +243,38 @@ def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[st
         except OSError as exc:
             raise MsliceError(f"{jobdir / name}: cannot read: {exc.strerror}") from None
     return job, walls, bead, kept
+
+
+TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u", 4), ("v", 4), ("angle", 7))
+"""Pattern track columns and their decimals."""
+
+
+def track_csv(track: Track) -> Callable[[BinaryIO], None]:
+    """``robotN.pattern.csv``: a header row, then one row per projector frame."""
+    fmt = ",".join("%d" if digits == 0 else f"%.{digits}f" for _, digits in TRACK_COLUMNS)
+
+    def write(out: BinaryIO, block: int = 65536) -> None:
+        out.write((",".join(name for name, _ in TRACK_COLUMNS) + "\n").encode("ascii"))
+        for start in range(0, len(track.t), block):
+            rows = slice(start, start + block)
+            columns = [(np.round(getattr(track, name)[rows], digits) + 0.0).tolist() if digits else
+                       getattr(track, name)[rows].tolist() for name, digits in TRACK_COLUMNS]
+            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
+
+    return write
+
+
+def read_track(path: Path) -> Track:
+    """Read ``robotN.pattern.csv`` back."""
+    names = [name for name, _ in TRACK_COLUMNS]
+    try:
+        with open(path, encoding="ascii") as f:
+            header = f.readline().strip().split(",")
+        if header != names:
+            raise MsliceError(f"{path}: not an mslice pattern track")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except FileNotFoundError:
+        raise MsliceError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise MsliceError(f"{path}: cannot read the pattern track: {exc}") from None
+    return Track(*(data[:, i].astype(np.int64) if i == 0 else data[:, i] for i in range(len(names))))

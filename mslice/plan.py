@@ -15,11 +15,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .checker import CheckParams, CheckReport, check_plan, total_filament
+from .checker import CheckParams, CheckReport, PatternParams, check_plan, total_filament
 from .errors import MsliceError
 from .kinematics import kinematics_for
 from .motion import Pose, PrintSettingsForMotion, plan_moves
 from .moves import Drive
+from .pattern import Track, dot_layout, pattern_track
+from .projector import homography_for
 from .profile import Profile
 from .timing import MOTIONS, Limits, TimedMoves, Trajectory, sample, time_moves
 from .walls import LayerWalls
@@ -34,6 +36,7 @@ class RobotPlan:
     robot: int
     timed: TimedMoves
     trajectory: Trajectory
+    track: Track | None = None
 
     def counts(self) -> dict[str, int]:
         kinds = [m.kind for m in self.timed.moves]
@@ -51,6 +54,7 @@ class Plan:
     robots: tuple[RobotPlan, ...]
     report: CheckReport
     params: CheckParams
+    pattern: PatternParams | None = None
 
     @property
     def makespan(self) -> float:
@@ -71,6 +75,14 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
     )
+
+
+def pattern_params(profile: Profile) -> PatternParams:
+    """The projector and servo pattern of a profile, for invariant 7."""
+    pr = profile.projector
+    return PatternParams(homography=homography_for(pr), resolution=tuple(pr.resolution),
+                         layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
+                         dot_size=pr.pattern_dot_size)
 
 
 def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, *, robots: int = 1,
@@ -114,10 +126,15 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         if quantize is not None:
             trajectory = quantize(trajectory)
         plans.append(RobotPlan(robot, timed, trajectory))
+    pattern = pattern_params(profile)
+    makespan = max(r.trajectory.duration for r in plans)
+    plans = [RobotPlan(r.robot, r.timed, r.trajectory,
+                       pattern_track(r.trajectory, pattern.homography, pattern.offset, profile.projector.frame_rate, makespan))
+             for r in plans]
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution)
-    verdict = check_plan([r.trajectory for r in plans], walls, params)
-    return Plan(tuple(plans), verdict, params)
+    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
+    return Plan(tuple(plans), verdict, params, pattern)
 
 
 def robot_summary(plan: RobotPlan, profile: Profile) -> dict:

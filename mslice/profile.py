@@ -110,6 +110,12 @@ class ProjectorSettings:
     homography: tuple[tuple[float, float, float], ...] = _key(
         (), "", "Floor (mm) to pixel matrix, 3 rows of 3; empty: fitted to floor_corners."
     )
+    pattern_dots: int = _key(5, "", "Dots in each robot's servo pattern.", min=2, max=50)
+    pattern_spacing: float = _key(40.0, "mm", "Distance between neighbouring dots of a servo pattern.", above=0.0, max=1000.0)
+    pattern_dot_size: float = _key(12.0, "mm", "Diameter of one pattern dot on the floor.", above=0.0, max=200.0)
+    pattern_offset: tuple[float, float] = _key(
+        (-310.0, 0.0), "mm", "Centre [x, y] of the servo pattern in the robot frame (x forward), in the camera's view, beyond the arm's reach."
+    )
     floor_corners: tuple[tuple[float, float], ...] = _key(
         ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
         "mm",
@@ -123,7 +129,7 @@ class FleetSettings:
 
     safety_distance: float = _key(50.0, "mm", "Least gap between the shapes of any two robots.", min=0.0, max=10000.0)
     homes: tuple[tuple[float, float, float], ...] = _key(
-        ((-1000.0, -700.0, 0.0), (1000.0, 700.0, math.pi), (1000.0, -700.0, math.pi / 2), (-1000.0, 700.0, -math.pi / 2)),
+        ((-700.0, -450.0, math.pi), (700.0, 450.0, 0.0), (700.0, -450.0, 0.0), (-700.0, 450.0, math.pi)),
         "mm, mm, rad",
         "Start and park poses [x, y, theta] of the robots, in order.",
     )

@@ -33,7 +33,7 @@ def walls_of(shape, layers=1, walls=1, seam="rear"):
     return planned
 
 
-def compiled(walls, profile=PROTOTYPE, homes=((-900.0, -600.0, 0.0),)):
+def compiled(walls, profile=PROTOTYPE, homes=((-700.0, -450.0, math.pi),)):
     return compile_plan(walls, W, profile, homes=homes)
 
 
@@ -209,7 +209,7 @@ def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
     assume(part.is_valid)
     fast = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
     try:
-        plan = compile_plan(walls_of(part), W, fast, homes=((-1100.0, -800.0, 0.0),))
+        plan = compile_plan(walls_of(part), W, fast, homes=((-700.0, -450.0, math.pi),))
     except MsliceError as exc:
         reasons = ("too sharp from that side", "no free path", "keeps the base clear", "outside phi_min..phi_max")
         assert any(reason in str(exc) for reason in reasons), str(exc)

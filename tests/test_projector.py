@@ -85,3 +85,66 @@ def test_calibration_pattern_is_seeded():
     b = calibration_pattern(h, RESOLUTION, dots=100, seed=2)
     assert not np.allclose(a.pixels, b.pixels)
     assert ((a.pixels > 0) & (a.pixels < [800, 600])).all()
+
+
+def _square_plan():
+    import math
+
+    from mslice.plan import compile_plan
+    from mslice.slicing import Layer
+    from mslice.walls import plan_walls
+    from shapely.geometry import MultiPolygon, box
+
+    layer = Layer(index=0, z=0.4, height=0.4, outline=MultiPolygon([box(-50, -50, 50, 50)]))
+    walls, _ = plan_walls([layer], bead_width=1.0, walls=1, seam="rear")
+    profile = load_profile("prototype")
+    return compile_plan(walls, 1.0, profile, homes=((-700.0, -450.0, math.pi),)), walls, profile
+
+
+def test_pattern_track_follows_the_schedule_through_the_homography():
+    from mslice.pattern import base_pose_at, pattern_pose
+
+    plan, _, profile = _square_plan()
+    assert plan.report.ok, plan.report.violations[:3]
+    robot = plan.robots[0]
+    track = robot.track
+    # One frame per 1/30 s from 0 to the end of the plan.
+    assert len(track.t) == int(np.floor(plan.makespan * 30 + 1e-9)) + 1
+    assert np.diff(track.t) == pytest.approx(np.full(len(track.t) - 1, 1 / 30))
+    # At frames that fall on schedule samples the pose is exactly the sample's, 310 mm behind the base.
+    traj = robot.trajectory
+    on_sample = np.flatnonzero(np.isclose((track.t * 50) % 1, 0, atol=1e-9))[:200]
+    rows = np.round(track.t[on_sample] * 50).astype(int)
+    centre, _ = pattern_pose(traj.x[rows], traj.y[rows], traj.theta[rows], (-310.0, 0.0))
+    pixels = homography_for(profile.projector).to_pixels(centre)
+    assert np.abs(pixels - np.column_stack([track.u[on_sample], track.v[on_sample]])).max() < 1e-6
+    x, y, theta = base_pose_at(traj, track.t)
+    assert np.hypot(track.x - (x - 310 * np.cos(theta)), track.y - (y - 310 * np.sin(theta))).max() < 1e-6
+
+
+def test_the_checker_catches_bad_patterns():
+    import dataclasses
+
+    from mslice.checker import check_plan
+
+    plan, walls, profile = _square_plan()
+    robot = plan.robots[0]
+    track, traj = robot.track, robot.trajectory
+
+    def failing(tracks, pattern=plan.pattern, trajectories=(traj,)):
+        return [v for v in check_plan(list(trajectories), walls, plan.params, tracks, pattern).violations if v.invariant == 7]
+
+    shifted = dataclasses.replace(track, u=track.u + 1.0)
+    assert any("off the schedule's pose" in v.detail for v in failing([shifted]))
+    # A pattern far out beside the robot leaves the image when the robot nears the floor's edge.
+    from mslice.pattern import pattern_track
+
+    def moved(offset):
+        pattern = dataclasses.replace(plan.pattern, offset=offset)
+        return [pattern_track(traj, pattern.homography, offset, 30.0, plan.makespan)], pattern
+
+    far = failing(*moved((0.0, 900.0)))
+    assert any("leaves the projected image" in v.detail for v in far)
+    assert not any("off the schedule's pose" in v.detail for v in far)
+    # A pattern under the robot falls on its own body.
+    assert any("falls on its own body" in v.detail for v in failing(*moved((-50.0, 0.0))))

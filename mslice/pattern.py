@@ -1,0 +1,88 @@
+"""Servo patterns: the dots the projector draws for each robot, on the schedule's clock.
+
+Each robot watches its own pattern: ``pattern_dots`` dots ``pattern_spacing``
+apart, laid out in the robot frame around ``pattern_offset`` (in its
+camera's view), in a colour of its own. The pattern *is* the motion command,
+so its track is the schedule's base pose, sampled at the projector's frame
+rate and mapped to pixels through the homography.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+
+import numpy as np
+
+from .projector import Homography
+from .timing import Trajectory
+
+
+def dot_layout(count: int, spacing: float) -> np.ndarray:
+    """Dot offsets (count, 2) in the pattern frame: a row along x with a shorter arm along y.
+
+    Three dots in a row ahead of the centre and the rest to the side make the
+    pattern asymmetric, so that its heading can be read from it.
+    """
+    steps = [(0, 0), (1, 0), (2, 0), (0, 1), (-1, 0), (0, -1), (3, 0), (0, 2), (-2, 0), (0, -2)]
+    while len(steps) < count:
+        k = len(steps) // 4 + 1
+        steps += [(k + 2, 0), (0, k + 1), (-(k + 1), 0), (0, -(k + 1))]
+    return spacing * np.array(steps[:count], dtype=np.float64)
+
+
+def robot_colour(robot: int, robots: int) -> tuple[int, int, int]:
+    """A saturated colour for each robot, hues spread evenly round the wheel (8-bit RGB)."""
+    hue = ((robot - 1) / max(robots, 2)) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(hue, 1.0, 1.0)
+    return round(255 * r), round(255 * g), round(255 * b)
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A robot's pattern at each projector frame: floor pose of the pattern frame and its pixels.
+
+    frame, t (s); x, y (mm), theta (rad): the pattern centre and heading on the floor;
+    u, v (px), angle (rad): the same in the projector image.
+    """
+
+    frame: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    angle: np.ndarray
+
+
+def base_pose_at(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The schedule's base pose at times ``t``, linearly between its samples, held after its end."""
+    t = np.clip(t, traj.t[0], traj.t[-1])
+    return np.interp(t, traj.t, traj.x), np.interp(t, traj.t, traj.y), np.interp(t, traj.t, traj.theta)
+
+
+def pattern_pose(x, y, theta, offset) -> tuple[np.ndarray, np.ndarray]:
+    """Pattern centres (n, 2) on the floor for base poses; the pattern heading is the base heading."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.column_stack([x + c * offset[0] - s * offset[1], y + s * offset[0] + c * offset[1]]), theta
+
+
+def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float) -> Track:
+    """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan)."""
+    frames = np.arange(int(np.floor(duration * frame_rate + 1e-9)) + 1)
+    t = frames / frame_rate
+    x, y, theta = base_pose_at(traj, t)
+    centre, heading = pattern_pose(x, y, theta, offset)
+    ahead = centre + np.column_stack([np.cos(heading), np.sin(heading)])
+    pixels = homography.to_pixels(centre)
+    towards = homography.to_pixels(ahead) - pixels
+    return Track(frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1],
+                 np.arctan2(towards[:, 1], towards[:, 0]))
+
+
+def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
+    """Floor positions (frames, dots, 2) of every dot of the pattern at every frame."""
+    c, s = np.cos(track.theta)[:, None], np.sin(track.theta)[:, None]
+    return np.stack([track.x[:, None] + c * layout[None, :, 0] - s * layout[None, :, 1],
+                     track.y[:, None] + s * layout[None, :, 0] + c * layout[None, :, 1]], axis=-1)
