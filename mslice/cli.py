@@ -251,6 +251,65 @@ def check_command(jobdir, quiet):
         click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(trajectories)} robot(s)")
 
 
+@main.command("pattern")
+@click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--no-video", is_flag=True, help="Write the pattern tracks and contact sheet only.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@reports_errors
+def pattern_command(jobdir, no_video, quiet):
+    """Make the projector's pattern tracks, video and contact sheet for the plan in JOBDIR.
+
+    Recomputes every robot's pattern track from its schedule, checks them
+    (invariant 7), and writes robotN.pattern.csv, pattern.mp4 (all robots at
+    the projector's resolution and frame rate, frame 0 lit white as the start
+    marker) and pattern_contact.png.
+
+    \b
+    $ mslice pattern examples/sword.job
+    """
+    from .checker import check_plan
+    from .jobdir import SCHEDULE_RESOLUTION, dumps_json, read_job, read_schedule, track_csv, write_file
+    from .pattern import pattern_track, robot_colour
+    from .plan import check_params, pattern_params
+    from .profile import profile_from_dict
+    from .video import contact_sheet, video_writer
+
+    progress = Progress(quiet)
+    job, walls, bead, _ = read_job(jobdir)
+    if not job.get("robots"):
+        raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
+    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
+    progress("reading schedules", 0, 1)
+    trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
+    pattern = pattern_params(profile)
+    makespan = max(t.duration for t in trajectories)
+    rate = profile.projector.frame_rate
+    tracks = [pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories]
+    progress("checking the patterns", 0, 1)
+    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION), tracks, pattern)
+    if not report.ok:
+        raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: {report.violations[0]}")
+    colours = [robot_colour(entry["robot"], len(job["robots"])) for entry in job["robots"]]
+    pixel = pattern.homography.pixel_size(pattern.resolution)[1]
+    radius = 0.5 * pattern.dot_size / pixel
+    files = {}
+    for entry, track in zip(job["robots"], tracks):
+        files[entry["pattern"]] = track_csv(track)
+        entry["pattern_colour"] = list(robot_colour(entry["robot"], len(job["robots"])))
+    files["pattern_contact.png"] = contact_sheet(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, radius)
+    if not no_video:
+        files["pattern.mp4"] = video_writer(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, rate,
+                                            radius, progress)
+    for name, data in files.items():
+        write_file(jobdir / name, data)
+    job["files"] = sorted(set(job.get("files", [])) | set(files))
+    job["pattern"] = {"frames": int(max(len(t.t) for t in tracks)), "frame_rate": rate,
+                      "resolution": list(pattern.resolution), "video": None if no_video else "pattern.mp4",
+                      "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
+    write_file(jobdir / "job.json", dumps_json(job))
+    progress.message(f"wrote patterns for {len(tracks)} robot(s) to {jobdir}: {job['pattern']['frames']} frames at {rate:g} Hz")
+
+
 @main.group("projector")
 def projector_group():
     """The ceiling projector: the floor-to-pixel mapping."""

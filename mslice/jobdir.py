@@ -81,14 +81,20 @@ def write_job_dir(target: Path, files: Mapping[str, "bytes | Callable[[BinaryIO]
         shutil.rmtree(retired, ignore_errors=True)
 
 
-def write_file(path: Path, data: bytes) -> None:
-    """Write one file whole or not at all: into a temporary file beside it, then renamed."""
+def write_file(path: Path, data: "bytes | Callable[[BinaryIO], None]") -> None:
+    """Write one file whole or not at all: into a temporary file beside it, then renamed.
+
+    ``data`` is the content, or a function that writes it to a binary file.
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(handle, "wb") as out:
-            out.write(data)
+            if callable(data):
+                data(out)
+            else:
+                out.write(data)
         os.chmod(temporary, 0o644)
         os.replace(temporary, path)
     except OSError as exc:

@@ -342,3 +342,33 @@ def test_split_refuses_damaged_job_files(tmp_path):
     assert result.exit_code == 1 and "walls.json: cannot read walls" in result.stderr
     result = CliRunner().invoke(main, ["check", str(out)])
     assert result.exit_code == 1
+
+
+def test_pattern_video_and_contact_sheet(tmp_path):
+    import imageio_ffmpeg
+    import shapely
+
+    ring = shapely.geometry.box(-50, -30, 50, 30).difference(shapely.geometry.box(-48, -28, 48, 28))
+    trimesh.creation.extrude_polygon(ring, 0.4).export(tmp_path / "flat.stl")
+    out = tmp_path / "flat.job"
+    assert run("slice", tmp_path / "flat.stl", "-o", out, "-q", "--no-previews").exit_code == 0
+    assert run("split", out, "-q", "--no-previews", "--set", "projector.frame_rate=2").exit_code == 0
+    result = run("pattern", out, "-q")
+    assert result.exit_code == 0, result.output
+    job = json.loads((out / "job.json").read_text())
+    frames = job["pattern"]["frames"]
+    assert frames == math.floor(job["plan"]["makespan"] * 2 + 1e-9) + 1
+    reader = imageio_ffmpeg.read_frames(str(out / "pattern.mp4"))
+    meta = reader.__next__()
+    assert tuple(meta["size"]) == (800, 600) and meta["fps"] == pytest.approx(2.0)
+    decoded = [np.frombuffer(f, dtype=np.uint8).reshape(600, 800, 3) for f in reader]
+    assert len(decoded) == frames
+    # The start marker: frame 0 is lit white, the others black but for the dots.
+    assert decoded[0].mean() > 200 and decoded[1].mean() < 10
+    # The robot's dots in its colour near where its track puts the pattern centre (colours survive H.264 roughly).
+    track = np.loadtxt(out / "robot1.pattern.csv", delimiter=",", skiprows=1)
+    u, v = track[5, 5:7]
+    patch = decoded[5][int(v) - 3:int(v) + 4, int(u) - 3:int(u) + 4].reshape(-1, 3).astype(int)
+    colour = np.array(job["robots"][0]["pattern_colour"])
+    assert np.abs(patch - colour).sum(axis=1).min() < 90
+    assert (out / "pattern_contact.png").stat().st_size > 10_000

@@ -1,0 +1,127 @@
+"""The only module that renders the projector's video: every robot's pattern, frame by frame.
+
+Frames are the projector's resolution: black, each robot's dots in its own
+colour. Frame 0 (t = 0) is lit white around the dots, a start marker that
+the robots' clocks sync to. The video is MP4 (H.264) through the ffmpeg that
+the imageio-ffmpeg wheel ships.
+"""
+
+from __future__ import annotations
+
+import io
+from typing import BinaryIO, Callable, Sequence
+
+import numpy as np
+
+from .pattern import Track, dots_on_floor
+from .projector import Homography
+
+Progress = Callable[[str, int, int], None]
+
+
+def _stamp(radius: float) -> np.ndarray:
+    """Pixel offsets (k, 2) of a filled disc of ``radius`` pixels around a pixel centre."""
+    span = int(np.ceil(radius))
+    dy, dx = np.mgrid[-span:span + 1, -span:span + 1]
+    inside = dx**2 + dy**2 <= radius**2
+    return np.column_stack([dx[inside], dy[inside]])
+
+
+def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int):
+    """Pixel positions of every robot's dots for frames ``start`` to ``stop``: list of (frames, dots, 2)."""
+    out = []
+    for track in tracks:
+        rows = slice(start, stop)
+        part = Track(*(getattr(track, f)[rows] for f in ("frame", "t", "x", "y", "theta", "u", "v", "angle")))
+        floor = dots_on_floor(part, layout)
+        out.append(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape))
+    return out
+
+
+def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int],
+           stamp: np.ndarray, first: bool) -> np.ndarray:
+    """One frame (height, width, 3) uint8: robot k's dots at ``pixels[k][index]`` in ``colours[k]``."""
+    width, height = resolution
+    image = np.full((height, width, 3), 255 if first else 0, dtype=np.uint8)
+    for dots, colour in zip(pixels, colours):
+        centres = np.floor(dots[index]).astype(np.int64)
+        cells = (centres[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
+        keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
+        cells = cells[keep]
+        image[cells[:, 1], cells[:, 0]] = colour
+    return image
+
+
+def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
+                colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], frame_rate: float,
+                dot_radius_px: float, progress: Progress | None = None, block: int = 2000) -> int:
+    """Encode every frame into an MP4 at ``path``; returns the number of frames."""
+    import imageio_ffmpeg
+
+    frames = max(len(t.t) for t in tracks)
+    stamp = _stamp(dot_radius_px)
+    writer = imageio_ffmpeg.write_frames(
+        path, resolution, fps=frame_rate, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+        quality=None, bitrate=None, macro_block_size=2,
+        output_params=["-preset", "ultrafast", "-crf", "18", "-threads", "1", "-fflags", "+bitexact",
+                       "-flags:v", "+bitexact", "-map_metadata", "-1"],
+    )
+    writer.send(None)
+    try:
+        for start in range(0, frames, block):
+            stop = min(start + block, frames)
+            pixels = frame_pixels(tracks, layout, homography, start, stop)
+            for k in range(stop - start):
+                writer.send(render(pixels, k, colours, resolution, stamp, first=start + k == 0))
+            if progress is not None:
+                progress("rendering video", stop, frames)
+    finally:
+        writer.close()
+    return frames
+
+
+def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
+                  colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], dot_radius_px: float,
+                  count: int = 12) -> bytes:
+    """A PNG of ``count`` frames spread evenly over the print, each titled with its time."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    frames = max(len(t.t) for t in tracks)
+    picks = np.unique(np.linspace(0, frames - 1, count).round().astype(int))
+    stamp = _stamp(max(dot_radius_px, 2.0))
+    columns = 4
+    rows = int(np.ceil(len(picks) / columns))
+    figure = Figure(figsize=(4 * columns, 3.2 * rows), dpi=100)
+    FigureCanvasAgg(figure)
+    for n, frame in enumerate(picks):
+        ax = figure.add_subplot(rows, columns, n + 1)
+        pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1)
+        ax.imshow(render(pixels, 0, colours, resolution, stamp, first=frame == 0), interpolation="nearest")
+        t = tracks[0].t[min(frame, len(tracks[0].t) - 1)]
+        ax.set_title(f"frame {frame}, t = {t / 3600:.2f} h" if t >= 3600 else f"frame {frame}, t = {t:.1f} s", fontsize=9)
+        ax.set_axis_off()
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", metadata={"Software": "mslice"})
+    return buffer.getvalue()
+
+
+def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
+                 progress: Progress | None = None) -> Callable[[BinaryIO], None]:
+    """The video as a file writer for :func:`mslice.jobdir.write_job_dir` (ffmpeg writes to a path, so it goes via one)."""
+    import os
+    import tempfile
+
+    def write(out: BinaryIO) -> None:
+        handle, temporary = tempfile.mkstemp(suffix=".mp4")
+        os.close(handle)
+        try:
+            write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress)
+            with open(temporary, "rb") as source:
+                while chunk := source.read(1 << 20):
+                    out.write(chunk)
+        finally:
+            os.unlink(temporary)
+
+    return write
