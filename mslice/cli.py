@@ -187,9 +187,10 @@ def _parse_homes(text: str | None):
 @click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a robot, fleet or projector key.")
 @click.option("--preview-layer", type=int, help="Layer drawn in the robot previews [default: the middle one].")
 @click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
+@click.option("--video", is_flag=True, help="Also render the projector video and contact sheet (as mslice pattern does).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @reports_errors
-def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, quiet):
+def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, video, quiet):
     """Compile the sliced walls of JOBDIR into robot motion: schedules, G-code, checked.
 
     \b
@@ -218,6 +219,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, q
     write_job_dir(jobdir, files)
     progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h, checker clean "
                      f"on {plan.report.samples} samples")
+    if video:
+        _make_patterns(jobdir, video=True, progress=progress)
 
 
 @main.command("check")
@@ -267,6 +270,11 @@ def pattern_command(jobdir, no_video, quiet):
     \b
     $ mslice pattern examples/sword.job
     """
+    _make_patterns(jobdir, video=not no_video, progress=Progress(quiet))
+
+
+def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
+    """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
     from .checker import check_plan
     from .jobdir import SCHEDULE_RESOLUTION, dumps_json, read_job, read_schedule, track_csv, write_file
     from .pattern import pattern_track, robot_colour
@@ -274,7 +282,6 @@ def pattern_command(jobdir, no_video, quiet):
     from .profile import profile_from_dict
     from .video import contact_sheet, video_writer
 
-    progress = Progress(quiet)
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
         raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
@@ -290,21 +297,20 @@ def pattern_command(jobdir, no_video, quiet):
     if not report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: {report.violations[0]}")
     colours = [robot_colour(entry["robot"], len(job["robots"])) for entry in job["robots"]]
-    pixel = pattern.homography.pixel_size(pattern.resolution)[1]
-    radius = 0.5 * pattern.dot_size / pixel
+    radius = 0.5 * pattern.dot_size / pattern.homography.pixel_size(pattern.resolution)[1]
     files = {}
-    for entry, track in zip(job["robots"], tracks):
+    for entry, track, colour in zip(job["robots"], tracks, colours):
         files[entry["pattern"]] = track_csv(track)
-        entry["pattern_colour"] = list(robot_colour(entry["robot"], len(job["robots"])))
+        entry["pattern_colour"] = list(colour)
     files["pattern_contact.png"] = contact_sheet(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, radius)
-    if not no_video:
+    if video:
         files["pattern.mp4"] = video_writer(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, rate,
                                             radius, progress)
     for name, data in files.items():
         write_file(jobdir / name, data)
     job["files"] = sorted(set(job.get("files", [])) | set(files))
     job["pattern"] = {"frames": int(max(len(t.t) for t in tracks)), "frame_rate": rate,
-                      "resolution": list(pattern.resolution), "video": None if no_video else "pattern.mp4",
+                      "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,
                       "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
     write_file(jobdir / "job.json", dumps_json(job))
     progress.message(f"wrote patterns for {len(tracks)} robot(s) to {jobdir}: {job['pattern']['frames']} frames at {rate:g} Hz")
