@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 import time
 import tomllib
@@ -65,6 +66,14 @@ def reports_errors(command):
         except MsliceError as exc:
             click.echo(f"mslice: error: {exc}", err=True)
             sys.exit(1)
+        except (click.exceptions.Exit, click.ClickException, KeyboardInterrupt):
+            raise
+        except Exception as exc:  # a bug, not bad input: say so in one line, keep the traceback on request
+            if os.environ.get("MSLICE_DEBUG"):
+                raise
+            click.echo(f"mslice: internal error: {type(exc).__name__}: {exc} (a bug in mslice; set MSLICE_DEBUG=1 "
+                       "for the traceback and please report it)", err=True)
+            sys.exit(2)
 
     return wrapper
 

@@ -72,11 +72,13 @@ def write_job_dir(target: Path, files: Mapping[str, "bytes | Callable[[BinaryIO]
             os.rmdir(retired)
             target.rename(retired)
         staging.rename(target)
-    except OSError as exc:
+    except BaseException as exc:
         shutil.rmtree(staging, ignore_errors=True)
         if retired is not None and retired.exists() and not target.exists():
             retired.rename(target)
-        raise MsliceError(f"{target}: cannot write the job directory: {exc.strerror}") from None
+        if isinstance(exc, OSError):
+            raise MsliceError(f"{target}: cannot write the job directory: {exc.strerror}") from None
+        raise
     if retired is not None:
         shutil.rmtree(retired, ignore_errors=True)
 
@@ -97,10 +99,12 @@ def write_file(path: Path, data: "bytes | Callable[[BinaryIO], None]") -> None:
                 out.write(data)
         os.chmod(temporary, 0o644)
         os.replace(temporary, path)
-    except OSError as exc:
+    except BaseException as exc:
         if "temporary" in locals() and os.path.exists(temporary):
             os.unlink(temporary)
-        raise MsliceError(f"{path}: cannot write: {exc.strerror}") from None
+        if isinstance(exc, OSError):
+            raise MsliceError(f"{path}: cannot write: {exc.strerror}") from None
+        raise
 
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:

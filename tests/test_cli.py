@@ -372,3 +372,18 @@ def test_pattern_video_and_contact_sheet(tmp_path):
     colour = np.array(job["robots"][0]["pattern_colour"])
     assert np.abs(patch - colour).sum(axis=1).min() < 90
     assert (out / "pattern_contact.png").stat().st_size > 10_000
+
+
+def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    import mslice.job
+
+    def broken(*args, **kwargs):
+        raise ValueError("something inside went wrong")
+
+    monkeypatch.setattr(mslice.job, "job_files", broken)
+    result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "x.job"), "-q"])
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        "mslice: internal error: ValueError: something inside went wrong (a bug in mslice; set MSLICE_DEBUG=1 "
+        "for the traceback and please report it)"]
+    assert os.listdir(tmp_path) == []
