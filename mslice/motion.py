@@ -193,9 +193,8 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
                 if moves:
                     theta = _pose_after(moves[-1]).theta
             arc = _turned(arc, theta, preferred)
-            if abs(arc.theta0 - theta) > ANGLE_EPS and moves:
-                moves.append(Pivot(loop.layer, kin.base_for(points[e], float(arc.alpha_at(0.0)))[0], theta,
-                                   arc.theta0 - theta, float(arc.alpha_at(0.0)) - theta, kin.reach, z, compensate=True))
+            if moves:
+                moves += _turn_in_place(loop.layer, points[e], float(arc.alpha_at(0.0)), theta, arc.theta0, kin, z)
             moves.append(arc)
             theta = _pose_after(arc).theta
             alpha = float(arc.alpha_at(arc.length))
@@ -214,10 +213,9 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
         for start, length, alpha0, alpha1 in pieces:
             line = _print_line(loop.layer, start, float(directions[e]), length, alpha0, alpha1, kin, z, feed, theta,
                                preferred)
-            first = float(line.state(np.array([0.0])).theta[0])
-            if abs(first - theta) > ANGLE_EPS and moves:
-                moves.append(Pivot(loop.layer, kin.base_for(start, alpha0)[0], theta, first - theta, alpha0 - theta,
-                                   kin.reach, z, compensate=True))
+            if moves:
+                moves += _turn_in_place(loop.layer, start, alpha0, theta, float(line.state(np.array([0.0])).theta[0]),
+                                        kin, z)
             moves.append(line)
             theta = _pose_after(line).theta
         alpha = pieces[-1][3]
@@ -258,12 +256,15 @@ def _overprint(layer, vertex, direction, length, alpha, kin, z, feed, theta, pas
                      reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind="overprint")
     if blocked is not None and not _clear((back, length, alpha, alpha), direction, kin, blocked):
         return []
-    moves: list[Move] = []
     heading = float(out.state(np.array([0.0])).theta[0])
-    if abs(heading - theta) > ANGLE_EPS:
-        moves.append(Pivot(layer, kin.base_for(vertex, alpha)[0], theta, heading - theta, alpha - theta, kin.reach, z,
-                           compensate=True))
-    return moves + [out, home] * passes
+    return _turn_in_place(layer, vertex, alpha, theta, heading, kin, z) + [out, home] * passes
+
+
+def _turn_in_place(layer, nozzle, alpha, theta, heading, kin, z) -> list[Move]:
+    """A compensated pivot from ``theta`` to ``heading`` with the nozzle still at ``nozzle`` (none if already there)."""
+    if abs(heading - theta) <= ANGLE_EPS:
+        return []
+    return [Pivot(layer, kin.base_for(nozzle, alpha)[0], theta, heading - theta, alpha - theta, kin.reach, z, compensate=True)]
 
 
 MAX_ARC_TURN = math.radians(12.0)
@@ -440,12 +441,8 @@ def _vertex(layer: int, vertex: np.ndarray, alpha_in: float, alpha_out: float, t
     sign = 1.0 if sweep > 0 else -1.0
     # The base circles the vertex along its heading, forward or backward, the arm across it.
     heading = _heading(alpha_in - sign * math.pi / 2, alpha_in, phi_preferred, theta)
-    moves: list[Move] = []
-    if abs(heading - theta) > ANGLE_EPS:
-        moves.append(Pivot(layer, kin.base_for(vertex, alpha_in)[0], theta, heading - theta, alpha_in - theta,
-                           kin.reach, z, compensate=True))
-    moves.append(ArcAround(layer, vertex.copy(), alpha_in, sweep, kin.reach, z, heading))
-    return moves
+    return _turn_in_place(layer, vertex, alpha_in, theta, heading, kin, z) + [
+        ArcAround(layer, vertex.copy(), alpha_in, sweep, kin.reach, z, heading)]
 
 
 def free_path(start: np.ndarray, goal: np.ndarray, blocked) -> list[np.ndarray]:
