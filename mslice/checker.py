@@ -306,7 +306,7 @@ def _feed(out, robot, traj, walls, params):
         # Trapezoids of feed against chords of the path differ by up to jerk * dt^3 / 12 (in nozzle mm).
         allowance = 5.0 * k[1:] * params.limits.max_jerk * dt**3 / 12.0
         allowance = allowance + k[1:] * params.pressure_advance * params.limits.max_jerk * dt**2
-        bad = both & (error > 0.01 * expected + allowance + 1e-4)
+        bad = both & (error > 0.01 * np.abs(expected) + allowance + 1e-4)
         mask = np.zeros(len(traj.t), dtype=bool)
         mask[:-1] = bad
         excess = np.zeros(len(traj.t))

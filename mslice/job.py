@@ -25,8 +25,6 @@ from .walls import LayerWalls, SliceWarning, plan_walls
 
 Progress = Callable[[str, int, int], None]
 
-PREVIEWS = ("preview_top.png", "preview_angle.png", "preview_layer.png")
-
 
 @dataclass(frozen=True, eq=False)
 class SliceJob:
