@@ -387,3 +387,15 @@ def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch)
         "mslice: internal error: ValueError: something inside went wrong (a bug in mslice; set MSLICE_DEBUG=1 "
         "for the traceback and please report it)"]
     assert os.listdir(tmp_path) == []
+
+
+def test_pattern_and_calibration_refusals(tmp_path):
+    out = tmp_path / "c.job"
+    assert run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--no-previews").exit_code == 0
+    before = sorted(os.listdir(out))
+    result = CliRunner().invoke(main, ["pattern", str(out)])
+    assert result.exit_code == 1 and "holds no plan yet; make one with mslice split" in result.stderr
+    assert sorted(os.listdir(out)) == before
+    result = CliRunner().invoke(main, ["calib-pattern", "-o", str(tmp_path / "calib"), "--dots", "0"])
+    assert result.exit_code == 1 and result.stderr.strip() == "mslice: error: --dots must be at least 1, got 0"
+    assert not (tmp_path / "calib.png").exists() and not (tmp_path / "calib.csv").exists()
