@@ -71,6 +71,8 @@ class CheckParams:
     safety_distance: float = 0.0
     resolution: dict = field(default_factory=dict)
     """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
+    overlap: dict = field(default_factory=dict)
+    """Wall length (mm) printed twice at junctions between robots, per layer index: declared extra material."""
 
 
 @dataclass(frozen=True)
@@ -158,7 +160,7 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
     for robot, traj in enumerate(trajectories, start=1):
         _clearance(out, robot, traj, material, params)
         _through(out, robot, traj, material, params)
-    designed = design_filament(walls, params.bead_width, params.filament_diameter)
+    designed = design_filament(walls, params.bead_width, params.filament_diameter, params.overlap)
     pushed = total_filament(trajectories)
     if abs(pushed - designed) > 0.005 * designed + 1e-6:
         last = trajectories[0]
@@ -317,10 +319,12 @@ def _feed(out, robot, traj, walls, params):
     out.add(5, robot, traj, stray, np.abs(traj.feed), "mm/s", "filament fed while not printing")
 
 
-def design_filament(walls: Sequence[LayerWalls], bead_width: float, filament_diameter: float) -> float:
-    """Filament length the walls need, by design."""
+def design_filament(walls: Sequence[LayerWalls], bead_width: float, filament_diameter: float,
+                    overlap: dict | None = None) -> float:
+    """Filament length the walls need, by design, with ``overlap`` (mm of wall per layer index) printed twice."""
     area = math.pi * filament_diameter**2 / 4
-    return sum(lw.length * bead_area(bead_width, lw.layer.height) for lw in walls) / area
+    extra = overlap or {}
+    return sum((lw.length + extra.get(lw.layer.index, 0.0)) * bead_area(bead_width, lw.layer.height) for lw in walls) / area
 
 
 def total_filament(trajectories: Sequence[Trajectory], overprint: bool = False) -> float:
@@ -445,37 +449,11 @@ def _held(traj: Trajectory, n: int) -> dict[str, np.ndarray]:
     return {name: getattr(traj, name)[rows] for name in ("x", "y", "theta", "phi")}
 
 
-def _point_segment(p, a, b):
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
-
-
-def _segment_segment(a, b, c, d):
-    """Least distance between segments ab and cd, row by row (they cross: zero)."""
-    def orient(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    crossing = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
-    least = np.minimum.reduce([_point_segment(a, c, d), _point_segment(b, c, d), _point_segment(c, a, b), _point_segment(d, a, b)])
-    return np.where(crossing, 0.0, least)
-
-
 def _separation(out, first, second, one: Trajectory, other: Trajectory, params):
     """Invariant 6 for one pair of robots, sample by sample of the shared clock."""
-    kin = params.kinematics
     n = max(len(one.t), len(other.t))
     a, b = _held(one, n), _held(other, n)
-    ca, cb = np.column_stack([a["x"], a["y"]]), np.column_stack([b["x"], b["y"]])
-    ja, na = kin.arm_segments(a["x"], a["y"], a["theta"], a["phi"])
-    jb, nb = kin.arm_segments(b["x"], b["y"], b["theta"], b["phi"])
-    base, arm = kin.base_radius, 0.5 * kin.arm_width
-    gap = np.minimum.reduce([
-        np.linalg.norm(ca - cb, axis=1) - 2 * base,
-        _point_segment(ca, jb, nb) - base - arm,
-        _point_segment(cb, ja, na) - base - arm,
-        _segment_segment(ja, na, jb, nb) - 2 * arm,
-    ])
+    gap = params.kinematics.gap(tuple(a[k] for k in ("x", "y", "theta", "phi")), tuple(b[k] for k in ("x", "y", "theta", "phi")))
     shortfall = params.safety_distance - gap
     longer = one if len(one.t) >= len(other.t) else other
     rows = shortfall > 1e-6
@@ -522,8 +500,7 @@ def _pattern_chunk(out, trajectories, tracks, params, pattern, rows, kin, width,
         t = track.t[rows]
         x, y, theta = base_pose_at(traj, t)
         phi = np.interp(np.clip(t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
-        joint, nozzle = kin.arm_segments(x, y, theta, phi)
-        poses.append((np.column_stack([x, y]), joint, nozzle))
+        poses.append((x, y, theta, phi))
     for robot, track in enumerate(tracks, start=1):
         part = Track(*(getattr(track, f)[rows] for f in ("frame", "t", "x", "y", "theta", "u", "v", "angle")))
         if len(part.t) == 0:
@@ -542,13 +519,11 @@ def _pattern_chunk(out, trajectories, tracks, params, pattern, rows, kin, width,
             u, v = pixels[i]
             _frame_violation(out, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
                              f"a pattern dot leaves the projected image (at pixel {u:.1f}, {v:.1f})", len(bad))
-        for other, (base, joint, nozzle) in enumerate(poses, start=1):
-            base, joint, nozzle = (np.repeat(a, count, axis=0) for a in (base, joint, nozzle))
-            on_base = np.linalg.norm(flat - base, axis=1) - kin.base_radius - radius
-            on_arm = _point_segment(flat, joint, nozzle) - 0.5 * kin.arm_width - radius
-            covered = np.flatnonzero(np.minimum(on_base, on_arm) < 0)
+        for other, pose in enumerate(poses, start=1):
+            depth = radius - kin.body_distance(flat, tuple(np.repeat(a, count) for a in pose))
+            covered = np.flatnonzero(depth > 0)
             if len(covered):
                 i = covered[0]
                 whose = "its own" if other == robot else f"robot {other}'s"
-                _frame_violation(out, robot, part.t[i // count], flat[i, 0], flat[i, 1], -min(on_base[i], on_arm[i]), "mm",
+                _frame_violation(out, robot, part.t[i // count], flat[i, 0], flat[i, 1], depth[i], "mm",
                                  f"a pattern dot falls on {whose} body", len(covered))

@@ -80,6 +80,43 @@ class DiffDriveArm:
         """Least distance from the base centre to any printed material's edge."""
         return self.base_radius + self.clearance
 
+    def gap(self, one, other) -> np.ndarray:
+        """Least distance between two robots' shapes (base disc, arm capsule) for poses (x, y, theta, phi) each."""
+        ca, cb = np.column_stack(one[:2]), np.column_stack(other[:2])
+        ja, na = self.arm_segments(*one)
+        jb, nb = self.arm_segments(*other)
+        base, arm = self.base_radius, 0.5 * self.arm_width
+        return np.minimum.reduce([
+            np.linalg.norm(ca - cb, axis=1) - 2 * base,
+            point_segment(ca, jb, nb) - base - arm,
+            point_segment(cb, ja, na) - base - arm,
+            segment_segment(ja, na, jb, nb) - 2 * arm,
+        ])
+
+    def body_distance(self, points, pose) -> np.ndarray:
+        """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi); inside: negative."""
+        joint, nozzle = self.arm_segments(*pose)
+        centre = np.column_stack(pose[:2])
+        return np.minimum(np.linalg.norm(points - centre, axis=1) - self.base_radius,
+                          point_segment(points, joint, nozzle) - 0.5 * self.arm_width)
+
+
+def point_segment(p, a, b) -> np.ndarray:
+    """Distance from points p to segments ab, row by row."""
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def segment_segment(a, b, c, d) -> np.ndarray:
+    """Least distance between segments ab and cd, row by row (they cross: zero)."""
+    def orient(p, q, r):
+        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
+
+    crossing = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
+    least = np.minimum.reduce([point_segment(a, c, d), point_segment(b, c, d), point_segment(c, a, b), point_segment(d, a, b)])
+    return np.where(crossing, 0.0, least)
+
 
 def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
     """The kinematics model the profile names."""

@@ -38,6 +38,7 @@ from .bead import bead_area
 from .errors import MsliceError
 from .kinematics import DiffDriveArm
 from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintArc, PrintLine
+from .partition import Path, whole
 from .walls import LayerWalls, Loop
 
 ANGLE_EPS = 1e-9
@@ -99,24 +100,25 @@ def _pose_after(move: Move) -> Pose:
     return Pose(float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
 
 
-def loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
                theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False) -> list[Move]:
-    """The moves that print one loop, with the arm's angles over the whole loop inside its range.
+    """The moves that print one loop (or one robot's arc of a loop), with the arm's angles inside its range.
 
-    See :func:`_loop_moves` (``backwards``: the base drives the loop in
+    See :func:`_loop_moves` (``backwards``: the base drives the path in
     reverse, the arm on its other side); this shifts the arm angle by whole
     turns where that keeps it within ``phi_min`` .. ``phi_max``.
     """
-    moves = _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards)
+    path = whole(loop) if isinstance(loop, Loop) else loop
+    moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards)
     low, high = _phi_span(moves)
     if low >= kin.phi_min and high <= kin.phi_max:
         return moves
     turn = 2 * math.pi * round((0.5 * (kin.phi_min + kin.phi_max) - 0.5 * (low + high)) / (2 * math.pi))
     if high - low > kin.phi_max - kin.phi_min or turn == 0.0:
-        x, y = loop.points[0]
-        raise MsliceError(f"layer {loop.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
+        x, y = path.start
+        raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
                           f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
-    return _loop_moves(loop, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True,
+    return _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True,
                        backwards=backwards)
 
 
@@ -125,10 +127,13 @@ def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
     return float(values.min()), float(values.max())
 
 
-def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
                 theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False,
                 backwards: bool = False) -> list[Move]:
-    """The moves that print one loop, starting with the nozzle on its seam and the base in place.
+    """The moves that print one path, starting with the nozzle on its first point and the base in place.
+
+    A closed path (a whole loop) has corners everywhere; an open one (an arc
+    between junctions) starts and ends free, with the arm at a right angle.
 
     The heading starts as near ``theta_hint`` and the arm angle as near
     ``phi_hint`` as the loop allows, so that both stay continuous from the
@@ -136,9 +141,11 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
     while printing. Raises :class:`MsliceError` for a corner the base cannot
     reach from its side.
     """
-    points = loop.points
+    points = path.points
     n = len(points)
-    side = -1.0 if loop.hole else 1.0  # +1: base on the right of the direction of travel
+    edges = n if path.closed else n - 1
+    side = path.side  # +1: base on the right of the direction of travel
+    layer = path.layer
     # Driving forwards the arm points across the heading to the wall's side; backwards, the other way.
     preferred = (-side if backwards else side) * math.pi / 2
     nxt = np.roll(points, -1, axis=0)
@@ -146,6 +153,8 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
     lengths = np.linalg.norm(step, axis=1)
     directions = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
     turns = np.array([_wrap(directions[i] - directions[i - 1]) for i in range(n)])
+    if not path.closed:
+        turns[0] = turns[-1] = 0.0
     perpendicular = directions + side * math.pi / 2
     # Choose the turn of the arm angle (alpha minus heading) nearest phi_hint.
     first_heading = _nearest_branch(float(directions[0]), theta_hint, math.pi)
@@ -168,7 +177,7 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
             x, y = points[i]
             reach = need / math.cos(0.5 * turns[i])
             raise MsliceError(
-                f"layer {loop.layer} at ({x:.1f}, {y:.1f}) mm: a corner turning {math.degrees(abs(turns[i])):.1f} deg away "
+                f"layer {layer} at ({x:.1f}, {y:.1f}) mm: a corner turning {math.degrees(abs(turns[i])):.1f} deg away "
                 f"from the base is too sharp from that side: with reach {kin.reach:g} mm the base centre stays at most "
                 f"{best:.1f} mm from the walls, it needs {need:.1f} mm (base radius + clearance + half a bead); "
                 f"a reach of {reach:.1f} mm or a clearance of {max(kin.clearance - (need - best), 0):.1f} mm would make it possible"
@@ -179,22 +188,22 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
     theta = theta_hint
     alpha = None
     e = 0
-    while e < n:
+    while e < edges:
         if lengths[e] <= 1e-9:
             e += 1
             continue
-        end = _arc_run(points, turns, e, settings.arc_tolerance)
+        end = _arc_run(points, turns, e, settings.arc_tolerance, edges)
         arc = None
         if end is not None:
-            arc = _print_arc(loop.layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked)
+            arc = _print_arc(layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked)
         if arc is not None:
             if alpha is not None:
-                moves += _vertex(loop.layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, preferred)
+                moves += _vertex(layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, preferred)
                 if moves:
                     theta = _pose_after(moves[-1]).theta
             arc = _turned(arc, theta, preferred)
             if moves:
-                moves += _turn_in_place(loop.layer, points[e], float(arc.alpha_at(0.0)), theta, arc.theta0, kin, z)
+                moves += _turn_in_place(layer, points[e], float(arc.alpha_at(0.0)), theta, arc.theta0, kin, z)
             moves.append(arc)
             theta = _pose_after(arc).theta
             alpha = float(arc.alpha_at(arc.length))
@@ -202,26 +211,26 @@ def _loop_moves(loop: Loop, z: float, height: float, kin: DiffDriveArm, settings
             continue
         start_alpha = bisector.get(e)
         end_alpha = bisector.get((e + 1) % n)
-        if e == n - 1 and end_alpha is not None:
+        if path.closed and e == n - 1 and end_alpha is not None:
             end_alpha = _nearest_branch(end_alpha, perpendicular[e], 2 * math.pi)
-        pieces = _edge_pieces(loop.layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+        pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
                               float(perpendicular[e]), end_alpha, alpha, kin, blocked)
         if alpha is not None:
-            moves += _vertex(loop.layer, points[e], alpha, pieces[0][2], theta, kin, z, preferred)
+            moves += _vertex(layer, points[e], alpha, pieces[0][2], theta, kin, z, preferred)
             if moves:
                 theta = _pose_after(moves[-1]).theta
         for start, length, alpha0, alpha1 in pieces:
-            line = _print_line(loop.layer, start, float(directions[e]), length, alpha0, alpha1, kin, z, feed, theta,
+            line = _print_line(layer, start, float(directions[e]), length, alpha0, alpha1, kin, z, feed, theta,
                                preferred)
             if moves:
-                moves += _turn_in_place(loop.layer, start, alpha0, theta, float(line.state(np.array([0.0])).theta[0]),
+                moves += _turn_in_place(layer, start, alpha0, theta, float(line.state(np.array([0.0])).theta[0]),
                                         kin, z)
             moves.append(line)
             theta = _pose_after(line).theta
         alpha = pieces[-1][3]
         corner = (e + 1) % n
         if _overprinted(points[corner], turns[corner], settings):
-            extra = _overprint(loop.layer, points[corner], float(directions[e]), min(settings.overprint_length, lengths[e]),
+            extra = _overprint(layer, points[corner], float(directions[e]), min(settings.overprint_length, lengths[e]),
                                alpha, kin, z, feed * settings.overprint_flow, theta, settings.overprint_passes, blocked)
             moves += extra
             if extra:
@@ -273,17 +282,18 @@ MAX_ARC_TURN = math.radians(12.0)
 MAX_ARC_SWEEP = math.radians(270.0)
 
 
-def _arc_run(points: np.ndarray, turns: np.ndarray, start: int, tolerance: float) -> int | None:
+def _arc_run(points: np.ndarray, turns: np.ndarray, start: int, tolerance: float, edges: int) -> int | None:
     """The last vertex of the longest arc from vertex ``start`` that a circle fits within ``tolerance``, or None.
 
-    The arc covers the edges from ``start`` on; its inner vertices turn the
-    same way by less than MAX_ARC_TURN each. At least three edges.
+    The arc covers the edges from ``start`` on (up to ``edges``, the path's
+    count); its inner vertices turn the same way by less than MAX_ARC_TURN
+    each. At least three edges.
     """
     n = len(points)
     sign = np.sign(turns[(start + 1) % n])
     best = None
     swept = 0.0
-    for end in range(start + 2, n + 1):
+    for end in range(start + 2, edges + 1):
         inner = turns[(end - 1) % n]
         if end - 1 > start and (np.sign(inner) != sign or abs(inner) > MAX_ARC_TURN or abs(inner) < 1e-6):
             break
@@ -544,40 +554,95 @@ def material_outline(loops: Sequence[Loop], bead_width: float):
     return shapely.union_all(shapely.buffer(rings, 0.5 * bead_width, quad_segs=4)) if rings else None
 
 
-def plan_moves(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion, home: Pose,
-               ) -> list[Move]:
-    """Every move of one robot printing all ``walls``, from ``home`` back to ``home``."""
-    moves: list[Move] = []
-    here = home
+@dataclass(frozen=True, eq=False)
+class Block:
+    """A stretch of one robot's moves the scheduler may delay as a whole (the robot waits at its start).
+
+    A path's moves (the travel to it and its printing) are cut at its corners;
+    a trip home is one block;
+    ``position`` is the layer's place in the walls (-1: the final parking);
+    ``opens_layer`` marks the robot's first block of that layer.
+    """
+
+    position: int
+    moves: tuple[Move, ...]
+    opens_layer: bool = False
+
+
+def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
+               settings: PrintSettingsForMotion, homes: Sequence[Pose]) -> list[list[Block]]:
+    """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home.
+
+    ``work[k][r]`` are the paths robot r prints in the k-th layer. A robot
+    with nothing to do in a layer goes home meanwhile (if it is not there).
+    While printing, a base keeps clear of everything below and of the whole
+    layer (any robot may have printed any of it by then); travel keeps clear
+    of the same.
+    """
+    robots = len(homes)
+    here = list(homes)
+    blocks: list[list[Block]] = [[] for _ in range(robots)]
+    printed = [False] * robots
     # Polygons approximate the round keep-out from inside; a millimetre more covers the chords.
-    grow = kin.keep_out + TRAVEL_MARGIN
-    footprint = _Footprint(settings.bead_width, grow)
-    for lw in walls:
-        # While printing, the base keeps clear of what is printed and of this layer's walls (which, but for
-        # the very first layer, stand on the same walls below).
-        printing_blocked = footprint.blocked_with(lw.loops)
-        for loop in lw.loops:
-            # Drive the loop forwards or backwards, whichever needs less turning on the way to it.
-            options = []
-            for backwards in (False, True):
-                try:
-                    body = loop_moves(loop, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi,
-                                      printing_blocked, backwards=backwards)
-                except MsliceError:
-                    if backwards and options:
-                        continue
-                    raise
-                travel = travel_moves(lw.layer.index, here, entry_pose(body), footprint.blocked, kin, settings,
-                                      retract=footprint.blocked is not None)
-                options.append((_turning(travel), len(options), travel, body))
-            _, _, travel, body = min(options, key=lambda option: option[:2])
-            moves += travel
-            moves += body
-            here = _pose_after(body[-1])
-            footprint.add([loop])
+    footprint = _Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN)
+    for position, lw in enumerate(walls):
+        footprint.add(lw.loops)
+        blocked = footprint.blocked
+        for r in range(robots):
+            paths = work[position][r]
+            if not paths:
+                trip = _park(lw.layer.index, here[r], homes[r], blocked, kin, settings)
+                if trip:
+                    blocks[r].append(Block(position, tuple(trip), opens_layer=True))
+                    here[r] = _pose_after(trip[-1])
+            for n, path in enumerate(paths):
+                travel, body = _reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r])
+                for k, part in enumerate(_at_corners(travel + body)):
+                    blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0))
+                here[r] = _pose_after(body[-1])
+                printed[r] = True
+    for r in range(robots):
+        park = _park(-1, here[r], homes[r], footprint.blocked, kin, settings)
+        if park:
+            blocks[r].append(Block(-1, tuple(park)))
+    return blocks
+
+
+def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:
+    """Moves cut before each corner move that follows printing: there the nozzle rests on a vertex, not
+    extruding, and a robot may wait for another."""
+    parts: list[list[Move]] = [[]]
+    for move in moves:
+        if parts[-1] and move.kind in ("arc", "pivot") and parts[-1][-1].extruding:
+            parts.append([])
+        parts[-1].append(move)
+    return [tuple(p) for p in parts]
+
+
+def _park(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion) -> list[Move]:
+    """The trip home from ``here`` (none if already there)."""
+    if np.linalg.norm(here.base - home.base) < 1e-6 and abs(_wrap(here.theta - home.theta)) < 1e-9:
+        return []
     park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), here.phi, here.z)
-    moves += travel_moves(-1, here, park, footprint.blocked, kin, settings, retract=True)
-    return moves
+    return travel_moves(layer, here, park, blocked, kin, settings, retract=True)
+
+
+def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
+                     settings: PrintSettingsForMotion, retract: bool) -> tuple[list[Move], list[Move]]:
+    """Travel to ``path`` and print it, driving it forwards or backwards, whichever needs less turning on the way."""
+    options = []
+    for backwards in (False, True):
+        try:
+            body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
+                              backwards=backwards)
+        except MsliceError:
+            if backwards and options:
+                continue
+            raise
+        travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
+        options.append((_turning(travel), len(options), travel, body))
+    _, _, travel, body = min(options, key=lambda option: option[:2])
+    return travel, body
 
 
 def _turning(moves: Sequence[Move]) -> float:
@@ -610,12 +675,8 @@ class _Footprint:
         shapely.prepare(grown)
         return grown
 
-    def blocked_with(self, loops: Sequence[Loop]):
-        """Where the base may not go while printing ``loops``: the printed floor and the loops themselves, grown."""
-        area, changed = self._merged(loops)
-        return self._grown(area, self.grow + FOOTPRINT_TOLERANCE) if changed else self.blocked
-
     def add(self, loops: Sequence[Loop]) -> None:
+        """Count ``loops`` as printed."""
         area, changed = self._merged(loops)
         if changed:
             self.printed = area

@@ -19,6 +19,7 @@ Primitives (DESIGN.md, kinematic redundancy):
   (lifted) nozzle swings.
 - ``Drive``: the base drives straight with the arm fixed (travel, nozzle lifted).
 - ``Lift``: only z moves (and the filament is retracted or primed).
+- ``Wait``: the robot holds still (for another robot, or for the layer below).
 """
 
 from __future__ import annotations
@@ -368,4 +369,33 @@ class ArmTurn:
                      np.zeros(n))
 
 
-Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn
+@dataclass(frozen=True, eq=False)
+class Wait:
+    """The robot holds still for ``duration`` s; u is the time waited."""
+
+    layer: int
+    base: np.ndarray
+    theta: float
+    phi: float
+    reach: float
+    z: float
+    duration: float
+    kind: str = "wait"
+    extruding: bool = False
+
+    @property
+    def length(self) -> float:
+        return self.duration
+
+    def state(self, u) -> State:
+        n = len(np.asarray(u))
+        nozzle = self.base + self.reach * np.array([math.cos(self.theta + self.phi), math.sin(self.theta + self.phi)])
+        return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), _const(self.phi, n),
+                     _const(self.z, n), _const(nozzle[0], n), _const(nozzle[1], n))
+
+    def rates(self, u) -> Rates:
+        zero = np.zeros(len(np.asarray(u)))
+        return Rates(zero, zero, zero, zero, zero, zero)
+
+
+Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn | Wait

@@ -15,16 +15,20 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+import shapely
+
 from .checker import CheckParams, CheckReport, PatternParams, check_plan, total_filament
 from .errors import MsliceError
-from .kinematics import kinematics_for
-from .motion import Pose, PrintSettingsForMotion, plan_moves
+from .kinematics import DiffDriveArm, kinematics_for
+from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves
 from .moves import Drive
+from .partition import FleetShape, Partition, TimeProfile, partition
 from .pattern import Track, dot_layout, pattern_track
 from .projector import homography_for
 from .profile import Profile
+from .schedule import AddedWait, Shapes, schedule
 from .timing import MOTIONS, Limits, TimedMoves, Trajectory, sample, time_moves
-from .walls import LayerWalls
+from .walls import LayerWalls, Loop
 
 Progress = Callable[[str, int, int], None]
 
@@ -55,14 +59,19 @@ class Plan:
     report: CheckReport
     params: CheckParams
     pattern: PatternParams | None = None
+    partition: Partition | None = None
+    waits: tuple[AddedWait, ...] = ()
+    single_robot_time: float = 0.0
 
     @property
     def makespan(self) -> float:
         return max((r.trajectory.duration for r in self.robots), default=0.0)
 
 
-def check_params(profile: Profile, bead_width: float, resolution: dict | None = None) -> CheckParams:
-    """The checker's view of a profile; ``resolution``: rounding step of each schedule column as written."""
+def check_params(profile: Profile, bead_width: float, resolution: dict | None = None,
+                 overlap: dict | None = None) -> CheckParams:
+    """The checker's view of a profile; ``resolution``: rounding step of each schedule column as written;
+    ``overlap``: wall length printed twice at junctions, per layer index."""
     return CheckParams(
         kinematics=kinematics_for(profile.robot),
         limits=Limits.from_profile(profile),
@@ -74,6 +83,7 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         safety_distance=profile.fleet.safety_distance,
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
+        overlap=dict(overlap or {}),
     )
 
 
@@ -89,22 +99,21 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                  homes: Sequence[tuple[float, float, float]] | None = None,
                  quantize: Callable[[Trajectory], Trajectory] | None = None, resolution: dict | None = None,
                  progress: Progress | None = None) -> Plan:
-    """Plan, time, sample and check the print of ``walls`` by ``robots`` robots.
+    """Partition, plan, schedule, time, sample and check the print of ``walls`` by ``robots`` robots.
 
     ``quantize`` (if given) rounds each sampled trajectory to the precision it
     will be written with, so that the checker verifies exactly what is written.
     """
     if robots < 1:
         raise MsliceError(f"--robots must be at least 1, got {robots}")
-    if robots > 1:
-        raise MsliceError("several robots on one print are not supported yet: use --robots 1")
     if profile.robot.corner_mode != "compensate":
         raise MsliceError(f"[robot] corner_mode '{profile.robot.corner_mode}' is not supported yet: use 'compensate'")
     if not any(lw.loops for lw in walls):
         raise MsliceError("the job has no wall loops to print")
     homes = list(homes if homes is not None else profile.fleet.homes)
     if len(homes) < robots:
-        raise MsliceError(f"[fleet] homes lists {len(homes)} poses for {robots} robots")
+        raise MsliceError(f"[fleet] homes lists {len(homes)} poses for {robots} robots: give one pose per robot "
+                          "(--homes 'X,Y,DEG;...')")
     kin = kinematics_for(profile.robot)
     p = profile.print
     settings = PrintSettingsForMotion(bead_width=bead_width, filament_area=math.pi * p.filament_diameter**2 / 4,
@@ -113,28 +122,127 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                       overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
                                       overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip))
     limits = Limits.from_profile(profile)
+    pattern = pattern_params(profile)
     report = progress or (lambda stage, done, total: None)
+    poses = [Pose(x, y, theta, 0.5 * math.pi, p.z_hop) for x, y, theta in homes[:robots]]
+    check_fleet(poses, walls, kin, profile, pattern, bead_width)
+    report("partitioning the layers", 0, 1)
+    times = loop_times(kin, settings, limits)
+    fleet = FleetShape(kinematics=kin, safety=profile.fleet.safety_distance,
+                       overlap=profile.fleet.junction_overlap * bead_width, stagger=profile.fleet.junction_stagger,
+                       corner_distance=profile.fleet.junction_corner_distance, travel_speed=p.travel_speed,
+                       dots=np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :],
+                       dot_radius=0.5 * pattern.dot_size)
+    starts = [kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in poses]
+    split = partition(walls, robots, times, fleet, starts)
+    report(f"planning moves for {robots} robot(s)", 0, 1)
+    blocks = plan_moves(walls, split.work, kin, settings, poses)
+    report("timing moves", 0, 1)
+    timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
+    report("scheduling", 0, 1)
+    dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
+    sched = schedule(blocks, timed, poses, split.after, Shapes(kin, profile.fleet.safety_distance, dots,
+                                                               0.5 * pattern.dot_size))
     plans = []
-    for robot in range(1, robots + 1):
-        x, y, theta = homes[robot - 1]
-        home = Pose(x, y, theta, 0.5 * math.pi, p.z_hop)
-        report(f"robot {robot}: planning moves", 0, 1)
-        moves = plan_moves(walls, kin, settings, home)
-        report(f"robot {robot}: timing {len(moves)} moves", 0, 1)
-        timed = time_moves(moves, limits)
-        trajectory = sample(timed, 1.0 / profile.robot.sample_rate, p.pressure_advance)
+    for robot, robot_timed in enumerate(sched.timed, start=1):
+        report(f"robot {robot}: sampling", 0, 1)
+        trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, p.pressure_advance)
         if quantize is not None:
             trajectory = quantize(trajectory)
-        plans.append(RobotPlan(robot, timed, trajectory))
-    pattern = pattern_params(profile)
+        plans.append(RobotPlan(robot, robot_timed, trajectory))
     makespan = max(r.trajectory.duration for r in plans)
     plans = [RobotPlan(r.robot, r.timed, r.trajectory,
                        pattern_track(r.trajectory, pattern.homography, pattern.offset, profile.projector.frame_rate, makespan))
              for r in plans]
     report("checking invariants", 0, 1)
-    params = check_params(profile, bead_width, resolution)
+    params = check_params(profile, bead_width, resolution, split.overlap_by_layer())
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
-    return Plan(tuple(plans), verdict, params, pattern)
+    single = _single_robot_time(walls, kin, settings, limits, poses[0]) if robots > 1 else makespan
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single)
+
+
+def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits) -> TimeProfile:
+    """Time profiles of loops for the partition: planned and timed as one robot prints them whole.
+
+    Layers of a prism repeat the same loops, so profiles are kept by loop shape.
+    """
+    cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+    def times(loop: Loop) -> tuple[np.ndarray, np.ndarray]:
+        key = (loop.layer == 0, loop.hole, loop.points.tobytes())
+        if key not in cache:
+            moves = loop_moves(loop, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
+            cache[key] = _along(loop, time_moves(moves, limits))
+        return cache[key]
+
+    return times
+
+
+def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along the loop and time reached at every move boundary."""
+    first = [m.state(np.zeros(1)) for m in timed.moves]
+    last = timed.moves[-1].state(np.array([timed.moves[-1].length]))
+    x = np.array([s.nozzle_x[0] for s in first] + [last.nozzle_x[0]])
+    y = np.array([s.nozzle_y[0] for s in first] + [last.nozzle_y[0]])
+    ring = shapely.linearrings(np.vstack([loop.points, loop.points[:1]]))
+    length = float(shapely.length(ring))
+    raw = shapely.line_locate_point(ring, shapely.points(x, y))
+    s = np.concatenate([[0.0], np.cumsum(np.mod(np.diff(raw) + 0.5 * length, length) - 0.5 * length)])
+    s = np.clip(np.maximum.accumulate(s), 0.0, length)
+    s[-1] = length
+    return s, np.append(timed.starts, timed.duration)
+
+
+def _single_robot_time(walls, kin, settings, limits, home: Pose) -> float:
+    """How long one robot alone would take: the reference for the speedup."""
+    alone = partition(walls, 1, lambda loop: (np.zeros(1), np.zeros(1)), None, [home.base])
+    blocks = plan_moves(walls, alone.work, kin, settings, [home])[0]
+    return float(sum(time_moves(b.moves, limits).duration for b in blocks))
+
+
+def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDriveArm, profile: Profile,
+                pattern: PatternParams, bead_width: float) -> None:
+    """Refuse homes inside or against the part, overlapping each other, or whose patterns leave the image,
+    and a part the robots cannot work around within the projected floor."""
+    rings = [shapely.linearrings(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops]
+    outlines = shapely.union_all([shapely.polygons(r) for r, l in zip(rings, (l for lw in walls for l in lw.loops))
+                                  if not l.hole])
+    need = kin.keep_out + 0.5 * bead_width
+    for k, home in enumerate(homes, start=1):
+        where = f"[fleet] homes: robot {k}'s home ({home.x:.1f}, {home.y:.1f}) mm"
+        point = shapely.points(home.x, home.y)
+        if shapely.contains(outlines, point):
+            raise MsliceError(f"{where} lies inside the part")
+        gap = float(shapely.distance(point, outlines))
+        if gap < need:
+            raise MsliceError(f"{where} is {gap:.1f} mm from the part's walls; its base needs {need:.1f} mm "
+                              "(base radius + clearance + half a bead)")
+        dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
+        c, s = math.cos(home.theta), math.sin(home.theta)
+        floor = np.column_stack([home.x + c * dots[:, 0] - s * dots[:, 1], home.y + s * dots[:, 0] + c * dots[:, 1]])
+        pixels = pattern.homography.to_pixels(floor)
+        width, height = pattern.resolution
+        if ((pixels < 0) | (pixels > [width, height])).any():
+            raise MsliceError(f"{where} puts its pattern outside the projected image")
+    for a in range(len(homes)):
+        for b in range(a + 1, len(homes)):
+            one, other = homes[a], homes[b]
+            gap = float(kin.gap(*(tuple(np.array([v]) for v in (h.x, h.y, h.theta, h.phi)) for h in (one, other)))[0])
+            if gap < profile.fleet.safety_distance:
+                raise MsliceError(f"[fleet] homes: robots {a + 1} and {b + 1} at ({one.x:.1f}, {one.y:.1f}) and "
+                                  f"({other.x:.1f}, {other.y:.1f}) mm are {gap:.1f} mm apart, less than the safety "
+                                  f"distance {profile.fleet.safety_distance:g} mm")
+    floor = shapely.polygons(_image_on_floor(pattern))
+    work = shapely.buffer(outlines, kin.base_radius + 0.5 * kin.reach)
+    if not shapely.covers(floor, work):
+        x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
+        raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
+                          "outside the projected floor; move the part (--at) or the projector")
+
+
+def _image_on_floor(pattern: PatternParams) -> np.ndarray:
+    width, height = pattern.resolution
+    return pattern.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
 
 
 def robot_summary(plan: RobotPlan, profile: Profile) -> dict:

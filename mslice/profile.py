@@ -133,6 +133,12 @@ class FleetSettings:
         "mm, mm, rad",
         "Start and park poses [x, y, theta] of the robots, in order.",
     )
+    junction_overlap: float = _key(2.0, "bead widths", "Wall printed by both robots at each junction between their arcs, so that the joint bonds.",
+                                   min=0.0, max=20.0)
+    junction_stagger: float = _key(10.0, "mm", "Distance along the wall that junctions move from one layer to the next, against a weak vertical seam.",
+                                   min=0.0, max=1000.0)
+    junction_corner_distance: float = _key(20.0, "mm", "Least distance along the wall from a junction to a corner: junctions sit on straight stretches.",
+                                           min=0.0, max=1000.0)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory as RuckigTrajectory
 
 from .errors import MsliceError
-from .moves import Move, PrintLine
+from .moves import Move, PrintLine, Wait
 from .profile import Profile
 
 MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift")
@@ -144,8 +144,15 @@ def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
     return any(float(values.max(initial=0.0)) > 0.97 * limit for values, limit in checks)
 
 
+def hold(duration: float) -> Profile1D:
+    """The profile of a wait: u is the time, from 0 to ``duration``."""
+    return Profile1D(float(duration), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), np.zeros(1))
+
+
 def plan_profile(move: Move, limits: Limits) -> Profile1D:
     """The fastest rest-to-rest profile for ``move`` that keeps every limit."""
+    if isinstance(move, Wait):
+        return hold(move.duration)
     scale = 1.0
     for _ in range(12):
         profile = rest_to_rest(move.length, *move_limits(move, limits, scale))
@@ -214,7 +221,11 @@ def sample(timed: TimedMoves, dt: float, pressure_advance: float = 0.0) -> Traje
     """
     total = timed.duration
     ticks = np.arange(0.0, total, dt) if total > 0 else np.zeros(0)
-    t = np.append(ticks, total)
+    return state_at(timed, np.append(ticks, total), pressure_advance)
+
+
+def state_at(timed: TimedMoves, t: np.ndarray, pressure_advance: float = 0.0) -> Trajectory:
+    """The robot's state at increasing times ``t`` (held at its last pose after the end)."""
     index = np.clip(np.searchsorted(timed.starts, t, side="right") - 1, 0, max(len(timed.moves) - 1, 0))
     n = len(t)
     columns = {name: np.zeros(n) for name in ("x", "y", "theta", "v", "omega", "phi", "z", "nozzle_x", "nozzle_y", "feed")}

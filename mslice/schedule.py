@@ -1,0 +1,395 @@
+"""Put every robot's moves on the shared clock, keeping layer order and the robots apart.
+
+Each robot's moves come in blocks (the travel to one path and its printing,
+or a trip home), each starting and ending at rest with the nozzle not
+extruding: the safe points where a robot may wait. Blocks are placed in the
+order they can start, each as early as allowed:
+
+- layer order: a robot's first block of a layer starts only when every
+  robot whose work in the layer below lies under it (the neighbours at its
+  junctions, or the robot that printed its island there) has finished that
+  layer;
+- separation: the robot waits at the block's start for the least time that
+  keeps its shapes (base disc, arm capsule) the safety distance from every
+  other robot's placed motion, and its pattern dots off their bodies and
+  theirs off its own, throughout the wait and the block. A robot past its
+  last placed block is taken to stand where it stopped; it is checked
+  against this block when its own next block is placed.
+
+Between scan samples a gap is taken to dip below the smaller sampled value
+by a share (BETWEEN) of how far the shapes move (base travel plus arm
+swing). The checker verifies the result again on every sample of the
+written schedules, and the CLI refuses a plan that fails it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import MsliceError
+from .kinematics import DiffDriveArm
+from .motion import Block, Pose
+from .moves import Wait
+from .timing import TimedMoves, hold
+
+SCAN_STEP = 0.25
+"""Spacing (s) of the scheduler's look at the shared clock."""
+
+BETWEEN = 0.1
+"""Share of the motion between two scan samples by which a gap may dip below the smaller of its two sampled
+values: smooth motion over a quarter second bends little. The checker verifies every 50 Hz sample."""
+
+HORIZON = 30.0
+"""How far (s) past a block's end other robots are expected to run their next blocks (then taken to stand)."""
+
+BACKOFF = 15.0
+"""Extra wait (s) given to a robot's previous block each time it walked into a dead end."""
+
+MAX_BACKOFF = 600.0
+"""Most extra wait (s) backtracking gives one block."""
+
+MAX_WAIT = 4 * 3600.0
+"""Longest wait (s) tried at one block before the conflict is called unresolvable."""
+
+DOTS_MARGIN = 100.0
+"""Robots whose centres are farther apart than their reach, pattern spread and this (mm) cannot cover each other's dots."""
+
+
+@dataclass(frozen=True)
+class AddedWait:
+    """A wait the scheduler added: which robot, when it starts, how long, where the robot stands, why."""
+
+    robot: int
+    t: float
+    duration: float
+    x: float
+    y: float
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class Schedule:
+    """Every robot's timed moves on the shared clock (waits included) and the waits added."""
+
+    timed: tuple[TimedMoves, ...]
+    waits: tuple[AddedWait, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Shapes:
+    """What the scheduler keeps apart: robot shapes by the safety distance, pattern dots off other robots."""
+
+    kinematics: DiffDriveArm
+    safety: float
+    dots: np.ndarray | None = None
+    """Pattern dot centres in the robot frame (n, 2), mm; None: no patterns."""
+    dot_radius: float = 0.0
+
+
+class _Robot:
+    """One robot's blocks on the clock: those placed at their times, the rest expected back to back after them."""
+
+    def __init__(self, timed: Sequence[TimedMoves], home: Pose):
+        self.moves = [m for tm in timed for m in tm.moves]
+        self.profiles = [p for tm in timed for p in tm.profiles]
+        durations = np.array([p.duration for p in self.profiles])
+        self.offsets = np.concatenate([[0.0], np.cumsum(durations)])
+        self.first = np.concatenate([[0], np.cumsum([len(tm.moves) for tm in timed])]).astype(int)
+        self.begins = self.offsets[:-1].copy()
+        self.begins[self.first[1] if len(self.first) > 1 else 0:] = math.inf
+        self.placed = 0
+        self.end = 0.0
+        self.home = home
+        self.layer_end: dict[int, float] = {}
+
+    @property
+    def pose(self) -> tuple[float, ...]:
+        """Where the robot stands after its placed moves: x, y, heading, arm angle, z."""
+        if self.placed == 0:
+            h = self.home
+            return (h.x, h.y, h.theta, h.phi, h.z)
+        last = self.moves[self.placed - 1]
+        s = last.state(np.array([last.length]))
+        return (float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
+
+    def place(self, block: int, start: float) -> None:
+        """Fix block ``block`` (the next one) to start at ``start``; the one after it is expected right after it."""
+        first, last = self.first[block], self.first[block + 1]
+        self.begins[first:] = start + self.offsets[first:-1] - self.offsets[first]
+        self.placed = last
+        self.end = start + self.offsets[last] - self.offsets[first]
+        self.begins[last:] = math.inf
+
+    def expect(self, start: float, until: float) -> None:
+        """Expect the next blocks back to back from ``start`` until one ends after ``until``; then the robot stands."""
+        block = int(np.searchsorted(self.first, self.placed))
+        if block + 1 >= len(self.first):
+            return
+        first = self.first[block]
+        self.begins[first:] = start + self.offsets[first:-1] - self.offsets[first]
+        ends = start + self.offsets[self.first[block + 1:]] - self.offsets[first]
+        over = np.flatnonzero(ends >= until)
+        if len(over) and block + 2 + over[0] < len(self.first):
+            self.begins[self.first[block + 1 + over[0]]:] = math.inf
+
+    @property
+    def settled(self) -> float:
+        """When the robot stops moving, as placed and expected."""
+        finite = np.flatnonzero(np.isfinite(self.begins))
+        if len(finite) == 0:
+            return 0.0
+        last = int(finite[-1])
+        return float(self.begins[last] + self.profiles[last].duration)
+
+    def poses(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Base x, y, heading and arm angle at increasing times ``t``, as placed and then as expected."""
+        h = self.home
+        return _poses(self.moves, self.profiles, self.begins, t, (h.x, h.y, h.theta, h.phi))
+
+
+def _poses(moves, profiles, begins: np.ndarray, t: np.ndarray, rest) -> tuple[np.ndarray, ...]:
+    """Poses of a run of moves starting at ``begins`` at times ``t``; ``rest`` (x, y, theta, phi) where none runs."""
+    out = [np.full(len(t), float(v)) for v in rest[:4]]
+    if not moves:
+        return tuple(out)
+    index = np.searchsorted(begins, t, side="right") - 1
+    before = index < 0
+    index = np.clip(index, 0, len(moves) - 1)
+    bounds = np.searchsorted(index, np.arange(len(moves) + 1))
+    for k in np.unique(index):
+        rows = slice(bounds[k], bounds[k + 1])
+        u, _, _ = profiles[k].at(t[rows] - begins[k])
+        state = moves[k].state(u)
+        for column, value in zip(out, (state.x, state.y, state.theta, state.phi)):
+            column[rows] = value
+    if before.any():
+        first = moves[0].state(np.zeros(1))
+        for column, value in zip(out, (first.x, first.y, first.theta, first.phi)):
+            column[before] = value[0]
+    return tuple(out)
+
+
+def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMoves]], homes: Sequence[Pose],
+             after: Sequence[Sequence[frozenset]], shapes: Shapes) -> Schedule:
+    """Every robot's blocks on one clock, with the waits that keep layer order and the robots apart.
+
+    ``after[k][r]``: robots (numbered from 1) whose layer k - 1 robot r + 1 must wait for before its layer k.
+    Where no robot's next block can be placed (one has walked into a spot it
+    can neither leave nor hold), the placements back to that robot's previous
+    block are undone and that block made to wait BACKOFF longer, up to
+    MAX_BACKOFF. Raises :class:`MsliceError` where that finds no way either.
+    """
+    fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
+    waits: list[list[tuple[int, float]]] = [[] for _ in fleet]
+    added: list[AddedWait] = []
+    upto = [0] * len(fleet)
+    history: list[tuple] = []
+    floor: dict[tuple[int, int], float] = {}
+    while True:
+        ready = sorted((e[0], r, e[1]) for r in range(len(fleet)) if upto[r] < len(blocks[r])
+                       for e in [_earliest(r, blocks[r][upto[r]], fleet, blocks, upto, after)] if e is not None)
+        if not ready:
+            break
+        starts = {r: earliest for earliest, r, _ in ready}
+        failure = None
+        # First with the others running their next blocks as expected, then (if that finds no way) standing.
+        for earliest, r, below, expecting in [(*c, True) for c in ready] + [(*c, False) for c in ready]:
+            until = earliest + timed[r][upto[r]].duration + HORIZON
+            for q, robot in enumerate(fleet):
+                if q != r:
+                    robot.expect(starts.get(q, math.inf) if expecting else math.inf, until)
+            try:
+                delay, other = _delay(r, timed[r][upto[r]], earliest, fleet, shapes, floor.get((r, upto[r]), 0.0))
+                break
+            except MsliceError as exc:
+                failure = failure or exc
+        else:
+            stuck = ready[0][1]
+            back = next((k for k in range(len(history) - 1, -1, -1) if history[k][0] == stuck), None)
+            if back is None or floor.get((stuck, upto[stuck] - 1), 0.0) + BACKOFF > MAX_BACKOFF:
+                raise failure
+            while len(history) > back:
+                q, block, end, placed, layer_end, nwaits, nadded = history.pop()
+                fleet[q].end, fleet[q].placed, fleet[q].layer_end = end, placed, layer_end
+                fleet[q].begins[placed:] = math.inf
+                del waits[q][nwaits:]
+                del added[nadded:]
+                upto[q] = block
+            floor[(stuck, upto[stuck])] = floor.get((stuck, upto[stuck]), 0.0) + BACKOFF
+            continue
+        robot = fleet[r]
+        history.append((r, upto[r], robot.end, robot.placed, dict(robot.layer_end), len(waits[r]), len(added)))
+        x, y = robot.pose[:2]
+        layer = blocks[r][upto[r]].moves[0].layer
+        if earliest > robot.end + 1e-9:
+            added.append(AddedWait(r + 1, robot.end, earliest - robot.end, x, y,
+                                   f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work "
+                                   "in the layer below"))
+        if delay > 0:
+            added.append(AddedWait(r + 1, earliest, delay, x, y,
+                                   f"robot {other + 1} would otherwise come within the safety distance "
+                                   "(or a pattern onto the other robot)"))
+        start = earliest + delay
+        if start > robot.end + 1e-9:
+            waits[r].append((robot.placed, start - robot.end))
+        robot.place(upto[r], start)
+        if blocks[r][upto[r]].position >= 0:
+            robot.layer_end[blocks[r][upto[r]].position] = robot.end
+        upto[r] += 1
+    return Schedule(tuple(_timed(robot, w) for robot, w in zip(fleet, waits)), tuple(added))
+
+
+def _earliest(r: int, block: Block, fleet, blocks, upto, after):
+    """When robot r's next block may start for layer order, and whom it waits for; None until they are placed."""
+    start = fleet[r].end
+    if not block.opens_layer or block.position <= 0:
+        return start, ()
+    below = block.position - 1
+    waited = []
+    for q in sorted(after[block.position][r]):
+        other = q - 1
+        if upto[other] < len(blocks[other]) and 0 <= blocks[other][upto[other]].position <= below:
+            return None
+        done = fleet[other].layer_end.get(below, 0.0)
+        if done > start:
+            start = done
+            waited.append(q)
+    return start, tuple(waited)
+
+
+def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, least: float = 0.0) -> tuple[float, int]:
+    """Least wait before robot r's next block that keeps it clear of every other robot, and which robot forced it.
+
+    The others run as placed, then their next blocks as expected, then stand:
+    a robot about to move on is not taken to stand in the way, and this one
+    must stay clear for HORIZON after the block, standing where it ends. All
+    looks are on one grid of the shared clock (multiples of SCAN_STEP), so
+    that two robots' checks of the same instant agree; a delayed block starts
+    on that grid. Waits of at least ``least`` are tried coarsely (COARSE
+    steps), then finely before the first that works; waiting means standing,
+    which must stay clear too.
+    """
+    mine = fleet[r]
+    step = SCAN_STEP
+    base = int(math.ceil(mine.end / step - 1e-9))
+    aligned = int(math.ceil(earliest / step - 1e-9))
+    settle = max([o.settled for q, o in enumerate(fleet) if q != r] + [earliest])
+    span = int(math.ceil((block.duration + HORIZON) / step)) + 1
+    shifts = min(int(math.ceil((settle - earliest) / step)) + 1, int(MAX_WAIT / step))
+    t = (base + np.arange(aligned - base + shifts + span + 1)) * step
+    others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
+
+    def blocked(own, offset: int) -> int | None:
+        for q, theirs in others:
+            window = tuple(a[offset: offset + len(own[0])] for a in theirs)
+            if (_shortfalls(own, window, shapes) > 1e-6).any():
+                return q
+        return None
+
+    # As early as allowed: standing from where the robot stopped, then the block.
+    now = t[: aligned - base + span]
+    first = blocked(_poses(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0)
+    if first is None and least <= 0:
+        return 0.0, -1
+    first = r if first is None else first
+    # Standing still must stay clear: a wait may last only until the first sample where it does not.
+    standing = tuple(np.full(len(t), v) for v in mine.pose[:4])
+    limit = len(t)
+    for _, theirs in others:
+        bad = np.flatnonzero(_shortfalls(standing, theirs, shapes) > 1e-6)
+        if len(bad):
+            limit = min(limit, int(bad[0]))
+    own = _poses(block.moves, block.profiles, block.starts, np.arange(span) * step, mine.pose)
+    lead = aligned - base
+    top = min(shifts, limit - lead)
+    low = int(math.ceil(least / step))
+    for coarse in range(low + COARSE, top + COARSE, COARSE):
+        m = min(coarse, top)
+        if m > 0 and blocked(own, lead + m) is None:
+            for fine in range(max(m - COARSE + 1, low, 1), m):
+                if blocked(own, lead + fine) is None:
+                    m = fine
+                    break
+            return float(t[lead + m] - earliest), first
+    kin = shapes.kinematics
+    x, y = mine.pose[:2]
+    raise MsliceError(
+        f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
+        f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "
+        f"{kin.base_radius:g} mm, reach {kin.reach:g} mm); try fewer robots or other --homes"
+    )
+
+
+COARSE = 8
+"""Scan steps between the waits tried first."""
+
+
+def _displacement(poses, lever: float, arm: bool = True) -> np.ndarray:
+    """How far any point within ``lever`` of the base centre, on the arm (or, not ``arm``, fixed to the base),
+    can move between samples."""
+    x, y, theta, phi = poses
+    turn = np.abs(np.diff(theta + phi if arm else theta))
+    return np.hypot(np.diff(x), np.diff(y)) + lever * turn
+
+
+def _shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
+    """Per scan interval: how far the least gap (shapes, or pattern dots to bodies) may fall short of what is needed."""
+    kin = shapes.kinematics
+    lever = kin.reach + 0.5 * kin.arm_width
+    moved = _displacement(pa, lever) + _displacement(pb, lever)
+    gap = kin.gap(pa, pb)
+    worst = shapes.safety - np.minimum(gap[:-1], gap[1:]) + BETWEEN * moved
+    if shapes.dots is None or not len(shapes.dots):
+        return worst
+    spread = float(np.linalg.norm(shapes.dots, axis=1).max()) + shapes.dot_radius
+    centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
+    near = np.flatnonzero(centres < spread + lever + DOTS_MARGIN)
+    near = near[near < len(worst)]
+    if len(near) == 0:
+        return worst
+    rows = np.unique(np.concatenate([near, near + 1]))
+    for one, other in ((pa, pb), (pb, pa)):
+        a = tuple(v[rows] for v in one)
+        b = tuple(v[rows] for v in other)
+        clear = np.full(len(centres), math.inf)
+        clear[rows] = _dots_gap(a, b, shapes)
+        dots_moved = _displacement(one, spread, arm=False) + _displacement(other, lever)
+        worst[near] = np.maximum(worst[near], BETWEEN * dots_moved[near] - np.minimum(clear[near], clear[near + 1]))
+    return worst
+
+
+def _dots_gap(one, other, shapes: Shapes) -> np.ndarray:
+    """Least distance from robot ``one``'s pattern dots (their rims) to robot ``other``'s shape."""
+    x, y, theta, _ = one
+    c, s = np.cos(theta), np.sin(theta)
+    count = len(shapes.dots)
+    dx, dy = shapes.dots[:, 0], shapes.dots[:, 1]
+    px = (x[:, None] + c[:, None] * dx[None, :] - s[:, None] * dy[None, :]).reshape(-1)
+    py = (y[:, None] + s[:, None] * dx[None, :] + c[:, None] * dy[None, :]).reshape(-1)
+    pose = tuple(np.repeat(a, count) for a in other)
+    d = shapes.kinematics.body_distance(np.column_stack([px, py]), pose).reshape(-1, count)
+    return d.min(axis=1) - shapes.dot_radius
+
+
+def _timed(robot: _Robot, waits: Sequence[tuple[int, float]]) -> TimedMoves:
+    """The robot's placed moves with a Wait move wherever it stands between blocks."""
+    moves, profiles = [], []
+    at = dict(waits)
+    for k, (move, profile) in enumerate(zip(robot.moves, robot.profiles)):
+        if k in at:
+            s = move.state(np.zeros(1))
+            moves.append(Wait(move.layer, np.array([s.x[0], s.y[0]]), float(s.theta[0]), float(s.phi[0]), move.reach,
+                              float(s.z[0]), at[k]))
+            profiles.append(hold(at[k]))
+        moves.append(move)
+        profiles.append(profile)
+    if not moves:
+        h = robot.home
+        moves, profiles = [Wait(-1, h.base, h.theta, h.phi, 0.0, h.z, 0.0)], [hold(0.0)]
+    durations = np.array([p.duration for p in profiles])
+    starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    return TimedMoves(tuple(moves), starts, tuple(profiles))
