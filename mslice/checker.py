@@ -449,11 +449,31 @@ def _held(traj: Trajectory, n: int) -> dict[str, np.ndarray]:
     return {name: getattr(traj, name)[rows] for name in ("x", "y", "theta", "phi")}
 
 
-def _separation(out, first, second, one: Trajectory, other: Trajectory, params):
-    """Invariant 6 for one pair of robots, sample by sample of the shared clock."""
+def pair_gaps(one: Trajectory, other: Trajectory, kinematics: DiffDriveArm) -> tuple[np.ndarray, np.ndarray]:
+    """Times and gaps between two robots' shapes on the shared clock (a robot whose schedule ended stays put)."""
     n = max(len(one.t), len(other.t))
     a, b = _held(one, n), _held(other, n)
-    gap = params.kinematics.gap(tuple(a[k] for k in ("x", "y", "theta", "phi")), tuple(b[k] for k in ("x", "y", "theta", "phi")))
+    poses = [tuple(p[k] for k in ("x", "y", "theta", "phi")) for p in (a, b)]
+    return (one.t if len(one.t) >= len(other.t) else other.t), kinematics.gap(*poses)
+
+
+def closest_approach(trajectories: Sequence[Trajectory], kinematics: DiffDriveArm) -> dict | None:
+    """The least gap between any two robots' shapes over the whole plan: how much, when, where, which robots."""
+    best = None
+    for first in range(len(trajectories)):
+        for second in range(first + 1, len(trajectories)):
+            t, gap = pair_gaps(trajectories[first], trajectories[second], kinematics)
+            i = int(np.argmin(gap))
+            if best is None or gap[i] < best["gap"]:
+                held = _held(trajectories[first], len(t))
+                best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first + 1, second + 1],
+                        "at": [round(float(held["x"][i]), 3), round(float(held["y"][i]), 3)]}
+    return best
+
+
+def _separation(out, first, second, one: Trajectory, other: Trajectory, params):
+    """Invariant 6 for one pair of robots, sample by sample of the shared clock."""
+    _, gap = pair_gaps(one, other, params.kinematics)
     shortfall = params.safety_distance - gap
     longer = one if len(one.t) >= len(other.t) else other
     rows = shortfall > 1e-6

@@ -203,7 +203,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     """Compile the sliced walls of JOBDIR into robot motion: schedules, G-code, checked.
 
     \b
-    $ mslice split examples/sword.job --robots 1
+    $ mslice split examples/sword.job --robots 2
     """
     from .job import WALL_SHAPING, plan_job_files
     from .jobdir import SCHEDULE_RESOLUTION, quantize, read_job, write_job_dir
@@ -226,8 +226,12 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     progress("writing files", 0, 1)
     files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer)
     write_job_dir(jobdir, files)
-    progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h, checker clean "
-                     f"on {plan.report.samples} samples")
+    fleet = ""
+    if len(plan.robots) > 1:
+        fleet = (f" ({plan.single_robot_time / plan.makespan:.2f}x one robot's {plan.single_robot_time / 3600:.2f} h, "
+                 f"{len(plan.waits)} waits)")
+    progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h{fleet}, "
+                     f"checker clean on {plan.report.samples} samples")
     if video:
         _make_patterns(jobdir, video=True, progress=progress)
 
@@ -244,7 +248,7 @@ def check_command(jobdir, quiet):
     """
     from .checker import check_plan
     from .jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule, read_track
-    from .plan import check_params, pattern_params
+    from .plan import check_params, declared_overlap, pattern_params
     from .profile import profile_from_dict
 
     job, walls, bead, _ = read_job(jobdir)
@@ -253,7 +257,8 @@ def check_command(jobdir, quiet):
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
     tracks = [read_track(jobdir / entry["pattern"]) for entry in job["robots"]]
-    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION), tracks,
+    overlap = declared_overlap(job.get("plan", {}).get("junctions", []))
+    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION, overlap), tracks,
                         pattern_params(profile))
     for violation in report.violations:
         click.echo(str(violation))

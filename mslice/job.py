@@ -128,8 +128,9 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
     from . import preview
     from .gcode import robot_gcode
     from .jobdir import schedule_csv, track_csv
+    from .checker import pair_gaps
     from .pattern import robot_colour
-    from .plan import robot_summary
+    from .plan import fleet_summary, robot_summary
 
     files = {name: data for name, data in slice_files.items() if name != "job.json"}
     robots = []
@@ -150,6 +151,18 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
             files[entry["previews"][0]] = preview.robot_layer_view(robot.trajectory, walls[index], robot.robot, title)
             files[entry["previews"][1]] = preview.robot_timeline(robot.trajectory, walls[index].layer.index, robot.robot, title)
         robots.append(entry)
+    fleet = fleet_summary(plan)
+    if previews:
+        trajectories = [r.trajectory for r in plan.robots]
+        colours = [robot_colour(r.robot, len(plan.robots)) for r in plan.robots]
+        files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, walls[index], plan.partition.junctions,
+                                                            colours, title)
+        files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
+        if len(plan.robots) > 1:
+            pairs = {(a.robot, b.robot): pair_gaps(a.trajectory, b.trajectory, plan.params.kinematics)
+                     for i, a in enumerate(plan.robots) for b in plan.robots[i + 1:]}
+            files["separation.png"] = preview.separation_view(pairs, plan.params.safety_distance, title)
+    fleet["previews"] = sorted(name for name in ("fleet_layer.png", "fleet_timeline.png", "separation.png") if name in files)
     updated = dict(job)
     updated["slice_files"] = job.get("slice_files", job.get("files", []))
     updated["profile"] = {"name": profile.name, "description": profile.description, **profile.as_dict()}
@@ -157,6 +170,7 @@ def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[s
     updated["plan"] = {
         "robot_count": len(plan.robots),
         "makespan": round(plan.makespan, 3),
+        **fleet,
         "sample_rate": profile.robot.sample_rate,
         "frame_rate": profile.projector.frame_rate,
         "check": plan.report.summary(),

@@ -108,6 +108,8 @@ class Partition:
     work: tuple[tuple[tuple[Path, ...], ...], ...]
     junctions: tuple[Junction, ...]
     after: tuple[tuple[frozenset, ...], ...]
+    longest_piece: float = 0.0
+    """Print time (s) of the longest island given whole to one robot: no split makes the print shorter."""
 
     def overlap_by_layer(self) -> dict[int, float]:
         """Wall length (mm) printed twice at junctions, per layer index: declared extra material."""
@@ -374,6 +376,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), (), nothing)
     here = [np.asarray(p, dtype=np.float64) for p in starts]
     work, after, junctions = [], [], []
+    longest = 0.0
     anchors: list[tuple[np.ndarray, int]] = []
     previous: list[list[Path]] | None = None
     for position, lw in enumerate(walls):
@@ -395,13 +398,15 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
                 layer_work[r].extend(rp)
                 here[r] = rp[-1].end
             junctions.extend(Junction(lw.layer.index, float(x), float(y), fleet.overlap, pair) for x, y, pair in meets)
-        _assign_whole([i for i, k in zip(islands, shares) if k < 2], layer_work, here, times, fleet)
+        whole_islands = [i for i, k in zip(islands, shares) if k < 2]
+        longest = max([longest] + [i.time for i in whole_islands])
+        _assign_whole(whole_islands, layer_work, here, times, fleet)
         anchors = new_anchors
         work.append(tuple(tuple(p) for p in layer_work))
         after.append(tuple(_under(layer_work[r], previous, r) for r in range(robots)) if previous is not None
                      else tuple(frozenset() for _ in range(robots)))
         previous = layer_work
-    return Partition(robots, tuple(work), tuple(junctions), tuple(after))
+    return Partition(robots, tuple(work), tuple(junctions), tuple(after), longest)
 
 
 def _islands(lw: LayerWalls, times: TimeProfile) -> list[_Island]:
@@ -422,7 +427,10 @@ def _robots_per_island(islands: Sequence[_Island], robots: int, fleet: FleetShap
         return shares
     fair = sum(i.time for i in islands) / robots
     spare = robots - len(islands)
-    most = [max(1, int((i.length + 2 * math.pi * fleet.kinematics.reach) // fleet.spacing)) for i in islands]
+    # Robots sharing an island need room: a base's width of wall each, and space along the bases' path.
+    width = 2 * fleet.kinematics.base_radius + fleet.safety
+    most = [max(1, min(int(i.length // width), int((i.length + 2 * math.pi * fleet.kinematics.reach) // fleet.spacing)))
+            for i in islands]
     while spare > 0:
         options = [j for j in range(len(islands)) if shares[j] < most[j]]
         if not options:

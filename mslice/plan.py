@@ -17,7 +17,7 @@ import numpy as np
 
 import shapely
 
-from .checker import CheckParams, CheckReport, PatternParams, check_plan, total_filament
+from .checker import CheckParams, CheckReport, PatternParams, check_plan, closest_approach, total_filament
 from .errors import MsliceError
 from .kinematics import DiffDriveArm, kinematics_for
 from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves
@@ -207,6 +207,12 @@ def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDri
     rings = [shapely.linearrings(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops]
     outlines = shapely.union_all([shapely.polygons(r) for r, l in zip(rings, (l for lw in walls for l in lw.loops))
                                   if not l.hole])
+    floor = shapely.polygons(_image_on_floor(pattern))
+    work = shapely.buffer(outlines, kin.base_radius + 0.5 * kin.reach)
+    if not shapely.covers(floor, work):
+        x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
+        raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
+                          "outside the projected floor; move the part (--at) or the projector")
     need = kin.keep_out + 0.5 * bead_width
     for k, home in enumerate(homes, start=1):
         where = f"[fleet] homes: robot {k}'s home ({home.x:.1f}, {home.y:.1f}) mm"
@@ -232,17 +238,41 @@ def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDri
                 raise MsliceError(f"[fleet] homes: robots {a + 1} and {b + 1} at ({one.x:.1f}, {one.y:.1f}) and "
                                   f"({other.x:.1f}, {other.y:.1f}) mm are {gap:.1f} mm apart, less than the safety "
                                   f"distance {profile.fleet.safety_distance:g} mm")
-    floor = shapely.polygons(_image_on_floor(pattern))
-    work = shapely.buffer(outlines, kin.base_radius + 0.5 * kin.reach)
-    if not shapely.covers(floor, work):
-        x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
-        raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
-                          "outside the projected floor; move the part (--at) or the projector")
 
 
 def _image_on_floor(pattern: PatternParams) -> np.ndarray:
     width, height = pattern.resolution
     return pattern.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
+
+
+def fleet_summary(plan: Plan) -> dict:
+    """The several-robot numbers for job.json: speedup, bound, closest approach, waits, junctions."""
+    robots = len(plan.robots)
+    single = plan.single_robot_time
+    bound = max(single / robots, plan.partition.longest_piece if plan.partition else 0.0)
+    waited = [sum(w.duration for w in plan.waits if w.robot == r.robot) for r in plan.robots]
+    junctions = plan.partition.junctions if plan.partition else ()
+    return {
+        "single_robot_time": round(single, 3),
+        "speedup": round(single / plan.makespan, 4) if plan.makespan > 0 else 0.0,
+        "lower_bound": round(bound, 3),
+        "over_lower_bound": round(plan.makespan / bound - 1.0, 4) if bound > 0 else 0.0,
+        "closest_approach": closest_approach([r.trajectory for r in plan.robots], plan.params.kinematics),
+        "waits": {"count": len(plan.waits), "total": round(sum(waited), 3),
+                  "by_robot": {str(r.robot): round(w, 3) for r, w in zip(plan.robots, waited)},
+                  "list": [{"robot": w.robot, "t": round(w.t, 3), "duration": round(w.duration, 3),
+                            "at": [round(w.x, 3), round(w.y, 3)], "reason": w.reason} for w in plan.waits]},
+        "junctions": [{"layer": j.layer, "at": [round(j.x, 3), round(j.y, 3)], "overlap": round(j.overlap, 4),
+                       "robots": list(j.robots)} for j in junctions],
+    }
+
+
+def declared_overlap(junctions: Sequence[dict]) -> dict[int, float]:
+    """Wall length printed twice per layer, from the junctions job.json declares."""
+    totals: dict[int, float] = {}
+    for j in junctions:
+        totals[int(j["layer"])] = totals.get(int(j["layer"]), 0.0) + float(j["overlap"])
+    return totals
 
 
 def robot_summary(plan: RobotPlan, profile: Profile) -> dict:

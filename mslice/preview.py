@@ -4,6 +4,11 @@
 - ``angle_view``: all layers seen obliquely, so the stack of walls shows.
 - ``layer_view``: one layer in detail: outline, loops coloured by wall, their
   directions and seams.
+- ``robot_layer_view``, ``robot_timeline``: one robot's paths in a layer, and
+  its speeds, arm angle and feed over that layer.
+- ``fleet_layer_view``, ``fleet_timeline``, ``separation_view``: a layer
+  coloured by robot with its junctions, what every robot does over the print,
+  and the gap between every pair of robots against the safety distance.
 """
 
 from __future__ import annotations
@@ -193,4 +198,79 @@ def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
         ax.grid(True, linewidth=0.3)
     axes[-1].set_xlabel("time on the shared clock (s)")
     axes[0].set_title(f"{title}: robot {robot}, layer {layer}")
+    return _png(figure)
+
+
+def _hex(rgb: tuple[int, int, int]) -> str:
+    return "#%02x%02x%02x" % rgb
+
+
+def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: str) -> bytes:
+    """One layer as the robots print it: each robot's nozzle path in its colour, bases faint, junctions marked."""
+    figure = _figure(10.0, 8.0)
+    ax = figure.add_subplot()
+    _draw_outline(ax, lw)
+    for robot, (traj, colour) in enumerate(zip(trajectories, colours), start=1):
+        rows = traj.layer == lw.layer.index
+        printing = rows & traj.extruding.astype(bool)
+        ax.plot(traj.x[rows], traj.y[rows], color=_hex(colour), linewidth=0.5, alpha=0.35)
+        ax.plot(np.where(printing, traj.nozzle_x, np.nan), np.where(printing, traj.nozzle_y, np.nan), color=_hex(colour),
+                linewidth=1.6, label=f"robot {robot}")
+    here = [j for j in junctions if j.layer == lw.layer.index]
+    if here:
+        ax.plot([j.x for j in here], [j.y for j in here], "kx", markersize=8, label="junctions")
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{title}: layer {lw.layer.index} by robot (bases faint)")
+    return _png(figure)
+
+
+MOTION_COLOURS = {"print": "#1f77b4", "travel": "#7f7f7f", "arc": "#2ca02c", "pivot": "#d62728",
+                  "overprint": "#9467bd", "wait": "#ffbf00", "lift": "#17becf"}
+
+
+def fleet_timeline(trajectories, title: str) -> bytes:
+    """What each robot does over the whole print: printing, travel, corner moves, waits, lifts."""
+    from .timing import MOTIONS
+
+    figure = _figure(12.0, 1.2 + 0.8 * len(trajectories))
+    ax = figure.add_subplot()
+    labelled = set()
+    for robot, traj in enumerate(trajectories, start=1):
+        if len(traj.t) < 2:
+            continue
+        change = np.flatnonzero(np.diff(traj.motion)) + 1
+        starts = np.concatenate([[0], change])
+        ends = np.concatenate([change, [len(traj.t) - 1]])
+        for code, kind in enumerate(MOTIONS):
+            runs = [(traj.t[a] / 3600, (traj.t[b] - traj.t[a]) / 3600) for a, b in zip(starts, ends) if traj.motion[a] == code]
+            if runs:
+                ax.broken_barh(runs, (robot - 0.4, 0.8), facecolors=MOTION_COLOURS[kind], linewidth=0,
+                               label=None if kind in labelled else kind)
+                labelled.add(kind)
+    ax.legend(loc="upper center", ncol=len(labelled), fontsize="small", bbox_to_anchor=(0.5, 1.25))
+    ax.set_yticks(range(1, len(trajectories) + 1), [f"robot {r}" for r in range(1, len(trajectories) + 1)])
+    ax.set_xlabel("time on the shared clock (h)")
+    ax.set_title(f"{title}: what each robot does", pad=40)
+    figure.tight_layout()
+    return _png(figure)
+
+
+def separation_view(pairs, safety: float, title: str) -> bytes:
+    """Gap between the shapes of each pair of robots over time, against the safety distance."""
+    figure = _figure(12.0, 5.0)
+    ax = figure.add_subplot()
+    for (first, second), (t, gap) in pairs.items():
+        ax.plot(t / 3600, gap, linewidth=0.6, label=f"robots {first} and {second}")
+    ax.axhline(safety, color="#d62728", linewidth=1.0, linestyle="--", label=f"safety distance {safety:g} mm")
+    ax.set_ylim(0.0, None)
+    ax.set_xlabel("time on the shared clock (h)")
+    ax.set_ylabel("gap between shapes (mm)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{title}: separation between robots")
     return _png(figure)

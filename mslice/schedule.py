@@ -240,7 +240,7 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         if blocks[r][upto[r]].position >= 0:
             robot.layer_end[blocks[r][upto[r]].position] = robot.end
         upto[r] += 1
-    return Schedule(tuple(_timed(robot, w) for robot, w in zip(fleet, waits)), tuple(added))
+    return Schedule(tuple(_timed(robot, w, shapes.kinematics.reach) for robot, w in zip(fleet, waits)), tuple(added))
 
 
 def _earliest(r: int, block: Block, fleet, blocks, upto, after):
@@ -375,8 +375,8 @@ def _dots_gap(one, other, shapes: Shapes) -> np.ndarray:
     return d.min(axis=1) - shapes.dot_radius
 
 
-def _timed(robot: _Robot, waits: Sequence[tuple[int, float]]) -> TimedMoves:
-    """The robot's placed moves with a Wait move wherever it stands between blocks."""
+def _timed(robot: _Robot, waits: Sequence[tuple[int, float]], reach: float) -> TimedMoves:
+    """The robot's placed moves with a Wait move wherever it stands between blocks (a robot with none stays home)."""
     moves, profiles = [], []
     at = dict(waits)
     for k, (move, profile) in enumerate(zip(robot.moves, robot.profiles)):
@@ -389,7 +389,7 @@ def _timed(robot: _Robot, waits: Sequence[tuple[int, float]]) -> TimedMoves:
         profiles.append(profile)
     if not moves:
         h = robot.home
-        moves, profiles = [Wait(-1, h.base, h.theta, h.phi, 0.0, h.z, 0.0)], [hold(0.0)]
+        moves, profiles = [Wait(-1, h.base, h.theta, h.phi, reach, h.z, 0.0)], [hold(0.0)]
     durations = np.array([p.duration for p in profiles])
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
     return TimedMoves(tuple(moves), starts, tuple(profiles))

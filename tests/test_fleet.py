@@ -1,0 +1,170 @@
+"""Several robots on one print: partition, junctions, scheduling, layer order, separation."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import MultiPolygon, box
+
+from mslice.checker import pair_gaps
+from mslice.errors import MsliceError
+from mslice.kinematics import kinematics_for
+from mslice.motion import Block, Pose
+from mslice.moves import Drive
+from mslice.plan import compile_plan
+from mslice.profile import load_profile
+from mslice.schedule import Shapes, schedule
+from mslice.slicing import Layer
+from mslice.timing import Limits, sample, time_moves
+from mslice.walls import plan_walls
+
+PROTOTYPE = load_profile("prototype")
+FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
+W = PROTOTYPE.print.bead_width
+KIN = kinematics_for(PROTOTYPE.robot)
+SAFETY = PROTOTYPE.fleet.safety_distance
+
+
+def walls_of(shape, layers):
+    stack = [Layer(index=i, z=0.4 * (i + 1), height=0.4, outline=MultiPolygon([shape])) for i in range(layers)]
+    planned, _ = plan_walls(stack, bead_width=W, walls=1, seam="rear")
+    return planned
+
+
+@pytest.fixture(scope="module")
+def shared_box():
+    """A 700 mm x 400 mm box, eight layers, printed by two robots sharing its one loop."""
+    walls = walls_of(box(-350, -200, 350, 200), layers=8)
+    return walls, compile_plan(walls, W, FAST, robots=2)
+
+
+def test_two_robots_share_a_loop_over_many_layers_without_coming_too_close(shared_box):
+    walls, plan = shared_box
+    assert plan.report.ok, plan.report.violations[:3]
+    assert plan.report.counts.get(6, 0) == 0
+    t, gap = pair_gaps(plan.robots[0].trajectory, plan.robots[1].trajectory, KIN)
+    assert gap.min() >= SAFETY - 1e-6
+    for k in range(len(walls)):
+        assert all(plan.partition.work[k][r] for r in range(2)), f"layer {k} is not shared"
+    # Both robots print about half of every layer.
+    lengths = [r.print_length for r in plan.robots]
+    total = sum(lw.length for lw in walls)
+    assert abs(sum(lengths) - total - 8 * 2 * 2 * W) < 1.0
+    assert 0.3 < lengths[0] / sum(lengths) < 0.7
+    assert plan.makespan < 0.7 * plan.single_robot_time
+
+
+def test_junctions_overlap_by_two_beads_on_straight_stretches_and_move_between_layers(shared_box):
+    walls, plan = shared_box
+    for k, lw in enumerate(walls):
+        loop = lw.loops[0]
+        arcs = [p for r in range(2) for p in plan.partition.work[k][r]]
+        assert all(not p.closed for p in arcs)
+        # Every junction is printed twice over the configured overlap: two bead widths.
+        assert sum(p.length for p in arcs) == pytest.approx(loop.length + 2 * 2 * W, abs=1e-6)
+        ring = shapely.linearrings(np.vstack([loop.points, loop.points[:1]]))
+        step = np.roll(loop.points, -1, axis=0) - loop.points
+        heading = np.arctan2(step[:, 1], step[:, 0])
+        corners = loop.points[np.abs(np.angle(np.exp(1j * (heading - np.roll(heading, 1))))) > math.radians(12.0)]
+        for j in (j for j in plan.partition.junctions if j.layer == lw.layer.index):
+            assert float(shapely.distance(ring, shapely.points(j.x, j.y))) < 1e-6
+            assert np.linalg.norm(corners - [j.x, j.y], axis=1).min() >= PROTOTYPE.fleet.junction_corner_distance - 1e-6
+    positions = [np.array([(j.x, j.y) for j in plan.partition.junctions if j.layer == k]) for k in range(len(walls))]
+    moves = [np.linalg.norm(b[:, None] - a[None, :], axis=2).min(axis=1).max() for a, b in zip(positions, positions[1:])]
+    # Staggered: successive layers' junctions are apart, by about the stagger.
+    assert moves == pytest.approx([PROTOTYPE.fleet.junction_stagger] * len(moves), abs=0.5)
+
+
+def test_layer_order_holds_at_every_junction(shared_box):
+    walls, plan = shared_box
+    trajectories = [r.trajectory for r in plan.robots]
+
+    def printing_near(x, y, layer):
+        times = []
+        for traj in trajectories:
+            rows = traj.extruding.astype(bool) & (traj.layer == layer)
+            near = np.hypot(traj.nozzle_x[rows] - x, traj.nozzle_y[rows] - y) < 5.0
+            times.append(traj.t[rows][near])
+        return np.concatenate(times)
+
+    checked = 0
+    for j in plan.partition.junctions:
+        if j.layer == 0:
+            continue
+        above = printing_near(j.x, j.y, j.layer)
+        below = printing_near(j.x, j.y, j.layer - 1)
+        if len(above) and len(below):
+            assert above.min() > below.max()
+            checked += 1
+    assert checked >= len(walls) - 1
+
+
+def test_directions_alternate_and_robots_end_a_layer_where_they_start_the_next(shared_box):
+    walls, plan = shared_box
+    for r in range(2):
+        for k in range(len(walls) - 1):
+            end = plan.partition.work[k][r][-1].end
+            start = plan.partition.work[k + 1][r][0].start
+            assert np.linalg.norm(end - start) < 3 * PROTOTYPE.fleet.junction_stagger
+            assert plan.partition.work[k][r][-1].side == -plan.partition.work[k + 1][r][0].side
+
+
+def test_a_planted_crossing_conflict_is_found_and_resolved():
+    limits = Limits.from_profile(PROTOTYPE)
+    # Robot 1 drives west to east through the origin; robot 2 south to north through it, at the same time.
+    east = Drive(0, np.array([-900.0, 0.0]), 0.0, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
+    north = Drive(0, np.array([0.0, -900.0]), 0.5 * math.pi, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
+    homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, -900.0, 0.5 * math.pi, 0.5 * math.pi, 5.0)]
+    blocks = [[Block(0, (east,), opens_layer=True)], [Block(0, (north,), opens_layer=True)]]
+    timed = [[time_moves(b.moves, limits) for b in robot] for robot in blocks]
+    unscheduled = [sample(t[0], 0.1) for t in timed]
+    _, gap = pair_gaps(*unscheduled, KIN)
+    assert gap.min() < 0.0  # as planted, they collide
+    result = schedule(blocks, timed, homes, [[frozenset(), frozenset()]], Shapes(KIN, SAFETY))
+    assert len(result.waits) == 1
+    wait = result.waits[0]
+    assert wait.duration > 0 and "safety distance" in wait.reason
+    trajectories = [sample(t, 0.05) for t in result.timed]
+    _, gap = pair_gaps(*trajectories, KIN)
+    assert gap.min() >= SAFETY - 1e-6
+    # The robot that waited starts late by the wait and no more than a scan step beyond what is needed.
+    durations = sorted(t.duration for t in result.timed)
+    assert durations[1] == pytest.approx(durations[0] + wait.duration, abs=1e-6)
+
+
+def test_more_robots_than_work_still_give_a_valid_plan():
+    walls = walls_of(box(-50, -30, 50, 30), layers=2)
+    plan = compile_plan(walls, W, FAST, robots=4)
+    assert plan.report.ok, plan.report.violations[:3]
+    busy = [r for r in plan.robots if r.print_length > 0]
+    assert 1 <= len(busy) < 4
+    idle = [r for r in plan.robots if r.print_length == 0]
+    for robot in idle:
+        home = PROTOTYPE.fleet.homes[robot.robot - 1]
+        assert robot.trajectory.x[-1] == pytest.approx(home[0]) and robot.trajectory.y[-1] == pytest.approx(home[1])
+
+
+@pytest.mark.parametrize(
+    "robots, homes, message",
+    [
+        (0, None, "--robots must be at least 1"),
+        (2, [(0.0, 0.0, 0.0), (700.0, 450.0, 0.0)], "lies inside the part"),
+        (2, [(-700.0, -450.0, math.pi), (-650.0, -450.0, math.pi)], "less than the safety distance"),
+        (2, [(-700.0, -450.0, math.pi), (-300.0, 0.0, 0.0)], "mm from the part's walls"),
+        (5, None, "homes lists 4 poses for 5 robots"),
+    ],
+)
+def test_bad_fleets_are_refused(robots, homes, message):
+    walls = walls_of(box(-200, -100, 200, 100), layers=1)
+    with pytest.raises(MsliceError, match=message):
+        compile_plan(walls, W, FAST, robots=robots, homes=homes)
+
+
+def test_a_fleet_that_cannot_fit_around_the_part_is_refused():
+    walls = walls_of(box(-1080, -780, 1080, 780), layers=1)
+    with pytest.raises(MsliceError, match="cannot fit around the part"):
+        compile_plan(walls, W, FAST, robots=2, homes=[(-1150.0, -850.0, 0.0), (1150.0, 850.0, 0.0)])
