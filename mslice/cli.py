@@ -219,6 +219,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}", overrides)
     plan = compile_plan(walls, bead, profile, robots=robots, homes=_parse_homes(homes), quantize=quantize,
                         resolution=SCHEDULE_RESOLUTION, progress=progress)
+    for note in plan.notes:
+        progress.message(f"warning: {note}")
     if not plan.report.ok:
         count = sum(plan.report.counts.values())
         raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "

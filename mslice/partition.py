@@ -348,7 +348,10 @@ def _apart(island: _Island, cut_sets: np.ndarray, fleet: FleetShape) -> np.ndarr
         for b in range(a + 1, k):
             gap = kin.gap(poses[a], poses[b]) - fleet.safety
             if fleet.dots is not None and len(fleet.dots):
-                gap = np.minimum.reduce([gap, _dots_clear(poses[a], poses[b], fleet), _dots_clear(poses[b], poses[a], fleet)])
+                # A robot may drive its arc forwards or backwards, its pattern trailing behind or leading ahead.
+                for one, other in ((poses[a], poses[b]), (poses[b], poses[a])):
+                    turned = (one[0], one[1], one[2] + math.pi, one[3] - math.pi)
+                    gap = np.minimum.reduce([gap, _dots_clear(one, other, fleet), _dots_clear(turned, other, fleet)])
             least = np.minimum(least, gap.reshape(len(cut_sets), len(tau)).min(axis=1))
     return least >= 0.0
 
@@ -366,9 +369,10 @@ def _dots_clear(one, other, fleet: FleetShape) -> np.ndarray:
 
 
 def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, fleet: FleetShape | None,
-              starts: Sequence[np.ndarray]) -> Partition:
+              starts: Sequence[np.ndarray], share: int | None = None) -> Partition:
     """Split every layer's loops between ``robots`` robots, whose nozzles start at ``starts``.
 
+    ``share``: at most this many robots on one island (default: as many as fit).
     One robot prints every loop whole, in the slicer's order.
     """
     if robots == 1:
@@ -382,7 +386,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
     for position, lw in enumerate(walls):
         islands = _islands(lw, times)
         layer_work: list[list[Path]] = [[] for _ in range(robots)]
-        shares = _robots_per_island(islands, robots, fleet)
+        shares = _robots_per_island(islands, robots, fleet, share or robots)
         free = set(range(robots))
         new_anchors = []
         for island, k in sorted(zip(islands, shares), key=lambda pair: -pair[0].time):
@@ -420,7 +424,7 @@ def _distance_to(point: np.ndarray, loop: Loop) -> float:
     return float(shapely.distance(shapely.points(point), shapely.linearrings(_closed(loop.points))))
 
 
-def _robots_per_island(islands: Sequence[_Island], robots: int, fleet: FleetShape) -> list[int]:
+def _robots_per_island(islands: Sequence[_Island], robots: int, fleet: FleetShape, share: int) -> list[int]:
     """How many robots share each island: more where an island alone outlasts a fair share of the layer."""
     shares = [1] * len(islands)
     if not islands:
@@ -429,7 +433,7 @@ def _robots_per_island(islands: Sequence[_Island], robots: int, fleet: FleetShap
     spare = robots - len(islands)
     # Robots sharing an island need room: a base's width of wall each, and space along the bases' path.
     width = 2 * fleet.kinematics.base_radius + fleet.safety
-    most = [max(1, min(int(i.length // width), int((i.length + 2 * math.pi * fleet.kinematics.reach) // fleet.spacing)))
+    most = [max(1, min(share, int(i.length // width), int((i.length + 2 * math.pi * fleet.kinematics.reach) // fleet.spacing)))
             for i in islands]
     while spare > 0:
         options = [j for j in range(len(islands)) if shares[j] < most[j]]

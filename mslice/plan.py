@@ -62,6 +62,8 @@ class Plan:
     partition: Partition | None = None
     waits: tuple[AddedWait, ...] = ()
     single_robot_time: float = 0.0
+    notes: tuple[str, ...] = ()
+    """What the planner had to give up on the way, in words (e.g. fewer robots sharing an island)."""
 
     @property
     def makespan(self) -> float:
@@ -134,15 +136,24 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                        dots=np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :],
                        dot_radius=0.5 * pattern.dot_size)
     starts = [kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in poses]
-    split = partition(walls, robots, times, fleet, starts)
-    report(f"planning moves for {robots} robot(s)", 0, 1)
-    blocks = plan_moves(walls, split.work, kin, settings, poses)
-    report("timing moves", 0, 1)
-    timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
-    report("scheduling", 0, 1)
-    dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
-    sched = schedule(blocks, timed, poses, split.after, Shapes(kin, profile.fleet.safety_distance, dots,
-                                                               0.5 * pattern.dot_size))
+    shapes = Shapes(kin, profile.fleet.safety_distance, fleet.dots, fleet.dot_radius)
+    notes: list[str] = []
+    # Robots that cannot be kept apart sharing islands share them less, down to one robot an island.
+    for share in range(robots, 0, -1):
+        split = partition(walls, robots, times, fleet, starts, share)
+        report(f"planning moves for {robots} robot(s)", 0, 1)
+        blocks = plan_moves(walls, split.work, kin, settings, poses)
+        report("timing moves", 0, 1)
+        timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
+        report("scheduling", 0, 1)
+        _check_idle(split, poses, walls, kin, profile.fleet.safety_distance)
+        try:
+            sched = schedule(blocks, timed, poses, split.after, shapes)
+            break
+        except MsliceError as exc:
+            if share == 1:
+                raise
+            notes.append(f"with up to {share} robots on an island: {exc}; trying {share - 1}")
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
@@ -158,7 +169,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     params = check_params(profile, bead_width, resolution, split.overlap_by_layer())
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
     single = _single_robot_time(walls, kin, settings, limits, poses[0]) if robots > 1 else makespan
-    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single)
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes))
 
 
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits) -> TimeProfile:
@@ -240,6 +251,29 @@ def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDri
                                   f"distance {profile.fleet.safety_distance:g} mm")
 
 
+def _check_idle(split: Partition, homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDriveArm,
+                safety: float) -> None:
+    """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach."""
+    idle = [r for r in range(split.robots) if not any(layer[r] for layer in split.work)]
+    if not idle:
+        return
+    outline = shapely.union_all([shapely.polygons(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops
+                                 if not l.hole])
+    band = shapely.buffer(outline, kin.reach + kin.base_radius)
+    for r in idle:
+        home = homes[r]
+        joint, nozzle = kin.arm_segments([home.x], [home.y], [home.theta], [home.phi])
+        body = shapely.union(shapely.buffer(shapely.points(home.x, home.y), kin.base_radius),
+                             shapely.buffer(shapely.linestrings([joint[0], nozzle[0]]), 0.5 * kin.arm_width))
+        gap = float(shapely.distance(body, band))
+        if gap < safety:
+            raise MsliceError(
+                f"[fleet] homes: robot {r + 1} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm it stands "
+                f"{gap:.1f} mm from where the working robots reach (less than the safety distance {safety:g} mm): "
+                "move its home further out (--homes) or use fewer robots"
+            )
+
+
 def _image_on_floor(pattern: PatternParams) -> np.ndarray:
     width, height = pattern.resolution
     return pattern.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
@@ -262,6 +296,7 @@ def fleet_summary(plan: Plan) -> dict:
                   "by_robot": {str(r.robot): round(w, 3) for r, w in zip(plan.robots, waited)},
                   "list": [{"robot": w.robot, "t": round(w.t, 3), "duration": round(w.duration, 3),
                             "at": [round(w.x, 3), round(w.y, 3)], "reason": w.reason} for w in plan.waits]},
+        "notes": list(plan.notes),
         "junctions": [{"layer": j.layer, "at": [round(j.x, 3), round(j.y, 3)], "overlap": round(j.overlap, 4),
                        "robots": list(j.robots)} for j in junctions],
     }

@@ -283,10 +283,13 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     t = (base + np.arange(aligned - base + shifts + span + 1)) * step
     others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
 
+    met = [r]
+
     def blocked(own, offset: int) -> int | None:
         for q, theirs in others:
             window = tuple(a[offset: offset + len(own[0])] for a in theirs)
             if (_shortfalls(own, window, shapes) > 1e-6).any():
+                met[0] = q
                 return q
         return None
 
@@ -295,7 +298,7 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     first = blocked(_poses(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0)
     if first is None and least <= 0:
         return 0.0, -1
-    first = r if first is None else first
+    first = met[0] if first is None else first
     # Standing still must stay clear: a wait may last only until the first sample where it does not.
     standing = tuple(np.full(len(t), v) for v in mine.pose[:4])
     limit = len(t)
@@ -317,6 +320,7 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
             return float(t[lead + m] - earliest), first
     kin = shapes.kinematics
     x, y = mine.pose[:2]
+    first = met[0] if met[0] != r else first
     raise MsliceError(
         f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
         f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "

@@ -399,3 +399,53 @@ def test_pattern_and_calibration_refusals(tmp_path):
     result = CliRunner().invoke(main, ["calib-pattern", "-o", str(tmp_path / "calib"), "--dots", "0"])
     assert result.exit_code == 1 and result.stderr.strip() == "mslice: error: --dots must be at least 1, got 0"
     assert not (tmp_path / "calib.png").exists() and not (tmp_path / "calib.csv").exists()
+
+
+@pytest.fixture(scope="module")
+def box_job(tmp_path_factory):
+    """A 700 mm x 400 mm block, 1.2 mm tall in three layers, one wall: enough wall for two robots."""
+    from conftest import extrude, write_mesh
+    from shapely.geometry import box
+
+    base = tmp_path_factory.mktemp("box")
+    mesh = write_mesh(base / "box.stl", extrude(box(-350, -200, 350, 200), 1.2))
+    out = base / "box.job"
+    assert run("slice", mesh, "-o", out, "-q", "--layer-height", "0.4", "--walls", "1").exit_code == 0
+    return out
+
+
+def test_split_with_two_robots_writes_both_and_checks_clean(box_job, tmp_path):
+    first, second = tmp_path / "a.job", tmp_path / "b.job"
+    shutil.copytree(box_job, first)
+    shutil.copytree(box_job, second)
+    for job in (first, second):
+        result = run("split", job, "--robots", "2", "-q", "--set", "robot.sample_rate=10")
+        assert result.exit_code == 0, result.output
+    names = sorted(os.listdir(first))
+    assert names == sorted(os.listdir(second))
+    for name in names:
+        assert (first / name).read_bytes() == (second / name).read_bytes(), name
+    job = json.loads((first / "job.json").read_text())
+    plan = job["plan"]
+    assert plan["robot_count"] == 2 and plan["check"]["ok"]
+    assert {"robot2.schedule.csv", "robot2.gcode", "robot2.pattern.csv", "fleet_layer.png", "fleet_timeline.png",
+            "separation.png"} <= set(names)
+    assert plan["closest_approach"]["gap"] >= job["profile"]["fleet"]["safety_distance"]
+    assert plan["speedup"] > 1.2
+    assert plan["makespan"] >= plan["lower_bound"] - 1e-6
+    # Two junctions per layer, each printed twice over two bead widths.
+    assert len(plan["junctions"]) == 2 * job["layer_count"]
+    assert all(j["overlap"] == pytest.approx(2.0) for j in plan["junctions"])
+    assert run("check", first, "-q").exit_code == 0
+
+
+def test_split_refuses_bad_homes_and_leaves_the_job_alone(box_job, tmp_path):
+    job = tmp_path / "box.job"
+    shutil.copytree(box_job, job)
+    before = {p.name: p.read_bytes() for p in job.iterdir()}
+    result = CliRunner().invoke(main, ["split", str(job), "--robots", "2", "--homes", "0,0,0;700,450,0"])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines()[-1] == "mslice: error: [fleet] homes: robot 1's home (0.0, 0.0) mm lies inside the part"
+    result = CliRunner().invoke(main, ["split", str(job), "--robots", "0"])
+    assert result.exit_code == 1 and "--robots must be at least 1" in result.output
+    assert {p.name: p.read_bytes() for p in job.iterdir()} == before
