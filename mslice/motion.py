@@ -101,15 +101,18 @@ def _pose_after(move: Move) -> Pose:
 
 
 def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
-               theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False) -> list[Move]:
+               theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False,
+               entry_alpha: float | None = None) -> list[Move]:
     """The moves that print one loop (or one robot's arc of a loop), with the arm's angles inside its range.
 
     See :func:`_loop_moves` (``backwards``: the base drives the path in
     reverse, the arm on its other side); this shifts the arm angle by whole
-    turns where that keeps it within ``phi_min`` .. ``phi_max``.
+    turns where that keeps it within ``phi_min`` .. ``phi_max``. ``entry_alpha``:
+    the arm direction an open path starts with (blending to the usual one).
     """
     path = whole(loop) if isinstance(loop, Loop) else loop
-    moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards)
+    moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards,
+                        entry_alpha=entry_alpha)
     low, high = _phi_span(moves)
     if low >= kin.phi_min and high <= kin.phi_max:
         return moves
@@ -119,7 +122,7 @@ def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, se
         raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
                           f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
     return _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True,
-                       backwards=backwards)
+                       backwards=backwards, entry_alpha=entry_alpha)
 
 
 def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
@@ -129,7 +132,7 @@ def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
 
 def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
                 theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False,
-                backwards: bool = False) -> list[Move]:
+                backwards: bool = False, entry_alpha: float | None = None) -> list[Move]:
     """The moves that print one path, starting with the nozzle on its first point and the base in place.
 
     A closed path (a whole loop) has corners everywhere; an open one (an arc
@@ -195,7 +198,12 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
         end = _arc_run(points, turns, e, settings.arc_tolerance, edges)
         arc = None
         if end is not None:
-            arc = _print_arc(layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked)
+            entry = entry_alpha if e == 0 and not path.closed else None
+            prefer = [entry] if entry is not None else []
+            if not path.closed and end == edges:
+                prefer.append(None)
+            arc = _print_arc(layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked,
+                             prefer, exit_turn=EXIT_TURN if not path.closed and end == edges else 0.0)
         if arc is not None:
             if alpha is not None:
                 moves += _vertex(layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, preferred)
@@ -210,11 +218,22 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
             e = end
             continue
         start_alpha = bisector.get(e)
+        if e == 0 and not path.closed and entry_alpha is not None:
+            start_alpha = _nearest_branch(entry_alpha, float(perpendicular[0]), 2 * math.pi)
         end_alpha = bisector.get((e + 1) % n)
         if path.closed and e == n - 1 and end_alpha is not None:
             end_alpha = _nearest_branch(end_alpha, perpendicular[e], 2 * math.pi)
-        pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
-                              float(perpendicular[e]), end_alpha, alpha, kin, blocked)
+        if not path.closed and e == edges - 1 and end_alpha is None:
+            try:
+                pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                                      float(perpendicular[e]), float(perpendicular[e]) + EXIT_TURN, alpha, kin, blocked,
+                                      (min(1.0, EXIT_BLEND / max(float(lengths[e]), 1e-9)),))
+            except MsliceError:
+                pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                                      float(perpendicular[e]), None, alpha, kin, blocked)
+        else:
+            pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                                  float(perpendicular[e]), end_alpha, alpha, kin, blocked)
         if alpha is not None:
             moves += _vertex(layer, points[e], alpha, pieces[0][2], theta, kin, z, preferred)
             if moves:
@@ -334,8 +353,13 @@ def _fit_arc(points: np.ndarray, start: int, end: int):
     return centre, radius, gap
 
 
-def _print_arc(layer, points, start, end, side, direction, alpha_before, kin, z, feed, theta, blocked):
-    """The fitted arc from vertex ``start`` to ``end`` as a PrintArc, arm turned as little as keeps the base clear."""
+def _print_arc(layer, points, start, end, side, direction, alpha_before, kin, z, feed, theta, blocked, prefer=(),
+               exit_turn=0.0):
+    """The fitted arc from vertex ``start`` to ``end`` as a PrintArc, arm turned as little as keeps the base clear.
+
+    ``prefer``: arm directions at its start tried first; ``exit_turn``: the
+    arm turned by this first (an open path's end, see EXIT_TURN).
+    """
     n = len(points)
     centre, radius, _ = _fit_arc(points, start, end)
     idx = np.arange(start, end + 1) % n
@@ -345,7 +369,18 @@ def _print_arc(layer, points, start, end, side, direction, alpha_before, kin, z,
     sign = 1.0 if sweep >= 0 else -1.0
     # Keep the branch of the tangent near the straight edge's direction, so alpha stays continuous.
     psi0 = _nearest_branch(float(psi[0]), direction - sign * math.pi / 2, 2 * math.pi)
-    for deviation in DEVIATIONS:
+    square = PrintArc(layer, centre, radius, psi0, sweep, side * math.pi / 2, kin.reach, z, feed, theta)
+    first = []
+    for entry in prefer:
+        if entry is None:
+            first.append(exit_turn)
+            continue
+        turned = _wrap(entry - float(square.alpha_at(0.0)))
+        if abs(turned) <= float(DEVIATIONS.max()):
+            first.append(turned)
+    if exit_turn and not prefer:
+        first.append(exit_turn)
+    for deviation in first + list(DEVIATIONS):
         arc = PrintArc(layer, centre, radius, psi0, sweep, side * math.pi / 2 + float(deviation), kin.reach, z, feed, theta)
         alpha0 = float(arc.alpha_at(0.0))
         b = arc.base_velocity()
@@ -375,7 +410,8 @@ DEVIATIONS = np.radians([0, 10, -10, 20, -20, 30, -30, 45, -45, 60, -60])
 """Turns of the arm away from a right angle to the wall that may keep the base clear, least first."""
 
 
-def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, alpha_end, alpha_before, kin, blocked):
+def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, alpha_end, alpha_before, kin, blocked,
+                 shares=BLEND_FRACTIONS):
     """Split a straight piece of wall into print lines, (start, length, alpha0, alpha1) each.
 
     Along the piece alpha is at a right angle to the wall, turned by as little
@@ -394,7 +430,7 @@ def _edge_pieces(layer, start, direction, length, alpha_start, perpendicular, al
         if blocked is not None and alpha_before is not None and not _arc_clear(start, alpha_before, first, kin, blocked):
             continue
         blend_in, blend_out = abs(first - middle) > ANGLE_EPS, abs(last - middle) > ANGLE_EPS
-        for fraction in BLEND_FRACTIONS if (blend_in or blend_out) else (1.0,):
+        for fraction in shares if (blend_in or blend_out) else (1.0,):
             share = fraction / 2 if blend_in and blend_out else fraction
             cuts = [0.0, share * length if blend_in else 0.0, length - (share * length if blend_out else 0.0), length]
             alphas = [first, middle, middle, last]
@@ -629,20 +665,57 @@ def _park(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settin
 
 def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
                      settings: PrintSettingsForMotion, retract: bool) -> tuple[list[Move], list[Move]]:
-    """Travel to ``path`` and print it, driving it forwards or backwards, whichever needs less turning on the way."""
+    """Travel to ``path`` and print it with the least turning on the way: driving it forwards or backwards, and
+    (an open path starting near) with the arm turned at its start so that the base only drives along its heading."""
     options = []
+    entries = [None]
     for backwards in (False, True):
-        try:
-            body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
-                              backwards=backwards)
-        except MsliceError:
-            if backwards and options:
-                continue
-            raise
-        travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
-        options.append((_turning(travel), len(options), travel, body))
+        for entry in entries:
+            try:
+                body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
+                                  backwards=backwards, entry_alpha=entry)
+            except MsliceError:
+                if options:
+                    continue
+                raise
+            travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
+            lead = next((k for k, m in enumerate(body) if m.extruding), len(body))
+            options.append((_turning(travel + body[:lead]), len(options), travel, body))
+        if not path.closed and len(entries) == 1 and options and options[0][0] > ENTRY_TURN:
+            entries += _entry_alphas(path, here, kin)
     _, _, travel, body = min(options, key=lambda option: option[:2])
     return travel, body
+
+
+EXIT_TURN = math.radians(10.0)
+"""Arm turn from a right angle at an open path's end: the base ends reach * (1 - cos) nearer the wall, so that a
+pass along the next wall in (a bead or two further) starts by driving along the heading, not by pivoting."""
+
+EXIT_BLEND = 40.0
+"""Length (mm) of wall at an open path's end over which the arm turns by EXIT_TURN."""
+
+ENTRY_TURN = 0.1
+"""Turning (rad) on the way to an open path above which starting it with the arm turned is tried too."""
+
+
+def _entry_alphas(path: Path, here: Pose, kin: DiffDriveArm) -> list[float]:
+    """Arm directions at the path's first point that put the base on the line it stands on, along its heading,
+    within the largest deviation from a right angle to the wall."""
+    heading = np.array([math.cos(here.theta), math.sin(here.theta)])
+    rel = path.start - here.base
+    along = float(rel @ heading)
+    across = float(heading[0] * rel[1] - heading[1] * rel[0])
+    if abs(across) >= kin.reach:
+        return []
+    step = path.points[1] - path.points[0]
+    perpendicular = math.atan2(step[1], step[0]) + path.side * math.pi / 2
+    found = []
+    for shift in (along - math.sqrt(kin.reach**2 - across**2), along + math.sqrt(kin.reach**2 - across**2)):
+        arm = path.start - (here.base + shift * heading)
+        alpha = math.atan2(arm[1], arm[0])
+        if abs(_wrap(alpha - perpendicular)) <= float(DEVIATIONS.max()):
+            found.append(alpha)
+    return found
 
 
 def _turning(moves: Sequence[Move]) -> float:

@@ -394,9 +394,11 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
                 continue
             crew = sorted(free, key=lambda r: _distance_to(here[r], island.reference))[:k]
             free -= set(crew)
-            targets = _targets(island, anchors, k, fleet.stagger if position % 2 else 0.0, fleet.spacing)
+            found = _targets(island, anchors, k, fleet.stagger if position % 2 else 0.0, fleet.spacing,
+                             fleet.corner_distance)
+            targets, moved = found if found is not None else (None, np.zeros(k))
             cuts = choose_cuts(island, k, fleet, targets)
-            new_anchors.append((_at(island.reference.points, cuts - (fleet.stagger if position % 2 else 0.0)), k))
+            new_anchors.append((_at(island.reference.points, cuts - _matching(cuts, targets, moved, island.length)), k))
             paths, meets = _sectors(island, cuts, crew, here, fleet.overlap)
             for r, rp in paths.items():
                 layer_work[r].extend(rp)
@@ -447,8 +449,12 @@ def _robots_per_island(islands: Sequence[_Island], robots: int, fleet: FleetShap
     return [k if k >= 2 else 1 for k in shares]
 
 
-def _targets(island: _Island, anchors, k: int, stagger: float, near: float) -> np.ndarray | None:
-    """Where the layer below put this island's junctions (the nearest set of k within ``near``), staggered."""
+def _targets(island: _Island, anchors, k: int, stagger: float, near: float, corner_distance: float):
+    """Where the layer below put this island's junctions (the nearest set of k within ``near``), each moved by
+    ``stagger`` along the wall where that stays on its straight stretch (else the other way, else not at all).
+
+    Returns the targets and the move of each, or None where the layer below had no such junctions.
+    """
     best = None
     ring = shapely.linearrings(_closed(island.reference.points))
     for xy, count in anchors:
@@ -457,7 +463,24 @@ def _targets(island: _Island, anchors, k: int, stagger: float, near: float) -> n
         gap = float(shapely.distance(ring, shapely.points(xy)).max())
         if gap < near and (best is None or gap < best[0]):
             best = (gap, np.sort(shapely.line_locate_point(ring, shapely.points(xy))))
-    return None if best is None else np.mod(best[1] + stagger, island.length)
+    if best is None:
+        return None
+    below = best[1]
+    ok = island.admissible(corner_distance)
+    step = island.length / (len(island.grid) - 1)
+
+    def fits(s):
+        return bool(ok[int(np.mod(s, island.length) / step) % len(ok)])
+
+    moves = np.array([next((m for m in (stagger, -stagger) if fits(s + m)), 0.0) for s in below])
+    return np.mod(below + moves, island.length), moves
+
+
+def _matching(cuts: np.ndarray, targets: np.ndarray | None, moved: np.ndarray, length: float) -> np.ndarray:
+    """The stagger move of the target nearest each cut (none without targets)."""
+    if targets is None:
+        return np.zeros(len(cuts))
+    return moved[np.argmin(_cyclic_gap(cuts[:, None], targets[None, :], length), axis=1)]
 
 
 def _sectors(island: _Island, cuts: np.ndarray, crew: Sequence[int], here, overlap: float):

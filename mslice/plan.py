@@ -190,18 +190,19 @@ def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limi
 
 
 def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
-    """Distance along the loop and time reached at every move boundary."""
-    first = [m.state(np.zeros(1)) for m in timed.moves]
-    last = timed.moves[-1].state(np.array([timed.moves[-1].length]))
-    x = np.array([s.nozzle_x[0] for s in first] + [last.nozzle_x[0]])
-    y = np.array([s.nozzle_y[0] for s in first] + [last.nozzle_y[0]])
-    ring = shapely.linearrings(np.vstack([loop.points, loop.points[:1]]))
-    length = float(shapely.length(ring))
-    raw = shapely.line_locate_point(ring, shapely.points(x, y))
-    s = np.concatenate([[0.0], np.cumsum(np.mod(np.diff(raw) + 0.5 * length, length) - 0.5 * length)])
-    s = np.clip(np.maximum.accumulate(s), 0.0, length)
-    s[-1] = length
-    return s, np.append(timed.starts, timed.duration)
+    """Distance along the loop and time reached at every move boundary, from its first printing move on.
+
+    Distance grows by the length of each printing move (overprint passes go
+    back and forth, corner moves stand still); the heading set-up before the
+    first printing move belongs to the travel there, not to the loop.
+    """
+    moves = timed.moves
+    first = next(k for k, m in enumerate(moves) if m.extruding)
+    advance = [m.length if m.extruding and m.kind == "print" else 0.0 for m in moves[first:]]
+    s = np.concatenate([[0.0], np.cumsum(advance)])
+    ends = np.array([timed.starts[k] + timed.profiles[k].duration for k in range(first, len(moves))])
+    t = np.concatenate([[0.0], ends - timed.starts[first]])
+    return s * (loop.length / s[-1]), t
 
 
 def _single_robot_time(walls, kin, settings, limits, home: Pose) -> float:
