@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 import shapely
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from shapely.geometry import MultiPolygon, box
 
 from mslice.checker import pair_gaps
@@ -15,6 +17,7 @@ from mslice.errors import MsliceError
 from mslice.kinematics import kinematics_for
 from mslice.motion import Block, Pose
 from mslice.moves import Drive
+from mslice.partition import FleetShape, partition
 from mslice.plan import compile_plan
 from mslice.profile import load_profile
 from mslice.schedule import Shapes, schedule
@@ -168,3 +171,59 @@ def test_a_fleet_that_cannot_fit_around_the_part_is_refused():
     walls = walls_of(box(-1080, -780, 1080, 780), layers=1)
     with pytest.raises(MsliceError, match="cannot fit around the part"):
         compile_plan(walls, W, FAST, robots=2, homes=[(-1150.0, -850.0, 0.0), (1150.0, 850.0, 0.0)])
+
+
+def _corner_weighted(loop):
+    """A stand-in time profile: 1 s per 20 mm of wall and 30 s at every corner turning more than 12 deg."""
+    points = loop.points
+    step = np.roll(points, -1, axis=0) - points
+    heading = np.arctan2(step[:, 1], step[:, 0])
+    corner = np.abs(np.angle(np.exp(1j * (heading - np.roll(heading, 1))))) > math.radians(12.0)
+    lengths = np.linalg.norm(step, axis=1)
+    s = np.repeat(np.concatenate([[0.0], np.cumsum(lengths)]), 2)[1:-1]
+    t = np.cumsum(np.concatenate([[0.0], np.ravel(np.column_stack([30.0 * corner, lengths / 20.0]))]))[:-1]
+    return np.append(s, s[-1]), np.append(t, t[-1])
+
+
+@st.composite
+def big_parts(draw):
+    """Random star-shaped parts 800 to 1400 mm across."""
+    n = draw(st.integers(4, 9))
+    gaps = np.array(draw(st.lists(st.floats(1.0, 3.0), min_size=n, max_size=n)))
+    angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
+    radii = np.array(draw(st.lists(st.floats(400.0, 700.0), min_size=n, max_size=n)))
+    return shapely.Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
+
+
+@settings(max_examples=25, deadline=None)
+@given(big_parts(), st.integers(2, 4))
+def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overlaps(part, robots):
+    assume(part.is_valid)
+    walls = walls_of(part, layers=3)
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
+    homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:robots]]
+    split = partition(walls, robots, _corner_weighted, fleet, homes)
+    for k, lw in enumerate(walls):
+        loop = lw.loops[0]
+        paths = [p for r in range(robots) for p in split.work[k][r]]
+        shared = [p for p in paths if not p.closed]
+        if not shared:
+            assert len(paths) == 1 and paths[0].closed
+            continue
+        # Each robot's arc lies on the loop; together they cover it, junctions printed twice over the overlap.
+        ring = shapely.linearrings(np.vstack([loop.points, loop.points[:1]]))
+        for p in shared:
+            assert float(shapely.distance(shapely.points(p.points), ring).max()) < 1e-6
+        junctions = [j for j in split.junctions if j.layer == lw.layer.index]
+        assert len(junctions) == len(shared)
+        assert sum(p.length for p in shared) == pytest.approx(loop.length + len(junctions) * 2 * W, abs=1e-6)
+        covered = shapely.union_all([shapely.buffer(shapely.linestrings(p.points), 0.01) for p in shared])
+        assert float(shapely.length(shapely.difference(ring, covered))) < 1e-3
+        # No robot gets more than its fair share by much: at most twice the mean time.
+        times = [sum(_share_time(p) for p in split.work[k][r]) for r in range(robots) if split.work[k][r]]
+        assert max(times) <= 2.0 * np.mean(times)
+
+
+def _share_time(path):
+    s, t = _corner_weighted(path.loop)
+    return float(t[-1]) * path.length / path.loop.length
