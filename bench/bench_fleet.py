@@ -1,6 +1,6 @@
 """Several robots on one print: makespan, speedup, separation and waits for N = 1 to 4.
 
-    python bench/bench_fleet.py [--keep DIR] [--ring-layers N] [--sword-layers N]
+    python bench/bench_fleet.py [--keep DIR] [--ring-layers N] [--robots N] [--only sword|ring]
 
 Jobs: the bundled sword and a ring of 0.8 m diameter with 10 mm walls, both
 sliced with the prototype profile, then `mslice split --robots N` for N = 1..4
@@ -34,6 +34,7 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     parser.add_argument("--ring-layers", type=int, default=20, help="layers of the ring")
     parser.add_argument("--robots", type=int, default=4, help="largest fleet tried")
+    parser.add_argument("--only", choices=("sword", "ring"), help="one of the two jobs")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-fleet-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -42,6 +43,8 @@ def main() -> int:
     mslice = [sys.executable, "-m", "mslice"]
     rows = []
     for name, mesh in (("sword", ROOT / "examples" / "sword.stl"), ("ring", ring)):
+        if args.only not in (None, name):
+            continue
         sliced = work / f"{name}.sliced"
         subprocess.run(mslice + ["slice", str(mesh), "-o", str(sliced), "-q", "--no-previews"], check=True)
         single = None
