@@ -146,14 +146,14 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         report("timing moves", 0, 1)
         timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
         report("scheduling", 0, 1)
-        _check_idle(split, poses, walls, kin, profile.fleet.safety_distance)
         try:
+            _check_idle(split, poses, walls, kin, profile.fleet.safety_distance)
             sched = schedule(blocks, timed, poses, split.after, shapes)
             break
         except MsliceError as exc:
+            notes.append(f"with up to {share} robots on an island: {exc}")
             if share == 1:
-                raise
-            notes.append(f"with up to {share} robots on an island: {exc}; trying {share - 1}")
+                raise MsliceError("; ".join(notes)) from None
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
