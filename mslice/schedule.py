@@ -1,9 +1,9 @@
 """Put every robot's moves on the shared clock, keeping layer order and the robots apart.
 
-Each robot's moves come in blocks (the travel to one path and its printing,
-or a trip home), each starting and ending at rest with the nozzle not
-extruding: the safe points where a robot may wait. Blocks are placed in the
-order they can start, each as early as allowed:
+Each robot's moves come in blocks (a path's moves up to each of its corners,
+the travel to a path, a trip home), each starting and ending at rest with
+the nozzle not extruding: the safe points where a robot may wait. Blocks are
+placed in the order they can start, each as early as allowed:
 
 - layer order: a robot's first block of a layer starts only when every
   robot whose work in the layer below lies under it (the neighbours at its
@@ -11,10 +11,12 @@ order they can start, each as early as allowed:
   layer;
 - separation: the robot waits at the block's start for the least time that
   keeps its shapes (base disc, arm capsule) the safety distance from every
-  other robot's placed motion, and its pattern dots off their bodies and
-  theirs off its own, throughout the wait and the block. A robot past its
-  last placed block is taken to stand where it stopped; it is checked
-  against this block when its own next block is placed.
+  other robot, and its pattern dots off their bodies and theirs off its own,
+  throughout the wait, the block and HORIZON after it. The others run as
+  placed, then (a guess, checked when they are placed) their next blocks as
+  soon as they may, then stand; where that finds no way, they stand at once.
+  A robot that walked into a spot it can neither hold nor leave has its
+  previous block undone and made to wait longer (BACKOFF, up to MAX_BACKOFF).
 
 Between scan samples a gap is taken to dip below the smaller sampled value
 by a share (BETWEEN) of how far the shapes move (base travel plus arm
