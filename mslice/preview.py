@@ -139,6 +139,16 @@ def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
     return _png(figure)
 
 
+def _floor_axes(ax) -> None:
+    """Floor millimetres, equal scale, a light grid and the legend."""
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+
+
 def _draw_outline(ax, lw: LayerWalls) -> None:
     _draw_polygons(ax, lw.layer.outline, facecolor="#dddddd", edgecolor="#555555", linewidth=0.8)
 
@@ -170,12 +180,7 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
         if where.any():
             ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == "arc" else 4, linestyle="none",
                     label=f"base during {kind}")
-    ax.set_aspect("equal")
-    ax.autoscale()
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.grid(True, linewidth=0.3)
-    ax.legend(loc="upper right", fontsize="small")
+    _floor_axes(ax)
     ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
     return _png(figure)
 
@@ -219,12 +224,7 @@ def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: st
     here = [j for j in junctions if j.layer == lw.layer.index]
     if here:
         ax.plot([j.x for j in here], [j.y for j in here], "kx", markersize=8, label="junctions")
-    ax.set_aspect("equal")
-    ax.autoscale()
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.grid(True, linewidth=0.3)
-    ax.legend(loc="upper right", fontsize="small")
+    _floor_axes(ax)
     ax.set_title(f"{title}: layer {lw.layer.index} by robot (bases faint)")
     return _png(figure)
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 import shapely
 import trimesh
+from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
 from mslice.mesh import place, repair
@@ -50,3 +52,13 @@ def write_mesh(path: Path, mesh: trimesh.Trimesh) -> Path:
 @pytest.fixture
 def prototype():
     return load_profile("prototype")
+
+
+@st.composite
+def star_parts(draw, smallest: float, largest: float):
+    """Random star-shaped parts, their corners between ``smallest`` and ``largest`` mm from the centre."""
+    n = draw(st.integers(4, 9))
+    gaps = np.array(draw(st.lists(st.floats(1.0, 3.0), min_size=n, max_size=n)))
+    angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
+    radii = np.array(draw(st.lists(st.floats(smallest, largest), min_size=n, max_size=n)))
+    return Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))

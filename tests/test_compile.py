@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import shapely
 from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from mslice.checker import design_filament, total_filament
@@ -19,6 +18,8 @@ from mslice.profile import load_profile
 from mslice.slicing import Layer
 from mslice.timing import MOTIONS
 from mslice.walls import plan_walls
+
+from conftest import star_parts
 
 PROTOTYPE = load_profile("prototype")
 W = PROTOTYPE.print.bead_width
@@ -193,18 +194,8 @@ def test_the_checker_catches_planted_violations(square_plan):
     assert 8 in failing(planted(z=shift(-traj.z[assume_over[0]], assume_over[0])))
 
 
-@st.composite
-def star_parts(draw):
-    """Random star-shaped parts 200 to 500 mm across, with mild corners."""
-    n = draw(st.integers(4, 9))
-    gaps = np.array(draw(st.lists(st.floats(1.0, 3.0), min_size=n, max_size=n)))
-    angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
-    radii = np.array(draw(st.lists(st.floats(100.0, 250.0), min_size=n, max_size=n)))
-    return Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
-
-
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(star_parts())
+@given(star_parts(100.0, 250.0))
 def test_random_parts_compile_to_a_clean_plan_or_a_clear_refusal(part):
     assume(part.is_valid)
     fast = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))

@@ -25,6 +25,8 @@ from mslice.slicing import Layer
 from mslice.timing import Limits, sample, time_moves
 from mslice.walls import plan_walls
 
+from conftest import star_parts
+
 PROTOTYPE = load_profile("prototype")
 FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
 W = PROTOTYPE.print.bead_width
@@ -185,18 +187,8 @@ def _corner_weighted(loop):
     return np.append(s, s[-1]), np.append(t, t[-1])
 
 
-@st.composite
-def big_parts(draw):
-    """Random star-shaped parts 800 to 1400 mm across."""
-    n = draw(st.integers(4, 9))
-    gaps = np.array(draw(st.lists(st.floats(1.0, 3.0), min_size=n, max_size=n)))
-    angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
-    radii = np.array(draw(st.lists(st.floats(400.0, 700.0), min_size=n, max_size=n)))
-    return shapely.Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
-
-
 @settings(max_examples=25, deadline=None)
-@given(big_parts(), st.integers(2, 4))
+@given(star_parts(400.0, 700.0), st.integers(2, 4))
 def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overlaps(part, robots):
     assume(part.is_valid)
     walls = walls_of(part, layers=3)
@@ -227,3 +219,10 @@ def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overla
 def _share_time(path):
     s, t = _corner_weighted(path.loop)
     return float(t[-1]) * path.length / path.loop.length
+
+
+def test_an_idle_robot_parked_where_the_others_work_is_refused():
+    walls = walls_of(box(-50, -30, 50, 30), layers=1)
+    # Robot 1 is nearer and prints the small part alone; robot 2 would stand idle within the working robots' reach.
+    with pytest.raises(MsliceError, match=r"robot 2 has nothing to do, and at its home \(350.0, 0.0\) mm it stands"):
+        compile_plan(walls, W, FAST, robots=2, homes=[(-260.0, 0.0, math.pi), (350.0, 0.0, 0.0)])
