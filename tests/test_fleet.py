@@ -217,8 +217,14 @@ def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overla
 
 
 def _share_time(path):
-    s, t = _corner_weighted(path.loop)
-    return float(t[-1]) * path.length / path.loop.length
+    """The stand-in time of an arc: its length at 20 mm/s and 30 s for every corner of the loop it passes."""
+    points = path.loop.points
+    step = np.roll(points, -1, axis=0) - points
+    heading = np.arctan2(step[:, 1], step[:, 0])
+    corners = points[np.abs(np.angle(np.exp(1j * (heading - np.roll(heading, 1))))) > math.radians(12.0)]
+    inner = path.points if path.closed else path.points[1:-1]
+    passed = (np.linalg.norm(inner[:, None] - corners[None, :], axis=2) < 1e-6).any(axis=0).sum()
+    return path.length / 20.0 + 30.0 * float(passed)
 
 
 def test_an_idle_robot_parked_where_the_others_work_is_refused():
