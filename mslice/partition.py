@@ -98,16 +98,14 @@ class Junction:
 
 @dataclass(frozen=True, eq=False)
 class Partition:
-    """Every robot's paths, layer by layer, the junctions between them, and who waits for whom.
+    """Every robot's paths, layer by layer, and the junctions between them.
 
     work[k][r] : the paths robot r + 1 prints in the k-th layer of the walls, in order.
-    after[k][r] : robots whose work in layer k - 1 lies under robot r + 1's work in layer k.
     """
 
     robots: int
     work: tuple[tuple[tuple[Path, ...], ...], ...]
     junctions: tuple[Junction, ...]
-    after: tuple[tuple[frozenset, ...], ...]
     longest_piece: float = 0.0
     """Print time (s) of the longest island given whole to one robot: no split makes the print shorter."""
 
@@ -376,13 +374,11 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
     One robot prints every loop whole, in the slicer's order.
     """
     if robots == 1:
-        nothing = tuple((frozenset(),) for _ in walls)
-        return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), (), nothing)
+        return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), ())
     here = [np.asarray(p, dtype=np.float64) for p in starts]
-    work, after, junctions = [], [], []
+    work, junctions = [], []
     longest = 0.0
     anchors: list[tuple[np.ndarray, int]] = []
-    previous: list[list[Path]] | None = None
     for position, lw in enumerate(walls):
         islands = _islands(lw, times)
         layer_work: list[list[Path]] = [[] for _ in range(robots)]
@@ -409,10 +405,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         _assign_whole(whole_islands, layer_work, here, times, fleet)
         anchors = new_anchors
         work.append(tuple(tuple(p) for p in layer_work))
-        after.append(tuple(_under(layer_work[r], previous, r) for r in range(robots)) if previous is not None
-                     else tuple(frozenset() for _ in range(robots)))
-        previous = layer_work
-    return Partition(robots, tuple(work), tuple(junctions), tuple(after), longest)
+    return Partition(robots, tuple(work), tuple(junctions), longest)
 
 
 def _islands(lw: LayerWalls, times: TimeProfile) -> list[_Island]:
@@ -587,20 +580,3 @@ def _path_time(path: Path, times: TimeProfile) -> float:
     if path.closed:
         return float(t[-1])
     return float(t[-1]) * path.length / max(path.loop.length, 1e-9)
-
-
-def _under(paths: Sequence[Path], previous: Sequence[Sequence[Path]], robot: int) -> frozenset:
-    """Robots other than ``robot`` whose paths in the layer below come near ``paths``."""
-    if not paths:
-        return frozenset()
-    mine = shapely.union_all([shapely.buffer(shapely.linestrings(_closed(p.points) if p.closed else p.points), 2.0)
-                              for p in paths])
-    shapely.prepare(mine)
-    found = set()
-    for other, theirs in enumerate(previous):
-        if other == robot or not theirs:
-            continue
-        lines = [shapely.linestrings(_closed(p.points) if p.closed else p.points) for p in theirs]
-        if any(shapely.intersects(mine, line) for line in lines):
-            found.add(other + 1)
-    return frozenset(found)

@@ -148,7 +148,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         report("scheduling", 0, 1)
         try:
             _check_idle(split, poses, walls, kin, profile.fleet.safety_distance)
-            sched = schedule(blocks, timed, poses, split.after, shapes)
+            sched = schedule(blocks, timed, poses, shapes, bead_width)
             break
         except MsliceError as exc:
             notes.append(f"with up to {share} robots on an island: {exc}")

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import shapely
 
 from .errors import MsliceError
 from .kinematics import DiffDriveArm
@@ -53,6 +54,9 @@ BACKOFF = 15.0
 
 MAX_BACKOFF = 600.0
 """Most extra wait (s) backtracking gives one block."""
+
+LOOK_AHEAD = 1
+"""How many of its next blocks a robot's block must leave room for (run right after it), where that is possible."""
 
 MAX_WAIT = 4 * 3600.0
 """Longest wait (s) tried at one block before the conflict is called unresolvable."""
@@ -107,6 +111,7 @@ class _Robot:
         self.end = 0.0
         self.home = home
         self.layer_end: dict[int, float] = {}
+        self.block_end: dict[int, float] = {}
 
     @property
     def pose(self) -> tuple[float, ...]:
@@ -176,16 +181,20 @@ def _poses(moves, profiles, begins: np.ndarray, t: np.ndarray, rest) -> tuple[np
 
 
 def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMoves]], homes: Sequence[Pose],
-             after: Sequence[Sequence[frozenset]], shapes: Shapes) -> Schedule:
+             shapes: Shapes, bead_width: float) -> Schedule:
     """Every robot's blocks on one clock, with the waits that keep layer order and the robots apart.
 
-    ``after[k][r]``: robots (numbered from 1) whose layer k - 1 robot r + 1 must wait for before its layer k.
+    Layer order (see :func:`resting_order`): a block that prints on another
+    robot's wall of the layer below starts after that robot's block there
+    ends, and no robot starts a layer before every other has finished the
+    one two below (travel, lifted by z_hop, clears one layer of difference).
     Where no robot's next block can be placed (one has walked into a spot it
     can neither leave nor hold), the placements back to that robot's previous
     block are undone and that block made to wait BACKOFF longer, up to
     MAX_BACKOFF. Raises :class:`MsliceError` where that finds no way either.
     """
     fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
+    rests = resting_order(blocks, bead_width)
     waits: list[list[tuple[int, float]]] = [[] for _ in fleet]
     added: list[AddedWait] = []
     upto = [0] * len(fleet)
@@ -193,19 +202,27 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     floor: dict[tuple[int, int], float] = {}
     while True:
         ready = sorted((e[0], r, e[1]) for r in range(len(fleet)) if upto[r] < len(blocks[r])
-                       for e in [_earliest(r, blocks[r][upto[r]], fleet, blocks, upto, after)] if e is not None)
+                       for e in [_earliest(r, blocks, fleet, upto, rests)] if e is not None)
         if not ready:
             break
         starts = {r: earliest for earliest, r, _ in ready}
         failure = None
-        # First with the others running their next blocks as expected, then (if that finds no way) standing.
-        for earliest, r, below, expecting in [(*c, True) for c in ready] + [(*c, False) for c in ready]:
-            until = earliest + timed[r][upto[r]].duration + HORIZON
+        # First with the others running their next blocks as expected and this robot's next block clear too
+        # (so that it does not stop where it can neither hold nor go on), then this block alone, then with the
+        # others standing.
+        modes = [(c, True, k) for k in range(LOOK_AHEAD, -1, -1) for c in ready] + [(c, False, 0) for c in ready]
+        for (earliest, r, below), expecting, ahead in modes:
+            if upto[r] + ahead >= len(blocks[r]):
+                continue
+            block = timed[r][upto[r]]
+            for k in range(1, ahead + 1):
+                block = _chain(block, timed[r][upto[r] + k])
+            until = earliest + block.duration + HORIZON
             for q, robot in enumerate(fleet):
                 if q != r:
                     robot.expect(starts.get(q, math.inf) if expecting else math.inf, until)
             try:
-                delay, other = _delay(r, timed[r][upto[r]], earliest, fleet, shapes, floor.get((r, upto[r]), 0.0))
+                delay, other = _delay(r, block, earliest, fleet, shapes, floor.get((r, upto[r]), 0.0))
                 break
             except MsliceError as exc:
                 failure = failure or exc
@@ -239,28 +256,87 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         if start > robot.end + 1e-9:
             waits[r].append((robot.placed, start - robot.end))
         robot.place(upto[r], start)
+        robot.block_end[upto[r]] = robot.end
         if blocks[r][upto[r]].position >= 0:
             robot.layer_end[blocks[r][upto[r]].position] = robot.end
         upto[r] += 1
     return Schedule(tuple(_timed(robot, w, shapes.kinematics.reach) for robot, w in zip(fleet, waits)), tuple(added))
 
 
-def _earliest(r: int, block: Block, fleet, blocks, upto, after):
+def _chain(one: TimedMoves, two: TimedMoves) -> TimedMoves:
+    """Two blocks run back to back."""
+    return TimedMoves(one.moves + two.moves, np.concatenate([one.starts, one.duration + two.starts]),
+                      one.profiles + two.profiles)
+
+
+def _earliest(r: int, blocks, fleet, upto, rests):
     """When robot r's next block may start for layer order, and whom it waits for; None until they are placed."""
+    index = upto[r]
+    block = blocks[r][index]
     start = fleet[r].end
-    if not block.opens_layer or block.position <= 0:
-        return start, ()
-    below = block.position - 1
-    waited = []
-    for q in sorted(after[block.position][r]):
-        other = q - 1
-        if upto[other] < len(blocks[other]) and 0 <= blocks[other][upto[other]].position <= below:
+    waited = set()
+    for q, other in rests[r][index]:
+        if upto[q] <= other:
             return None
-        done = fleet[other].layer_end.get(below, 0.0)
-        if done > start:
-            start = done
-            waited.append(q)
-    return start, tuple(waited)
+        if fleet[q].block_end[other] > start + 1e-9:
+            start = fleet[q].block_end[other]
+            waited.add(q + 1)
+    if block.opens_layer and block.position >= 2:
+        lag = block.position - 2
+        for q in range(len(fleet)):
+            if q == r:
+                continue
+            if upto[q] < len(blocks[q]) and 0 <= blocks[q][upto[q]].position <= lag:
+                return None
+            if fleet[q].layer_end.get(lag, 0.0) > start + 1e-9:
+                start = fleet[q].layer_end[lag]
+                waited.add(q + 1)
+    return start, tuple(sorted(waited))
+
+
+def resting_order(blocks: Sequence[Sequence[Block]], width: float) -> list[list[tuple]]:
+    """For every robot's block, the blocks of other robots in the layer below whose wall it prints on.
+
+    Returns ``rests[r][b]``: (robot index, block index) pairs, each a block
+    of another robot, one layer lower, that extrudes within ``width`` of
+    where block b of robot r extrudes. Block b may start only when they have
+    ended: the junctions' overlaps (and islands that change hands) are the
+    only places where one robot's layer rests on another's.
+    """
+    printed = [[_printed(b, width) for b in robot_blocks] for robot_blocks in blocks]
+    by_layer: dict[int, list[tuple[int, int]]] = {}
+    for r, robot_blocks in enumerate(blocks):
+        for b, block in enumerate(robot_blocks):
+            if printed[r][b] is not None:
+                by_layer.setdefault(block.position, []).append((r, b))
+    rests: list[list[tuple]] = [[() for _ in robot_blocks] for robot_blocks in blocks]
+    for position, mine in by_layer.items():
+        below = by_layer.get(position - 1, [])
+        if not below:
+            continue
+        tree = shapely.STRtree([printed[q][c] for q, c in below])
+        for r, b in mine:
+            hits = tree.query(printed[r][b], predicate="intersects")
+            rests[r][b] = tuple(sorted(below[i] for i in hits if below[i][0] != r))
+    return rests
+
+
+PRINTED_STEP = 5.0
+"""Spacing (mm) of the nozzle positions taken along a block's extruding moves for :func:`resting_order`."""
+
+
+def _printed(block: Block, width: float):
+    """The floor a block's extruding moves cover, grown to ``width`` each side (None if it extrudes nothing)."""
+    lines = []
+    for move in block.moves:
+        if not move.extruding or move.length <= 0:
+            continue
+        u = np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / PRINTED_STEP)) + 1))
+        s = move.state(u)
+        lines.append(np.column_stack([s.nozzle_x, s.nozzle_y]))
+    if not lines:
+        return None
+    return shapely.buffer(shapely.multilinestrings([shapely.linestrings(line) for line in lines]), width)
 
 
 def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, least: float = 0.0) -> tuple[float, int]:

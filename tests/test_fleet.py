@@ -129,7 +129,7 @@ def test_a_planted_crossing_conflict_is_found_and_resolved():
     unscheduled = [sample(t[0], 0.1) for t in timed]
     _, gap = pair_gaps(*unscheduled, KIN)
     assert gap.min() < 0.0  # as planted, they collide
-    result = schedule(blocks, timed, homes, [[frozenset(), frozenset()]], Shapes(KIN, SAFETY))
+    result = schedule(blocks, timed, homes, Shapes(KIN, SAFETY), 1.0)
     assert len(result.waits) == 1
     wait = result.waits[0]
     assert wait.duration > 0 and "safety distance" in wait.reason
