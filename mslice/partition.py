@@ -286,7 +286,8 @@ def choose_cuts(island: _Island, k: int, fleet: FleetShape, targets: np.ndarray 
     mean, less one) plus CROSSING_COST if its robots would come too close
     mid-pass (see :func:`_apart`). Of those within BALANCE_SLACK of the least
     cost, the one nearest ``targets`` (reference distances the junctions
-    should be near) is taken, or the cheapest.
+    should be near) is taken, or the cheapest; the targets themselves, where
+    they cost no more than that, so that the stagger is the configured one.
     """
     ok = island.admissible(fleet.corner_distance)
     positions = island.grid[:-1][ok]
@@ -299,17 +300,27 @@ def choose_cuts(island: _Island, k: int, fleet: FleetShape, targets: np.ndarray 
     cuts = np.interp(wanted, island.cumulative, island.grid)
     snapped = _snap(cuts.reshape(-1), positions, island.length).reshape(cuts.shape)
     snapped = np.sort(snapped, axis=1)
-    shares = island.time_between(snapped, np.roll(snapped, -1, axis=1))
-    distinct = np.all(_cyclic_gap(snapped, np.roll(snapped, -1, axis=1), island.length) > 1e-6, axis=1)
-    imbalance = np.where(distinct, shares.max(axis=1) / max(share, 1e-12) - 1.0, math.inf)
-    finite = np.flatnonzero(np.isfinite(imbalance))
-    cost = np.full(len(imbalance), math.inf)
-    cost[finite] = imbalance[finite] + np.where(_apart(island, snapped[finite], fleet), 0.0, CROSSING_COST)
+    cost = _costs(island, snapped, share, fleet)
     allowed = np.flatnonzero(cost <= cost.min() + BALANCE_SLACK)
     if targets is None or len(targets) != k:
         return snapped[allowed[int(np.argmin(cost[allowed]))]]
+    exact = np.sort(_snap(np.asarray(targets, dtype=np.float64), positions, island.length))[None, :]
+    if _costs(island, exact, share, fleet)[0] <= cost.min() + BALANCE_SLACK:
+        return exact[0]
     near = np.array([_cyclic_gap(snapped[i][:, None], targets[None, :], island.length).min(axis=1).sum() for i in allowed])
     return snapped[allowed[int(np.argmin(near))]]
+
+
+def _costs(island: _Island, cut_sets: np.ndarray, share: float, fleet: FleetShape) -> np.ndarray:
+    """Each cut set's cost: its imbalance (longest sector over ``share``, less one; infinite where two cuts
+    coincide) plus CROSSING_COST where its robots would cross each other's way."""
+    shares = island.time_between(cut_sets, np.roll(cut_sets, -1, axis=1))
+    distinct = np.all(_cyclic_gap(cut_sets, np.roll(cut_sets, -1, axis=1), island.length) > 1e-6, axis=1)
+    imbalance = np.where(distinct, shares.max(axis=1) / max(share, 1e-12) - 1.0, math.inf)
+    finite = np.flatnonzero(np.isfinite(imbalance))
+    cost = np.full(len(imbalance), math.inf)
+    cost[finite] = imbalance[finite] + np.where(_apart(island, cut_sets[finite], fleet), 0.0, CROSSING_COST)
+    return cost
 
 
 APART_SAMPLES = 200
