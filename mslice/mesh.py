@@ -71,12 +71,12 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
     if len(faces) < 4:
         raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
 
-    solid = _manifold(vertices, faces)
-    if solid.status() != manifold3d.Error.NoError:
+    solid, _ = _manifold(vertices, faces)
+    if solid is None:
         vertices, faces = _close_and_orient(vertices, faces, repairs)
-        solid = _manifold(vertices, faces)
-        if solid.status() != manifold3d.Error.NoError:
-            raise MsliceError(f"not a closed solid after repair ({solid.status().name})")
+        solid, why = _manifold(vertices, faces)
+        if solid is None:
+            raise MsliceError(f"not a closed solid after repair ({why})")
 
     volume = solid.volume()
     scale = float(np.ptp(vertices, axis=0).max())
@@ -84,13 +84,20 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
         raise MsliceError("the surface encloses no volume (flat or folded onto itself)")
     if volume < 0:
         faces = faces[:, ::-1].copy()
-        solid = _manifold(vertices, faces)
+        solid, _ = _manifold(vertices, faces)
         repairs.append("the surface was inside out: turned all normals outward")
     return RepairedMesh(vertices=vertices, faces=faces, manifold=solid, repairs=tuple(repairs))
 
 
-def _manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold:
-    return manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint64)))
+def _manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[manifold3d.Manifold | None, str]:
+    """The mesh as a manifold, or None and manifold3d's reason (3.x reports it as a status, 4.x raises it)."""
+    try:
+        solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint64)))
+    except manifold3d.ManifoldError as exc:
+        return None, str(exc)
+    if solid.status() != manifold3d.Error.NoError:
+        return None, solid.status().name
+    return solid, ""
 
 
 def _close_and_orient(vertices: np.ndarray, faces: np.ndarray, repairs: list[str]) -> tuple[np.ndarray, np.ndarray]:
