@@ -491,11 +491,15 @@ def _sectors(island: _Island, cuts: np.ndarray, crew: Sequence[int], here, overl
     """Each crew robot's passes over its sector, and the junctions (x, y, (robot, robot)).
 
     Sector j runs from cut j to cut j + 1 round the reference. Robots take
-    sectors in cyclic order, all starting at the same end of theirs (the
-    assignment with least total distance from where they are); passes then
-    alternate direction.
+    sectors in the order they stand round the island (so that none has to
+    cross another's way to reach its own), all starting at the same end of
+    theirs (the assignment with least total distance from where they are);
+    passes then alternate direction.
     """
     k = len(cuts)
+    ring = shapely.linearrings(_closed(island.reference.points))
+    around = sorted(crew, key=lambda r: float(shapely.line_locate_point(ring, shapely.points(here[r]))))
+    crew = around[around.index(crew[0]):] + around[:around.index(crew[0])]
     ends = _at(island.reference.points, cuts)
     best = None
     for shift in range(k):

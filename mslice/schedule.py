@@ -251,7 +251,8 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         if delay > 0:
             added.append(AddedWait(r + 1, earliest, delay, x, y,
                                    f"robot {other + 1} would otherwise come within the safety distance "
-                                   "(or a pattern onto the other robot)"))
+                                   "(or a pattern onto the other robot)" if other >= 0 else
+                                   "held back: going on sooner led it where it could neither hold nor go on"))
         start = earliest + delay
         if start > robot.end + 1e-9:
             waits[r].append((robot.placed, start - robot.end))
@@ -340,7 +341,8 @@ def _printed(block: Block, width: float):
 
 
 def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, least: float = 0.0) -> tuple[float, int]:
-    """Least wait before robot r's next block that keeps it clear of every other robot, and which robot forced it.
+    """Least wait before robot r's next block that keeps it clear of every other robot, and which robot forced it
+    (-1 where none did: the wait is only the ``least`` asked for).
 
     The others run as placed, then their next blocks as expected, then stand:
     a robot about to move on is not taken to stand in the way, and this one
@@ -376,14 +378,15 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     first = blocked(_poses(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0)
     if first is None and least <= 0:
         return 0.0, -1
-    first = met[0] if first is None else first
+    first = -1 if first is None else first
     # Standing still must stay clear: a wait may last only until the first sample where it does not.
     standing = tuple(np.full(len(t), v) for v in mine.pose[:4])
     limit = len(t)
-    for _, theirs in others:
+    for q, theirs in others:
         bad = np.flatnonzero(_shortfalls(standing, theirs, shapes) > 1e-6)
-        if len(bad):
-            limit = min(limit, int(bad[0]))
+        if len(bad) and int(bad[0]) < limit:
+            limit = int(bad[0])
+            met[0] = q
     own = _poses(block.moves, block.profiles, block.starts, np.arange(span) * step, mine.pose)
     lead = aligned - base
     top = min(shifts, limit - lead)
@@ -399,6 +402,9 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     kin = shapes.kinematics
     x, y = mine.pose[:2]
     first = met[0] if met[0] != r else first
+    if first < 0:
+        raise MsliceError(f"robot {r + 1} at ({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) finds no wait that lets it go "
+                          "on; try fewer robots or other --homes")
     raise MsliceError(
         f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
         f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "

@@ -232,3 +232,16 @@ def test_an_idle_robot_parked_where_the_others_work_is_refused():
     # Robot 1 is nearer and prints the small part alone; robot 2 would stand idle within the working robots' reach.
     with pytest.raises(MsliceError, match=r"robot 2 has nothing to do, and at its home \(350.0, 0.0\) mm it stands"):
         compile_plan(walls, W, FAST, robots=2, homes=[(-260.0, 0.0, math.pi), (350.0, 0.0, 0.0)])
+
+
+def test_robots_take_sectors_in_the_order_they_stand_round_the_part():
+    """The prototype's homes are listed SW, NE, SE, NW: round the box the robots' sectors still come in the
+    order of their homes, so that none crosses another's way to reach its work."""
+    walls = walls_of(box(-400, -250, 400, 250), layers=1)
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
+    homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:4]]
+    split = partition(walls, 4, _corner_weighted, fleet, homes)
+    middles = [split.work[0][r][0].points[len(split.work[0][r][0].points) // 2] for r in range(4)]
+    by_home = list(np.argsort([math.atan2(y, x) for x, y in homes]))
+    by_sector = list(np.argsort([math.atan2(y, x) for x, y in middles]))
+    assert any(by_sector == by_home[k:] + by_home[:k] for k in range(4)), (by_home, by_sector)
