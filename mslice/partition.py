@@ -499,6 +499,7 @@ def _sectors(island: _Island, cuts: np.ndarray, crew: Sequence[int], here, overl
     k = len(cuts)
     ring = shapely.linearrings(_closed(island.reference.points))
     around = sorted(crew, key=lambda r: float(shapely.line_locate_point(ring, shapely.points(here[r]))))
+    # Round from the robot nearest the island: of equally short assignments, the one that suits it is taken.
     crew = around[around.index(crew[0]):] + around[:around.index(crew[0])]
     ends = _at(island.reference.points, cuts)
     best = None
