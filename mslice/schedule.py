@@ -359,7 +359,7 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     aligned = int(math.ceil(earliest / step - 1e-9))
     settle = max([o.settled for q, o in enumerate(fleet) if q != r] + [earliest])
     span = int(math.ceil((block.duration + HORIZON) / step)) + 1
-    shifts = min(int(math.ceil((settle - earliest) / step)) + 1, int(MAX_WAIT / step))
+    shifts = min(int(math.ceil((max(settle - earliest, least)) / step)) + 1, int(MAX_WAIT / step))
     t = (base + np.arange(aligned - base + shifts + span + 1)) * step
     others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
 
@@ -402,9 +402,6 @@ def _delay(r: int, block: TimedMoves, earliest: float, fleet, shapes: Shapes, le
     kin = shapes.kinematics
     x, y = mine.pose[:2]
     first = met[0] if met[0] != r else first
-    if first < 0:
-        raise MsliceError(f"robot {r + 1} at ({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) finds no wait that lets it go "
-                          "on; try fewer robots or other --homes")
     raise MsliceError(
         f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
         f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "

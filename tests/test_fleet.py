@@ -245,3 +245,21 @@ def test_robots_take_sectors_in_the_order_they_stand_round_the_part():
     by_home = list(np.argsort([math.atan2(y, x) for x, y in homes]))
     by_sector = list(np.argsort([math.atan2(y, x) for x, y in middles]))
     assert any(by_sector == by_home[k:] + by_home[:k] for k in range(4)), (by_home, by_sector)
+
+
+def test_a_wait_asked_for_by_backtracking_is_kept_and_blames_no_robot():
+    """Backtracking asks a block to wait at least 30 s; with the other robot far away and already still, the
+    block waits just that (not refused for want of a robot to wait for), and no robot is named as the cause."""
+    from mslice.schedule import _delay, _Robot
+
+    limits = Limits.from_profile(PROTOTYPE)
+    east = Drive(0, np.array([-900.0, 0.0]), 0.0, 100.0, 0.5 * math.pi, KIN.reach, 5.0)
+    still = Drive(0, np.array([0.0, 1500.0]), 0.0, 10.0, 0.5 * math.pi, KIN.reach, 5.0)
+    homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, 1500.0, 0.0, 0.5 * math.pi, 5.0)]
+    timed = [[time_moves((east,), limits)], [time_moves((still,), limits)]]
+    fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
+    fleet[1].place(0, 0.0)
+    assert fleet[1].settled < 10.0
+    delay, other = _delay(0, timed[0][0], 0.0, fleet, Shapes(KIN, SAFETY), least=30.0)
+    assert other == -1
+    assert 30.0 <= delay <= 30.0 + 0.25
