@@ -7,7 +7,9 @@ checked here:
 
 1. While extruding, the nozzle is on the designed wall path (within
    ``path_tolerance``), and the schedule's nozzle columns agree with its base
-   pose and arm angle through the kinematics.
+   pose and arm angle through the kinematics. A fixed-arm ``sweep`` is
+   declared off the path: it starts and ends on it, and between, the base
+   stands still and the arm holds its angle.
 2. No base (disc grown by the clearance) comes within half a bead of
    material printed before that instant, by any robot.
 3. Every limit holds: base speed, turn rate, accelerations, jerks, wheel
@@ -15,7 +17,8 @@ checked here:
 4. The base never moves sideways.
 5. Filament feed is proportional to nozzle speed while extruding (in
    overprint passes by ``overprint_flow`` of that) and zero on other motion
-   (lifts may retract and prime); the total matches the design.
+   (lifts may retract and prime); the total matches the design, less the
+   wall that sweeps leave out (measured along the wall between their ends).
 6. The shapes of any two robots (base disc, arm capsule) keep at least the
    fleet's safety distance at every instant; a robot whose schedule has
    ended stays where it stopped.
@@ -161,6 +164,7 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
         _clearance(out, robot, traj, material, params)
         _through(out, robot, traj, material, params)
     designed = design_filament(walls, params.bead_width, params.filament_diameter, params.overlap)
+    designed -= sum(left_out_filament(traj, walls, params.bead_width, params.filament_diameter) for traj in trajectories)
     pushed = total_filament(trajectories)
     if abs(pushed - designed) > 0.005 * designed + 1e-6:
         last = trajectories[0]
@@ -195,7 +199,50 @@ def _path(out, robot, traj, walls, params):
         out.add(1, robot, traj, _mask(len(traj.t), rows[wrong_z]), np.abs(traj.z - lw.layer.z), "mm",
                 f"extruding at a height other than layer {int(layer)}'s")
     tol = params.path_tolerance
-    out.add(1, robot, traj, extruding & (distance > tol), distance - tol, "mm", "extruding off the designed wall path")
+    declared = np.zeros(len(traj.t), dtype=bool)
+    for first, last in sweep_runs(traj):
+        declared[first + 1:last] = True
+        rows = np.arange(first, last + 1)
+        moved = np.maximum(np.hypot(traj.x[rows] - traj.x[first], traj.y[rows] - traj.y[first]),
+                           kin.reach * np.abs(traj.phi[rows] - traj.phi[first]))
+        out.add(1, robot, traj, _mask(len(traj.t), rows[moved > tol]), _spread(moved, rows, len(traj.t)), "mm",
+                "a fixed-arm sweep whose base or arm moves")
+    out.add(1, robot, traj, extruding & ~declared & (distance > tol), distance - tol, "mm",
+            "extruding off the designed wall path")
+
+
+def sweep_runs(traj: Trajectory) -> list[tuple[int, int]]:
+    """First and last row of each run of ``sweep`` samples."""
+    sweeping = np.concatenate([[False], traj.motion == MOTIONS.index("sweep"), [False]]).astype(np.int8)
+    edges = np.diff(sweeping)
+    return list(zip(np.flatnonzero(edges == 1).tolist(), (np.flatnonzero(edges == -1) - 1).tolist()))
+
+
+def left_out_filament(traj: Trajectory, walls: Sequence[LayerWalls], bead_width: float, filament_diameter: float) -> float:
+    """Filament the walls would have taken where the robot's sweeps round corners off.
+
+    For each sweep, the wall between where it leaves the path and where it
+    comes back, measured along the loop both ends lie on (the shorter way).
+    """
+    by_layer = {lw.layer.index: lw for lw in walls}
+    area = math.pi * filament_diameter**2 / 4
+    total = 0.0
+    for first, last in sweep_runs(traj):
+        lw = by_layer.get(int(traj.layer[first]))
+        if lw is None or not lw.loops:
+            continue
+        ends = shapely.points([traj.nozzle_x[first], traj.nozzle_x[last]], [traj.nozzle_y[first], traj.nozzle_y[last]])
+        rings = [shapely.LinearRing(loop.points) for loop in lw.loops]
+        ring = min(rings, key=lambda r: float(shapely.distance(ends, r).max()))
+        along = np.abs(np.diff(shapely.line_locate_point(ring, ends)))[0]
+        total += min(along, ring.length - along) * bead_area(bead_width, lw.layer.height) / area
+    return total
+
+
+def _spread(values, rows, n):
+    full = np.zeros(n)
+    full[rows] = values
+    return full
 
 
 def _mask(n, rows):
@@ -327,16 +374,19 @@ def design_filament(walls: Sequence[LayerWalls], bead_width: float, filament_dia
     return sum((lw.length + extra.get(lw.layer.index, 0.0)) * bead_area(bead_width, lw.layer.height) for lw in walls) / area
 
 
-def total_filament(trajectories: Sequence[Trajectory], overprint: bool = False) -> float:
-    """Filament pushed while printing walls (or, with ``overprint``, in overprint passes), by trapezoids."""
+def total_filament(trajectories: Sequence[Trajectory], motion: str | None = None) -> float:
+    """Filament pushed while printing walls (or in the ``motion`` given: ``overprint`` passes, ``sweep``s), by trapezoids."""
     total = 0.0
-    kind = MOTIONS.index("overprint")
+    declared = [MOTIONS.index(kind) for kind in ("overprint", "sweep")]
     for traj in trajectories:
         if len(traj.t) < 2:
             continue
         both = traj.extruding[1:].astype(bool) & traj.extruding[:-1].astype(bool)
-        passes = (traj.motion[1:] == kind) & (traj.motion[:-1] == kind)
-        both &= passes if overprint else ~passes
+        if motion is None:
+            both &= ~np.isin(traj.motion[1:], declared) | ~np.isin(traj.motion[:-1], declared)
+        else:
+            kind = MOTIONS.index(motion)
+            both &= (traj.motion[1:] == kind) & (traj.motion[:-1] == kind)
         total += float((0.5 * (traj.feed[1:] + traj.feed[:-1]) * np.diff(traj.t))[both].sum())
     return total
 

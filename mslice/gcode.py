@@ -15,6 +15,7 @@ import numpy as np
 
 from . import __version__
 from .bead import bead_area
+from .moves import Pivot, PrintArc
 from .profile import Profile
 from .walls import LayerWalls
 
@@ -141,12 +142,24 @@ def _duration(seconds: float) -> str:
     return " ".join(parts)
 
 
+def _circle(move) -> tuple[tuple[float, float], bool] | None:
+    """Centre and sense (counterclockwise?) of the circle an extruding move's nozzle runs on; None for a line."""
+    if isinstance(move, PrintArc):
+        return (float(move.centre[0]), float(move.centre[1])), move.sweep > 0
+    if isinstance(move, Pivot):
+        return (float(move.base[0]), float(move.base[1])), move.turn > 0
+    return None
+
+
 def robot_gcode(plan: "RobotPlan", profile: Profile, *, source_name: str) -> str:
     """One robot's nozzle path in floor coordinates, with its base pose and arm angle in ``;BASE`` comments.
 
     Every move ends with a comment ``;BASE T=<s> X=<mm> Y=<mm> A=<heading rad> P=<arm rad> M=<motion>``
     giving the robot's state on the schedule's clock at the end of that move.
-    Moves where the nozzle stands still (arcs, pivots, arm turns) are dwells (``G4``).
+    Printing moves are ``G1`` lines or, where the nozzle runs on a circle (a
+    fitted arc of wall, a fixed-arm sweep), ``G2``/``G3`` arcs with ``I J``
+    from their start to the centre. Moves where the nozzle stands still
+    (arcs around, pivots, arm turns) are dwells (``G4``).
     """
     p = profile.print
     lines = [
@@ -178,7 +191,16 @@ def robot_gcode(plan: "RobotPlan", profile: Profile, *, source_name: str) -> str
         speed = 60.0 * move.length / duration if duration > 0 else 0.0
         if move.extruding:
             e = move.length * float(rates.feed[0])
-            lines.append(f"G1 X{end.nozzle_x[0]:.3f} Y{end.nozzle_y[0]:.3f} Z{end.z[0]:.3f} E{e:.5f} F{speed:.1f} {tail}")
+            nozzle_speed = speed * float(rates.nozzle[0])
+            target = f"X{end.nozzle_x[0]:.3f} Y{end.nozzle_y[0]:.3f} Z{end.z[0]:.3f}"
+            curve = _circle(move)
+            if curve is None:
+                lines.append(f"G1 {target} E{e:.5f} F{nozzle_speed:.1f} {tail}")
+            else:
+                (cx, cy), counterclockwise = curve
+                begin = move.state(np.array([0.0]))
+                lines.append(f"G{3 if counterclockwise else 2} {target} I{cx - begin.nozzle_x[0]:.3f} "
+                             f"J{cy - begin.nozzle_y[0]:.3f} E{e:.5f} F{nozzle_speed:.1f} {tail}")
         elif move.kind == "lift":
             e = move.length * float(rates.feed[0])
             z_speed = 60.0 * move.length / duration if duration > 0 else 0.0

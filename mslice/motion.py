@@ -16,6 +16,14 @@ still while the robot changes from one piece's state to the next's:
 - between, pivots align the heading wherever the next primitive needs it;
 - optionally, at sharp corners, overprint passes back and forth along the wall.
 
+In the fixed-arm corner mode (the reference prototype's) a corner between
+two straight walls that bulges away from the base is a sweep instead: the
+arm stays across the heading, the base stops where its track along the first
+wall meets its track along the second and pivots there, and the nozzle,
+printing, swings on an arc of radius reach from the first wall to the second.
+That rounds the corner off: reach * tan(turn / 2) of wall each side of the
+vertex is left out and the arc printed in its place.
+
 Between loops the nozzle lifts (retracting), the base drives a shortest path
 through free floor (outside all printed material grown by the base radius and
 clearance), and the nozzle lowers again (priming). Each loop is driven
@@ -76,6 +84,7 @@ class PrintSettingsForMotion:
     overprint_flow: float = 0.0
     overprint_passes: int = 1
     overprint_skip: tuple = ()
+    fixed_arm: bool = False
 
 
 def _wrap(angle: float) -> float:
@@ -173,8 +182,11 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
 
     # Alpha at each vertex where a corner bulges away from the base: on the bisector.
     away = side * turns < -ANGLE_EPS
+    sweeps = _sweep_corners(path, turns, away, lengths, edges, kin, settings) if settings.fixed_arm else {}
     bisector = {}
     for i in np.flatnonzero(away):
+        if i in sweeps:
+            continue
         best = kin.reach * math.cos(0.5 * turns[i])
         if best < need - 1e-9:
             x, y = points[i]
@@ -217,22 +229,27 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
             alpha = float(arc.alpha_at(arc.length))
             e = end
             continue
-        start_alpha = bisector.get(e)
+        corner = (e + 1) % n
+        start_alpha = float(perpendicular[e]) if e in sweeps else bisector.get(e)
         if e == 0 and not path.closed and entry_alpha is not None:
             start_alpha = _nearest_branch(entry_alpha, float(perpendicular[0]), 2 * math.pi)
-        end_alpha = bisector.get((e + 1) % n)
+        end_alpha = float(perpendicular[e]) if corner in sweeps else bisector.get(corner)
         if path.closed and e == n - 1 and end_alpha is not None:
             end_alpha = _nearest_branch(end_alpha, perpendicular[e], 2 * math.pi)
+        # A sweep at either end leaves that much of this wall to the arc that rounds the corner off.
+        cut_in, cut_out = sweeps.get(e, 0.0), sweeps.get(corner, 0.0)
+        first = points[e] + cut_in * np.array([math.cos(directions[e]), math.sin(directions[e])])
+        length = float(lengths[e]) - cut_in - cut_out
         if not path.closed and e == edges - 1 and end_alpha is None:
             try:
-                pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                pieces = _edge_pieces(layer, first, float(directions[e]), length, start_alpha,
                                       float(perpendicular[e]), float(perpendicular[e]) + EXIT_TURN, alpha, kin, blocked,
-                                      (min(1.0, EXIT_BLEND / max(float(lengths[e]), 1e-9)),))
+                                      (min(1.0, EXIT_BLEND / max(length, 1e-9)),))
             except MsliceError:
-                pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+                pieces = _edge_pieces(layer, first, float(directions[e]), length, start_alpha,
                                       float(perpendicular[e]), None, alpha, kin, blocked)
         else:
-            pieces = _edge_pieces(layer, points[e], float(directions[e]), float(lengths[e]), start_alpha,
+            pieces = _edge_pieces(layer, first, float(directions[e]), length, start_alpha,
                                   float(perpendicular[e]), end_alpha, alpha, kin, blocked)
         if alpha is not None:
             moves += _vertex(layer, points[e], alpha, pieces[0][2], theta, kin, z, preferred)
@@ -247,8 +264,14 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
             moves.append(line)
             theta = _pose_after(line).theta
         alpha = pieces[-1][3]
-        corner = (e + 1) % n
-        if _overprinted(points[corner], turns[corner], settings):
+        if corner in sweeps:
+            start, length, _, _ = pieces[-1]
+            foot = start + length * np.array([math.cos(directions[e]), math.sin(directions[e])])
+            moves.append(Pivot(layer, kin.base_for(foot, alpha)[0], theta, float(turns[corner]), alpha - theta, kin.reach,
+                               z, compensate=False, kind="sweep", extruding=True, feed_per_mm=feed))
+            theta += float(turns[corner])
+            alpha += float(turns[corner])
+        elif _overprinted(points[corner], turns[corner], settings):
             extra = _overprint(layer, points[corner], float(directions[e]), min(settings.overprint_length, lengths[e]),
                                alpha, kin, z, feed * settings.overprint_flow, theta, settings.overprint_passes, blocked)
             moves += extra
@@ -256,6 +279,47 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
                 theta = _pose_after(extra[-1]).theta
         e += 1
     return moves
+
+
+def _sweep_corners(path: Path, turns, away, lengths, edges: int, kin: DiffDriveArm,
+                   settings: PrintSettingsForMotion) -> dict[int, float]:
+    """Fixed-arm mode: the corners turned by a sweep, each with the wall it leaves out either side of the vertex (mm).
+
+    These are the corners bulging away from the base between two straight
+    walls (a vertex of a fitted arc keeps its compensated pivot). Raises
+    :class:`MsliceError` where a wall is too short for the sweeps at its ends.
+    """
+    points, n = path.points, len(path.points)
+    curved = set()
+    e = 0
+    while e < edges:
+        end = _arc_run(points, turns, e, settings.arc_tolerance, edges) if lengths[e] > 1e-9 else None
+        if end is None:
+            e += 1
+        else:
+            curved.update(range(e, end))
+            e = end
+    sweeps = {int(i): kin.reach * math.tan(0.5 * abs(float(turns[i]))) for i in np.flatnonzero(away)
+              if (i - 1) % n not in curved and i not in curved}
+    for e in range(edges):
+        cut_in, cut_out = sweeps.get(e, 0.0), sweeps.get((e + 1) % n, 0.0)
+        if cut_in + cut_out < lengths[e] - 1e-6:
+            continue
+        corner = e if cut_in >= cut_out else (e + 1) % n
+        x, y = points[corner]
+        longest = lengths[e] * kin.reach / (cut_in + cut_out)
+        need = kin.keep_out + 0.5 * settings.bead_width
+        remedy = (f"a reach of at most {longest:.1f} mm or corner_mode = \"compensate\" would make it possible"
+                  if longest >= need else
+                  f"no reach would: that is less than the {need:.1f} mm the base needs from the walls; "
+                  f"corner_mode = \"compensate\" prints it")
+        raise MsliceError(
+            f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: corner_mode \"fixed-arm\" cannot turn this corner: the arm held "
+            f"across the heading swings the nozzle round on a {kin.reach:g} mm arc that leaves out "
+            f"{max(cut_in, cut_out):.1f} mm of wall each side of the vertex, and the {lengths[e]:.1f} mm wall there needs "
+            f"{cut_in + cut_out:.1f} mm for the sweeps at its ends; {remedy}"
+        )
+    return sweeps
 
 
 def _overprinted(vertex: np.ndarray, turn: float, settings: PrintSettingsForMotion) -> bool:

@@ -16,7 +16,8 @@ Primitives (DESIGN.md, kinematic redundancy):
   drives a circle of radius reach around it, the arm fixed across its heading.
 - ``Pivot``: the base turns in place. With compensation the arm turns the
   other way and the nozzle stands still; without, the arm is fixed and the
-  (lifted) nozzle swings.
+  nozzle swings on a circle round the base: lifted on travel, or printing in
+  the fixed-arm corner mode (a ``sweep``).
 - ``Drive``: the base drives straight with the arm fixed (travel, nozzle lifted).
 - ``Lift``: only z moves (and the filament is retracted or primed).
 - ``Wait``: the robot holds still (for another robot, or for the layer below).
@@ -234,7 +235,9 @@ class Pivot:
     """Base turns in place by ``turn`` rad from ``theta0``; u is the turned angle, 0 to |turn|.
 
     With ``compensate`` the arm turns the other way (phi = alpha - theta) and
-    the nozzle stands still; otherwise phi stays ``phi0`` and the nozzle swings.
+    the nozzle stands still; otherwise phi stays ``phi0`` and the nozzle swings
+    on a circle of radius reach round ``base``, laying ``feed_per_mm`` of
+    filament per mm of nozzle travel when ``extruding``.
     """
 
     layer: int
@@ -247,6 +250,7 @@ class Pivot:
     compensate: bool
     kind: str = "pivot"
     extruding: bool = False
+    feed_per_mm: float = 0.0
 
     @property
     def length(self) -> float:
@@ -268,7 +272,8 @@ class Pivot:
         n = len(np.asarray(u))
         arm = -self.sign if self.compensate else 0.0
         nozzle = 0.0 if self.compensate else self.reach
-        return Rates(np.zeros(n), _const(self.sign, n), _const(arm, n), np.zeros(n), _const(nozzle, n), np.zeros(n))
+        feed = nozzle * self.feed_per_mm if self.extruding else 0.0
+        return Rates(np.zeros(n), _const(self.sign, n), _const(arm, n), np.zeros(n), _const(nozzle, n), _const(feed, n))
 
 
 @dataclass(frozen=True, eq=False)

@@ -108,8 +108,6 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     """
     if robots < 1:
         raise MsliceError(f"--robots must be at least 1, got {robots}")
-    if profile.robot.corner_mode != "compensate":
-        raise MsliceError(f"[robot] corner_mode '{profile.robot.corner_mode}' is not supported yet: use 'compensate'")
     if not any(lw.loops for lw in walls):
         raise MsliceError("the job has no wall loops to print")
     homes = list(homes if homes is not None else profile.fleet.homes)
@@ -122,7 +120,8 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                       z_hop=p.z_hop, retract_length=p.retract_length,
                                       arc_tolerance=0.5 * p.path_tolerance, overprint_length=p.overprint_length,
                                       overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
-                                      overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip))
+                                      overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
+                                      fixed_arm=profile.robot.corner_mode == "fixed-arm")
     limits = Limits.from_profile(profile)
     pattern = pattern_params(profile)
     report = progress or (lambda stage, done, total: None)
@@ -315,9 +314,13 @@ def robot_summary(plan: RobotPlan, profile: Profile) -> dict:
     """Per-robot numbers for job.json."""
     traj = plan.trajectory
     filament = total_filament([traj])
-    overprint = total_filament([traj], overprint=True)
+    overprint = total_filament([traj], motion="overprint")
+    swept = total_filament([traj], motion="sweep")
     area = math.pi * profile.print.filament_diameter**2 / 4
     counts = plan.counts()
+    sweeps = [m for m in plan.timed.moves if m.kind == "sweep"]
+    left_out = sum(2 * m.reach * math.tan(0.5 * abs(m.turn)) * m.feed_per_mm for m in sweeps)
+    deviation = max((m.reach / math.cos(0.5 * abs(m.turn)) - m.reach for m in sweeps), default=0.0)
     return {
         "print_time": round(traj.duration, 3),
         "print_length": round(plan.print_length, 3),
@@ -332,6 +335,10 @@ def robot_summary(plan: RobotPlan, profile: Profile) -> dict:
         "pivots": counts["pivot"],
         "arcs": counts["arc"],
         "overprints": counts["overprint"],
+        "sweeps": counts["sweep"],
+        "sweep_volume": round(swept * area, 3),
+        "left_out_volume": round(left_out * area, 3),
+        "sweep_deviation": round(deviation, 3),
         "layers": int(len(np.unique(traj.layer[traj.layer >= 0]))),
         "time_by_motion": _time_by_motion(plan),
     }

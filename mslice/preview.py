@@ -175,7 +175,12 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     ax.plot(x, y, color="#ff7f0e", linewidth=0.8, label="base centre")
     printing = motion == MOTIONS.index("print")
     ax.plot(np.where(printing, nx, np.nan), np.where(printing, ny, np.nan), color="#1f77b4", linewidth=1.2, label="nozzle, printing")
-    for kind, colour, marker in (("arc", "#2ca02c", "."), ("pivot", "#d62728", "o"), ("overprint", "#9467bd", "s")):
+    sweeping = motion == MOTIONS.index("sweep")
+    if sweeping.any():
+        ax.plot(np.where(sweeping, nx, np.nan), np.where(sweeping, ny, np.nan), color="#8c564b", linewidth=1.2,
+                label="nozzle, fixed-arm sweep")
+    for kind, colour, marker in (("arc", "#2ca02c", "."), ("pivot", "#d62728", "o"), ("overprint", "#9467bd", "s"),
+                                 ("sweep", "#8c564b", "D")):
         where = motion == MOTIONS.index(kind)
         if where.any():
             ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == "arc" else 4, linestyle="none",
@@ -230,7 +235,7 @@ def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: st
 
 
 MOTION_COLOURS = {"print": "#1f77b4", "travel": "#7f7f7f", "arc": "#2ca02c", "pivot": "#d62728",
-                  "overprint": "#9467bd", "wait": "#ffbf00", "lift": "#17becf"}
+                  "overprint": "#9467bd", "wait": "#ffbf00", "lift": "#17becf", "sweep": "#8c564b"}
 
 
 def fleet_timeline(trajectories, title: str) -> bytes:

@@ -98,7 +98,10 @@ class RobotSettings:
     max_angular_jerk: float = _key(0.5, "rad/s^3", "Largest angular jerk of the base.", above=0.0, max=1e5)
     max_wheel_speed: float = _key(30.0, "mm/s", "Fastest speed of either wheel over the floor.", above=0.0, max=10000.0)
     sample_rate: float = _key(50.0, "Hz", "Rows per second of the schedule: the shared clock's tick.", above=0.0, max=1000.0)
-    corner_mode: str = _key("compensate", "", "How the base turns at a corner it pivots on.", choices=CORNER_MODES)
+    corner_mode: str = _key("compensate", "", (
+        "How the base turns at a corner bulging away from it: compensate (the arm turns back, the nozzle stays on the "
+        "vertex) or fixed-arm (the prototype's: the arm held, the nozzle sweeps the corner round)."
+    ), choices=CORNER_MODES)
 
 
 @dataclass(frozen=True)

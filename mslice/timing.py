@@ -24,7 +24,7 @@ from .errors import MsliceError
 from .moves import Move, PrintLine, Wait
 from .profile import Profile
 
-MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift")
+MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift", "sweep")
 
 
 @dataclass(frozen=True)

@@ -130,6 +130,91 @@ def test_a_corner_too_sharp_from_outside_is_refused_with_what_would_work():
     assert "a reach of 241.0 mm" in message
 
 
+FIXED_ARM = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, corner_mode="fixed-arm"))
+
+
+@pytest.fixture(scope="module")
+def fixed_arm_plan():
+    # An L of 500 mm with a 250 mm notch: its inner corner turns 90 deg away from the base outside.
+    l_big = Polygon([(-250, -250), (250, -250), (250, 0), (0, 0), (0, 250), (-250, 250)])
+    walls = walls_of(l_big, layers=2)
+    return walls, compiled(walls, FIXED_ARM)
+
+
+def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan):
+    from mslice.plan import robot_summary
+
+    walls, plan = fixed_arm_plan
+    assert plan.report.ok, plan.report.violations[:3]
+    robot = plan.robots[0]
+    counts = robot.counts()
+    # One sweep a layer at the notch; the five corners bulging towards the base are still arcs around.
+    assert counts["sweep"] == 2 and counts["pivot"] == 0 and counts["arc"] == 2 * 4
+    traj = robot.trajectory
+    for layer in (0, 1):
+        rows = np.flatnonzero(rows_of(traj, "sweep") & (traj.layer == layer))
+        # The base stops where its tracks 200 mm off both walls of the notch meet, (-0.5 + 200, -0.5 + 200).
+        assert np.column_stack([traj.x[rows], traj.y[rows]]) == pytest.approx(np.tile([199.5, 199.5], (len(rows), 1)))
+        assert np.ptp(traj.phi[rows]) == pytest.approx(0.0, abs=1e-12)
+        assert np.ptp(traj.theta[rows]) == pytest.approx(math.pi / 2, abs=0.02)
+        # The nozzle swings on a circle of radius reach, from 200 mm before the vertex (-0.5, -0.5) to 200 mm after.
+        radius = np.hypot(traj.nozzle_x[rows] - 199.5, traj.nozzle_y[rows] - 199.5)
+        assert radius == pytest.approx(np.full(len(rows), REACH), abs=1e-6)
+        assert [traj.nozzle_x[rows[0]], traj.nozzle_y[rows[0]]] == pytest.approx([199.5, -0.5], abs=0.05)
+        assert [traj.nozzle_x[rows[-1]], traj.nozzle_y[rows[-1]]] == pytest.approx([-0.5, 199.5], abs=0.05)
+        # Feed in step with the nozzle, one full bead.
+        k = ((W - 0.4) * 0.4 + math.pi * 0.16 / 4) / (math.pi * 1.75**2 / 4)
+        assert traj.feed[rows] == pytest.approx(k * REACH * np.abs(traj.omega[rows]), rel=1e-9, abs=1e-12)
+    summary = robot_summary(robot, FIXED_ARM)
+    bead = (W - 0.4) * 0.4 + math.pi * 0.04
+    assert summary["sweeps"] == 2
+    assert summary["sweep_volume"] == pytest.approx(2 * REACH * math.pi / 2 * bead, rel=1e-3)
+    assert summary["left_out_volume"] == pytest.approx(2 * 2 * REACH * bead, rel=1e-6)
+    # The arc passes reach * (sqrt 2 - 1) inside the vertex.
+    assert summary["sweep_deviation"] == pytest.approx(REACH * (math.sqrt(2) - 1), abs=1e-3)
+    filament = math.pi * 1.75**2 / 4
+    left_out = 2 * 2 * REACH * bead / filament
+    assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75) - left_out, rel=1e-3)
+
+
+def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):
+    from mslice.checker import check_plan
+
+    walls, plan = fixed_arm_plan
+    traj = plan.robots[0].trajectory
+    rows = np.flatnonzero(rows_of(traj, "sweep") & (traj.layer == 0))
+    middle = rows[len(rows) // 2]
+
+    def planted(name, rows, delta):
+        column = getattr(traj, name).copy()
+        column[rows] += delta
+        return dataclasses.replace(traj, **{name: column})
+
+    def failing(trajectory):
+        return [str(v) for v in check_plan([trajectory], walls, plan.params).violations]
+
+    # The base creeping 1 mm during the sweep (the nozzle with it): the sweep is no longer what was declared.
+    crept = dataclasses.replace(planted("x", rows[len(rows) // 2:], 1.0), nozzle_x=planted("nozzle_x", rows[len(rows) // 2:], 1.0).nozzle_x)
+    assert any("a fixed-arm sweep whose base or arm moves" in v for v in failing(crept))
+    # A sample at the middle of the arc marked as printing: it, and the ends of the two sweeps it splits the one
+    # into, are off the wall path; the middle by reach * (1 - cos 45 deg) from the walls, less the tolerance.
+    motion = traj.motion.copy()
+    motion[middle] = MOTIONS.index("print")
+    off = [v for v in failing(dataclasses.replace(traj, motion=motion)) if "extruding off the designed wall path" in v]
+    assert len(off) == 3
+    assert max(float(v.split(" by ")[1].split()[0]) for v in off) == pytest.approx(REACH * (1 - math.sqrt(0.5)) - 0.05, abs=0.5)
+
+
+def test_fixed_arm_refuses_a_corner_whose_walls_are_shorter_than_its_sweep():
+    with pytest.raises(MsliceError) as caught:
+        compiled(l_walls(), FIXED_ARM)
+    message = str(caught.value)
+    assert message.startswith('layer 0 at (119.5, 119.5) mm: corner_mode "fixed-arm" cannot turn this corner')
+    # The notch's walls are 180 mm long; the sweep leaves out reach * tan(45 deg) = 200 mm of each.
+    assert "leaves out 200.0 mm of wall each side of the vertex, and the 180.0 mm wall there" in message
+    assert 'a reach of at most 180.0 mm or corner_mode = "compensate"' in message
+
+
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
     frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
     plan = compiled(walls_of(frame, layers=3))
@@ -225,6 +310,45 @@ def test_a_round_wall_is_printed_as_arcs_without_stopping_at_every_vertex():
     assert r == pytest.approx(np.full(printing.sum(), 149.5 + REACH), abs=0.05)
 
 
+def gcode_arcs(text):
+    """(start, centre, end, counterclockwise) of every G2/G3 line, and the filament of all printing lines."""
+    import re
+
+    here, arcs, extruded = None, [], 0.0
+    for line in text.splitlines():
+        m = re.match(r"G([0-3]) X([-\d.]+) Y([-\d.]+)(?: Z[-\d.]+)?(?: I([-\d.]+) J([-\d.]+))?(?: E([-\d.]+))?", line)
+        if not m:
+            continue
+        end = np.array([float(m.group(2)), float(m.group(3))])
+        if m.group(1) in "23":
+            arcs.append((here, here + [float(m.group(4)), float(m.group(5))], end, m.group(1) == "3"))
+        extruded += float(m.group(6) or 0.0)
+        here = end
+    return arcs, extruded
+
+
+def test_robot_gcode_writes_curved_printing_as_arcs(fixed_arm_plan):
+    from mslice.gcode import robot_gcode
+
+    disc = shapely.Point(0, 0).buffer(150, quad_segs=64)
+    plan = compiled(walls_of(disc, layers=1))
+    arcs, extruded = gcode_arcs(robot_gcode(plan.robots[0], PROTOTYPE, source_name="disc"))
+    # The round wall: arcs about the disc's centre of radius 149.5, start and end on the circle.
+    assert len(arcs) >= 2
+    for start, centre, end, _ in arcs:
+        assert centre == pytest.approx([0.0, 0.0], abs=2e-3)
+        assert [np.linalg.norm(start - centre), np.linalg.norm(end - centre)] == pytest.approx([149.5, 149.5], abs=5e-3)
+    assert extruded == pytest.approx(total_filament([plan.robots[0].trajectory]), rel=1e-3)
+    # The fixed-arm sweep: a clockwise or counterclockwise arc about where the base pivots.
+    walls, plan = fixed_arm_plan
+    arcs, _ = gcode_arcs(robot_gcode(plan.robots[0], FIXED_ARM, source_name="l"))
+    assert len(arcs) == 2
+    for start, centre, end, counterclockwise in arcs:
+        assert centre == pytest.approx([199.5, 199.5], abs=1e-3)
+        assert start == pytest.approx([199.5, -0.5], abs=1e-3) and end == pytest.approx([-0.5, 199.5], abs=1e-3)
+        assert not counterclockwise  # the outer loop runs counterclockwise, so its inner corner turns clockwise
+
+
 def test_corner_overprint_passes_are_declared_and_skip_marked_points():
     walls = walls_of(box(-50, -50, 50, 50))
     settings = dataclasses.replace(PROTOTYPE.print, overprint_length=10.0, overprint_flow=0.5, overprint_passes=2,
@@ -242,7 +366,7 @@ def test_corner_overprint_passes_are_declared_and_skip_marked_points():
     assert (traj.v[over] < -1e-6).any() and (traj.v[over] > 1e-6).any()  # the base backs up and comes forward
     bead = (W - 0.4) * 0.4 + math.pi * 0.04
     filament = math.pi * 1.75**2 / 4
-    assert total_filament([traj], overprint=True) == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
+    assert total_filament([traj], motion="overprint") == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
     assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75), rel=1e-3)
 
 
