@@ -75,7 +75,8 @@ class CheckParams:
     resolution: dict = field(default_factory=dict)
     """Rounding step of each schedule column as written (mm, rad, s); finite differences allow for it."""
     overlap: dict = field(default_factory=dict)
-    """Wall length (mm) printed twice at junctions between robots, per layer index: declared extra material."""
+    """Wall length (mm) printed twice at junctions between robots, per layer index: declared extra material
+    (negative where edge passes leave wall out at their joints)."""
 
 
 @dataclass(frozen=True)
@@ -430,18 +431,13 @@ def _material(trajectories: Sequence[Trajectory]) -> _Material:
     return _Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments)
 
 
-def _near_material(material: _Material, x, y, t, distance, relevant=None):
-    """Pairs (sample, piece) where the piece is within ``distance`` of the point and some of it exists at t.
-
-    ``relevant(sample, piece)`` may narrow the pairs before the exact (slower) measurement.
-    """
+def _near_material(material: _Material, x, y, t, distance):
+    """Pairs (sample, piece) where the piece is within ``distance`` of the point and some of it exists at t."""
     if len(material.pieces) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
     points = shapely.points(x, y)
     sample, piece = material.tree.query(points, predicate="dwithin", distance=distance)
     exists = material.first[piece] <= t[sample]
-    if relevant is not None:
-        exists &= relevant(sample, piece)
     sample, piece = sample[exists], piece[exists]
     gap = shapely.distance(points[sample], material.pieces[piece])
     # Where the piece was still being printed, measure only to what was already there.
@@ -479,18 +475,29 @@ def _through(out, robot, traj, material, params):
     below = np.flatnonzero((printed > 0) & (traj.z < highest[np.maximum(printed - 1, 0)] - 1e-6))
     if len(below) == 0:
         return
-    z = traj.z[below]
-
-    def higher_than_nozzle(sample, piece):
-        return material.top[piece] > z[sample] + 1e-6
-
-    sample, piece, _ = _near_material(material, traj.nozzle_x[below], traj.nozzle_y[below], traj.t[below],
-                                      0.5 * params.bead_width, higher_than_nozzle)
     mask = np.zeros(len(traj.t), dtype=bool)
     excess = np.zeros(len(traj.t))
-    mask[below[sample]] = True
-    np.maximum.at(excess, below[sample], material.top[piece] - z[sample])
+    # Samples by the lowest material top above them, each measured against only the material that high
+    # (a nozzle below a stack of walls is over every layer of it, and only the top few matter).
+    levels = np.unique(material.top)
+    level = np.searchsorted(levels, traj.z[below] + 1e-6, side="right")
+    for k in np.unique(level):
+        rows = below[level == k]
+        higher = np.flatnonzero((material.top >= levels[k]) & (material.first <= traj.t[rows].max()))
+        if len(higher) == 0:
+            continue
+        sample, piece, _ = _near_material(_subset(material, higher), traj.nozzle_x[rows], traj.nozzle_y[rows],
+                                          traj.t[rows], 0.5 * params.bead_width)
+        mask[rows[sample]] = True
+        np.maximum.at(excess, rows[sample], material.top[higher[piece]] - traj.z[rows[sample]])
     out.add(8, robot, traj, mask, excess, "mm", "nozzle below the top of printed material it is over")
+
+
+def _subset(material: _Material, pieces: np.ndarray) -> _Material:
+    """The material of the given pieces only."""
+    geometry = material.pieces[pieces]
+    return _Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
+                     shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)})
 
 
 def _held(traj: Trajectory, n: int) -> dict[str, np.ndarray]:

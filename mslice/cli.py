@@ -259,7 +259,7 @@ def check_command(jobdir, quiet):
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
     tracks = [read_track(jobdir / entry["pattern"]) for entry in job["robots"]]
-    overlap = declared_overlap(job.get("plan", {}).get("junctions", []))
+    overlap = declared_overlap(job.get("plan", {}))
     report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION, overlap), tracks,
                         pattern_params(profile))
     for violation in report.violations:

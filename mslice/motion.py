@@ -43,6 +43,7 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from .bead import bead_area
+from .edgepass import PassLayer, edge_pass_moves, pass_groups
 from .errors import MsliceError
 from .kinematics import DiffDriveArm
 from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintArc, PrintLine
@@ -85,6 +86,7 @@ class PrintSettingsForMotion:
     overprint_passes: int = 1
     overprint_skip: tuple = ()
     fixed_arm: bool = False
+    edge_passes: int = 1
 
 
 def _wrap(angle: float) -> float:
@@ -320,6 +322,11 @@ def _sweep_corners(path: Path, turns, away, lengths, edges: int, kin: DiffDriveA
             f"{cut_in + cut_out:.1f} mm for the sweeps at its ends; {remedy}"
         )
     return sweeps
+
+
+def sweep_left_out(sweep: Pivot) -> float:
+    """Wall (mm) a fixed-arm sweep rounds off: reach * tan(turn / 2) each side of its vertex."""
+    return 2 * sweep.reach * math.tan(0.5 * abs(sweep.turn))
 
 
 def _overprinted(vertex: np.ndarray, turn: float, settings: PrintSettingsForMotion) -> bool:
@@ -670,24 +677,32 @@ class Block:
 
 
 def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
-               settings: PrintSettingsForMotion, homes: Sequence[Pose]) -> list[list[Block]]:
-    """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home.
+               settings: PrintSettingsForMotion, homes: Sequence[Pose]) -> tuple[list[list[Block]], dict[int, float]]:
+    """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home; and the
+    wall (mm) that edge passes leave out, per layer index.
 
     ``work[k][r]`` are the paths robot r prints in the k-th layer. A robot
     with nothing to do in a layer goes home meanwhile (if it is not there).
     While printing, a base keeps clear of everything below and of the whole
     layer (any robot may have printed any of it by then); travel keeps clear
-    of the same.
+    of the same. With ``settings.edge_passes`` above 1, each run of that many
+    layers with the same loops is printed loop by loop and edge by edge
+    (:mod:`mslice.edgepass`); the paths of its first layer stand for all.
     """
     robots = len(homes)
     here = list(homes)
     blocks: list[list[Block]] = [[] for _ in range(robots)]
     printed = [False] * robots
+    left_out: dict[int, float] = {}
     # Polygons approximate the round keep-out from inside; a millimetre more covers the chords.
     footprint = _Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN)
-    for position, lw in enumerate(walls):
-        footprint.add(lw.loops)
+    for group in pass_groups(walls, settings.edge_passes):
+        for position in group:
+            footprint.add(walls[position].loops)
         blocked = footprint.blocked
+        position, lw = group[0], walls[group[0]]
+        layers = [PassLayer(walls[q].layer.index, walls[q].layer.z,
+                            bead_area(settings.bead_width, walls[q].layer.height) / settings.filament_area) for q in group]
         for r in range(robots):
             paths = work[position][r]
             if not paths:
@@ -697,6 +712,10 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
                     here[r] = _pose_after(trip[-1])
             for n, path in enumerate(paths):
                 travel, body = _reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r])
+                if len(layers) > 1:
+                    body, gaps = edge_pass_moves(body, layers, settings.bead_width)
+                    for index, length in gaps.items():
+                        left_out[index] = left_out.get(index, 0.0) + length
                 for k, part in enumerate(_at_corners(travel + body)):
                     blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0))
                 here[r] = _pose_after(body[-1])
@@ -705,7 +724,7 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
         park = _park(-1, here[r], homes[r], footprint.blocked, kin, settings)
         if park:
             blocks[r].append(Block(-1, tuple(park)))
-    return blocks
+    return blocks, left_out
 
 
 def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:

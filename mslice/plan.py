@@ -10,7 +10,7 @@ refuses to write it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
@@ -20,7 +20,7 @@ import shapely
 from .checker import CheckParams, CheckReport, PatternParams, check_plan, closest_approach, total_filament
 from .errors import MsliceError
 from .kinematics import DiffDriveArm, kinematics_for
-from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves
+from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves, sweep_left_out
 from .moves import Drive
 from .partition import FleetShape, Partition, TimeProfile, partition
 from .pattern import Track, dot_layout, pattern_track
@@ -64,6 +64,8 @@ class Plan:
     single_robot_time: float = 0.0
     notes: tuple[str, ...] = ()
     """What the planner had to give up on the way, in words (e.g. fewer robots sharing an island)."""
+    left_out: dict = field(default_factory=dict)
+    """Wall (mm) left out at the joints of edge passes, per layer index: declared missing material."""
 
     @property
     def makespan(self) -> float:
@@ -110,6 +112,17 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         raise MsliceError(f"--robots must be at least 1, got {robots}")
     if not any(lw.loops for lw in walls):
         raise MsliceError("the job has no wall loops to print")
+    passes = profile.print.edge_passes
+    if passes > 1:
+        if passes % 2 == 0:
+            raise MsliceError(f"[print] edge_passes = {passes}: must be odd, so that an edge's last pass ends where the "
+                              "next edge starts")
+        conflict = ("--robots 1" if robots > 1 else None) or (
+            "print.overprint_length = 0" if profile.print.overprint_length > 0 else None) or (
+            'robot.corner_mode = "compensate"' if profile.robot.corner_mode == "fixed-arm" else None)
+        if conflict:
+            raise MsliceError(f"[print] edge_passes = {passes}: edge passes are planned for one robot, without overprint "
+                              f"passes or fixed-arm sweeps; use {conflict}, or edge_passes = 1")
     homes = list(homes if homes is not None else profile.fleet.homes)
     if len(homes) < robots:
         raise MsliceError(f"[fleet] homes lists {len(homes)} poses for {robots} robots: give one pose per robot "
@@ -121,7 +134,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                       arc_tolerance=0.5 * p.path_tolerance, overprint_length=p.overprint_length,
                                       overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
                                       overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
-                                      fixed_arm=profile.robot.corner_mode == "fixed-arm")
+                                      fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=passes)
     limits = Limits.from_profile(profile)
     pattern = pattern_params(profile)
     report = progress or (lambda stage, done, total: None)
@@ -141,7 +154,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     for share in range(robots, 0, -1):
         split = partition(walls, robots, times, fleet, starts, share)
         report(f"planning moves for {robots} robot(s)", 0, 1)
-        blocks = plan_moves(walls, split.work, kin, settings, poses)
+        blocks, left_out = plan_moves(walls, split.work, kin, settings, poses)
         report("timing moves", 0, 1)
         timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
         report("scheduling", 0, 1)
@@ -165,10 +178,10 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                        pattern_track(r.trajectory, pattern.homography, pattern.offset, profile.projector.frame_rate, makespan))
              for r in plans]
     report("checking invariants", 0, 1)
-    params = check_params(profile, bead_width, resolution, split.overlap_by_layer())
+    params = check_params(profile, bead_width, resolution, _declared(split.overlap_by_layer(), left_out))
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
     single = _single_robot_time(walls, kin, settings, limits, poses[0]) if robots > 1 else makespan
-    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes))
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out)
 
 
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits) -> TimeProfile:
@@ -192,12 +205,13 @@ def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
     """Distance along the loop and time reached at every move boundary, from its first printing move on.
 
     Distance grows by the length of each printing move (overprint passes go
-    back and forth, corner moves stand still); the heading set-up before the
-    first printing move belongs to the travel there, not to the loop.
+    back and forth, corner moves stand still, a fixed-arm sweep passes the
+    wall it rounds off); the heading set-up before the first printing move
+    belongs to the travel there, not to the loop.
     """
     moves = timed.moves
     first = next(k for k, m in enumerate(moves) if m.extruding)
-    advance = [m.length if m.extruding and m.kind == "print" else 0.0 for m in moves[first:]]
+    advance = [m.length if m.kind == "print" else sweep_left_out(m) if m.kind == "sweep" else 0.0 for m in moves[first:]]
     s = np.concatenate([[0.0], np.cumsum(advance)])
     ends = np.array([timed.starts[k] + timed.profiles[k].duration for k in range(first, len(moves))])
     t = np.concatenate([[0.0], ends - timed.starts[first]])
@@ -207,7 +221,7 @@ def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
 def _single_robot_time(walls, kin, settings, limits, home: Pose) -> float:
     """How long one robot alone would take: the reference for the speedup."""
     alone = partition(walls, 1, lambda loop: (np.zeros(1), np.zeros(1)), None, [home.base])
-    blocks = plan_moves(walls, alone.work, kin, settings, [home])[0]
+    blocks = plan_moves(walls, alone.work, kin, settings, [home])[0][0]
     return float(sum(time_moves(b.moves, limits).duration for b in blocks))
 
 
@@ -299,14 +313,23 @@ def fleet_summary(plan: Plan) -> dict:
         "notes": list(plan.notes),
         "junctions": [{"layer": j.layer, "at": [round(j.x, 3), round(j.y, 3)], "overlap": round(j.overlap, 4),
                        "robots": list(j.robots)} for j in junctions],
+        "edge_pass_gaps": [{"layer": index, "left_out": round(length, 4)} for index, length in sorted(plan.left_out.items())],
     }
 
 
-def declared_overlap(junctions: Sequence[dict]) -> dict[int, float]:
-    """Wall length printed twice per layer, from the junctions job.json declares."""
-    totals: dict[int, float] = {}
-    for j in junctions:
-        totals[int(j["layer"])] = totals.get(int(j["layer"]), 0.0) + float(j["overlap"])
+def declared_overlap(plan: dict) -> dict[int, float]:
+    """Wall length printed twice (negative: left out) per layer, from the junctions and edge-pass gaps that the
+    ``plan`` section of job.json declares."""
+    overlap: dict[int, float] = {}
+    for j in plan.get("junctions", []):
+        overlap[int(j["layer"])] = overlap.get(int(j["layer"]), 0.0) + float(j["overlap"])
+    return _declared(overlap, {int(g["layer"]): float(g["left_out"]) for g in plan.get("edge_pass_gaps", [])})
+
+
+def _declared(overlap: dict[int, float], left_out: dict[int, float]) -> dict[int, float]:
+    totals = dict(overlap)
+    for index, length in left_out.items():
+        totals[index] = totals.get(index, 0.0) - length
     return totals
 
 
@@ -319,7 +342,7 @@ def robot_summary(plan: RobotPlan, profile: Profile) -> dict:
     area = math.pi * profile.print.filament_diameter**2 / 4
     counts = plan.counts()
     sweeps = [m for m in plan.timed.moves if m.kind == "sweep"]
-    left_out = sum(2 * m.reach * math.tan(0.5 * abs(m.turn)) * m.feed_per_mm for m in sweeps)
+    left_out = sum(sweep_left_out(m) * m.feed_per_mm for m in sweeps)
     deviation = max((m.reach / math.cos(0.5 * abs(m.turn)) - m.reach for m in sweeps), default=0.0)
     return {
         "print_time": round(traj.duration, 3),

@@ -169,10 +169,12 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     figure = _figure(10.0, 8.0)
     ax = figure.add_subplot()
     _draw_outline(ax, lw)
-    rows = traj.layer == lw.layer.index
+    rows = np.flatnonzero(traj.layer == lw.layer.index)
     motion = traj.motion[rows]
     x, y, nx, ny = traj.x[rows], traj.y[rows], traj.nozzle_x[rows], traj.nozzle_y[rows]
-    ax.plot(x, y, color="#ff7f0e", linewidth=0.8, label="base centre")
+    # A layer printed in pieces (edge passes) is drawn in pieces, not joined across the time between.
+    apart = np.flatnonzero(np.diff(rows) > 1) + 1
+    ax.plot(np.insert(x, apart, np.nan), np.insert(y, apart, np.nan), color="#ff7f0e", linewidth=0.8, label="base centre")
     printing = motion == MOTIONS.index("print")
     ax.plot(np.where(printing, nx, np.nan), np.where(printing, ny, np.nan), color="#1f77b4", linewidth=1.2, label="nozzle, printing")
     sweeping = motion == MOTIONS.index("sweep")

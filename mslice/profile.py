@@ -56,6 +56,10 @@ class PrintSettings:
     overprint_skip: tuple[tuple[float, float], ...] = _key(
         (), "mm", "Corners [x, y] on the floor that get no overprint (points such as a sword's tip), within 5 mm."
     )
+    edge_passes: int = _key(
+        1, "", "Layers each edge is printed on, back and forth, before the base turns to the next edge; odd, 1 for "
+        "layer by layer (one robot only).", min=1, max=15
+    )
     simplify_tolerance: float = _key(
         0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
     )

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory as RuckigTrajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as RuckigTrajectory
 
 from .errors import MsliceError
 from .moves import Move, PrintLine, Wait
@@ -77,6 +77,9 @@ class Profile1D:
 
 _OTG = Ruckig(1)
 
+RETRY_SCALES = (1.0, 1.0 - 1e-6, 1.0 - 1e-4)
+"""Shares of the acceleration and jerk limits tried in turn where ruckig finds no profile."""
+
 
 def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Profile1D:
     """ruckig's time-optimal profile of u from 0 to ``length``, at rest at both ends."""
@@ -86,12 +89,20 @@ def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Pro
     inp.current_position = [0.0]
     inp.target_position = [float(length)]
     inp.max_velocity = [float(v_max)]
-    inp.max_acceleration = [float(a_max)]
-    inp.max_jerk = [float(j_max)]
     trajectory = RuckigTrajectory(1)
-    result = _OTG.calculate(inp, trajectory)
-    if result not in (Result.Working, Result.Finished):
-        raise MsliceError(f"speed planning failed for a move of length {length:g} ({result.name})")
+    # ruckig 0.19 fails on some lengths where two profile shapes meet (0.4 + 4e-16 at v 5, a 20, j 200);
+    # slightly lower acceleration and jerk limits move the length off that edge and still hold.
+    for scale in RETRY_SCALES:
+        inp.max_acceleration = [float(a_max) * scale]
+        inp.max_jerk = [float(j_max) * scale]
+        try:
+            result = _OTG.calculate(inp, trajectory)
+        except RuckigError:
+            continue
+        if result in (Result.Working, Result.Finished):
+            break
+    else:
+        raise MsliceError(f"speed planning failed for a move of length {length:g} (v {v_max:g}, a {a_max:g}, j {j_max:g})")
     profile = trajectory.profiles[0][0]
     phases = np.asarray(profile.t, dtype=np.float64)
     starts = np.concatenate([[0.0], np.cumsum(phases)[:-1]])

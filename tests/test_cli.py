@@ -314,6 +314,28 @@ def test_check_passes_on_disk_and_catches_tampering(cuboid_plan, tmp_path):
     assert "failing samples" in result.stderr
 
 
+def test_edge_passes_on_disk_are_checked_against_their_declared_gaps(cuboid_plan, tmp_path):
+    job_dir = tmp_path / "edges.job"
+    shutil.copytree(cuboid_plan, job_dir)
+    result = run("split", job_dir, "--robots", "1", "-q", "--set", "print.edge_passes=3")
+    assert result.exit_code == 0, result.output
+    job = json.loads((job_dir / "job.json").read_text())
+    single = json.loads((cuboid_plan / "job.json").read_text())
+    # 30 layers in ten groups of three: corners turned once a group, the print well under half as long.
+    assert job["robots"][0]["arcs"] == single["robots"][0]["arcs"] // 3
+    assert job["plan"]["makespan"] < 0.5 * single["plan"]["makespan"]
+    # Two loops of four joints, 0.75 bead each, on the two upper layers of every group.
+    gaps = job["plan"]["edge_pass_gaps"]
+    assert [g["layer"] for g in gaps] == [k for k in range(30) if k % 3]
+    assert [g["left_out"] for g in gaps] == pytest.approx([2 * 4 * 0.75] * 20)
+    assert run("check", job_dir).exit_code == 0
+    # Undeclared gaps are missing material: invariant 5 fails on disk.
+    job["plan"]["edge_pass_gaps"] = []
+    (job_dir / "job.json").write_text(json.dumps(job))
+    result = CliRunner().invoke(main, ["check", str(job_dir)])
+    assert result.exit_code == 1 and "invariant 5 (feed proportional to nozzle speed)" in result.stdout
+
+
 def test_split_refuses_bad_requests(cuboid_plan, tmp_path):
     result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--robots", "0"])
     assert result.exit_code == 1 and "--robots must be at least 1" in result.stderr

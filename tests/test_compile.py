@@ -215,6 +215,80 @@ def test_fixed_arm_refuses_a_corner_whose_walls_are_shorter_than_its_sweep():
     assert 'a reach of at most 180.0 mm or corner_mode = "compensate"' in message
 
 
+def edge_pass_profile(passes=3, **changes):
+    return dataclasses.replace(PROTOTYPE, print=dataclasses.replace(PROTOTYPE.print, edge_passes=passes, **changes))
+
+
+@pytest.fixture(scope="module")
+def edge_pass_square():
+    walls = walls_of(box(-50, -50, 50, 50), layers=3, seam="aligned")
+    return walls, compiled(walls, edge_pass_profile(3)), compiled(walls)
+
+
+def test_edge_passes_print_each_edge_three_layers_up_before_turning(edge_pass_square):
+    walls, plan, layer_by_layer = edge_pass_square
+    assert plan.report.ok, plan.report.violations[:3]
+    robot = plan.robots[0]
+    # The seam on a corner: three arcs around the other corners, once for all three layers instead of once a layer.
+    assert robot.counts()["arc"] == 3 and layer_by_layer.robots[0].counts()["arc"] == 9
+    assert plan.makespan < 0.6 * layer_by_layer.makespan
+    traj = robot.trajectory
+    printing = traj.extruding == 1
+    # Edge by edge: the printing rows go layer 0, 1, 2 along the first edge, then back to 0 for the next.
+    layers = traj.layer[printing]
+    changes = layers[np.flatnonzero(np.diff(layers)) + 1]
+    assert changes.tolist() == [1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2]
+    # The middle pass runs backwards: the base reverses along its heading instead of turning round.
+    middle = printing & (traj.layer == 1)
+    assert (traj.v[middle] <= 1e-9).all() and (traj.v[middle] < -1.0).any()
+    assert (traj.v[printing & (traj.layer != 1)] >= -1e-9).all()
+    assert np.abs(traj.omega[printing]).max() == 0.0
+    # Above the first layer each edge stops 0.75 bead short where the next (lower, later) edge begins: four joints.
+    assert plan.left_out == pytest.approx({1: 4 * 0.75 * W, 2: 4 * 0.75 * W})
+    bead = (W - 0.4) * 0.4 + math.pi * 0.04
+    filament = math.pi * 1.75**2 / 4
+    assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75) - 2 * 3.0 * bead / filament, rel=1e-4)
+
+
+def test_edge_pass_joints_keep_the_nozzle_out_of_the_taller_edge(edge_pass_square, monkeypatch):
+    import mslice.edgepass
+
+    walls, plan, _ = edge_pass_square
+    traj = plan.robots[0].trajectory
+    # The nozzle spends long stretches below the top of the walls printed so far (the checker holds it more than
+    # half a bead from any that stand higher: the plan is clean).
+    assert plan.report.ok
+    printed = traj.extruding == 1
+    low = np.flatnonzero(traj.z < np.maximum.accumulate(np.where(printed, traj.z, 0.0)) - 1e-6)
+    assert len(low) > 1000
+    # With joints a quarter bead short instead, the next edge starts under the end of the taller one: refused.
+    monkeypatch.setattr(mslice.edgepass, "GAP", 0.25)
+    tight = compiled(walls, edge_pass_profile(3))
+    assert {v.invariant for v in tight.report.violations} == {8}
+
+
+def test_edge_passes_refuse_what_they_cannot_plan():
+    walls = walls_of(box(-50, -50, 50, 50), layers=3)
+    with pytest.raises(MsliceError, match=r"edge_passes = 2: must be odd"):
+        compiled(walls, edge_pass_profile(2))
+    with pytest.raises(MsliceError, match=r"edge_passes = 3: edge passes are planned for one robot.*use --robots 1"):
+        compile_plan(walls, W, edge_pass_profile(3), robots=2)
+    with pytest.raises(MsliceError, match=r"use print.overprint_length = 0"):
+        compiled(walls, edge_pass_profile(3, overprint_length=5.0))
+
+
+def test_speed_planning_survives_lengths_where_ruckig_fails():
+    from mslice.timing import rest_to_rest
+
+    # ruckig 0.19 raises on exactly this length (two of its profile shapes meet there); the retry holds every limit.
+    profile = rest_to_rest(0.4 + 4e-16, 5.0, 20.0, 200.0)
+    assert profile.duration == pytest.approx(0.4, abs=1e-5)
+    tau = np.linspace(0.0, profile.duration, 2001)
+    u, du, ddu = profile.at(tau)
+    assert u[-1] == pytest.approx(0.4, abs=1e-12) and np.abs(du).max() <= 5.0 and np.abs(ddu).max() <= 20.0
+    assert np.abs(profile.jerk).max() <= 200.0
+
+
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
     frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
     plan = compiled(walls_of(frame, layers=3))
