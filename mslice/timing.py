@@ -1,11 +1,18 @@
 """Speed planning: put every move on one clock with jerk-limited motion, and sample it.
 
-Each move is run from rest to rest along its own parameter u with a
-jerk-limited profile from ruckig. Its limits on u follow from the robot's
+Each move is run from rest to rest along its own parameter u with
+jerk-limited profiles from ruckig. Its limits on u follow from the robot's
 limits and the move's rates (base speed, turn rate, arm rate, z rate, nozzle
 speed per unit of u), so that every limit holds at once: for moves whose
-rates are constant that is exact; for the blended print lines, whose rates
-vary, the profile is checked on a fine grid and slowed until it holds.
+rates are constant that is exact, one profile from rest to rest. A blended
+print line (the arm turning along the wall) has rates that vary, often
+sharply where the base swings round: it is cut into short segments, each
+with the limits its own stretch allows, and a look-ahead pass over them
+gives the speed at every junction between segments (as fast as both allow
+and the segments ahead can still slow down from), so that only the stretch
+that needs it goes slowly; ruckig then runs each segment from its junction
+state to the next. The whole profile is checked on a fine grid and slowed
+until it holds.
 
 The sampled trajectory has one row per tick of the shared clock (the
 profile's ``robot.sample_rate``), plus the final instant.
@@ -57,7 +64,7 @@ class Limits:
 
 @dataclass(frozen=True, eq=False)
 class Profile1D:
-    """A rest-to-rest jerk-limited profile of u: seven phases of constant jerk."""
+    """A jerk-limited profile of u from rest to rest: phases of constant jerk (seven per ruckig segment)."""
 
     duration: float
     starts: np.ndarray
@@ -85,10 +92,22 @@ def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Pro
     """ruckig's time-optimal profile of u from 0 to ``length``, at rest at both ends."""
     if length <= 0.0:
         return Profile1D(0.0, np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(2))
+    profile = _segment(0.0, length, 0.0, 0.0, v_max, a_max, j_max)
+    if profile is None:
+        raise MsliceError(f"speed planning failed for a move of length {length:g} (v {v_max:g}, a {a_max:g}, j {j_max:g})")
+    return profile
+
+
+def _segment(start: float, length: float, v0: float, v1: float, v_max: float, a_max: float, j_max: float):
+    """ruckig's time-optimal profile of u from ``start`` over ``length``, from speed ``v0`` to ``v1`` with no
+    acceleration at either end and never backwards; None where there is none."""
     inp = InputParameter(1)
-    inp.current_position = [0.0]
-    inp.target_position = [float(length)]
+    inp.current_position = [float(start)]
+    inp.target_position = [float(start + length)]
+    inp.current_velocity = [float(v0)]
+    inp.target_velocity = [float(v1)]
     inp.max_velocity = [float(v_max)]
+    inp.min_velocity = [0.0]
     trajectory = RuckigTrajectory(1)
     # ruckig 0.19 fails on some lengths where two profile shapes meet (0.4 + 4e-16 at v 5, a 20, j 200);
     # slightly lower acceleration and jerk limits move the length off that edge and still hold.
@@ -102,7 +121,7 @@ def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Pro
         if result in (Result.Working, Result.Finished):
             break
     else:
-        raise MsliceError(f"speed planning failed for a move of length {length:g} (v {v_max:g}, a {a_max:g}, j {j_max:g})")
+        return None
     profile = trajectory.profiles[0][0]
     phases = np.asarray(profile.t, dtype=np.float64)
     starts = np.concatenate([[0.0], np.cumsum(phases)[:-1]])
@@ -110,13 +129,82 @@ def rest_to_rest(length: float, v_max: float, a_max: float, j_max: float) -> Pro
                      np.asarray(profile.v, float), np.asarray(profile.p, float))
 
 
+def _chain(profiles: Sequence[Profile1D]) -> Profile1D:
+    """Profiles one after another as one."""
+    offsets = np.concatenate([[0.0], np.cumsum([p.duration for p in profiles])])
+    phases = [len(p.jerk) for p in profiles]
+    return Profile1D(float(offsets[-1]), np.concatenate([p.starts + o for p, o in zip(profiles, offsets)]),
+                     np.concatenate([p.jerk for p in profiles]),
+                     *(np.concatenate([getattr(p, name)[:k] for p, k in zip(profiles, phases)] + [getattr(profiles[-1], name)[-1:]])
+                       for name in ("a", "v", "p")))
+
+
+SEGMENT_LENGTH = 2.0
+"""Length of u (mm) of each speed-planning segment of a move whose rates vary along it."""
+
+MAX_SEGMENTS = 96
+"""Most segments a move is cut into."""
+
+
+def segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
+    """A rest-to-rest profile over segments of ``move``, each as fast as its own stretch allows (see module)."""
+    count = int(min(MAX_SEGMENTS, max(1, math.ceil(move.length / SEGMENT_LENGTH))))
+    cuts = np.linspace(0.0, move.length, count + 1)
+    bounds = np.array([move_limits(move, limits, scale, (cuts[k], cuts[k + 1])) for k in range(count)])
+    lengths = np.diff(cuts)
+    speeds = np.zeros(count + 1)
+    speeds[1:-1] = np.minimum(bounds[:-1, 0], bounds[1:, 0])
+    for k in range(count):
+        speeds[k + 1] = min(speeds[k + 1], _reachable(speeds[k], lengths[k], bounds[k, 1], bounds[k, 2]))
+    for k in range(count - 1, -1, -1):
+        speeds[k] = min(speeds[k], _reachable(speeds[k + 1], lengths[k], bounds[k, 1], bounds[k, 2]))
+    # The estimate of what a segment can reach is close, not exact: where ruckig finds no way, slower junctions.
+    for share in JUNCTION_SHARES:
+        junctions = speeds * share
+        pieces = [_segment(cuts[k], lengths[k], junctions[k], junctions[k + 1], *bounds[k]) for k in range(count)]
+        if all(piece is not None for piece in pieces):
+            return _chain(pieces)
+    raise MsliceError(f"speed planning failed for a move of length {move.length:g} in {count} segments")
+
+
+JUNCTION_SHARES = (1.0, 0.9, 0.5, 0.0)
+"""Shares of the look-ahead junction speeds tried in turn; at 0 every segment runs from rest to rest."""
+
+
+def _reachable(v0: float, length: float, a_max: float, j_max: float) -> float:
+    """The highest speed a jerk-limited change from ``v0`` (no acceleration at either end) reaches within ``length``.
+
+    Changing the speed by d takes d / a + a / j (or 2 sqrt(d / j) below a^2 / j)
+    at the mean of the two speeds; solved for d.
+    """
+    if length <= 0.0:
+        return v0
+    knee = a_max * a_max / j_max
+    # d^2 / (2a) + d (v0 / a + a / (2j)) + v0 a / j - length = 0
+    a2, b, c = 0.5 / a_max, v0 / a_max + 0.5 * a_max / j_max, v0 * a_max / j_max - length
+    d = (-b + math.sqrt(max(b * b - 4 * a2 * c, 0.0))) / (2 * a2) if c < 0 else 0.0
+    if d >= knee:
+        return v0 + d
+    low, high = 0.0, knee
+    for _ in range(40):
+        mid = 0.5 * (low + high)
+        if (v0 + 0.5 * mid) * 2.0 * math.sqrt(mid / j_max) <= length:
+            low = mid
+        else:
+            high = mid
+    return v0 + low
+
+
 def _limit(value: float, rate: float) -> float:
     return value / rate if rate > 1e-12 else math.inf
 
 
-def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
-    """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
-    grid = np.linspace(0.0, move.length, 33) if isinstance(move, PrintLine) else np.zeros(1)
+def move_limits(move: Move, limits: Limits, scale: float = 1.0, span: tuple[float, float] | None = None
+                ) -> tuple[float, float, float]:
+    """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst), over
+    the whole move or the ``span`` of u given."""
+    low, high = span or (0.0, move.length)
+    grid = np.linspace(low, high, 9 if span else 33) if isinstance(move, PrintLine) else np.zeros(1)
     r = move.rates(grid)
     v, w, arm, z, nozzle = (float(np.abs(a).max()) for a in (r.v, r.omega, r.phi, r.z, r.nozzle))
     wheel = float((np.abs(r.v) + limits.half_track * np.abs(r.omega)).max())
@@ -164,10 +252,11 @@ def plan_profile(move: Move, limits: Limits) -> Profile1D:
     """The fastest rest-to-rest profile for ``move`` that keeps every limit."""
     if isinstance(move, Wait):
         return hold(move.duration)
+    varying = isinstance(move, PrintLine) and move.alpha0 != move.alpha1
     scale = 1.0
     for _ in range(12):
-        profile = rest_to_rest(move.length, *move_limits(move, limits, scale))
-        if not isinstance(move, PrintLine) or move.alpha0 == move.alpha1 or not _violates(move, profile, limits):
+        profile = segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
+        if not varying or not _violates(move, profile, limits):
             return profile
         scale *= 0.8
     raise MsliceError(f"layer {move.layer}: no speed keeps the limits on a print line starting at "

@@ -289,6 +289,37 @@ def test_speed_planning_survives_lengths_where_ruckig_fails():
     assert np.abs(profile.jerk).max() <= 200.0
 
 
+def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
+    from mslice.moves import PrintLine
+    from mslice.timing import Limits, move_limits, plan_profile, rest_to_rest
+
+    # 125 mm of wall along which the arm turns 45 deg towards a corner's bisector (the sword's guard has these):
+    # the base's heading turns fastest near one end, which caps the speed of the whole line at 1.6 mm/s.
+    line = PrintLine(layer=1, start=np.array([0.0, 0.0]), direction=0.0, length=125.0, alpha0=math.pi / 2,
+                     alpha1=math.pi / 4, reach=REACH, z=0.8, feed_per_mm=0.03, theta_hint=0.0)
+    limits = Limits.from_profile(PROTOTYPE)
+    worst = move_limits(line, limits)
+    assert worst[0] == pytest.approx(1.625, abs=0.01)
+    profile = plan_profile(line, limits)
+    assert profile.duration < 0.6 * rest_to_rest(line.length, *worst).duration
+    tau = np.linspace(0.0, profile.duration, 20001)
+    u, du, _ = profile.at(tau)
+    assert u[-1] == pytest.approx(125.0) and [du[0], du[-1]] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert du.min() >= -1e-12
+    assert du.max() > 5.0  # well above the worst-case cap where the heading turns slowly
+    # Every limit holds along the way.
+    r = line.rates(u)
+    v, omega, arm = r.v * du, r.omega * du, r.phi * du
+    dt = tau[1] - tau[0]
+    assert np.abs(v).max() <= PROTOTYPE.robot.max_speed and np.abs(omega).max() <= PROTOTYPE.robot.max_angular_speed
+    assert np.abs(arm).max() <= PROTOTYPE.robot.max_arm_rate
+    assert (np.abs(v) + 80.0 * np.abs(omega)).max() <= PROTOTYPE.robot.max_wheel_speed
+    assert np.abs(np.diff(v)).max() / dt <= PROTOTYPE.robot.max_accel
+    assert np.abs(np.diff(omega)).max() / dt <= PROTOTYPE.robot.max_angular_accel
+    assert np.abs(np.diff(v, 2)).max() / dt**2 <= PROTOTYPE.robot.max_jerk
+    assert np.abs(np.diff(omega, 2)).max() / dt**2 <= PROTOTYPE.robot.max_angular_jerk
+
+
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
     frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
     plan = compiled(walls_of(frame, layers=3))
