@@ -87,6 +87,10 @@ class PrintSettingsForMotion:
     overprint_skip: tuple = ()
     fixed_arm: bool = False
     edge_passes: int = 1
+    image: object = None
+    """Where on the floor a servo pattern dot's centre may go (the projected image, less a dot's radius); None: anywhere."""
+    pattern_dots: tuple = ()
+    """Centres of the robot's pattern dots in its own frame (x forward), mm."""
 
 
 def _wrap(angle: float) -> float:
@@ -626,12 +630,12 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
         path = free_path(here.base, target.base, blocked)
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
-    for a, b in zip(path, path[1:]):
+    legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > 1e-9]
+    for k, (a, b) in enumerate(legs):
         leg = b - a
         distance = float(np.linalg.norm(leg))
-        if distance <= 1e-9:
-            continue
-        heading = _nearest_branch(math.atan2(leg[1], leg[0]), theta, math.pi)
+        heading = _leg_heading(math.atan2(leg[1], leg[0]), theta, a, b if k == len(legs) - 1 else None, target.theta,
+                               settings)
         if abs(heading - theta) > ANGLE_EPS:
             moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False, kind="travel"))
             theta = heading
@@ -647,6 +651,34 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     if target.z < high:
         moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
     return moves
+
+
+def _leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray | None, last: float,
+                 settings: PrintSettingsForMotion) -> float:
+    """The heading to drive a leg along, forwards or backwards: the least turn from ``theta`` at ``start`` whose
+    pivot keeps the pattern in the image, and (the last leg, ending at ``end``) the final pivot to ``last`` too."""
+    near = _nearest_branch(raw, theta, math.pi)
+    options = sorted((near, near - math.pi, near + math.pi), key=lambda h: abs(h - theta))
+    for heading in options:
+        if _pattern_in_image(start, theta, heading, settings) and (
+                end is None or _pattern_in_image(end, heading, last, settings)):
+            return heading
+    return options[0]
+
+
+PATTERN_STEP = math.radians(2.0)
+"""Heading step (rad) at which a pivot's pattern dots are checked against the image."""
+
+
+def _pattern_in_image(base: np.ndarray, theta0: float, theta1: float, settings: PrintSettingsForMotion) -> bool:
+    """Whether the pattern dots stay in the image while the base at ``base`` turns from ``theta0`` to ``theta1``."""
+    if settings.image is None:
+        return True
+    theta = np.linspace(theta0, theta1, max(2, int(abs(theta1 - theta0) / PATTERN_STEP) + 2))[:, None]
+    dots = np.asarray(settings.pattern_dots, dtype=np.float64)
+    x = base[0] + np.cos(theta) * dots[None, :, 0] - np.sin(theta) * dots[None, :, 1]
+    y = base[1] + np.sin(theta) * dots[None, :, 0] + np.cos(theta) * dots[None, :, 1]
+    return bool(shapely.contains_xy(settings.image, x.ravel(), y.ravel()).all())
 
 
 def entry_pose(moves: Sequence[Move]) -> Pose:

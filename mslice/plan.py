@@ -129,14 +129,17 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                           "(--homes 'X,Y,DEG;...')")
     kin = kinematics_for(profile.robot)
     p = profile.print
+    pattern = pattern_params(profile)
+    image = shapely.polygons(_image_on_floor(pattern)).buffer(-0.5 * pattern.dot_size - IMAGE_MARGIN)
+    dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
     settings = PrintSettingsForMotion(bead_width=bead_width, filament_area=math.pi * p.filament_diameter**2 / 4,
                                       z_hop=p.z_hop, retract_length=p.retract_length,
                                       arc_tolerance=0.5 * p.path_tolerance, overprint_length=p.overprint_length,
                                       overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
                                       overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
-                                      fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=passes)
+                                      fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=passes,
+                                      image=image, pattern_dots=tuple(map(tuple, dots)))
     limits = Limits.from_profile(profile)
-    pattern = pattern_params(profile)
     report = progress or (lambda stage, done, total: None)
     poses = [Pose(x, y, theta, 0.5 * math.pi, p.z_hop) for x, y, theta in homes[:robots]]
     check_fleet(poses, walls, kin, profile, pattern, bead_width)
@@ -145,7 +148,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     fleet = FleetShape(kinematics=kin, safety=profile.fleet.safety_distance,
                        overlap=profile.fleet.junction_overlap * bead_width, stagger=profile.fleet.junction_stagger,
                        corner_distance=profile.fleet.junction_corner_distance, travel_speed=p.travel_speed,
-                       dots=np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :],
+                       dots=dots,
                        dot_radius=0.5 * pattern.dot_size)
     starts = [kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in poses]
     shapes = Shapes(kin, profile.fleet.safety_distance, fleet.dots, fleet.dot_radius)
@@ -182,6 +185,10 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
     single = _single_robot_time(walls, kin, settings, limits, poses[0]) if robots > 1 else makespan
     return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out)
+
+
+IMAGE_MARGIN = 1.0
+"""Distance (mm) travel keeps pattern dots inside the image's edge, beyond their radius."""
 
 
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits) -> TimeProfile:
