@@ -320,6 +320,33 @@ def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
     assert np.abs(np.diff(omega, 2)).max() / dt**2 <= PROTOTYPE.robot.max_angular_jerk
 
 
+def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
+    from mslice.kinematics import kinematics_for
+    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.moves import Pivot
+    from mslice.plan import pattern_params
+
+    # At the top of a 0.8 m ring the base steps 9 mm inwards, to the next wall: a quarter turn either way to drive
+    # the step, forwards or backwards. Facing down, the pattern 310 mm behind the base is above it, off the image.
+    pattern = pattern_params(PROTOTYPE)
+    dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
+    image = box(-1220 + 7, -910 + 7, 1220 - 7, 910 - 7)
+    kin = kinematics_for(PROTOTYPE.robot)
+    here, target = Pose(0.0, 599.5, math.pi, math.pi / 2, 1.4), Pose(0.0, 590.5, math.pi, math.pi / 2, 0.4)
+
+    def highest_dot(settings):
+        highest = -math.inf
+        for move in travel_moves(3, here, target, None, kin, settings, retract=True):
+            if isinstance(move, Pivot):
+                theta = move.state(np.linspace(0.0, move.length, 50)).theta[:, None]
+                highest = max(highest, float((move.base[1] + np.sin(theta) * dots[:, 0] + np.cos(theta) * dots[:, 1]).max()))
+        return highest
+
+    blind = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0, arc_tolerance=0.025)
+    assert highest_dot(blind) > 903.0
+    assert highest_dot(dataclasses.replace(blind, image=image, pattern_dots=tuple(map(tuple, dots)))) < 640.0
+
+
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
     frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
     plan = compiled(walls_of(frame, layers=3))
