@@ -457,12 +457,37 @@ def _near_material(material: _Material, x, y, t, distance):
 def _clearance(out, robot, traj, material, params):
     kin = params.kinematics
     need = kin.base_radius + kin.clearance + 0.5 * params.bead_width
-    sample, _, gap = _near_material(material, traj.x, traj.y, traj.t, need - 1e-6)
+    rows = np.flatnonzero(_maybe_within(material, traj.x, traj.y, need))
+    sample, _, gap = _near_material(material, traj.x[rows], traj.y[rows], traj.t[rows], need - 1e-6)
     mask = np.zeros(len(traj.t), dtype=bool)
     excess = np.zeros(len(traj.t))
-    mask[sample] = True
-    np.maximum.at(excess, sample, need - gap)
+    mask[rows[sample]] = True
+    np.maximum.at(excess, rows[sample], need - gap)
     out.add(2, robot, traj, mask, excess, "mm", "base (with clearance) closer to printed walls than allowed")
+
+
+STRIDE = 16
+"""Samples per window of the coarse clearance pass."""
+
+
+def _maybe_within(material: _Material, x, y, distance) -> np.ndarray:
+    """Samples that may come within ``distance`` of material at some time: all but the windows of STRIDE samples
+    whose first lies farther than that, plus how far the window spreads, from everything ever printed."""
+    n = len(x)
+    if len(material.pieces) == 0 or n == 0:
+        return np.zeros(n, dtype=bool)
+    windows = -(-n // STRIDE)
+    pad = windows * STRIDE - n
+    wx = np.concatenate([x, np.full(pad, x[-1])]).reshape(windows, STRIDE)
+    wy = np.concatenate([y, np.full(pad, y[-1])]).reshape(windows, STRIDE)
+    spread = np.hypot(wx - wx[:, :1], wy - wy[:, :1]).max(axis=1)
+    reach = distance + spread
+    points = shapely.points(wx[:, 0], wy[:, 0])
+    window, piece = material.tree.query(points, predicate="dwithin", distance=float(reach.max()))
+    near = np.zeros(windows, dtype=bool)
+    gap = shapely.distance(points[window], material.pieces[piece])
+    near[window[gap <= reach[window]]] = True
+    return np.repeat(near, STRIDE)[:n]
 
 
 def _through(out, robot, traj, material, params):

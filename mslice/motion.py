@@ -385,21 +385,29 @@ def _arc_run(points: np.ndarray, turns: np.ndarray, start: int, tolerance: float
     """
     n = len(points)
     sign = np.sign(turns[(start + 1) % n])
-    best = None
-    swept = 0.0
-    for end in range(start + 2, edges + 1):
-        inner = turns[(end - 1) % n]
-        if end - 1 > start and (np.sign(inner) != sign or abs(inner) > MAX_ARC_TURN or abs(inner) < 1e-6):
-            break
-        swept += abs(inner)
-        if swept > MAX_ARC_SWEEP:
-            break
-        if end - start >= 3:
-            fit = _fit_arc(points, start, end)
-            if fit is None or fit[2] > tolerance:
-                break
-            best = end
-    return best
+    ends = np.arange(start + 2, edges + 1)
+    inner = np.abs(turns[(ends - 1) % n])
+    ok = (np.sign(turns[(ends - 1) % n]) == sign) & (inner <= MAX_ARC_TURN) & (inner >= 1e-6)
+    ok &= np.cumsum(inner) <= MAX_ARC_SWEEP
+    ends = ends[: int(np.argmin(ok)) if not ok.all() else len(ends)]
+    ends = ends[ends - start >= 3]
+
+    def fits(k: int) -> bool:
+        fit = _fit_arc(points, start, int(ends[k]))
+        return fit is not None and fit[2] <= tolerance
+
+    if len(ends) == 0 or not fits(0):
+        return None
+    # A longer arc fits no better: gallop, then halve, to the last end that fits (a few fits, not one per vertex).
+    good, step = 0, 1
+    while good + step < len(ends) and fits(good + step):
+        good += step
+        step *= 2
+    bad = min(good + step, len(ends))
+    while bad - good > 1:
+        middle = (good + bad) // 2
+        good, bad = (middle, bad) if fits(middle) else (good, middle)
+    return int(ends[good])
 
 
 def _fit_arc(points: np.ndarray, start: int, end: int):

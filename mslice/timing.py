@@ -150,7 +150,8 @@ def segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
     """A rest-to-rest profile over segments of ``move``, each as fast as its own stretch allows (see module)."""
     count = int(min(MAX_SEGMENTS, max(1, math.ceil(move.length / SEGMENT_LENGTH))))
     cuts = np.linspace(0.0, move.length, count + 1)
-    bounds = np.array([move_limits(move, limits, scale, (cuts[k], cuts[k + 1])) for k in range(count)])
+    grid = cuts[:-1, None] + np.diff(cuts)[:, None] * np.linspace(0.0, 1.0, 9)[None, :]
+    bounds = np.column_stack(span_limits(move, limits, grid, scale))
     lengths = np.diff(cuts)
     speeds = np.zeros(count + 1)
     speeds[1:-1] = np.minimum(bounds[:-1, 0], bounds[1:, 0])
@@ -179,48 +180,48 @@ def _reachable(v0: float, length: float, a_max: float, j_max: float) -> float:
     """
     if length <= 0.0:
         return v0
-    knee = a_max * a_max / j_max
     # d^2 / (2a) + d (v0 / a + a / (2j)) + v0 a / j - length = 0
     a2, b, c = 0.5 / a_max, v0 / a_max + 0.5 * a_max / j_max, v0 * a_max / j_max - length
     d = (-b + math.sqrt(max(b * b - 4 * a2 * c, 0.0))) / (2 * a2) if c < 0 else 0.0
-    if d >= knee:
+    if d >= a_max * a_max / j_max:
         return v0 + d
-    low, high = 0.0, knee
-    for _ in range(40):
-        mid = 0.5 * (low + high)
-        if (v0 + 0.5 * mid) * 2.0 * math.sqrt(mid / j_max) <= length:
-            low = mid
-        else:
-            high = mid
-    return v0 + low
+    # Below the knee: (v0 + s^2 / 2) 2 s / sqrt(j) = length with s = sqrt(d), a cubic s^3 + 2 v0 s - length sqrt(j) = 0
+    # with one real root (Cardano).
+    p, q = 2.0 * v0, -length * math.sqrt(j_max)
+    root = math.sqrt(q * q / 4 + p**3 / 27)
+    s = math.cbrt(-q / 2 + root) + math.cbrt(-q / 2 - root)
+    return v0 + s * s
 
 
-def _limit(value: float, rate: float) -> float:
-    return value / rate if rate > 1e-12 else math.inf
+def _limit(value: float, rate: np.ndarray) -> np.ndarray:
+    return np.where(rate > 1e-12, value / np.maximum(rate, 1e-300), np.inf)
 
 
-def move_limits(move: Move, limits: Limits, scale: float = 1.0, span: tuple[float, float] | None = None
-                ) -> tuple[float, float, float]:
-    """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst), over
-    the whole move or the ``span`` of u given."""
-    low, high = span or (0.0, move.length)
-    grid = np.linspace(low, high, 9 if span else 33) if isinstance(move, PrintLine) else np.zeros(1)
-    r = move.rates(grid)
-    v, w, arm, z, nozzle = (float(np.abs(a).max()) for a in (r.v, r.omega, r.phi, r.z, r.nozzle))
-    wheel = float((np.abs(r.v) + limits.half_track * np.abs(r.omega)).max())
+def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
+    """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
+    grid = np.linspace(0.0, move.length, 33) if isinstance(move, PrintLine) else np.zeros(1)
+    v, a, j = span_limits(move, limits, grid[None, :], scale)
+    return float(v[0]), float(a[0]), float(j[0])
+
+
+def span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest speed, acceleration and jerk of u over each row of u values in ``grid`` (rates at their worst there)."""
+    r = move.rates(grid.ravel())
+    v, w, arm, z, nozzle = (np.abs(x).reshape(grid.shape).max(axis=1) for x in (r.v, r.omega, r.phi, r.z, r.nozzle))
+    wheel = (np.abs(r.v) + limits.half_track * np.abs(r.omega)).reshape(grid.shape).max(axis=1)
     if move.extruding:
         cap = limits.first_layer_speed if move.layer == 0 else limits.print_speed
     else:
         cap = limits.travel_speed
-    v_max = min(_limit(limits.max_speed, v), _limit(limits.max_angular_speed, w), _limit(limits.max_wheel_speed, wheel),
-                _limit(limits.max_arm_rate, arm), _limit(limits.max_z_speed, z), _limit(cap, nozzle))
-    a_max = min(_limit(limits.max_accel, v), _limit(limits.max_angular_accel, w), _limit(limits.max_arm_accel, arm),
-                _limit(limits.max_z_accel, z))
-    j_max = min(_limit(limits.max_jerk, v), _limit(limits.max_angular_jerk, w))
-    if math.isinf(a_max):
-        a_max = 10.0 * v_max
-    if math.isinf(j_max):
-        j_max = 10.0 * a_max
+    v_max = np.minimum.reduce([_limit(limits.max_speed, v), _limit(limits.max_angular_speed, w),
+                               _limit(limits.max_wheel_speed, wheel), _limit(limits.max_arm_rate, arm),
+                               _limit(limits.max_z_speed, z), _limit(cap, nozzle)])
+    a_max = np.minimum.reduce([_limit(limits.max_accel, v), _limit(limits.max_angular_accel, w),
+                               _limit(limits.max_arm_accel, arm), _limit(limits.max_z_accel, z)])
+    j_max = np.minimum(_limit(limits.max_jerk, v), _limit(limits.max_angular_jerk, w))
+    a_max = np.where(np.isinf(a_max), 10.0 * v_max, a_max)
+    j_max = np.where(np.isinf(j_max), 10.0 * a_max, j_max)
     return scale * v_max, scale * a_max, scale * j_max
 
 
