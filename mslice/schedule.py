@@ -55,7 +55,7 @@ BACKOFF = 15.0
 MAX_BACKOFF = 600.0
 """Most extra wait (s) backtracking gives one block."""
 
-LOOK_AHEAD = 1
+LOOK_AHEAD = 2
 """How many of its next blocks a robot's block must leave room for (run right after it), where that is possible."""
 
 MAX_WAIT = 4 * 3600.0
