@@ -48,6 +48,7 @@ from .errors import MsliceError
 from .kinematics import DiffDriveArm
 from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintArc, PrintLine
 from .partition import Path, whole
+from .pattern import frame_to_floor
 from .walls import LayerWalls, Loop
 
 ANGLE_EPS = 1e-9
@@ -682,11 +683,9 @@ def _pattern_in_image(base: np.ndarray, theta0: float, theta1: float, settings: 
     """Whether the pattern dots stay in the image while the base at ``base`` turns from ``theta0`` to ``theta1``."""
     if settings.image is None:
         return True
-    theta = np.linspace(theta0, theta1, max(2, int(abs(theta1 - theta0) / PATTERN_STEP) + 2))[:, None]
-    dots = np.asarray(settings.pattern_dots, dtype=np.float64)
-    x = base[0] + np.cos(theta) * dots[None, :, 0] - np.sin(theta) * dots[None, :, 1]
-    y = base[1] + np.sin(theta) * dots[None, :, 0] + np.cos(theta) * dots[None, :, 1]
-    return bool(shapely.contains_xy(settings.image, x.ravel(), y.ravel()).all())
+    theta = np.linspace(theta0, theta1, max(2, int(abs(theta1 - theta0) / PATTERN_STEP) + 2))
+    dots = frame_to_floor(np.full(len(theta), base[0]), np.full(len(theta), base[1]), theta, settings.pattern_dots)
+    return bool(shapely.contains_xy(settings.image, dots[..., 0].ravel(), dots[..., 1].ravel()).all())
 
 
 def entry_pose(moves: Sequence[Move]) -> Pose:

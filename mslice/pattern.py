@@ -83,6 +83,13 @@ def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: 
 
 def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
     """Floor positions (frames, dots, 2) of every dot of the pattern at every frame."""
-    c, s = np.cos(track.theta)[:, None], np.sin(track.theta)[:, None]
-    return np.stack([track.x[:, None] + c * layout[None, :, 0] - s * layout[None, :, 1],
-                     track.y[:, None] + s * layout[None, :, 0] + c * layout[None, :, 1]], axis=-1)
+    return frame_to_floor(track.x, track.y, track.theta, layout)
+
+
+def frame_to_floor(x, y, theta, points) -> np.ndarray:
+    """Floor positions (poses, points, 2) of ``points`` (k, 2) given in a frame at each pose (x, y, theta)."""
+    x, y, theta = (np.asarray(a, dtype=np.float64).reshape(-1)[:, None] for a in (x, y, theta))
+    points = np.asarray(points, dtype=np.float64)
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([x + c * points[None, :, 0] - s * points[None, :, 1],
+                     y + s * points[None, :, 0] + c * points[None, :, 1]], axis=-1)

@@ -146,12 +146,12 @@ MAX_SEGMENTS = 96
 """Most segments a move is cut into."""
 
 
-def segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
+def _segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
     """A rest-to-rest profile over segments of ``move``, each as fast as its own stretch allows (see module)."""
     count = int(min(MAX_SEGMENTS, max(1, math.ceil(move.length / SEGMENT_LENGTH))))
     cuts = np.linspace(0.0, move.length, count + 1)
     grid = cuts[:-1, None] + np.diff(cuts)[:, None] * np.linspace(0.0, 1.0, 9)[None, :]
-    bounds = np.column_stack(span_limits(move, limits, grid, scale))
+    bounds = np.column_stack(_span_limits(move, limits, grid, scale))
     lengths = np.diff(cuts)
     speeds = np.zeros(count + 1)
     speeds[1:-1] = np.minimum(bounds[:-1, 0], bounds[1:, 0])
@@ -200,11 +200,11 @@ def _limit(value: float, rate: np.ndarray) -> np.ndarray:
 def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
     """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
     grid = np.linspace(0.0, move.length, 33) if isinstance(move, PrintLine) else np.zeros(1)
-    v, a, j = span_limits(move, limits, grid[None, :], scale)
+    v, a, j = _span_limits(move, limits, grid[None, :], scale)
     return float(v[0]), float(a[0]), float(j[0])
 
 
-def span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.0
+def _span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.0
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Largest speed, acceleration and jerk of u over each row of u values in ``grid`` (rates at their worst there)."""
     r = move.rates(grid.ravel())
@@ -256,7 +256,7 @@ def plan_profile(move: Move, limits: Limits) -> Profile1D:
     varying = isinstance(move, PrintLine) and move.alpha0 != move.alpha1
     scale = 1.0
     for _ in range(12):
-        profile = segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
+        profile = _segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
         if not varying or not _violates(move, profile, limits):
             return profile
         scale *= 0.8

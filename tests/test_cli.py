@@ -336,6 +336,15 @@ def test_edge_passes_on_disk_are_checked_against_their_declared_gaps(cuboid_plan
     assert result.exit_code == 1 and "invariant 5 (feed proportional to nozzle speed)" in result.stdout
 
 
+def test_edge_passes_refused_on_the_command_line_change_nothing(cuboid_plan):
+    before = {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)}
+    result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--set", "print.edge_passes=2"])
+    assert result.exit_code == 1
+    assert result.stderr.strip().splitlines() == [
+        "mslice: error: [print] edge_passes = 2: must be odd, so that an edge's last pass ends where the next edge starts"]
+    assert {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)} == before
+
+
 def test_split_refuses_bad_requests(cuboid_plan, tmp_path):
     result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--robots", "0"])
     assert result.exit_code == 1 and "--robots must be at least 1" in result.stderr

@@ -275,6 +275,12 @@ def test_edge_passes_refuse_what_they_cannot_plan():
         compile_plan(walls, W, edge_pass_profile(3), robots=2)
     with pytest.raises(MsliceError, match=r"use print.overprint_length = 0"):
         compiled(walls, edge_pass_profile(3, overprint_length=5.0))
+    # A 100 mm square with one corner chamfered by 0.5 mm: the chamfer's wall is shorter than the 0.75 mm its upper
+    # passes would stop short of the next corner.
+    chamfered = Polygon([(-50, -50), (50, -50), (50, 49.5), (49.5, 50), (-50, 50)])
+    with pytest.raises(MsliceError, match=r"^layer 0 at \(49\.\d, 49\.\d\) mm: edge passes need the 0\.\d\d mm edge from "
+                                          r"there to be longer than the 0\.75 mm left out"):
+        compiled(walls_of(chamfered, layers=3), edge_pass_profile(3))
 
 
 def test_speed_planning_survives_lengths_where_ruckig_fails():
