@@ -9,6 +9,12 @@ bound is the larger of one robot's print time over N and the longest island
 no split can share. Targets: the makespan within 10 % of that bound for N = 2
 on the sword and within 20 % for N = 4 on the ring, with no separation
 violation.
+
+The ring is printed from homes at the projected floor's inner corners, facing
+it (RING_HOMES): the profile's homes stand 832 mm from the ring's centre,
+inside the band its robots' bases sweep (out to 860 mm with the safety
+distance), and a robot facing away from the part has its pattern, 310 mm
+behind it, in that band.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from bench_compile import make_ring  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGETS = {("sword", 2): 0.10, ("ring", 4): 0.20}
+RING_HOMES = "-850,-540,32.4;850,540,212.4;850,-540,147.6;-850,540,-32.4"
 
 
 def main() -> int:
@@ -53,7 +60,8 @@ def main() -> int:
             shutil.rmtree(job, ignore_errors=True)
             shutil.copytree(sliced, job)
             began = time.perf_counter()
-            done = subprocess.run(mslice + ["split", str(job), "--robots", str(robots), "-q", "--no-previews"],
+            homes = ["--homes", RING_HOMES] if name == "ring" else []
+            done = subprocess.run(mslice + ["split", str(job), "--robots", str(robots), "-q", "--no-previews"] + homes,
                                   capture_output=True, text=True)
             seconds = time.perf_counter() - began
             if done.returncode != 0:

@@ -92,6 +92,10 @@ class PrintSettingsForMotion:
     """Where on the floor a servo pattern dot's centre may go (the projected image, less a dot's radius); None: anywhere."""
     pattern_dots: tuple = ()
     """Centres of the robot's pattern dots in its own frame (x forward), mm."""
+    drive_speed: float = math.inf
+    """Fastest base speed (mm/s), to weigh driving against turning when travel picks a way; inf: turning only."""
+    turn_speed: float = math.inf
+    """Fastest base turning rate (rad/s), likewise."""
 
 
 def _wrap(angle: float) -> float:
@@ -640,6 +644,16 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > 1e-9]
+    step = _sidestep(here.base, theta, target.base, target.theta, blocked, settings) if len(legs) == 1 else None
+    if step is not None:
+        for a, heading, distance in step:
+            if abs(heading - theta) > ANGLE_EPS:
+                moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False,
+                                   kind="travel"))
+                theta = heading
+            if abs(distance) > 1e-9:
+                moves.append(Drive(layer, a, heading, distance, phi, kin.reach, high))
+        legs = []
     for k, (a, b) in enumerate(legs):
         leg = b - a
         distance = float(np.linalg.norm(leg))
@@ -660,6 +674,60 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     if target.z < high:
         moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
     return moves
+
+
+MOVE_OVERHEAD = 1.0
+"""Time (s) counted for each travel move on top of its length over the top rate: the ramps up and down."""
+
+SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0])
+"""Headings (off the current one) tried for the slanted leg of a sidestep."""
+
+SIDESTEP_ACROSS = 4.0
+"""Farthest a sidestep goes to the side, in bead widths: a neighbouring wall, not a travel elsewhere."""
+
+
+def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blocked,
+              settings: PrintSettingsForMotion) -> list[tuple[np.ndarray, float, float]] | None:
+    """A quicker way than turning to face the goal, where the goal lies nearly beside the base and is to be
+    reached with about the same heading (the next pass along a neighbouring wall): drive along the heading,
+    turn a little, drive slanted to the goal, turn to ``last``. Returns the legs (start point, heading, signed
+    distance), the last with distance 0 for the final turn; None where driving straight there is as quick.
+
+    A differential-drive base cannot step sideways: facing a goal a millimetre to its side costs two quarter
+    turns (a minute at 0.05 rad/s), while a slant of a few degrees costs seconds.
+    """
+    if not (math.isfinite(settings.drive_speed) and math.isfinite(settings.turn_speed)):
+        return None
+    offset = goal - start
+    c, s = math.cos(theta), math.sin(theta)
+    along, across = c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]
+    if abs(across) < 1e-9 or abs(across) > SIDESTEP_ACROSS * settings.bead_width:
+        return None
+
+    def cost(drives, turns):
+        return (sum(abs(d) for d in drives) / settings.drive_speed + sum(abs(t) for t in turns) / settings.turn_speed
+                + MOVE_OVERHEAD * (sum(abs(d) > 1e-9 for d in drives) + sum(abs(t) > ANGLE_EPS for t in turns)))
+
+    raw = math.atan2(offset[1], offset[0])
+    face = min((_nearest_branch(raw, theta, math.pi) + k * math.pi for k in (-1, 0, 1)), key=lambda h: abs(h - theta))
+    best = cost([math.hypot(*offset)], [face - theta, last - face])
+    found = None
+    for turn in SIDESTEP_TURNS:
+        # Forwards turned towards the goal's side, or backwards turned away from it.
+        for heading in (theta + math.copysign(float(turn), across), theta - math.copysign(float(turn), across)):
+            slant = across / math.sin(heading - theta)
+            first = along - slant * math.cos(heading - theta)
+            here = cost([first, slant], [heading - theta, last - heading])
+            if here >= best:
+                continue
+            corner = start + first * np.array([c, s])
+            route = LineString([start, corner, goal])
+            if blocked is not None and not blocked.is_empty and route.intersects(blocked):
+                continue
+            if not (_pattern_in_image(corner, theta, heading, settings) and _pattern_in_image(goal, heading, last, settings)):
+                continue
+            best, found = here, [(start, theta, first), (corner, heading, slant), (goal, last, 0.0)]
+    return found
 
 
 def _leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray | None, last: float,
@@ -707,12 +775,16 @@ class Block:
     A path's moves (the travel to it and its printing) are cut at its corners;
     a trip home is one block;
     ``position`` is the layer's place in the walls (-1: the final parking);
-    ``opens_layer`` marks the robot's first block of that layer.
+    ``opens_layer`` marks the robot's first block of that layer; ``shared``
+    names the loop (layer position, index among the layer's loops) of a pass
+    the robot shares with others, each printing an arc of it (None: a whole
+    loop, or a trip).
     """
 
     position: int
     moves: tuple[Move, ...]
     opens_layer: bool = False
+    shared: tuple[int, int] | None = None
 
 
 def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
@@ -755,8 +827,9 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
                     body, gaps = edge_pass_moves(body, layers, settings.bead_width)
                     for index, length in gaps.items():
                         left_out[index] = left_out.get(index, 0.0) + length
+                shared = None if path.closed else (position, next(i for i, l in enumerate(lw.loops) if l is path.loop))
                 for k, part in enumerate(_at_corners(travel + body)):
-                    blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0))
+                    blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
                 here[r] = _pose_after(body[-1])
                 printed[r] = True
     for r in range(robots):
@@ -778,10 +851,14 @@ def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:
 
 
 def _park(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion) -> list[Move]:
-    """The trip home from ``here`` (none if already there)."""
-    if np.linalg.norm(here.base - home.base) < 1e-6 and abs(_wrap(here.theta - home.theta)) < 1e-9:
+    """The trip home from ``here``, ending with the arm at its home angle (none if already there)."""
+    branches = [home.phi + 2 * math.pi * k for k in range(-2, 3)]
+    phi = min((b for b in branches if kin.phi_min - 1e-9 <= b <= kin.phi_max + 1e-9), key=lambda b: abs(b - here.phi),
+              default=here.phi)
+    if (np.linalg.norm(here.base - home.base) < 1e-6 and abs(_wrap(here.theta - home.theta)) < 1e-9
+            and abs(phi - here.phi) < 1e-9):
         return []
-    park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), here.phi, here.z)
+    park = Pose(home.x, home.y, _nearest_branch(home.theta, here.theta, 2 * math.pi), phi, here.z)
     return travel_moves(layer, here, park, blocked, kin, settings, retract=True)
 
 

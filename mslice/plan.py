@@ -9,6 +9,7 @@ refuses to write it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -138,11 +139,13 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                       overprint_angle=p.overprint_angle, overprint_flow=p.overprint_flow,
                                       overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
                                       fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=passes,
-                                      image=image, pattern_dots=tuple(map(tuple, dots)))
+                                      image=image, pattern_dots=tuple(map(tuple, dots)),
+                                      drive_speed=profile.robot.max_speed, turn_speed=profile.robot.max_angular_speed)
     limits = Limits.from_profile(profile)
     report = progress or (lambda stage, done, total: None)
-    poses = [Pose(x, y, theta, 0.5 * math.pi, p.z_hop) for x, y, theta in homes[:robots]]
-    check_fleet(poses, walls, kin, profile, pattern, bead_width)
+    outline = part_outline(walls)
+    poses = [home_pose(x, y, theta, outline, kin, p.z_hop) for x, y, theta in homes[:robots]]
+    check_fleet(poses, outline, kin, profile, pattern, bead_width)
     report("partitioning the layers", 0, 1)
     times = loop_times(kin, settings, limits)
     fleet = FleetShape(kinematics=kin, safety=profile.fleet.safety_distance,
@@ -153,22 +156,39 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     starts = [kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in poses]
     shapes = Shapes(kin, profile.fleet.safety_distance, fleet.dots, fleet.dot_radius)
     notes: list[str] = []
+    # The scheduler's waits are found greedily, and a small change of timing can lead two robots into a spot
+    # neither can leave: where robots in step find no way, they go unsynchronised, then without sidesteps.
+    plain = dataclasses.replace(settings, drive_speed=math.inf, turn_speed=math.inf)
+    attempts = [(settings, True, "in step"), (settings, False, "not in step"),
+                (plain, False, "not in step, without sidesteps")][:3 if robots > 1 else 1]
     # Robots that cannot be kept apart sharing islands share them less, down to one robot an island.
     for share in range(robots, 0, -1):
         split = partition(walls, robots, times, fleet, starts, share)
-        report(f"planning moves for {robots} robot(s)", 0, 1)
-        blocks, left_out = plan_moves(walls, split.work, kin, settings, poses)
-        report("timing moves", 0, 1)
-        timed = [[time_moves(b.moves, limits) for b in robot_blocks] for robot_blocks in blocks]
-        report("scheduling", 0, 1)
         try:
-            _check_idle(split, poses, walls, kin, profile.fleet.safety_distance)
-            sched = schedule(blocks, timed, poses, shapes, bead_width)
-            break
+            _check_idle(split, poses, outline, kin, profile.fleet.safety_distance)
         except MsliceError as exc:
             notes.append(f"with up to {share} robots on an island: {exc}")
-            if share == 1:
-                raise MsliceError("; ".join(notes)) from None
+            continue
+        planned: dict[int, tuple] = {}
+        sched = None
+        for variant, in_step, how in attempts:
+            if id(variant) not in planned:
+                report(f"planning moves for {robots} robot(s)", 0, 1)
+                blocks, left_out = plan_moves(walls, split.work, kin, variant, poses)
+                report("timing moves", 0, 1)
+                planned[id(variant)] = (blocks, left_out, [[time_moves(b.moves, limits) for b in robot_blocks]
+                                                          for robot_blocks in blocks])
+            blocks, left_out, timed = planned[id(variant)]
+            report("scheduling", 0, 1)
+            try:
+                sched = schedule(blocks, timed, poses, shapes, bead_width, in_step=in_step)
+                break
+            except MsliceError as exc:
+                notes.append(f"with up to {share} robots on an island, {how}: {exc}")
+        if sched is not None:
+            break
+    else:
+        raise MsliceError("; ".join(notes))
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
@@ -232,13 +252,25 @@ def _single_robot_time(walls, kin, settings, limits, home: Pose) -> float:
     return float(sum(time_moves(b.moves, limits).duration for b in blocks))
 
 
-def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDriveArm, profile: Profile,
+def part_outline(walls: Sequence[LayerWalls]):
+    """The floor the part covers on any layer (its outer loops filled)."""
+    return shapely.union_all([shapely.polygons(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops
+                              if not l.hole])
+
+
+def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float) -> Pose:
+    """A robot's home with its arm across the heading on the side away from the part (``outline``), so that a
+    robot standing at home reaches no nearer the work than its base does."""
+    sides = [phi for phi in (0.5 * math.pi, -0.5 * math.pi) if kin.phi_min <= phi <= kin.phi_max] or [0.5 * math.pi]
+    nozzles = [kin.nozzle([x], [y], [theta], [phi])[0] for phi in sides]
+    far = max(range(len(sides)), key=lambda k: float(shapely.distance(shapely.points(nozzles[k]), outline)))
+    return Pose(x, y, theta, sides[far], z)
+
+
+def check_fleet(homes: Sequence[Pose], outlines, kin: DiffDriveArm, profile: Profile,
                 pattern: PatternParams, bead_width: float) -> None:
-    """Refuse homes inside or against the part, overlapping each other, or whose patterns leave the image,
-    and a part the robots cannot work around within the projected floor."""
-    rings = [shapely.linearrings(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops]
-    outlines = shapely.union_all([shapely.polygons(r) for r, l in zip(rings, (l for lw in walls for l in lw.loops))
-                                  if not l.hole])
+    """Refuse homes inside or against the part (``outlines``), overlapping each other, or whose patterns leave
+    the image, and a part the robots cannot work around within the projected floor."""
     floor = shapely.polygons(_image_on_floor(pattern))
     work = shapely.buffer(outlines, kin.base_radius + 0.5 * kin.reach)
     if not shapely.covers(floor, work):
@@ -272,14 +304,11 @@ def check_fleet(homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDri
                                   f"distance {profile.fleet.safety_distance:g} mm")
 
 
-def _check_idle(split: Partition, homes: Sequence[Pose], walls: Sequence[LayerWalls], kin: DiffDriveArm,
-                safety: float) -> None:
+def _check_idle(split: Partition, homes: Sequence[Pose], outline, kin: DiffDriveArm, safety: float) -> None:
     """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach."""
     idle = [r for r in range(split.robots) if not any(layer[r] for layer in split.work)]
     if not idle:
         return
-    outline = shapely.union_all([shapely.polygons(np.vstack([l.points, l.points[:1]])) for lw in walls for l in lw.loops
-                                 if not l.hole])
     band = shapely.buffer(outline, kin.reach + kin.base_radius)
     for r in idle:
         home = homes[r]

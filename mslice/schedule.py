@@ -9,6 +9,9 @@ placed in the order they can start, each as early as allowed:
   robot whose work in the layer below lies under it (the neighbours at its
   junctions, or the robot that printed its island there) has finished that
   layer;
+- step: robots sharing a loop start each pass over it only when all of
+  them have finished the pass before, so that they go round together, each
+  leaving a junction before its neighbour arrives there;
 - separation: the robot waits at the block's start for the least time that
   keeps its shapes (base disc, arm capsule) the safety distance from every
   other robot, and its pattern dots off their bodies and theirs off its own,
@@ -143,6 +146,11 @@ class _Robot:
         if len(over) and block + 2 + over[0] < len(self.first):
             self.begins[self.first[block + 1 + over[0]]:] = math.inf
 
+    def expected_end(self, block: int) -> float:
+        """When block ``block`` ends, as placed or expected (infinite: not expected to run)."""
+        last = self.first[block + 1] - 1
+        return float(self.begins[last] + self.profiles[last].duration)
+
     @property
     def settled(self) -> float:
         """When the robot stops moving, as placed and expected."""
@@ -181,7 +189,7 @@ def _poses(moves, profiles, begins: np.ndarray, t: np.ndarray, rest) -> tuple[np
 
 
 def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMoves]], homes: Sequence[Pose],
-             shapes: Shapes, bead_width: float) -> Schedule:
+             shapes: Shapes, bead_width: float, in_step: bool = True) -> Schedule:
     """Every robot's blocks on one clock, with the waits that keep layer order and the robots apart.
 
     Layer order (see :func:`resting_order`): a block that prints on another
@@ -195,32 +203,34 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     """
     fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
     rests = resting_order(blocks, bead_width)
+    steps = step_order(blocks) if in_step else [[() for _ in robot_blocks] for robot_blocks in blocks]
     waits: list[list[tuple[int, float]]] = [[] for _ in fleet]
     added: list[AddedWait] = []
     upto = [0] * len(fleet)
     history: list[tuple] = []
     floor: dict[tuple[int, int], float] = {}
     while True:
-        ready = sorted((e[0], r, e[1]) for r in range(len(fleet)) if upto[r] < len(blocks[r])
-                       for e in [_earliest(r, blocks, fleet, upto, rests)] if e is not None)
+        ready = sorted((e[0], r, e[1], e[2]) for r in range(len(fleet)) if upto[r] < len(blocks[r])
+                       for e in [_earliest(r, blocks, fleet, upto, rests, steps)] if e is not None)
         if not ready:
             break
-        starts = {r: earliest for earliest, r, _ in ready}
+        starts = {r: earliest for earliest, r, _, _ in ready}
         failure = None
         # First with the others running their next blocks as expected and this robot's next block clear too
         # (so that it does not stop where it can neither hold nor go on), then this block alone, then with the
         # others standing.
         modes = [(c, True, k) for k in range(LOOK_AHEAD, -1, -1) for c in ready] + [(c, False, 0) for c in ready]
-        for (earliest, r, below), expecting, ahead in modes:
+        for (earliest, r, below, beside), expecting, ahead in modes:
             if upto[r] + ahead >= len(blocks[r]):
                 continue
             block = timed[r][upto[r]]
             for k in range(1, ahead + 1):
-                block = _chain(block, timed[r][upto[r] + k])
-            until = earliest + block.duration + HORIZON
-            for q, robot in enumerate(fleet):
-                if q != r:
-                    robot.expect(starts.get(q, math.inf) if expecting else math.inf, until)
+                # A next block that waits for other robots' blocks starts when they are expected to end.
+                _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON)
+                ends = [e for q, c in rests[r][upto[r] + k] + steps[r][upto[r] + k]
+                        for e in [fleet[q].expected_end(c)] if math.isfinite(e)]
+                block = _chain(block, timed[r][upto[r] + k], max(ends + [earliest + block.duration]) - earliest)
+            _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON)
             try:
                 delay, other = _delay(r, block, earliest, fleet, shapes, floor.get((r, upto[r]), 0.0))
                 break
@@ -245,9 +255,10 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         x, y = robot.pose[:2]
         layer = blocks[r][upto[r]].moves[0].layer
         if earliest > robot.end + 1e-9:
-            added.append(AddedWait(r + 1, robot.end, earliest - robot.end, x, y,
-                                   f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work "
-                                   "in the layer below"))
+            reason = (f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work in the layer below"
+                      if below else f"in step: robot {', '.join(map(str, beside))} first finishes the pass before on "
+                      "the loop they share")
+            added.append(AddedWait(r + 1, robot.end, earliest - robot.end, x, y, reason))
         if delay > 0:
             added.append(AddedWait(r + 1, earliest, delay, x, y,
                                    f"robot {other + 1} would otherwise come within the safety distance "
@@ -264,14 +275,31 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     return Schedule(tuple(_timed(robot, w, shapes.kinematics.reach) for robot, w in zip(fleet, waits)), tuple(added))
 
 
-def _chain(one: TimedMoves, two: TimedMoves) -> TimedMoves:
-    """Two blocks run back to back."""
-    return TimedMoves(one.moves + two.moves, np.concatenate([one.starts, one.duration + two.starts]),
-                      one.profiles + two.profiles)
+def _expect(fleet, r: int, starts: dict, expecting: bool, until: float) -> None:
+    """Every robot but r expected to run its next blocks from when it may start them (``expecting``; else to
+    stand) until one ends after ``until``."""
+    for q, robot in enumerate(fleet):
+        if q != r:
+            robot.expect(starts.get(q, math.inf) if expecting else math.inf, until)
 
 
-def _earliest(r: int, blocks, fleet, upto, rests):
-    """When robot r's next block may start for layer order, and whom it waits for; None until they are placed."""
+def _chain(one: TimedMoves, two: TimedMoves, at: float) -> TimedMoves:
+    """Block ``two`` started ``at`` (s) after ``one`` starts (not before it ends), standing between."""
+    moves, starts, profiles = list(one.moves), list(one.starts), list(one.profiles)
+    gap = at - one.duration
+    if gap > 1e-9:
+        s = one.moves[-1].state(np.array([one.moves[-1].length]))
+        moves.append(Wait(one.moves[-1].layer, np.array([s.x[0], s.y[0]]), float(s.theta[0]), float(s.phi[0]),
+                          one.moves[-1].reach, float(s.z[0]), gap))
+        starts.append(one.duration)
+        profiles.append(hold(gap))
+    return TimedMoves(tuple(moves) + two.moves, np.concatenate([starts, max(at, one.duration) + two.starts]),
+                      tuple(profiles) + two.profiles)
+
+
+def _earliest(r: int, blocks, fleet, upto, rests, steps):
+    """When robot r's next block may start for layer order and step, and whom it waits for (layer order, step);
+    None until they are placed."""
     index = upto[r]
     block = blocks[r][index]
     start = fleet[r].end
@@ -282,6 +310,13 @@ def _earliest(r: int, blocks, fleet, upto, rests):
         if fleet[q].block_end[other] > start + 1e-9:
             start = fleet[q].block_end[other]
             waited.add(q + 1)
+    beside = set()
+    for q, other in steps[r][index]:
+        if upto[q] <= other:
+            return None
+        if fleet[q].block_end[other] > start + 1e-9:
+            start = fleet[q].block_end[other]
+            beside.add(q + 1)
     if block.opens_layer and block.position >= 2:
         lag = block.position - 2
         for q in range(len(fleet)):
@@ -292,7 +327,7 @@ def _earliest(r: int, blocks, fleet, upto, rests):
             if fleet[q].layer_end.get(lag, 0.0) > start + 1e-9:
                 start = fleet[q].layer_end[lag]
                 waited.add(q + 1)
-    return start, tuple(sorted(waited))
+    return start, tuple(sorted(waited)), tuple(sorted(beside - waited))
 
 
 def resting_order(blocks: Sequence[Sequence[Block]], width: float) -> list[list[tuple]]:
@@ -320,6 +355,35 @@ def resting_order(blocks: Sequence[Sequence[Block]], width: float) -> list[list[
             hits = tree.query(printed[r][b], predicate="intersects")
             rests[r][b] = tuple(sorted(below[i] for i in hits if below[i][0] != r))
     return rests
+
+
+def step_order(blocks: Sequence[Sequence[Block]]) -> list[list[tuple]]:
+    """For every robot's block that starts a pass over a shared loop, the other robots' blocks that end their
+    previous pass, where that was the same pass as this robot's previous one.
+
+    Returns ``steps[r][b]`` like :func:`resting_order`: (robot index, block
+    index) pairs that must have ended before block b of robot r starts.
+    """
+    runs = []
+    for robot_blocks in blocks:
+        mine: list[list] = []
+        for b, block in enumerate(robot_blocks):
+            if mine and mine[-1][0] == block.shared:
+                mine[-1][2] = b
+            else:
+                mine.append([block.shared, b, b])
+        runs.append(mine)
+    follows: dict[tuple, list[tuple[int, int]]] = {}
+    for q, mine in enumerate(runs):
+        for before, after in zip(mine, mine[1:]):
+            if before[0] is not None and after[0] is not None:
+                follows.setdefault((before[0], after[0]), []).append((q, before[2]))
+    steps: list[list[tuple]] = [[() for _ in robot_blocks] for robot_blocks in blocks]
+    for r, mine in enumerate(runs):
+        for before, after in zip(mine, mine[1:]):
+            if before[0] is not None and after[0] is not None:
+                steps[r][after[1]] = tuple(sorted(p for p in follows[(before[0], after[0])] if p[0] != r))
+    return steps
 
 
 PRINTED_STEP = 5.0

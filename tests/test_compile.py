@@ -353,6 +353,32 @@ def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
     assert highest_dot(dataclasses.replace(blind, image=image, pattern_dots=tuple(map(tuple, dots)))) < 640.0
 
 
+def test_travel_to_the_neighbouring_wall_sidesteps_instead_of_facing_it():
+    from mslice.kinematics import kinematics_for
+    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.moves import Pivot
+    from mslice.timing import Limits, time_moves
+
+    # The next pass along a wall one bead further in starts 1 mm to the side of the base, at the same heading:
+    # facing it takes two quarter turns.
+    kin = kinematics_for(PROTOTYPE.robot)
+    here, target = Pose(0.0, 599.5, math.pi, math.pi / 2, 1.4), Pose(0.0, 598.5, math.pi, math.pi / 2, 0.4)
+    blind = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0, arc_tolerance=0.025)
+    rated = dataclasses.replace(blind, drive_speed=PROTOTYPE.robot.max_speed, turn_speed=PROTOTYPE.robot.max_angular_speed)
+    limits = Limits.from_profile(PROTOTYPE)
+    facing, stepping = (travel_moves(3, here, target, None, kin, s, retract=True) for s in (blind, rated))
+    assert sum(m.length for m in facing if isinstance(m, Pivot)) > 3.0
+    assert sum(m.length for m in stepping if isinstance(m, Pivot)) < 0.2
+    assert time_moves(facing, limits).duration > 60.0
+    assert time_moves(stepping, limits).duration < 15.0
+    end = stepping[-1].state(np.array([stepping[-1].length]))
+    assert math.hypot(end.x[0], end.y[0] - 598.5) < 1e-9
+    assert abs(end.theta[0] - math.pi) < 1e-9
+    # Farther to the side than a few beads, travel faces where it goes.
+    far = Pose(0.0, 590.5, math.pi, math.pi / 2, 0.4)
+    assert sum(m.length for m in travel_moves(3, here, far, None, kin, rated, retract=True) if isinstance(m, Pivot)) > 3.0
+
+
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
     frame = box(-60, -40, 60, 40).difference(box(-58, -38, 58, 38))
     plan = compiled(walls_of(frame, layers=3))

@@ -20,7 +20,7 @@ from mslice.moves import Drive
 from mslice.partition import FleetShape, partition
 from mslice.plan import compile_plan
 from mslice.profile import load_profile
-from mslice.schedule import Shapes, schedule
+from mslice.schedule import Shapes, schedule, step_order
 from mslice.slicing import Layer
 from mslice.timing import Limits, sample, time_moves
 from mslice.walls import plan_walls
@@ -263,3 +263,29 @@ def test_a_wait_asked_for_by_backtracking_is_kept_and_blames_no_robot():
     delay, other = _delay(0, timed[0][0], 0.0, fleet, Shapes(KIN, SAFETY), least=30.0)
     assert other == -1
     assert 30.0 <= delay <= 30.0 + 0.25
+
+
+def test_robots_sharing_a_loop_start_each_pass_when_all_have_finished_the_one_before():
+    # Two robots print loops 0 and 1 of layer 0, then loop 0 of layer 1; robot 2's first pass is in two blocks
+    # (cut at a corner), and robot 1 prints a whole island between its passes of layer 0.
+    a, b, c = (0, 0), (0, 1), (1, 0)
+    one = [Block(0, (), True, a), Block(0, (), False, None), Block(0, (), False, b), Block(1, (), True, c)]
+    two = [Block(0, (), True, a), Block(0, (), False, a), Block(0, (), False, b), Block(1, (), True, c)]
+    steps = step_order([one, two])
+    assert steps[0] == [(), (), (), ((1, 2),)]
+    # Robot 1 went elsewhere between a and b, so robot 2's pass b waits for nobody; its pass c waits for robot 1's b.
+    assert steps[1] == [(), (), (), ((0, 2),)]
+
+
+def test_four_robots_share_a_ring_in_step():
+    ring = shapely.Point(0, 0).buffer(400, quad_segs=64).difference(shapely.Point(0, 0).buffer(390, quad_segs=64))
+    walls = walls_of(ring, layers=2)
+    homes = [(-850.0, -540.0, math.radians(32.4)), (850.0, 540.0, math.radians(212.4)),
+             (850.0, -540.0, math.radians(147.6)), (-850.0, 540.0, math.radians(-32.4))]
+    plan = compile_plan(walls, W, FAST, robots=4, homes=homes)
+    assert plan.report.ok, plan.report.violations[:3]
+    assert plan.notes == ()
+    for k in range(len(walls)):
+        assert all(plan.partition.work[k][r] for r in range(4)), f"layer {k} is not shared by all four"
+    assert any(w.reason.startswith("in step") for w in plan.waits)
+    assert plan.makespan < 0.45 * plan.single_robot_time
