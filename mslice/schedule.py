@@ -256,8 +256,8 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         layer = blocks[r][upto[r]].moves[0].layer
         if earliest > robot.end + 1e-9:
             reason = (f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work in the layer below"
-                      if below else f"in step: robot {', '.join(map(str, beside))} first finishes the pass before on "
-                      "the loop they share")
+                      if below else f"in step: robot{'s' if len(beside) > 1 else ''} {', '.join(map(str, beside))} "
+                      f"finish{'' if len(beside) > 1 else 'es'} the pass before on the loop they share")
             added.append(AddedWait(r + 1, robot.end, earliest - robot.end, x, y, reason))
         if delay > 0:
             added.append(AddedWait(r + 1, earliest, delay, x, y,
