@@ -679,11 +679,8 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
 MOVE_OVERHEAD = 1.0
 """Time (s) counted for each travel move on top of its length over the top rate: the ramps up and down."""
 
-SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0])
+SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0])
 """Headings (off the current one) tried for the slanted leg of a sidestep."""
-
-SIDESTEP_ACROSS = 4.0
-"""Farthest a sidestep goes to the side, in bead widths: a neighbouring wall, not a travel elsewhere."""
 
 
 def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blocked,
@@ -701,7 +698,7 @@ def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, bl
     offset = goal - start
     c, s = math.cos(theta), math.sin(theta)
     along, across = c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]
-    if abs(across) < 1e-9 or abs(across) > SIDESTEP_ACROSS * settings.bead_width:
+    if abs(across) < 1e-9:
         return None
 
     def cost(drives, turns):

@@ -374,9 +374,9 @@ def test_travel_to_the_neighbouring_wall_sidesteps_instead_of_facing_it():
     end = stepping[-1].state(np.array([stepping[-1].length]))
     assert math.hypot(end.x[0], end.y[0] - 598.5) < 1e-9
     assert abs(end.theta[0] - math.pi) < 1e-9
-    # Farther to the side than a few beads, travel faces where it goes.
-    far = Pose(0.0, 590.5, math.pi, math.pi / 2, 0.4)
-    assert sum(m.length for m in travel_moves(3, here, far, None, kin, rated, retract=True) if isinstance(m, Pivot)) > 3.0
+    # Where the goal lies ahead, facing it is as quick: no sidestep.
+    ahead = Pose(-300.0, 599.5, math.pi, math.pi / 2, 0.4)
+    assert sum(m.length for m in travel_moves(3, here, ahead, None, kin, rated, retract=True) if isinstance(m, Pivot)) == 0.0
 
 
 def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
