@@ -26,7 +26,9 @@ vertex is left out and the arc printed in its place.
 
 Between loops the nozzle lifts (retracting), the base drives a shortest path
 through free floor (outside all printed material grown by the base radius and
-clearance), and the nozzle lowers again (priming). Each loop is driven
+clearance), and the nozzle lowers again (priming); a goal beside the base,
+to be reached at about its heading, is sidestepped to (drive, turn a little,
+drive slanted, turn back) rather than faced. Each loop is driven
 forwards or backwards, whichever needs less turning to reach.
 """
 
@@ -685,9 +687,9 @@ SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0])
 
 def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blocked,
               settings: PrintSettingsForMotion) -> list[tuple[np.ndarray, float, float]] | None:
-    """A quicker way than turning to face the goal, where the goal lies nearly beside the base and is to be
-    reached with about the same heading (the next pass along a neighbouring wall): drive along the heading,
-    turn a little, drive slanted to the goal, turn to ``last``. Returns the legs (start point, heading, signed
+    """A quicker way than turning to face the goal, where the goal lies beside the base and is to be reached
+    with about the same heading (the next pass along a neighbouring wall): drive along the heading, turn by
+    one of SIDESTEP_TURNS, drive slanted to the goal, turn to ``last``. Returns the legs (start point, heading, signed
     distance), the last with distance 0 for the final turn; None where driving straight there is as quick.
 
     A differential-drive base cannot step sideways: facing a goal a millimetre to its side costs two quarter
