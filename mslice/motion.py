@@ -646,26 +646,21 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > 1e-9]
-    step = _sidestep(here.base, theta, target.base, target.theta, blocked, settings) if len(legs) == 1 else None
-    if step is not None:
-        for a, heading, distance in step:
-            if abs(heading - theta) > ANGLE_EPS:
-                moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False,
-                                   kind="travel"))
-                theta = heading
-            if abs(distance) > 1e-9:
-                moves.append(Drive(layer, a, heading, distance, phi, kin.reach, high))
-        legs = []
-    for k, (a, b) in enumerate(legs):
-        leg = b - a
-        distance = float(np.linalg.norm(leg))
-        heading = _leg_heading(math.atan2(leg[1], leg[0]), theta, a, b if k == len(legs) - 1 else None, target.theta,
-                               settings)
+    drives = _sidestep(here.base, theta, target.base, target.theta, blocked, settings) if len(legs) == 1 else None
+    if drives is None:
+        drives, heading = [], theta
+        for k, (a, b) in enumerate(legs):
+            leg = b - a
+            heading = _leg_heading(math.atan2(leg[1], leg[0]), heading, a, b if k == len(legs) - 1 else None,
+                                   target.theta, settings)
+            forward = math.cos(heading) * leg[0] + math.sin(heading) * leg[1] > 0
+            drives.append((a, heading, float(np.linalg.norm(leg)) * (1.0 if forward else -1.0)))
+    for a, heading, distance in drives:
         if abs(heading - theta) > ANGLE_EPS:
             moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False, kind="travel"))
             theta = heading
-        forward = math.cos(heading) * leg[0] + math.sin(heading) * leg[1] > 0
-        moves.append(Drive(layer, a, heading, distance if forward else -distance, phi, kin.reach, high))
+        if abs(distance) > 1e-9:
+            moves.append(Drive(layer, a, heading, distance, phi, kin.reach, high))
     # End exactly on the target's own heading and arm angle, so that both stay continuous.
     if abs(target.theta - theta) > ANGLE_EPS:
         moves.append(Pivot(layer, target.base, theta, target.theta - theta, phi, kin.reach, high, compensate=False,
@@ -689,8 +684,8 @@ def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, bl
               settings: PrintSettingsForMotion) -> list[tuple[np.ndarray, float, float]] | None:
     """A quicker way than turning to face the goal, where the goal lies beside the base and is to be reached
     with about the same heading (the next pass along a neighbouring wall): drive along the heading, turn by
-    one of SIDESTEP_TURNS, drive slanted to the goal, turn to ``last``. Returns the legs (start point, heading, signed
-    distance), the last with distance 0 for the final turn; None where driving straight there is as quick.
+    one of SIDESTEP_TURNS, drive slanted to the goal, turn to ``last``. Returns the two drives (start point,
+    heading, signed distance; the final turn is the caller's); None where facing the goal is as quick.
 
     A differential-drive base cannot step sideways: facing a goal a millimetre to its side costs two quarter
     turns (a minute at 0.05 rad/s), while a slant of a few degrees costs seconds.
@@ -725,7 +720,7 @@ def _sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, bl
                 continue
             if not (_pattern_in_image(corner, theta, heading, settings) and _pattern_in_image(goal, heading, last, settings)):
                 continue
-            best, found = here, [(start, theta, first), (corner, heading, slant), (goal, last, 0.0)]
+            best, found = here, [(start, theta, first), (corner, heading, slant)]
     return found
 
 

@@ -24,7 +24,7 @@ from .kinematics import DiffDriveArm, kinematics_for
 from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves, sweep_left_out
 from .moves import Drive
 from .partition import FleetShape, Partition, TimeProfile, partition
-from .pattern import Track, dot_layout, pattern_track
+from .pattern import Track, dot_layout, frame_to_floor, pattern_track
 from .projector import homography_for
 from .profile import Profile
 from .schedule import AddedWait, Shapes, schedule
@@ -267,12 +267,12 @@ def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: f
     return Pose(x, y, theta, sides[far], z)
 
 
-def check_fleet(homes: Sequence[Pose], outlines, kin: DiffDriveArm, profile: Profile,
+def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Profile,
                 pattern: PatternParams, bead_width: float) -> None:
-    """Refuse homes inside or against the part (``outlines``), overlapping each other, or whose patterns leave
+    """Refuse homes inside or against the part (``outline``), overlapping each other, or whose patterns leave
     the image, and a part the robots cannot work around within the projected floor."""
     floor = shapely.polygons(_image_on_floor(pattern))
-    work = shapely.buffer(outlines, kin.base_radius + 0.5 * kin.reach)
+    work = shapely.buffer(outline, kin.base_radius + 0.5 * kin.reach)
     if not shapely.covers(floor, work):
         x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
         raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
@@ -281,16 +281,14 @@ def check_fleet(homes: Sequence[Pose], outlines, kin: DiffDriveArm, profile: Pro
     for k, home in enumerate(homes, start=1):
         where = f"[fleet] homes: robot {k}'s home ({home.x:.1f}, {home.y:.1f}) mm"
         point = shapely.points(home.x, home.y)
-        if shapely.contains(outlines, point):
+        if shapely.contains(outline, point):
             raise MsliceError(f"{where} lies inside the part")
-        gap = float(shapely.distance(point, outlines))
+        gap = float(shapely.distance(point, outline))
         if gap < need:
             raise MsliceError(f"{where} is {gap:.1f} mm from the part's walls; its base needs {need:.1f} mm "
                               "(base radius + clearance + half a bead)")
         dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
-        c, s = math.cos(home.theta), math.sin(home.theta)
-        floor = np.column_stack([home.x + c * dots[:, 0] - s * dots[:, 1], home.y + s * dots[:, 0] + c * dots[:, 1]])
-        pixels = pattern.homography.to_pixels(floor)
+        pixels = pattern.homography.to_pixels(frame_to_floor(home.x, home.y, home.theta, dots)[0])
         width, height = pattern.resolution
         if ((pixels < 0) | (pixels > [width, height])).any():
             raise MsliceError(f"{where} puts its pattern outside the projected image")

@@ -288,13 +288,18 @@ def _chain(one: TimedMoves, two: TimedMoves, at: float) -> TimedMoves:
     moves, starts, profiles = list(one.moves), list(one.starts), list(one.profiles)
     gap = at - one.duration
     if gap > 1e-9:
-        s = one.moves[-1].state(np.array([one.moves[-1].length]))
-        moves.append(Wait(one.moves[-1].layer, np.array([s.x[0], s.y[0]]), float(s.theta[0]), float(s.phi[0]),
-                          one.moves[-1].reach, float(s.z[0]), gap))
+        moves.append(_standing(one.moves[-1], one.moves[-1].length, gap))
         starts.append(one.duration)
         profiles.append(hold(gap))
     return TimedMoves(tuple(moves) + two.moves, np.concatenate([starts, max(at, one.duration) + two.starts]),
                       tuple(profiles) + two.profiles)
+
+
+def _standing(move, u: float, duration: float) -> Wait:
+    """A wait of ``duration`` where ``move`` stands at distance ``u`` along it."""
+    s = move.state(np.array([u]))
+    return Wait(move.layer, np.array([s.x[0], s.y[0]]), float(s.theta[0]), float(s.phi[0]), move.reach, float(s.z[0]),
+                duration)
 
 
 def _earliest(r: int, blocks, fleet, upto, rests, steps):
@@ -303,20 +308,14 @@ def _earliest(r: int, blocks, fleet, upto, rests, steps):
     index = upto[r]
     block = blocks[r][index]
     start = fleet[r].end
-    waited = set()
-    for q, other in rests[r][index]:
-        if upto[q] <= other:
-            return None
-        if fleet[q].block_end[other] > start + 1e-9:
-            start = fleet[q].block_end[other]
-            waited.add(q + 1)
-    beside = set()
-    for q, other in steps[r][index]:
-        if upto[q] <= other:
-            return None
-        if fleet[q].block_end[other] > start + 1e-9:
-            start = fleet[q].block_end[other]
-            beside.add(q + 1)
+    waited, beside = set(), set()
+    for after, whom in ((rests[r][index], waited), (steps[r][index], beside)):
+        for q, other in after:
+            if upto[q] <= other:
+                return None
+            if fleet[q].block_end[other] > start + 1e-9:
+                start = fleet[q].block_end[other]
+                whom.add(q + 1)
     if block.opens_layer and block.position >= 2:
         lag = block.position - 2
         for q in range(len(fleet)):
@@ -530,9 +529,7 @@ def _timed(robot: _Robot, waits: Sequence[tuple[int, float]], reach: float) -> T
     at = dict(waits)
     for k, (move, profile) in enumerate(zip(robot.moves, robot.profiles)):
         if k in at:
-            s = move.state(np.zeros(1))
-            moves.append(Wait(move.layer, np.array([s.x[0], s.y[0]]), float(s.theta[0]), float(s.phi[0]), move.reach,
-                              float(s.z[0]), at[k]))
+            moves.append(_standing(move, 0.0, at[k]))
             profiles.append(hold(at[k]))
         moves.append(move)
         profiles.append(profile)
