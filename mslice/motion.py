@@ -382,19 +382,26 @@ MAX_ARC_TURN = math.radians(12.0)
 
 MAX_ARC_SWEEP = math.radians(270.0)
 
+STRAIGHT_TURN = 1e-6
+"""Vertices turning less than this (rad) turn neither way."""
+
 
 def _arc_run(points: np.ndarray, turns: np.ndarray, start: int, tolerance: float, edges: int) -> int | None:
     """The last vertex of the longest arc from vertex ``start`` that a circle fits within ``tolerance``, or None.
 
     The arc covers the edges from ``start`` on (up to ``edges``, the path's
     count); its inner vertices turn the same way by less than MAX_ARC_TURN
-    each. At least three edges.
+    each, or not at all (less than STRAIGHT_TURN). At least three edges.
     """
     n = len(points)
-    sign = np.sign(turns[(start + 1) % n])
     ends = np.arange(start + 2, edges + 1)
     inner = np.abs(turns[(ends - 1) % n])
-    ok = (np.sign(turns[(ends - 1) % n]) == sign) & (inner <= MAX_ARC_TURN) & (inner >= 1e-6)
+    # A vertex on the chord of its neighbours (a seam point, say) turns neither way and breaks no arc.
+    straight = inner < STRAIGHT_TURN
+    if straight.all():
+        return None
+    sign = np.sign(turns[(ends[np.argmin(straight)] - 1) % n])
+    ok = ((np.sign(turns[(ends - 1) % n]) == sign) | straight) & (inner <= MAX_ARC_TURN)
     ok &= np.cumsum(inner) <= MAX_ARC_SWEEP
     ends = ends[: int(np.argmin(ok)) if not ok.all() else len(ends)]
     ends = ends[ends - start >= 3]
@@ -861,21 +868,28 @@ def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffD
     """Travel to ``path`` and print it with the least turning on the way: driving it forwards or backwards, and
     (an open path starting near) with the arm turned at its start so that the base only drives along its heading."""
     options = []
-    entries = [None]
+    failure = None
+
+    def attempt(backwards: bool, entry: float | None) -> None:
+        nonlocal failure
+        try:
+            body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
+                              backwards=backwards, entry_alpha=entry)
+        except MsliceError as exc:
+            failure = failure or exc
+            return
+        travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
+        lead = next((k for k, m in enumerate(body) if m.extruding), len(body))
+        options.append((_turning(travel + body[:lead]), len(options), travel, body))
+
     for backwards in (False, True):
-        for entry in entries:
-            try:
-                body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
-                                  backwards=backwards, entry_alpha=entry)
-            except MsliceError:
-                if options:
-                    continue
-                raise
-            travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
-            lead = next((k for k, m in enumerate(body) if m.extruding), len(body))
-            options.append((_turning(travel + body[:lead]), len(options), travel, body))
-        if not path.closed and len(entries) == 1 and options and options[0][0] > ENTRY_TURN:
-            entries += _entry_alphas(path, here, kin)
+        attempt(backwards, None)
+    if not path.closed and options and min(option[0] for option in options) > ENTRY_TURN:
+        for entry in _entry_alphas(path, here, kin):
+            for backwards in (False, True):
+                attempt(backwards, entry)
+    if not options:
+        raise failure
     _, _, travel, body = min(options, key=lambda option: option[:2])
     return travel, body
 

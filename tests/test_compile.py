@@ -474,6 +474,28 @@ def test_a_round_wall_is_printed_as_arcs_without_stopping_at_every_vertex():
     assert r == pytest.approx(np.full(printing.sum(), 149.5 + REACH), abs=0.05)
 
 
+def test_a_point_on_the_chord_does_not_break_an_arc():
+    from mslice.kinematics import kinematics_for
+    from mslice.motion import PrintSettingsForMotion, loop_moves
+    from mslice.moves import PrintArc
+    from mslice.partition import Path
+
+    # A round wall's quarter, its vertices 5 mm apart, with a seam point put on one of its chords (as the slicer
+    # places seams): the arm need not stop there, the quarter is one fitted arc.
+    psi = np.linspace(0.5 * math.pi, 0.0, 126)
+    points = 400.0 * np.column_stack([np.cos(psi), np.sin(psi)])
+    on_chord = 0.4 * points[60] + 0.6 * points[61]
+    points = np.vstack([points[:61], on_chord, points[61:]])
+    loop = walls_of(shapely.Point(0, 0).buffer(400.0, quad_segs=64))[0].loops[0]
+    settings = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0,
+                                      arc_tolerance=0.025)
+    moves = loop_moves(Path(0, loop, points, False, 1.0), 0.4, 0.4, kinematics_for(PROTOTYPE.robot), settings,
+                       -0.5 * math.pi, 0.5 * math.pi)
+    printing = [m for m in moves if m.extruding]
+    assert len(moves) == len(printing) == 1 and isinstance(moves[0], PrintArc)
+    assert printing[0].length == pytest.approx(400.0 * 0.5 * math.pi, rel=1e-3)
+
+
 def gcode_arcs(text):
     """(start, centre, end, counterclockwise) of every G2/G3 line, and the filament of all printing lines."""
     import re
