@@ -140,7 +140,8 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                       overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
                                       fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=passes,
                                       image=image, pattern_dots=tuple(map(tuple, dots)),
-                                      drive_speed=profile.robot.max_speed, turn_speed=profile.robot.max_angular_speed)
+                                      drive_speed=min(profile.robot.max_speed, p.travel_speed),
+                                      turn_speed=profile.robot.max_angular_speed)
     limits = Limits.from_profile(profile)
     report = progress or (lambda stage, done, total: None)
     outline = part_outline(walls)

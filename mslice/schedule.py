@@ -9,9 +9,10 @@ placed in the order they can start, each as early as allowed:
   robot whose work in the layer below lies under it (the neighbours at its
   junctions, or the robot that printed its island there) has finished that
   layer;
-- step: robots sharing a loop start each pass over it only when all of
-  them have finished the pass before, so that they go round together, each
-  leaving a junction before its neighbour arrives there;
+- step: robots sharing a loop start printing each pass over it together,
+  when the last of them has finished the pass before and travelled to this
+  one (a robot with a shorter way sets out later), so that they go round
+  together, each leaving a junction before its neighbour arrives there;
 - separation: the robot waits at the block's start for the least time that
   keeps its shapes (base disc, arm capsule) the safety distance from every
   other robot, and its pattern dots off their bodies and theirs off its own,
@@ -114,7 +115,8 @@ class _Robot:
         self.end = 0.0
         self.home = home
         self.layer_end: dict[int, float] = {}
-        self.block_end: dict[int, float] = {}
+        self.block_start: dict[int, float] = {}
+        self.block_end: dict[int, float] = {-1: 0.0}
 
     @property
     def pose(self) -> tuple[float, ...]:
@@ -147,7 +149,9 @@ class _Robot:
             self.begins[self.first[block + 1 + over[0]]:] = math.inf
 
     def expected_end(self, block: int) -> float:
-        """When block ``block`` ends, as placed or expected (infinite: not expected to run)."""
+        """When block ``block`` ends, as placed or expected (infinite: not expected to run; -1: the start)."""
+        if block < 0:
+            return 0.0
         last = self.first[block + 1] - 1
         return float(self.begins[last] + self.profiles[last].duration)
 
@@ -202,8 +206,15 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     MAX_BACKOFF. Raises :class:`MsliceError` where that finds no way either.
     """
     fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
-    rests = resting_order(blocks, bead_width)
-    steps = step_order(blocks) if in_step else [[() for _ in robot_blocks] for robot_blocks in blocks]
+    rests = [[tuple((q, c, None) for q, c in after) for after in robot_rests]
+             for robot_rests in resting_order(blocks, bead_width)]
+    steps = [[() for _ in robot_blocks] for robot_blocks in blocks]
+    if in_step:
+        # Each starts printing the pass when the others are expected to: its lead (travel to the pass) set against theirs.
+        leads = [[_lead(t) for t in robot_timed] for robot_timed in timed]
+        steps = [[tuple((q, c, leads[q][c + 1] - leads[r][b]) for q, c in after) for b, after in enumerate(robot_steps)]
+                 for r, robot_steps in enumerate(step_order(blocks))]
+    deps = [[a + b for a, b in zip(robot_rests, robot_steps)] for robot_rests, robot_steps in zip(rests, steps)]
     waits: list[list[tuple[int, float]]] = [[] for _ in fleet]
     added: list[AddedWait] = []
     upto = [0] * len(fleet)
@@ -226,11 +237,11 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
             block = timed[r][upto[r]]
             for k in range(1, ahead + 1):
                 # A next block that waits for other robots' blocks starts when they are expected to end.
-                _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON)
-                ends = [e for q, c in rests[r][upto[r] + k] + steps[r][upto[r] + k]
-                        for e in [fleet[q].expected_end(c)] if math.isfinite(e)]
+                _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON, earliest, deps, upto)
+                ends = [e for q, c, shift in rests[r][upto[r] + k] + steps[r][upto[r] + k]
+                        for e in [fleet[q].expected_end(c) + (shift or 0.0)] if math.isfinite(e)]
                 block = _chain(block, timed[r][upto[r] + k], max(ends + [earliest + block.duration]) - earliest)
-            _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON)
+            _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON, earliest, deps, upto)
             try:
                 delay, other = _delay(r, block, earliest, fleet, shapes, floor.get((r, upto[r]), 0.0))
                 break
@@ -256,8 +267,8 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         layer = blocks[r][upto[r]].moves[0].layer
         if earliest > robot.end + 1e-9:
             reason = (f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work in the layer below"
-                      if below else f"in step: robot{'s' if len(beside) > 1 else ''} {', '.join(map(str, beside))} "
-                      f"finish{'' if len(beside) > 1 else 'es'} the pass before on the loop they share")
+                      if below else f"in step with robot{'s' if len(beside) > 1 else ''} {', '.join(map(str, beside))} "
+                      "on the loop they share: they start printing the pass together")
             added.append(AddedWait(r + 1, robot.end, earliest - robot.end, x, y, reason))
         if delay > 0:
             added.append(AddedWait(r + 1, earliest, delay, x, y,
@@ -268,6 +279,7 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
         if start > robot.end + 1e-9:
             waits[r].append((robot.placed, start - robot.end))
         robot.place(upto[r], start)
+        robot.block_start[upto[r]] = start
         robot.block_end[upto[r]] = robot.end
         if blocks[r][upto[r]].position >= 0:
             robot.layer_end[blocks[r][upto[r]].position] = robot.end
@@ -275,12 +287,24 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     return Schedule(tuple(_timed(robot, w, shapes.kinematics.reach) for robot, w in zip(fleet, waits)), tuple(added))
 
 
-def _expect(fleet, r: int, starts: dict, expecting: bool, until: float) -> None:
+def _expect(fleet, r: int, starts: dict, expecting: bool, until: float, at: float, deps, upto) -> None:
     """Every robot but r expected to run its next blocks from when it may start them (``expecting``; else to
-    stand) until one ends after ``until``."""
-    for q, robot in enumerate(fleet):
-        if q != r:
-            robot.expect(starts.get(q, math.inf) if expecting else math.inf, until)
+    stand) until one ends after ``until``: at ``starts`` where it may now, else when the blocks its next one
+    waits for (``deps``) are expected to end, r's own run back to back from ``at``."""
+    others = [q for q in range(len(fleet)) if q != r]
+    if not expecting:
+        for q in others:
+            fleet[q].expect(math.inf, until)
+        return
+    fleet[r].expect(at, until)
+    for q in others:
+        fleet[q].expect(starts.get(q, math.inf), until)
+    for q in others:
+        if q in starts or upto[q] >= len(deps[q]):
+            continue
+        ends = [fleet[d].expected_end(c) + (shift or 0.0) for d, c, shift in deps[q][upto[q]]]
+        if ends:
+            fleet[q].expect(max([fleet[q].end] + ends), until)
 
 
 def _chain(one: TimedMoves, two: TimedMoves, at: float) -> TimedMoves:
@@ -302,19 +326,29 @@ def _standing(move, u: float, duration: float) -> Wait:
                 duration)
 
 
+def _lead(block: TimedMoves) -> float:
+    """Time (s) from a block's start to its first extruding move (its whole duration where none extrudes)."""
+    return float(next((t for m, t in zip(block.moves, block.starts) if m.extruding), block.duration))
+
+
 def _earliest(r: int, blocks, fleet, upto, rests, steps):
     """When robot r's next block may start for layer order and step, and whom it waits for (layer order, step);
-    None until they are placed."""
+    None until they are placed. ``rests`` list (robot, block, None): this block starts after that one ends;
+    ``steps`` list (robot, block, shift): this block starts ``shift`` after that robot's next block does (or
+    may: when that block ends)."""
     index = upto[r]
     block = blocks[r][index]
     start = fleet[r].end
     waited, beside = set(), set()
     for after, whom in ((rests[r][index], waited), (steps[r][index], beside)):
-        for q, other in after:
+        for q, other, shift in after:
             if upto[q] <= other:
                 return None
-            if fleet[q].block_end[other] > start + 1e-9:
-                start = fleet[q].block_end[other]
+            # In step: when the other sets out on the pass, where it has; else when it may.
+            end = fleet[q].block_start[other + 1] if shift is not None and upto[q] > other + 1 else \
+                fleet[q].block_end[other]
+            if end + (shift or 0.0) > start + 1e-9:
+                start = end + (shift or 0.0)
                 whom.add(q + 1)
     if block.opens_layer and block.position >= 2:
         lag = block.position - 2
@@ -358,7 +392,8 @@ def resting_order(blocks: Sequence[Sequence[Block]], width: float) -> list[list[
 
 def step_order(blocks: Sequence[Sequence[Block]]) -> list[list[tuple]]:
     """For every robot's block that starts a pass over a shared loop, the other robots' blocks that end their
-    previous pass, where that was the same pass as this robot's previous one.
+    previous pass, where that was the same pass as this robot's previous one (or, for its first pass, the other
+    robots whose first pass it is too, block -1).
 
     Returns ``steps[r][b]`` like :func:`resting_order`: (robot index, block
     index) pairs that must have ended before block b of robot r starts.
@@ -372,6 +407,8 @@ def step_order(blocks: Sequence[Sequence[Block]]) -> list[list[tuple]]:
             else:
                 mine.append([block.shared, b, b])
         runs.append(mine)
+    # A robot's first pass follows the start (block -1, ending at time 0).
+    runs = [[[START, -1, -1]] + mine for mine in runs]
     follows: dict[tuple, list[tuple[int, int]]] = {}
     for q, mine in enumerate(runs):
         for before, after in zip(mine, mine[1:]):
@@ -383,6 +420,10 @@ def step_order(blocks: Sequence[Sequence[Block]]) -> list[list[tuple]]:
             if before[0] is not None and after[0] is not None:
                 steps[r][after[1]] = tuple(sorted(p for p in follows[(before[0], after[0])] if p[0] != r))
     return steps
+
+
+START = ("start",)
+"""What a robot's first block follows in :func:`step_order` (block -1 of every robot, ending at time 0)."""
 
 
 PRINTED_STEP = 5.0

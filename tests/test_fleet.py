@@ -34,9 +34,9 @@ KIN = kinematics_for(PROTOTYPE.robot)
 SAFETY = PROTOTYPE.fleet.safety_distance
 
 
-def walls_of(shape, layers):
+def walls_of(shape, layers, walls=1):
     stack = [Layer(index=i, z=0.4 * (i + 1), height=0.4, outline=MultiPolygon([shape])) for i in range(layers)]
-    planned, _ = plan_walls(stack, bead_width=W, walls=1, seam="rear")
+    planned, _ = plan_walls(stack, bead_width=W, walls=walls, seam="rear")
     return planned
 
 
@@ -227,6 +227,38 @@ def _share_time(path):
     return path.length / 20.0 + 30.0 * float(passed)
 
 
+def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
+    """Four robots share a round wall two beads thick, driving their first passes forwards or backwards as their
+    way from home suits. A pass onto the next wall in, a bead away, starts with the arm turned so that the base
+    reaches it by a short drive along its heading, driving on forwards as well as backwards: not by a sidestep
+    (a turn of a few degrees each way) or by turning to face it."""
+    from mslice.motion import PrintSettingsForMotion, plan_moves
+    from mslice.plan import home_pose, part_outline
+
+    ring = shapely.Point(0, 0).buffer(400, quad_segs=256).difference(shapely.Point(0, 0).buffer(380, quad_segs=256))
+    walls = walls_of(ring, layers=1, walls=2)
+    homes = [(-850.0, -540.0, 32.4), (850.0, 540.0, 212.4), (850.0, -540.0, 147.6), (-850.0, 540.0, -32.4)]
+    poses = [home_pose(x, y, math.radians(d), part_outline(walls), KIN, 1.0) for x, y, d in homes]
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
+    split = partition(walls, 4, _corner_weighted, fleet, [KIN.nozzle([p.x], [p.y], [p.theta], [p.phi])[0] for p in poses])
+    settings = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0,
+                                      arc_tolerance=0.025, drive_speed=PROTOTYPE.robot.max_speed,
+                                      turn_speed=PROTOTYPE.robot.max_angular_speed)
+    blocks, _ = plan_moves(walls, split.work, KIN, settings, poses)
+    limits = Limits.from_profile(PROTOTYPE)
+    for r, robot_blocks in enumerate(blocks):
+        paths = split.work[0][r]
+        hops = [b for b in robot_blocks[1:] if b.moves[0].kind == "lift" and any(m.extruding for m in b.moves)]
+        assert len(paths) == 4 and len(hops) == 3
+        times = []
+        for hop, before, after in zip(hops, paths, paths[1:]):
+            if np.linalg.norm(after.start - before.end) < 1.5 * W:
+                lead = hop.moves[:next(k for k, m in enumerate(hop.moves) if m.extruding)]
+                times.append(time_moves(lead, limits).duration)
+        # Two such hops each; the first may still turn a little to line up.
+        assert len(times) == 2 and max(times) < 10.0 and min(times) < 5.0, (r + 1, times)
+
+
 def test_an_idle_robot_parked_where_the_others_work_is_refused():
     walls = walls_of(box(-50, -30, 50, 30), layers=1)
     # Robot 1 is nearer and prints the small part alone; robot 2 would stand idle within the working robots' reach.
@@ -272,9 +304,10 @@ def test_robots_sharing_a_loop_start_each_pass_when_all_have_finished_the_one_be
     one = [Block(0, (), True, a), Block(0, (), False, None), Block(0, (), False, b), Block(1, (), True, c)]
     two = [Block(0, (), True, a), Block(0, (), False, a), Block(0, (), False, b), Block(1, (), True, c)]
     steps = step_order([one, two])
-    assert steps[0] == [(), (), (), ((1, 2),)]
+    # Both start with pass a: each keeps to the other's start (block -1).
+    assert steps[0] == [((1, -1),), (), (), ((1, 2),)]
     # Robot 1 went elsewhere between a and b, so robot 2's pass b waits for nobody; its pass c waits for robot 1's b.
-    assert steps[1] == [(), (), (), ((0, 2),)]
+    assert steps[1] == [((0, -1),), (), (), ((0, 2),)]
 
 
 def test_four_robots_share_a_ring_in_step():
@@ -288,4 +321,11 @@ def test_four_robots_share_a_ring_in_step():
     for k in range(len(walls)):
         assert all(plan.partition.work[k][r] for r in range(4)), f"layer {k} is not shared by all four"
     assert any(w.reason.startswith("in step") for w in plan.waits)
-    assert plan.makespan < 0.45 * plan.single_robot_time
+    # In step: all four start printing each pass (after lowering the nozzle) at the same time.
+    starts = []
+    for robot in plan.robots:
+        moves, t = robot.timed.moves, np.concatenate([[0.0], np.cumsum([p.duration for p in robot.timed.profiles])])
+        starts.append([t[k] for k in range(1, len(moves)) if moves[k].extruding and moves[k - 1].kind == "lift"])
+    assert all(len(s) == 2 * len(walls) for s in starts)
+    assert np.ptp(np.array(starts), axis=0).max() < 0.5
+    assert plan.makespan < 0.35 * plan.single_robot_time
