@@ -206,7 +206,7 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
     MAX_BACKOFF. Raises :class:`MsliceError` where that finds no way either.
     """
     fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
-    rests = [[tuple((q, c, None) for q, c in after) for after in robot_rests]
+    rests = [[tuple((q, c, 0.0) for q, c in after) for after in robot_rests]
              for robot_rests in resting_order(blocks, bead_width)]
     steps = [[() for _ in robot_blocks] for robot_blocks in blocks]
     if in_step:
@@ -238,8 +238,8 @@ def schedule(blocks: Sequence[Sequence[Block]], timed: Sequence[Sequence[TimedMo
             for k in range(1, ahead + 1):
                 # A next block that waits for other robots' blocks starts when they are expected to end.
                 _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON, earliest, deps, upto)
-                ends = [e for q, c, shift in rests[r][upto[r] + k] + steps[r][upto[r] + k]
-                        for e in [fleet[q].expected_end(c) + (shift or 0.0)] if math.isfinite(e)]
+                ends = [e for q, c, shift in deps[r][upto[r] + k] for e in [fleet[q].expected_end(c) + shift]
+                        if math.isfinite(e)]
                 block = _chain(block, timed[r][upto[r] + k], max(ends + [earliest + block.duration]) - earliest)
             _expect(fleet, r, starts, expecting, earliest + block.duration + HORIZON, earliest, deps, upto)
             try:
@@ -302,7 +302,7 @@ def _expect(fleet, r: int, starts: dict, expecting: bool, until: float, at: floa
     for q in others:
         if q in starts or upto[q] >= len(deps[q]):
             continue
-        ends = [fleet[d].expected_end(c) + (shift or 0.0) for d, c, shift in deps[q][upto[q]]]
+        ends = [fleet[d].expected_end(c) + shift for d, c, shift in deps[q][upto[q]]]
         if ends:
             fleet[q].expect(max([fleet[q].end] + ends), until)
 
@@ -333,22 +333,21 @@ def _lead(block: TimedMoves) -> float:
 
 def _earliest(r: int, blocks, fleet, upto, rests, steps):
     """When robot r's next block may start for layer order and step, and whom it waits for (layer order, step);
-    None until they are placed. ``rests`` list (robot, block, None): this block starts after that one ends;
+    None until they are placed. ``rests`` list (robot, block, 0): this block starts after that one ends;
     ``steps`` list (robot, block, shift): this block starts ``shift`` after that robot's next block does (or
     may: when that block ends)."""
     index = upto[r]
     block = blocks[r][index]
     start = fleet[r].end
     waited, beside = set(), set()
-    for after, whom in ((rests[r][index], waited), (steps[r][index], beside)):
+    for after, whom, in_step in ((rests[r][index], waited, False), (steps[r][index], beside, True)):
         for q, other, shift in after:
             if upto[q] <= other:
                 return None
             # In step: when the other sets out on the pass, where it has; else when it may.
-            end = fleet[q].block_start[other + 1] if shift is not None and upto[q] > other + 1 else \
-                fleet[q].block_end[other]
-            if end + (shift or 0.0) > start + 1e-9:
-                start = end + (shift or 0.0)
+            end = fleet[q].block_start[other + 1] if in_step and upto[q] > other + 1 else fleet[q].block_end[other]
+            if end + shift > start + 1e-9:
+                start = end + shift
                 whom.add(q + 1)
     if block.opens_layer and block.position >= 2:
         lag = block.position - 2
@@ -396,7 +395,8 @@ def step_order(blocks: Sequence[Sequence[Block]]) -> list[list[tuple]]:
     robots whose first pass it is too, block -1).
 
     Returns ``steps[r][b]`` like :func:`resting_order`: (robot index, block
-    index) pairs that must have ended before block b of robot r starts.
+    index) pairs, the blocks that end those robots' previous pass; block b of
+    robot r keeps in step with those robots' next blocks (see :func:`schedule`).
     """
     runs = []
     for robot_blocks in blocks:
