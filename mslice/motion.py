@@ -228,7 +228,7 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
             if not path.closed and end == edges:
                 prefer.append(None)
             arc = _print_arc(layer, points, e, end, side, float(directions[e]), alpha, kin, z, feed, theta, blocked,
-                             prefer, exit_turn=EXIT_TURN if not path.closed and end == edges else 0.0)
+                             prefer, exit_turn=side * EXIT_TURN if not path.closed and end == edges else 0.0)
         if arc is not None:
             if alpha is not None:
                 moves += _vertex(layer, points[e], alpha, float(arc.alpha_at(0.0)), theta, kin, z, preferred)
@@ -256,7 +256,7 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
         if not path.closed and e == edges - 1 and end_alpha is None:
             try:
                 pieces = _edge_pieces(layer, first, float(directions[e]), length, start_alpha,
-                                      float(perpendicular[e]), float(perpendicular[e]) + EXIT_TURN, alpha, kin, blocked,
+                                      float(perpendicular[e]), float(perpendicular[e]) + side * EXIT_TURN, alpha, kin, blocked,
                                       (min(1.0, EXIT_BLEND / max(length, 1e-9)),))
             except MsliceError:
                 pieces = _edge_pieces(layer, first, float(directions[e]), length, start_alpha,
@@ -865,7 +865,8 @@ def _park(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settin
 
 def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
                      settings: PrintSettingsForMotion, retract: bool) -> tuple[list[Move], list[Move]]:
-    """Travel to ``path`` and print it with the least turning on the way: driving it forwards or backwards, and
+    """Travel to ``path`` and print it with the least turning on the way and in its first print move: driving it
+    forwards or backwards, and
     (an open path starting near) with the arm turned at its start so that the base only drives along its heading."""
     options = []
     failure = None
@@ -880,7 +881,7 @@ def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffD
             return
         travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
         lead = next((k for k, m in enumerate(body) if m.extruding), len(body))
-        options.append((_turning(travel + body[:lead]), len(options), travel, body))
+        options.append((_turning(travel + body[:lead + 1]), len(options), travel, body))
 
     for backwards in (False, True):
         attempt(backwards, None)
@@ -896,7 +897,9 @@ def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffD
 
 EXIT_TURN = math.radians(10.0)
 """Arm turn from a right angle at an open path's end: the base ends reach * (1 - cos) nearer the wall, so that a
-pass along the next wall in (a bead or two further) starts by driving along the heading, not by pivoting."""
+pass along the next wall in (a bead or two further) starts by driving along the heading, not by pivoting. The arm
+turns the way that makes the base run ahead of the nozzle: turned the other way over a short blend, the base
+nearly stops and its heading swings round (a 10 deg turn over 37 mm turned it by 67 deg, 30 s)."""
 
 EXIT_BLEND = 40.0
 """Length (mm) of wall at an open path's end over which the arm turns by EXIT_TURN."""
@@ -926,8 +929,20 @@ def _entry_alphas(path: Path, here: Pose, kin: DiffDriveArm) -> list[float]:
 
 
 def _turning(moves: Sequence[Move]) -> float:
-    """Total angle (rad) the base and arm turn in ``moves``: what makes travel slow."""
-    return sum(m.length for m in moves if isinstance(m, (Pivot, ArmTurn)))
+    """Total angle (rad) the base and arm turn in ``moves``: what makes travel slow. A print move counts the
+    turns of its heading, which an arm blending fast along a short wall swings round."""
+    total = 0.0
+    for m in moves:
+        if isinstance(m, (Pivot, ArmTurn)):
+            total += m.length
+        elif m.extruding:
+            theta = m.state(np.linspace(0.0, m.length, HEADING_SAMPLES)).theta
+            total += float(np.abs(np.diff(theta)).sum())
+    return total
+
+
+HEADING_SAMPLES = 65
+"""Points along a print move at which its heading is read, for :func:`_turning`."""
 
 
 class _Footprint:
