@@ -615,3 +615,25 @@ def test_the_checker_finds_robots_that_come_too_close():
     # The same drive 700 mm apart sideways, arms pointing away from each other: no trouble.
     far = _driving(600.0, 0.0, 100.0, math.pi)
     assert not [v for v in check_plan([one, far], walls, params).violations if v.invariant == 6]
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_an_open_path_ends_with_the_arm_turned_and_the_heading_steady(side):
+    from mslice.kinematics import kinematics_for
+    from mslice.motion import EXIT_TURN, PrintSettingsForMotion, loop_moves
+    from mslice.partition import Path
+
+    # A pass ending on a 30 mm stretch of wall (a sword's pommel face): the arm turns by EXIT_TURN there, the way
+    # that lets the base run ahead; turned the other way the base all but stops and its heading swings round.
+    kin = kinematics_for(PROTOTYPE.robot)
+    loop = walls_of(box(0, 0, 30, 30))[0].loops[0]
+    points = np.array([[0.0, 0.0], [30.0, 0.0]])
+    settings = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0,
+                                      arc_tolerance=0.025)
+    moves = loop_moves(Path(0, loop, points, False, side), 0.4, 0.4, kin, settings, 0.0, side * 0.5 * math.pi)
+    printing = [m for m in moves if m.extruding]
+    end = printing[-1].state(np.linspace(0.0, printing[-1].length, 101))
+    assert np.ptp(end.theta) < EXIT_TURN
+    # The base ends reach * (1 - cos EXIT_TURN) nearer the wall than at a right angle.
+    assert abs(end.y[-1]) == pytest.approx(kin.reach * math.cos(EXIT_TURN), abs=1e-6)
+    assert abs(end.x[-1] - 30.0) == pytest.approx(kin.reach * math.sin(EXIT_TURN), abs=1e-6)
