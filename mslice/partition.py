@@ -108,11 +108,6 @@ class Partition:
     junctions: tuple[Junction, ...]
     longest_piece: float = 0.0
     """Print time (s) of the longest island given whole to one robot: no split makes the print shorter."""
-    sharing: int = 1
-    """The most robots sharing one island in any layer."""
-    crowded: tuple[tuple[int, int, int], ...] = ()
-    """(layer index, robots wanted, robots given) for every island that fewer robots share than were meant to,
-    because no junction set keeps that many from crossing each other's way."""
 
     def overlap_by_layer(self) -> dict[int, float]:
         """Wall length (mm) printed twice at junctions, per layer index: declared extra material."""
@@ -283,9 +278,8 @@ def _cyclic_gap(a: np.ndarray, b: np.ndarray, length: float) -> np.ndarray:
     return np.abs(np.mod(a - b + 0.5 * length, length) - 0.5 * length)
 
 
-def choose_cuts(island: _Island, k: int, fleet: FleetShape, targets: np.ndarray | None) -> tuple[np.ndarray, bool]:
-    """k junctions on the island's reference loop, in order round it, splitting its print time evenly, and
-    whether they keep the robots apart (see :func:`_apart`).
+def choose_cuts(island: _Island, k: int, fleet: FleetShape, targets: np.ndarray | None) -> np.ndarray:
+    """k junctions on the island's reference loop, in order round it, splitting its print time evenly.
 
     Of the equal-time sets (one per phase), each junction moved to the nearest
     admissible position, each costs its imbalance (longest share over the
@@ -308,14 +302,13 @@ def choose_cuts(island: _Island, k: int, fleet: FleetShape, targets: np.ndarray 
     snapped = np.sort(snapped, axis=1)
     cost = _costs(island, snapped, share, fleet)
     allowed = np.flatnonzero(cost <= cost.min() + BALANCE_SLACK)
-    apart = bool(cost.min() < CROSSING_COST)
     if targets is None or len(targets) != k:
-        return snapped[allowed[int(np.argmin(cost[allowed]))]], apart
+        return snapped[allowed[int(np.argmin(cost[allowed]))]]
     exact = np.sort(_snap(np.asarray(targets, dtype=np.float64), positions, island.length))[None, :]
     if _costs(island, exact, share, fleet)[0] <= cost.min() + BALANCE_SLACK:
-        return exact[0], apart
+        return exact[0]
     near = np.array([_cyclic_gap(snapped[i][:, None], targets[None, :], island.length).min(axis=1).sum() for i in allowed])
-    return snapped[allowed[int(np.argmin(near))]], apart
+    return snapped[allowed[int(np.argmin(near))]]
 
 
 def _costs(island: _Island, cut_sets: np.ndarray, share: float, fleet: FleetShape) -> np.ndarray:
@@ -394,8 +387,8 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
     if robots == 1:
         return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), ())
     here = [np.asarray(p, dtype=np.float64) for p in starts]
-    work, junctions, crowded = [], [], []
-    longest, sharing = 0.0, 1
+    work, junctions = [], []
+    longest = 0.0
     anchors: list[tuple[np.ndarray, int]] = []
     for position, lw in enumerate(walls):
         islands = _islands(lw, times)
@@ -406,21 +399,12 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         for island, k in sorted(zip(islands, shares), key=lambda pair: -pair[0].time):
             if k < 2:
                 continue
-            wanted = k
-            while True:
-                # Where no junctions keep k robots apart, k - 1 share the island (two always may: waits part them).
-                found = _targets(island, anchors, k, fleet.stagger if position % 2 else 0.0, fleet.spacing,
-                                 fleet.corner_distance)
-                targets, moved = found if found is not None else (None, np.zeros(k))
-                cuts, apart = choose_cuts(island, k, fleet, targets)
-                if apart or k == 2:
-                    break
-                k -= 1
-            if k < wanted:
-                crowded.append((lw.layer.index, wanted, k))
-            sharing = max(sharing, k)
             crew = sorted(free, key=lambda r: _distance_to(here[r], island.reference))[:k]
             free -= set(crew)
+            found = _targets(island, anchors, k, fleet.stagger if position % 2 else 0.0, fleet.spacing,
+                             fleet.corner_distance)
+            targets, moved = found if found is not None else (None, np.zeros(k))
+            cuts = choose_cuts(island, k, fleet, targets)
             new_anchors.append((_at(island.reference.points, cuts - _matching(cuts, targets, moved, island.length)), k))
             paths, meets = _sectors(island, cuts, crew, here, fleet.overlap)
             for r, rp in paths.items():
@@ -432,7 +416,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         _assign_whole(whole_islands, layer_work, here, times, fleet)
         anchors = new_anchors
         work.append(tuple(tuple(p) for p in layer_work))
-    return Partition(robots, tuple(work), tuple(junctions), longest, sharing, tuple(crowded))
+    return Partition(robots, tuple(work), tuple(junctions), longest)
 
 
 def _islands(lw: LayerWalls, times: TimeProfile) -> list[_Island]:

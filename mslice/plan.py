@@ -163,16 +163,12 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     attempts = [(settings, True, "in step"), (settings, False, "not in step"),
                 (plain, False, "not in step, without sidesteps")][:3 if robots > 1 else 1]
     # Robots that cannot be kept apart sharing islands share them less, down to one robot an island.
-    share = robots
-    while share >= 1:
+    for share in range(robots, 0, -1):
         split = partition(walls, robots, times, fleet, starts, share)
-        share = min(share, split.sharing)
-        notes.extend(_crowding_notes(split.crowded))
         try:
             _check_idle(split, poses, outline, kin, profile.fleet.safety_distance)
         except MsliceError as exc:
             notes.append(f"with up to {share} robots on an island: {exc}")
-            share -= 1
             continue
         planned: dict[int, tuple] = {}
         sched = None
@@ -192,7 +188,6 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                 notes.append(f"with up to {share} robots on an island, {how}: {exc}")
         if sched is not None:
             break
-        share -= 1
     else:
         raise MsliceError("; ".join(notes))
     plans = []
@@ -211,16 +206,6 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
     single = _single_robot_time(walls, kin, settings, limits, poses[0]) if robots > 1 else makespan
     return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out)
-
-
-def _crowding_notes(crowded: Sequence[tuple[int, int, int]]) -> list[str]:
-    """One line for each (wanted, given) count of robots on islands that fewer robots share than meant."""
-    layers: dict[tuple[int, int], list[int]] = {}
-    for layer, wanted, given in crowded:
-        layers.setdefault((wanted, given), []).append(layer)
-    return [f"{given} robots, not {wanted}, share the island of {len(found)} layer(s) (layers {found[0]} to {found[-1]}): "
-            f"no junctions keep {wanted} robots running their arcs together from crossing each other's way"
-            for (wanted, given), found in sorted(layers.items())]
 
 
 IMAGE_MARGIN = 1.0

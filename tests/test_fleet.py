@@ -329,33 +329,3 @@ def test_four_robots_share_a_ring_in_step():
     assert all(len(s) == 2 * len(walls) for s in starts)
     assert np.ptp(np.array(starts), axis=0).max() < 0.5
     assert plan.makespan < 0.35 * plan.single_robot_time
-
-
-SWORD = [(-100.5, 39.5), (-100.5, 149.5), (-129.5, 149.5), (-129.5, 24.5), (-399.5, 24.5), (-399.5, -24.5),
-         (-129.5, -24.5), (-129.5, -149.5), (-100.5, -149.5), (-100.5, -39.5), (339.8, -39.5), (399.1, 0.0), (339.8, 39.5)]
-"""The outer wall of the example sword (80 mm blade, 48 mm grip, a guard 300 mm across)."""
-
-
-def test_robots_that_cannot_share_a_narrow_part_apart_share_it_fewer():
-    """On the sword, three or four robots running their arcs together cross each other's way whatever the
-    junctions (the blade is 80 mm wide, the arms reach 200 mm): two share each layer, the others stay home, and
-    the plan says so instead of scheduling what cannot work."""
-    from mslice.plan import pattern_params
-
-    outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
-    walls = walls_of(outer.difference(outer.buffer(-2.0, join_style="mitre")), layers=2)
-    pattern = pattern_params(PROTOTYPE)
-    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0,
-                       dots=np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :],
-                       dot_radius=0.5 * pattern.dot_size)
-    for robots in (2, 3, 4):
-        homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:robots]]
-        split = partition(walls, robots, _corner_weighted, fleet, homes)
-        assert split.sharing == 2
-        assert split.crowded == (() if robots == 2 else ((0, robots, 2), (1, robots, 2)))
-        for layer in split.work:
-            assert sorted(len(paths) for paths in layer) == [0] * (robots - 2) + [2, 2]
-    plan = compile_plan(walls[:1], W, FAST, robots=3)
-    assert plan.notes[0] == ("2 robots, not 3, share the island of 1 layer(s) (layers 0 to 0): no junctions keep 3 "
-                             "robots running their arcs together from crossing each other's way")
-    assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
