@@ -866,8 +866,8 @@ def _park(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settin
 def _reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
                      settings: PrintSettingsForMotion, retract: bool) -> tuple[list[Move], list[Move]]:
     """Travel to ``path`` and print it with the least turning on the way and in its first print move: driving it
-    forwards or backwards, and
-    (an open path starting near) with the arm turned at its start so that the base only drives along its heading."""
+    forwards or backwards, and (an open path starting near) with the arm turned at its start so that the base only
+    drives along its heading."""
     options = []
     failure = None
 
@@ -928,6 +928,10 @@ def _entry_alphas(path: Path, here: Pose, kin: DiffDriveArm) -> list[float]:
     return found
 
 
+HEADING_SAMPLES = 65
+"""Points along a print move at which its heading is read, for :func:`_turning`."""
+
+
 def _turning(moves: Sequence[Move]) -> float:
     """Total angle (rad) the base and arm turn in ``moves``: what makes travel slow. A print move counts the
     turns of its heading, which an arm blending fast along a short wall swings round."""
@@ -939,10 +943,6 @@ def _turning(moves: Sequence[Move]) -> float:
             theta = m.state(np.linspace(0.0, m.length, HEADING_SAMPLES)).theta
             total += float(np.abs(np.diff(theta)).sum())
     return total
-
-
-HEADING_SAMPLES = 65
-"""Points along a print move at which its heading is read, for :func:`_turning`."""
 
 
 class _Footprint:
