@@ -108,6 +108,9 @@ class Partition:
     junctions: tuple[Junction, ...]
     longest_piece: float = 0.0
     """Print time (s) of the longest island given whole to one robot: no split makes the print shorter."""
+    crossing: int = 0
+    """Islands shared by three or more robots whose junctions, the best found, still have them cross each other's
+    way mid-pass (see :func:`_apart`): waits must part them, if any can."""
 
     def overlap_by_layer(self) -> dict[int, float]:
         """Wall length (mm) printed twice at junctions, per layer index: declared extra material."""
@@ -388,7 +391,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), ())
     here = [np.asarray(p, dtype=np.float64) for p in starts]
     work, junctions = [], []
-    longest = 0.0
+    longest, crossing = 0.0, 0
     anchors: list[tuple[np.ndarray, int]] = []
     for position, lw in enumerate(walls):
         islands = _islands(lw, times)
@@ -405,6 +408,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
                              fleet.corner_distance)
             targets, moved = found if found is not None else (None, np.zeros(k))
             cuts = choose_cuts(island, k, fleet, targets)
+            crossing += k >= 3 and not _apart(island, cuts[None, :], fleet)[0]
             new_anchors.append((_at(island.reference.points, cuts - _matching(cuts, targets, moved, island.length)), k))
             paths, meets = _sectors(island, cuts, crew, here, fleet.overlap)
             for r, rp in paths.items():
@@ -416,7 +420,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         _assign_whole(whole_islands, layer_work, here, times, fleet)
         anchors = new_anchors
         work.append(tuple(tuple(p) for p in layer_work))
-    return Partition(robots, tuple(work), tuple(junctions), longest)
+    return Partition(robots, tuple(work), tuple(junctions), longest, crossing)
 
 
 def _islands(lw: LayerWalls, times: TimeProfile) -> list[_Island]:

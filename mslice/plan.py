@@ -186,6 +186,11 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                 break
             except MsliceError as exc:
                 notes.append(f"with up to {share} robots on an island, {how}: {exc}")
+                if split.crossing:
+                    # The other tries help where the greedy search went astray, not where robots must cross.
+                    notes.append(f"with up to {share} robots on an island: on {split.crossing} island(s) three or more "
+                                 "robots would cross each other's way at the best junctions found; the other tries skipped")
+                    break
         if sched is not None:
             break
     else:

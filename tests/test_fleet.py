@@ -329,3 +329,31 @@ def test_four_robots_share_a_ring_in_step():
     assert all(len(s) == 2 * len(walls) for s in starts)
     assert np.ptp(np.array(starts), axis=0).max() < 0.5
     assert plan.makespan < 0.35 * plan.single_robot_time
+
+
+SWORD = [(-100.5, 39.5), (-100.5, 149.5), (-129.5, 149.5), (-129.5, 24.5), (-399.5, 24.5), (-399.5, -24.5),
+         (-129.5, -24.5), (-129.5, -149.5), (-100.5, -149.5), (-100.5, -39.5), (339.8, -39.5), (399.1, 0.0), (339.8, 39.5)]
+"""The outer wall of the example sword (80 mm blade, 48 mm grip, a guard 300 mm across)."""
+
+
+def test_where_three_robots_must_cross_the_other_tries_are_skipped():
+    """On the sword, three or four robots running their arcs together cross each other's way at any junctions
+    (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
+    tries that rescue a greedy search gone astray are skipped, and two robots share the blade."""
+    from mslice.plan import pattern_params
+
+    outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
+    walls = walls_of(outer.difference(outer.buffer(-2.0, join_style="mitre")), layers=2)
+    pattern = pattern_params(PROTOTYPE)
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0,
+                       dots=np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :],
+                       dot_radius=0.5 * pattern.dot_size)
+    for robots, crossing in ((2, 0), (3, 2), (4, 2)):
+        homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:robots]]
+        assert partition(walls, robots, _corner_weighted, fleet, homes).crossing == crossing
+    plan = compile_plan(walls[:1], W, FAST, robots=3)
+    skipped = [n for n in plan.notes if n.startswith("with up to 3 robots on an island: on 1 island(s) three or more")]
+    assert len(skipped) == 1 and not any(n.startswith("with up to 3 robots on an island, not in step") for n in plan.notes)
+    assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
+    # Two robots, two junctions on each of the layer's two loops.
+    assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4
