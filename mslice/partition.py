@@ -408,7 +408,8 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
                              fleet.corner_distance)
             targets, moved = found if found is not None else (None, np.zeros(k))
             cuts = choose_cuts(island, k, fleet, targets)
-            crossing += k >= 3 and not _apart(island, cuts[None, :], fleet)[0]
+            if k >= 3 and not _apart(island, cuts[None, :], fleet)[0]:
+                crossing += 1
             new_anchors.append((_at(island.reference.points, cuts - _matching(cuts, targets, moved, island.length)), k))
             paths, meets = _sectors(island, cuts, crew, here, fleet.overlap)
             for r, rp in paths.items():

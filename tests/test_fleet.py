@@ -337,8 +337,8 @@ SWORD = [(-100.5, 39.5), (-100.5, 149.5), (-129.5, 149.5), (-129.5, 24.5), (-399
 
 
 def test_where_three_robots_must_cross_the_other_tries_are_skipped():
-    """On the sword, three or four robots running their arcs together cross each other's way at any junctions
-    (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
+    """On the sword, three or four robots running their arcs together cross each other's way even at the best
+    junctions the partition finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
     tries that rescue a greedy search gone astray are skipped, and two robots share the blade."""
     from mslice.plan import pattern_params
 
