@@ -23,10 +23,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mslice.pattern import Track, robot_colour  # noqa: E402
-from mslice.plan import pattern_params  # noqa: E402
+from mslice.projector.pattern import Track, robot_colour  # noqa: E402
+from mslice.plan.compile import pattern_params  # noqa: E402
 from mslice.profile import load_profile  # noqa: E402
-from mslice.video import write_video  # noqa: E402
+from mslice.projector.video import write_video  # noqa: E402
 
 TARGET = 10.0
 

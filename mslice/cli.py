@@ -135,9 +135,9 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     $ mslice slice examples/sword.stl
     $ mslice slice part.stl --walls 3 --seam rear --at 200,0 -o part.job
     """
-    from .job import slice_model, job_files
-    from .jobdir import write_job_dir
-    from .meshio import read_mesh
+    from .slicing.job import slice_model, job_files
+    from .io.jobdir import write_job_dir
+    from .io.meshfile import read_mesh
     from .profile import load_profile
 
     at = _numbers(at_text, (2,), "X,Y in mm")
@@ -205,9 +205,9 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     \b
     $ mslice split examples/sword.job --robots 2
     """
-    from .job import WALL_SHAPING, plan_job_files
-    from .jobdir import SCHEDULE_RESOLUTION, quantize, read_job, write_job_dir
-    from .plan import compile_plan
+    from .slicing.job import WALL_SHAPING, plan_job_files
+    from .io.jobdir import SCHEDULE_RESOLUTION, quantize, read_job, write_job_dir
+    from .plan.compile import compile_plan
     from .profile import profile_from_dict
 
     progress = Progress(quiet)
@@ -248,9 +248,9 @@ def check_command(jobdir, quiet):
     \b
     $ mslice check examples/sword.job
     """
-    from .checker import check_plan
-    from .jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule, read_track
-    from .plan import check_params, declared_overlap, pattern_params
+    from .check.checker import check_plan
+    from .io.jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule, read_track
+    from .plan.compile import check_params, declared_overlap, pattern_params
     from .profile import profile_from_dict
 
     job, walls, bead, _ = read_job(jobdir)
@@ -291,12 +291,12 @@ def pattern_command(jobdir, no_video, quiet):
 
 def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
-    from .checker import check_plan
-    from .jobdir import SCHEDULE_RESOLUTION, dumps_json, read_job, read_schedule, track_csv, write_file
-    from .pattern import pattern_track, robot_colour
-    from .plan import check_params, pattern_params
+    from .check.checker import check_plan
+    from .io.jobdir import SCHEDULE_RESOLUTION, dumps_json, read_job, read_schedule, track_csv, write_file
+    from .projector.pattern import pattern_track, robot_colour
+    from .plan.compile import check_params, pattern_params
     from .profile import profile_from_dict
-    from .video import contact_sheet, video_writer
+    from .projector.video import contact_sheet, video_writer
 
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
@@ -349,7 +349,7 @@ def projector_fit(profile_name, corners):
     $ mslice projector fit --corners "-1220,910;1220,910;1220,-910;-1220,-910"
     """
     from .profile import load_profile
-    from .projector import fit_homography
+    from .projector.homography import fit_homography
 
     profile = load_profile(profile_name)
     if corners is None:
@@ -383,9 +383,9 @@ def calib_pattern(profile_name, output, dots, seed, radius):
 
     from matplotlib.image import imsave
 
-    from .jobdir import write_file
+    from .io.jobdir import write_file
     from .profile import load_profile
-    from .projector import calibration_pattern, homography_for, render_dots
+    from .projector.homography import calibration_pattern, homography_for, render_dots
 
     if not radius > 0:
         raise click.BadParameter(f"must be positive, got {radius}", param_hint="--radius")

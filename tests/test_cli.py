@@ -18,9 +18,9 @@ import trimesh
 from click.testing import CliRunner
 from shapely.geometry import LinearRing
 
-from mslice.bead import bead_area
+from mslice.slicing.bead import bead_area
 from mslice.cli import main
-from mslice.jobdir import read_walls
+from mslice.io.jobdir import read_walls
 
 from conftest import EXAMPLES
 
@@ -406,12 +406,12 @@ def test_pattern_video_and_contact_sheet(tmp_path):
 
 
 def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
-    import mslice.job
+    import mslice.slicing.job
 
     def broken(*args, **kwargs):
         raise ValueError("something inside went wrong")
 
-    monkeypatch.setattr(mslice.job, "job_files", broken)
+    monkeypatch.setattr(mslice.slicing.job, "job_files", broken)
     result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "x.job"), "-q"])
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [

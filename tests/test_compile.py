@@ -11,13 +11,13 @@ import shapely
 from hypothesis import HealthCheck, assume, given, settings
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
-from mslice.checker import design_filament, total_filament
+from mslice.check.checker import design_filament, total_filament
 from mslice.errors import MsliceError
-from mslice.plan import compile_plan
+from mslice.plan.compile import compile_plan
 from mslice.profile import load_profile
-from mslice.slicing import Layer
-from mslice.timing import MOTIONS
-from mslice.walls import plan_walls
+from mslice.slicing.layers import Layer
+from mslice.motion.timing import MOTIONS
+from mslice.slicing.walls import plan_walls
 
 from conftest import star_parts
 
@@ -142,7 +142,7 @@ def fixed_arm_plan():
 
 
 def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan):
-    from mslice.plan import robot_summary
+    from mslice.plan.compile import robot_summary
 
     walls, plan = fixed_arm_plan
     assert plan.report.ok, plan.report.violations[:3]
@@ -178,7 +178,7 @@ def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan)
 
 
 def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):
-    from mslice.checker import check_plan
+    from mslice.check.checker import check_plan
 
     walls, plan = fixed_arm_plan
     traj = plan.robots[0].trajectory
@@ -251,7 +251,7 @@ def test_edge_passes_print_each_edge_three_layers_up_before_turning(edge_pass_sq
 
 
 def test_edge_pass_joints_keep_the_nozzle_out_of_the_taller_edge(edge_pass_square, monkeypatch):
-    import mslice.edgepass
+    import mslice.motion.edgepass
 
     walls, plan, _ = edge_pass_square
     traj = plan.robots[0].trajectory
@@ -262,7 +262,7 @@ def test_edge_pass_joints_keep_the_nozzle_out_of_the_taller_edge(edge_pass_squar
     low = np.flatnonzero(traj.z < np.maximum.accumulate(np.where(printed, traj.z, 0.0)) - 1e-6)
     assert len(low) > 1000
     # With joints a quarter bead short instead, the next edge starts under the end of the taller one: refused.
-    monkeypatch.setattr(mslice.edgepass, "GAP", 0.25)
+    monkeypatch.setattr(mslice.motion.edgepass, "GAP", 0.25)
     tight = compiled(walls, edge_pass_profile(3))
     assert {v.invariant for v in tight.report.violations} == {8}
 
@@ -284,7 +284,7 @@ def test_edge_passes_refuse_what_they_cannot_plan():
 
 
 def test_speed_planning_survives_lengths_where_ruckig_fails():
-    from mslice.timing import rest_to_rest
+    from mslice.motion.timing import rest_to_rest
 
     # ruckig 0.19 raises on exactly this length (two of its profile shapes meet there); the retry holds every limit.
     profile = rest_to_rest(0.4 + 4e-16, 5.0, 20.0, 200.0)
@@ -296,8 +296,8 @@ def test_speed_planning_survives_lengths_where_ruckig_fails():
 
 
 def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
-    from mslice.moves import PrintLine
-    from mslice.timing import Limits, move_limits, plan_profile, rest_to_rest
+    from mslice.motion.moves import PrintLine
+    from mslice.motion.timing import Limits, move_limits, plan_profile, rest_to_rest
 
     # 125 mm of wall along which the arm turns 45 deg towards a corner's bisector (the sword's guard has these):
     # the base's heading turns fastest near one end, which caps the speed of the whole line at 1.6 mm/s.
@@ -327,10 +327,10 @@ def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
 
 
 def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
-    from mslice.kinematics import kinematics_for
-    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
-    from mslice.moves import Pivot
-    from mslice.plan import pattern_params
+    from mslice.robot.kinematics import kinematics_for
+    from mslice.motion.loops import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.motion.moves import Pivot
+    from mslice.plan.compile import pattern_params
 
     # At the top of a 0.8 m ring the base steps 9 mm inwards, to the next wall: a quarter turn either way to drive
     # the step, forwards or backwards. Facing down, the pattern 310 mm behind the base is above it, off the image.
@@ -354,10 +354,10 @@ def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
 
 
 def test_travel_to_the_neighbouring_wall_sidesteps_instead_of_facing_it():
-    from mslice.kinematics import kinematics_for
-    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
-    from mslice.moves import Pivot
-    from mslice.timing import Limits, time_moves
+    from mslice.robot.kinematics import kinematics_for
+    from mslice.motion.loops import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.motion.moves import Pivot
+    from mslice.motion.timing import Limits, time_moves
 
     # The next pass along a wall one bead further in starts 1 mm to the side of the base, at the same heading:
     # facing it takes two quarter turns.
@@ -398,7 +398,7 @@ def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
 
 
 def test_the_checker_catches_planted_violations(square_plan):
-    from mslice.checker import check_plan
+    from mslice.check.checker import check_plan
 
     traj = square_plan.robots[0].trajectory
     walls = walls_of(box(-50, -50, 50, 50), layers=2)
@@ -475,10 +475,10 @@ def test_a_round_wall_is_printed_as_arcs_without_stopping_at_every_vertex():
 
 
 def test_a_point_on_the_chord_does_not_break_an_arc():
-    from mslice.kinematics import kinematics_for
-    from mslice.motion import PrintSettingsForMotion, loop_moves
-    from mslice.moves import PrintArc
-    from mslice.partition import Path
+    from mslice.robot.kinematics import kinematics_for
+    from mslice.motion.loops import PrintSettingsForMotion, loop_moves
+    from mslice.motion.moves import PrintArc
+    from mslice.fleet.partition import Path
 
     # A round wall's quarter, its vertices 5 mm apart, with a seam point put on one of its chords (as the slicer
     # places seams): the arm need not stop there, the quarter is one fitted arc.
@@ -514,7 +514,7 @@ def gcode_arcs(text):
 
 
 def test_robot_gcode_writes_curved_printing_as_arcs(fixed_arm_plan):
-    from mslice.gcode import robot_gcode
+    from mslice.io.gcode import robot_gcode
 
     disc = shapely.Point(0, 0).buffer(150, quad_segs=64)
     plan = compiled(walls_of(disc, layers=1))
@@ -585,7 +585,7 @@ def test_pressure_advance_leads_the_feed_and_keeps_the_total():
 
 def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
     """A synthetic schedule: a robot driving straight from x0 to x1 at height y, arm across its heading."""
-    from mslice.timing import Trajectory
+    from mslice.motion.timing import Trajectory
 
     t = np.arange(0.0, seconds + dt / 2, dt)
     n = len(t)
@@ -600,8 +600,8 @@ def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
 
 
 def test_the_checker_finds_robots_that_come_too_close():
-    from mslice.checker import check_plan
-    from mslice.plan import check_params
+    from mslice.check.checker import check_plan
+    from mslice.plan.compile import check_params
 
     params = check_params(PROTOTYPE, W)
     walls = walls_of(box(-50, -50, 50, 50))
@@ -619,9 +619,9 @@ def test_the_checker_finds_robots_that_come_too_close():
 
 @pytest.mark.parametrize("side", [1.0, -1.0])
 def test_an_open_path_ends_with_the_arm_turned_and_the_heading_steady(side):
-    from mslice.kinematics import kinematics_for
-    from mslice.motion import EXIT_TURN, PrintSettingsForMotion, loop_moves
-    from mslice.partition import Path
+    from mslice.robot.kinematics import kinematics_for
+    from mslice.motion.loops import EXIT_TURN, PrintSettingsForMotion, loop_moves
+    from mslice.fleet.partition import Path
 
     # A pass ending on a 30 mm stretch of wall (a sword's pommel face): the arm turns by EXIT_TURN there, the way
     # that lets the base run ahead; turned the other way the base all but stops and its heading swings round.

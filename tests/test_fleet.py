@@ -12,18 +12,18 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import MultiPolygon, box
 
-from mslice.checker import pair_gaps
+from mslice.check.checker import pair_gaps
 from mslice.errors import MsliceError
-from mslice.kinematics import kinematics_for
-from mslice.motion import Block, Pose
-from mslice.moves import Drive
-from mslice.partition import FleetShape, partition
-from mslice.plan import compile_plan
+from mslice.robot.kinematics import kinematics_for
+from mslice.motion.loops import Block, Pose
+from mslice.motion.moves import Drive
+from mslice.fleet.partition import FleetShape, partition
+from mslice.plan.compile import compile_plan
 from mslice.profile import load_profile
-from mslice.schedule import Shapes, schedule, step_order
-from mslice.slicing import Layer
-from mslice.timing import Limits, sample, time_moves
-from mslice.walls import plan_walls
+from mslice.fleet.schedule import Shapes, schedule, step_order
+from mslice.slicing.layers import Layer
+from mslice.motion.timing import Limits, sample, time_moves
+from mslice.slicing.walls import plan_walls
 
 from conftest import star_parts
 
@@ -232,8 +232,8 @@ def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
     way from home suits. A pass onto the next wall in, a bead away, starts with the arm turned so that the base
     reaches it by a short drive along its heading, driving on forwards as well as backwards: not by a sidestep
     (a turn of a few degrees each way) or by turning to face it."""
-    from mslice.motion import PrintSettingsForMotion, plan_moves
-    from mslice.plan import home_pose, part_outline
+    from mslice.motion.loops import PrintSettingsForMotion, plan_moves
+    from mslice.plan.compile import home_pose, part_outline
 
     ring = shapely.Point(0, 0).buffer(400, quad_segs=256).difference(shapely.Point(0, 0).buffer(380, quad_segs=256))
     walls = walls_of(ring, layers=1, walls=2)
@@ -282,7 +282,7 @@ def test_robots_take_sectors_in_the_order_they_stand_round_the_part():
 def test_a_wait_asked_for_by_backtracking_is_kept_and_blames_no_robot():
     """Backtracking asks a block to wait at least 30 s; with the other robot far away and already still, the
     block waits just that (not refused for want of a robot to wait for), and no robot is named as the cause."""
-    from mslice.schedule import _delay, _Robot
+    from mslice.fleet.schedule import _delay, _Robot
 
     limits = Limits.from_profile(PROTOTYPE)
     east = Drive(0, np.array([-900.0, 0.0]), 0.0, 100.0, 0.5 * math.pi, KIN.reach, 5.0)
@@ -340,7 +340,7 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     """On the sword, three or four robots running their arcs together cross each other's way even at the best
     junctions the partition finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
     tries that rescue a greedy search gone astray are skipped, and two robots share the blade."""
-    from mslice.plan import pattern_params
+    from mslice.plan.compile import pattern_params
 
     outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
     walls = walls_of(outer.difference(outer.buffer(-2.0, join_style="mitre")), layers=2)

@@ -14,7 +14,7 @@ from typing import BinaryIO, Callable, Sequence
 import numpy as np
 
 from .pattern import Track, dots_on_floor
-from .projector import Homography
+from .homography import Homography
 
 Progress = Callable[[str, int, int], None]
 

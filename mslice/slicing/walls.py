@@ -16,7 +16,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .slicing import Layer
+from .layers import Layer
 
 MITRE_LIMIT = 4.0
 """Inset corners are kept sharp up to this ratio of mitre length to offset distance."""

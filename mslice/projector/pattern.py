@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .projector import Homography
-from .timing import Trajectory
+from .homography import Homography
+from ..motion.timing import Trajectory
 
 
 def dot_layout(count: int, spacing: float) -> np.ndarray:

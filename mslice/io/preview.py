@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 
-from .walls import LayerWalls
+from ..slicing.walls import LayerWalls
 
 WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 
@@ -164,7 +164,7 @@ def _draw_polygons(ax, shape, **style) -> None:
 
 def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     """One layer of one robot: nozzle path, base path, and where it pivots and arcs around corners."""
-    from .timing import MOTIONS
+    from ..motion.timing import MOTIONS
 
     figure = _figure(10.0, 8.0)
     ax = figure.add_subplot()
@@ -242,7 +242,7 @@ MOTION_COLOURS = {"print": "#1f77b4", "travel": "#7f7f7f", "arc": "#2ca02c", "pi
 
 def fleet_timeline(trajectories, title: str) -> bytes:
     """What each robot does over the whole print: printing, travel, corner moves, waits, lifts."""
-    from .timing import MOTIONS
+    from ..motion.timing import MOTIONS
 
     figure = _figure(12.0, 1.2 + 0.8 * len(trajectories))
     ax = figure.add_subplot()

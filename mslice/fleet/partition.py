@@ -27,8 +27,8 @@ from typing import Callable, Sequence
 import numpy as np
 import shapely
 
-from .kinematics import DiffDriveArm
-from .walls import LayerWalls, Loop
+from ..robot.kinematics import DiffDriveArm
+from ..slicing.walls import LayerWalls, Loop
 
 CORNER_TURN = math.radians(12.0)
 """A vertex turning by more than this is a corner: junctions keep away from it."""

@@ -31,9 +31,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import MsliceError
+from ..errors import MsliceError
 from .moves import Lift, Move, PrintArc, PrintLine
-from .walls import LayerWalls, Loop
+from ..slicing.walls import LayerWalls, Loop
 
 GAP = 0.75
 """Wall left out (bead widths) at the joint end of an edge's passes above a group's first layer, at a right angle."""

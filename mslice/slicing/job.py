@@ -12,15 +12,15 @@ from typing import Callable
 
 from shapely.geometry import Polygon
 
-from . import __version__
-from .errors import MsliceError
+from .. import __version__
+from ..errors import MsliceError
 from .bead import bead_area, filament_length
-from .gcode import GcodeStats, walls_gcode
-from .jobdir import FORMAT_VERSION, JOB_FORMAT, dumps_json, walls_document
+from ..io.gcode import GcodeStats, walls_gcode
+from ..io.jobdir import FORMAT_VERSION, JOB_FORMAT, dumps_json, walls_document
 from .mesh import Solid, place, repair
-from .meshio import MeshData
-from .profile import Profile
-from .slicing import slice_solid
+from ..io.meshfile import MeshData
+from ..profile import Profile
+from .layers import slice_solid
 from .walls import LayerWalls, SliceWarning, plan_walls
 
 Progress = Callable[[str, int, int], None]
@@ -100,7 +100,7 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
     gcode, stats = walls_gcode(job.walls, job.profile, source_name=job.source_name, source_sha256=job.source_sha256)
     files = {"walls.json": walls_document(job.walls, p.bead_width), "walls.gcode": gcode.encode("ascii")}
     if previews and job.walls:
-        from . import preview
+        from ..io import preview
 
         progress("drawing previews", 0, 3)
         title = job.source_name
@@ -125,12 +125,12 @@ WALL_SHAPING = ("print.bead_width", "print.layer_height", "print.first_layer_hei
 def plan_job_files(job: dict, walls, plan, profile: Profile, slice_files: dict[str, bytes], *, previews: bool = True,
                    preview_layer: int | None = None) -> dict[str, bytes]:
     """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated."""
-    from . import preview
-    from .gcode import robot_gcode
-    from .jobdir import schedule_csv, track_csv
-    from .checker import pair_gaps
-    from .pattern import robot_colour
-    from .plan import fleet_summary, robot_summary
+    from ..io import preview
+    from ..io.gcode import robot_gcode
+    from ..io.jobdir import schedule_csv, track_csv
+    from ..check.checker import pair_gaps
+    from ..projector.pattern import robot_colour
+    from ..plan.compile import fleet_summary, robot_summary
 
     files = {name: data for name, data in slice_files.items() if name != "job.json"}
     robots = []

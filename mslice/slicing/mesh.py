@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .errors import MsliceError
+from ..errors import MsliceError
 
 MAX_HOLE_FRACTION = 0.02
 """A hole is filled only if its patch is at most this fraction of the surface area."""

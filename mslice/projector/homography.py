@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MsliceError
-from .profile import ProjectorSettings
+from ..errors import MsliceError
+from ..profile import ProjectorSettings
 
 
 @dataclass(frozen=True, eq=False)

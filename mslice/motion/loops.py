@@ -44,14 +44,14 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point
 
-from .bead import bead_area
+from ..slicing.bead import bead_area
 from .edgepass import PassLayer, edge_pass_moves, pass_groups
-from .errors import MsliceError
-from .kinematics import DiffDriveArm
+from ..errors import MsliceError
+from ..robot.kinematics import DiffDriveArm
 from .moves import ArcAround, ArmTurn, Drive, Lift, Move, Pivot, PrintArc, PrintLine
-from .partition import Path, whole
-from .pattern import frame_to_floor
-from .walls import LayerWalls, Loop
+from ..fleet.partition import Path, whole
+from ..projector.pattern import frame_to_floor
+from ..slicing.walls import LayerWalls, Loop
 
 ANGLE_EPS = 1e-9
 

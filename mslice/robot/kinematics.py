@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MsliceError
-from .profile import RobotSettings
+from ..errors import MsliceError
+from ..profile import RobotSettings
 
 
 @dataclass(frozen=True)

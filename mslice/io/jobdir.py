@@ -24,11 +24,11 @@ from typing import Any, BinaryIO, Callable, Mapping, Sequence
 import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
 
-from .errors import MsliceError
-from .slicing import Layer
-from .pattern import Track
-from .timing import MOTIONS, Trajectory
-from .walls import LayerWalls, Loop
+from ..errors import MsliceError
+from ..slicing.layers import Layer
+from ..projector.pattern import Track
+from ..motion.timing import MOTIONS, Trajectory
+from ..slicing.walls import LayerWalls, Loop
 
 JOB_FORMAT = "mslice.job"
 WALLS_FORMAT = "mslice.walls"

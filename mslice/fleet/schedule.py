@@ -37,11 +37,11 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from .errors import MsliceError
-from .kinematics import DiffDriveArm
-from .motion import Block, Pose
-from .moves import Wait
-from .timing import TimedMoves, hold
+from ..errors import MsliceError
+from ..robot.kinematics import DiffDriveArm
+from ..motion.loops import Block, Pose
+from ..motion.moves import Wait
+from ..motion.timing import TimedMoves, hold
 
 SCAN_STEP = 0.25
 """Spacing (s) of the scheduler's look at the shared clock."""

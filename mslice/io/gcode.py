@@ -13,14 +13,14 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from . import __version__
-from .bead import bead_area
-from .moves import Pivot, PrintArc
-from .profile import Profile
-from .walls import LayerWalls
+from .. import __version__
+from ..slicing.bead import bead_area
+from ..motion.moves import Pivot, PrintArc
+from ..profile import Profile
+from ..slicing.walls import LayerWalls
 
 if TYPE_CHECKING:
-    from .plan import RobotPlan
+    from ..plan.compile import RobotPlan
 
 @dataclass(frozen=True)
 class GcodeStats:

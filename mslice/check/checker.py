@@ -37,12 +37,12 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from .bead import bead_area
-from .kinematics import DiffDriveArm
-from .pattern import Track, base_pose_at, dots_on_floor, pattern_pose
-from .projector import Homography
-from .timing import MOTIONS, Limits, Trajectory
-from .walls import LayerWalls
+from ..slicing.bead import bead_area
+from ..robot.kinematics import DiffDriveArm
+from ..projector.pattern import Track, base_pose_at, dots_on_floor, pattern_pose
+from ..projector.homography import Homography
+from ..motion.timing import MOTIONS, Limits, Trajectory
+from ..slicing.walls import LayerWalls
 
 NAMES = {
     1: "nozzle on the wall path",

@@ -27,9 +27,9 @@ from typing import Sequence
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as RuckigTrajectory
 
-from .errors import MsliceError
+from ..errors import MsliceError
 from .moves import Move, PrintLine, Wait
-from .profile import Profile
+from ..profile import Profile
 
 MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift", "sweep")
 

@@ -18,18 +18,18 @@ import numpy as np
 
 import shapely
 
-from .checker import CheckParams, CheckReport, PatternParams, check_plan, closest_approach, total_filament
-from .errors import MsliceError
-from .kinematics import DiffDriveArm, kinematics_for
-from .motion import Pose, PrintSettingsForMotion, loop_moves, plan_moves, sweep_left_out
-from .moves import Drive
-from .partition import FleetShape, Partition, TimeProfile, partition
-from .pattern import Track, dot_layout, frame_to_floor, pattern_track
-from .projector import homography_for
-from .profile import Profile
-from .schedule import AddedWait, Shapes, schedule
-from .timing import MOTIONS, Limits, TimedMoves, Trajectory, sample, time_moves
-from .walls import LayerWalls, Loop
+from ..check.checker import CheckParams, CheckReport, PatternParams, check_plan, closest_approach, total_filament
+from ..errors import MsliceError
+from ..robot.kinematics import DiffDriveArm, kinematics_for
+from ..motion.loops import Pose, PrintSettingsForMotion, loop_moves, plan_moves, sweep_left_out
+from ..motion.moves import Drive
+from ..fleet.partition import FleetShape, Partition, TimeProfile, partition
+from ..projector.pattern import Track, dot_layout, frame_to_floor, pattern_track
+from ..projector.homography import homography_for
+from ..profile import Profile
+from ..fleet.schedule import AddedWait, Shapes, schedule
+from ..motion.timing import MOTIONS, Limits, TimedMoves, Trajectory, sample, time_moves
+from ..slicing.walls import LayerWalls, Loop
 
 Progress = Callable[[str, int, int], None]
 

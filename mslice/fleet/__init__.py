@@ -1,0 +1,1 @@
+"""Several robots: partition of the walls, blocks of moves, the schedule."""

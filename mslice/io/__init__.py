@@ -1,0 +1,1 @@
+"""Files: the job directory, mesh files, schedules, G-code, job summary, previews."""

@@ -1,0 +1,1 @@
+"""One robot's motion: primitives, loops, corners, travel, edge passes, timing."""

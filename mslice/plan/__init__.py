@@ -1,0 +1,1 @@
+"""Compile: walls to a checked plan."""

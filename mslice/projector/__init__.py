@@ -1,0 +1,1 @@
+"""The projector: homography, servo patterns, video."""

@@ -1,0 +1,1 @@
+"""Slicing: mesh repair and placement, layers, walls, beads."""
