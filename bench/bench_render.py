@@ -23,10 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from mslice.projector.pattern import Track, robot_colour  # noqa: E402
-from mslice.plan.compile import pattern_params  # noqa: E402
 from mslice.profile import load_profile  # noqa: E402
-from mslice.projector.video import write_video  # noqa: E402
+from mslice.projector import Track, pattern_params, robot_colour, write_video  # noqa: E402
 
 TARGET = 10.0
 
@@ -50,7 +48,7 @@ def main() -> int:
     rate = profile.projector.frame_rate
     tracks = [circling(k, args.seconds, rate, pattern.homography) for k in (1, 2)]
     colours = [robot_colour(k, 2) for k in (1, 2)]
-    radius = 0.5 * pattern.dot_size / pattern.homography.pixel_size(pattern.resolution)[1]
+    radius = pattern.dot_radius_px
     with tempfile.TemporaryDirectory() as work:
         start = time.perf_counter()
         frames = write_video(str(Path(work) / "bench.mp4"), tracks, pattern.layout, pattern.homography, colours,

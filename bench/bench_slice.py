@@ -138,7 +138,7 @@ def prusa_perimeters(gcode: Path) -> dict:
 def hausdorff_by_layer(job: Path, prusa_gcode: Path) -> list[float]:
     import shapely
 
-    from mslice.io.jobdir import read_walls
+    from mslice.io import read_walls
 
     walls, _ = read_walls(job / "walls.json")
     theirs = prusa_perimeters(prusa_gcode)

@@ -135,10 +135,11 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     $ mslice slice examples/sword.stl
     $ mslice slice part.stl --walls 3 --seam rear --at 200,0 -o part.job
     """
-    from .slicing.job import slice_model, job_files
-    from .io.jobdir import write_job_dir
+    from .io.files import write_job_dir
+    from .io.jobdir import job_files
     from .io.meshfile import read_mesh
     from .profile import load_profile
+    from .slicing.job import slice_model
 
     at = _numbers(at_text, (2,), "X,Y in mm")
     angles = _numbers(rotate_text, (1, 3), "Z or X,Y,Z in degrees")
@@ -205,10 +206,12 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     \b
     $ mslice split examples/sword.job --robots 2
     """
-    from .slicing.job import WALL_SHAPING, plan_job_files
-    from .io.jobdir import SCHEDULE_RESOLUTION, quantize, read_job, write_job_dir
+    from .io.files import write_job_dir
+    from .io.jobdir import plan_job_files, read_job
+    from .io.schedules import SCHEDULE_RESOLUTION, quantize
     from .plan.compile import compile_plan
     from .profile import profile_from_dict
+    from .slicing.job import WALL_SHAPING
 
     progress = Progress(quiet)
     overrides = _parse_set(settings)
@@ -243,15 +246,18 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
 @click.option("-q", "--quiet", is_flag=True, help="Print only violations.")
 @reports_errors
 def check_command(jobdir, quiet):
-    """Verify the invariants of DESIGN.md on the plan stored in JOBDIR; exit 1 if any fails.
+    """Verify every invariant (docs/architecture.md) on the plan stored in JOBDIR; exit 1 if any fails.
 
     \b
     $ mslice check examples/sword.job
     """
     from .check.checker import check_plan
-    from .io.jobdir import SCHEDULE_RESOLUTION, read_job, read_schedule, read_track
-    from .plan.compile import check_params, declared_overlap, pattern_params
+    from .check.report import check_params
+    from .io.jobdir import read_job
+    from .io.schedules import SCHEDULE_RESOLUTION, read_schedule, read_track
+    from .io.summary import declared_overlap_of
     from .profile import profile_from_dict
+    from .projector.pattern import pattern_params
 
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
@@ -259,7 +265,7 @@ def check_command(jobdir, quiet):
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
     tracks = [read_track(jobdir / entry["pattern"]) for entry in job["robots"]]
-    overlap = declared_overlap(job.get("plan", {}))
+    overlap = declared_overlap_of(job.get("plan", {}))
     report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION, overlap), tracks,
                         pattern_params(profile))
     for violation in report.violations:
@@ -291,12 +297,13 @@ def pattern_command(jobdir, no_video, quiet):
 
 def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
-    from .check.checker import check_plan
-    from .io.jobdir import SCHEDULE_RESOLUTION, dumps_json, read_job, read_schedule, track_csv, write_file
-    from .projector.pattern import pattern_track, robot_colour
-    from .plan.compile import check_params, pattern_params
+    from .check.report import check_params
+    from .io.files import write_file
+    from .io.jobdir import pattern_job_files, read_job
+    from .io.schedules import SCHEDULE_RESOLUTION, read_schedule
+    from .io.summary import declared_overlap_of
+    from .plan.patterns import plan_patterns
     from .profile import profile_from_dict
-    from .projector.video import contact_sheet, video_writer
 
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
@@ -304,32 +311,16 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     progress("reading schedules", 0, 1)
     trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
-    pattern = pattern_params(profile)
-    makespan = max(t.duration for t in trajectories)
-    rate = profile.projector.frame_rate
-    tracks = [pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories]
     progress("checking the patterns", 0, 1)
-    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION), tracks, pattern)
-    if not report.ok:
-        raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: {report.violations[0]}")
-    colours = [robot_colour(entry["robot"], len(job["robots"])) for entry in job["robots"]]
-    radius = 0.5 * pattern.dot_size / pattern.homography.pixel_size(pattern.resolution)[1]
-    files = {}
-    for entry, track, colour in zip(job["robots"], tracks, colours):
-        files[entry["pattern"]] = track_csv(track)
-        entry["pattern_colour"] = list(colour)
-    files["pattern_contact.png"] = contact_sheet(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, radius)
-    if video:
-        files["pattern.mp4"] = video_writer(tracks, pattern.layout, pattern.homography, colours, pattern.resolution, rate,
-                                            radius, progress)
-    for name, data in files.items():
+    params = check_params(profile, bead, SCHEDULE_RESOLUTION, declared_overlap_of(job.get("plan", {})))
+    patterns = plan_patterns(trajectories, [entry["robot"] for entry in job["robots"]], walls, profile, params)
+    if not patterns.report.ok:
+        raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
+                          f"{patterns.report.violations[0]}")
+    for name, data in pattern_job_files(job, patterns, video=video, progress=progress).items():
         write_file(jobdir / name, data)
-    job["files"] = sorted(set(job.get("files", [])) | set(files))
-    job["pattern"] = {"frames": int(max(len(t.t) for t in tracks)), "frame_rate": rate,
-                      "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,
-                      "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
-    write_file(jobdir / "job.json", dumps_json(job))
-    progress.message(f"wrote patterns for {len(tracks)} robot(s) to {jobdir}: {job['pattern']['frames']} frames at {rate:g} Hz")
+    progress.message(f"wrote patterns for {len(patterns.tracks)} robot(s) to {jobdir}: {patterns.frames} frames at "
+                     f"{patterns.frame_rate:g} Hz")
 
 
 @main.group("projector")
@@ -379,26 +370,20 @@ def calib_pattern(profile_name, output, dots, seed, radius):
     \b
     $ mslice calib-pattern -o calibration --dots 10000 --seed 0
     """
-    import io
-
-    from matplotlib.image import imsave
-
-    from .io.jobdir import write_file
+    from .io.files import write_file
+    from .io.jobdir import calibration_files
     from .profile import load_profile
-    from .projector.homography import calibration_pattern, homography_for, render_dots
+    from .projector.calibration import calibration_pattern
+    from .projector.homography import homography_for
 
     if not radius > 0:
         raise click.BadParameter(f"must be positive, got {radius}", param_hint="--radius")
     profile = load_profile(profile_name)
     resolution = profile.projector.resolution
     pattern = calibration_pattern(homography_for(profile.projector), resolution, dots=dots, seed=seed, radius=radius)
-    buffer = io.BytesIO()
-    imsave(buffer, render_dots(pattern, resolution), format="png", metadata={"Software": "mslice"})
-    lines = ["dot,floor_x,floor_y,pixel_x,pixel_y,red,green,blue"]
-    lines += [f"{i},{fx:.4f},{fy:.4f},{u:.4f},{v:.4f},{r},{g},{b}"
-              for i, ((fx, fy), (u, v), (r, g, b)) in enumerate(zip(pattern.floor, pattern.pixels, pattern.colours.tolist()))]
-    write_file(output.with_name(output.name + ".csv"), ("\n".join(lines) + "\n").encode("ascii"))
-    write_file(output.with_name(output.name + ".png"), buffer.getvalue())
+    table, image = calibration_files(pattern, resolution)
+    write_file(output.with_name(output.name + ".csv"), table)
+    write_file(output.with_name(output.name + ".png"), image)
     click.echo(f"mslice: wrote {output}.png and {output}.csv: {dots} dots", err=True)
 
 

@@ -21,7 +21,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from .errors import MsliceError
+from .geometry import signed_area
 
 SEAM_MODES = ("aligned", "nearest", "rear", "random")
 CORNER_MODES = ("compensate", "fixed-arm")
@@ -273,7 +276,7 @@ def _resolve(tables: Sequence[tuple[str, Mapping[str, Any]]], overrides: Mapping
             raise MsliceError(f"command line: '{dotted}' is not section.key (sections: {', '.join(SECTIONS)})")
         values[section][key] = _validate("command line", section, key, raw)
     profile = Profile(name=name, description=description, **{s: SECTIONS[s](**values[s]) for s in SECTIONS})
-    _check_consistent(profile, origin if not overrides else f"{origin} with command-line overrides")
+    check_consistent(profile, origin if not overrides else f"{origin} with command-line overrides")
     return profile
 
 
@@ -358,11 +361,20 @@ def _coerce(where: str, kind: Any, raw: Any, unit: str) -> Any:
     raise TypeError(f"unsupported profile type {kind!r}")
 
 
-def _check_consistent(profile: Profile, origin: str) -> None:
-    """Relations between keys that no single range can express."""
+def check_consistent(profile: Profile, origin: str) -> None:
+    """Relations between keys that no single range can express; ``origin`` names where the profile came from."""
     p, r, pr = profile.print, profile.robot, profile.projector
     if p.layer_height > p.bead_width or p.first_layer_height > p.bead_width:
         raise MsliceError(f"{origin}: [print] layer heights must not exceed bead_width ({p.bead_width:g} mm)")
+    if p.edge_passes > 1:
+        if p.edge_passes % 2 == 0:
+            raise MsliceError(f"{origin}: [print] edge_passes = {p.edge_passes}: must be odd, so that an edge's last pass "
+                              "ends where the next edge starts")
+        conflict = ("print.overprint_length = 0" if p.overprint_length > 0 else None) or (
+            'robot.corner_mode = "compensate"' if r.corner_mode == "fixed-arm" else None)
+        if conflict:
+            raise MsliceError(f"{origin}: [print] edge_passes = {p.edge_passes}: {EDGE_PASSES_ALONE}; use {conflict}, "
+                              "or edge_passes = 1")
     if r.phi_min >= r.phi_max:
         raise MsliceError(f"{origin}: [robot] phi_min ({r.phi_min:g} rad) must be below phi_max ({r.phi_max:g} rad)")
     pivot = math.hypot(*r.arm_pivot)
@@ -377,9 +389,9 @@ def _check_consistent(profile: Profile, origin: str) -> None:
         raise MsliceError(f"{origin}: [projector] floor_corners needs 4 corners, got {len(pr.floor_corners)}")
     if any(v <= 0 for v in pr.resolution):
         raise MsliceError(f"{origin}: [projector] resolution must be positive, got {list(pr.resolution)}")
-    if _shoelace(pr.floor_corners) == 0.0:
+    if signed_area(np.asarray(pr.floor_corners, dtype=np.float64)) == 0.0:
         raise MsliceError(f"{origin}: [projector] floor_corners enclose no area")
 
 
-def _shoelace(points) -> float:
-    return 0.5 * sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(points, points[1:] + points[:1]))
+EDGE_PASSES_ALONE = "edge passes are planned for one robot, without overprint passes or fixed-arm sweeps"
+"""What edge passes need of the rest of the plan, for refusals."""

@@ -12,9 +12,9 @@ import trimesh
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from mslice.slicing.mesh import place, repair
+from mslice.slicing import place, repair
 from mslice.profile import load_profile
-from mslice.slicing.layers import slice_solid
+from mslice.slicing import slice_solid
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 

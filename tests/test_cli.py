@@ -18,9 +18,9 @@ import trimesh
 from click.testing import CliRunner
 from shapely.geometry import LinearRing
 
-from mslice.slicing.bead import bead_area
+from mslice.slicing import bead_area
 from mslice.cli import main
-from mslice.io.jobdir import read_walls
+from mslice.io import read_walls
 
 from conftest import EXAMPLES
 
@@ -329,6 +329,11 @@ def test_edge_passes_on_disk_are_checked_against_their_declared_gaps(cuboid_plan
     assert [g["layer"] for g in gaps] == [k for k in range(30) if k % 3]
     assert [g["left_out"] for g in gaps] == pytest.approx([2 * 4 * 0.75] * 20)
     assert run("check", job_dir).exit_code == 0
+    # The pattern stage checks the plan with the same declared gaps.
+    result = run("pattern", job_dir, "--no-video", "-q")
+    assert result.exit_code == 0, result.output
+    assert (job_dir / "pattern_contact.png").is_file()
+    job = json.loads((job_dir / "job.json").read_text())
     # Undeclared gaps are missing material: invariant 5 fails on disk.
     job["plan"]["edge_pass_gaps"] = []
     (job_dir / "job.json").write_text(json.dumps(job))
@@ -340,8 +345,10 @@ def test_edge_passes_refused_on_the_command_line_change_nothing(cuboid_plan):
     before = {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)}
     result = CliRunner().invoke(main, ["split", str(cuboid_plan), "--set", "print.edge_passes=2"])
     assert result.exit_code == 1
+    # Refused where the profile is resolved, naming where the value came from.
     assert result.stderr.strip().splitlines() == [
-        "mslice: error: [print] edge_passes = 2: must be odd, so that an edge's last pass ends where the next edge starts"]
+        f"mslice: error: {cuboid_plan / 'job.json'} with command-line overrides: [print] edge_passes = 2: must be odd, "
+        "so that an edge's last pass ends where the next edge starts"]
     assert {name: (cuboid_plan / name).read_bytes() for name in os.listdir(cuboid_plan)} == before
 
 
@@ -406,12 +413,12 @@ def test_pattern_video_and_contact_sheet(tmp_path):
 
 
 def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
-    import mslice.slicing.job
+    import mslice.io.jobdir
 
     def broken(*args, **kwargs):
         raise ValueError("something inside went wrong")
 
-    monkeypatch.setattr(mslice.slicing.job, "job_files", broken)
+    monkeypatch.setattr(mslice.io.jobdir, "job_files", broken)
     result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "x.job"), "-q"])
     assert result.exit_code == 2
     assert result.stderr.strip().splitlines() == [

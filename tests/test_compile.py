@@ -11,13 +11,13 @@ import shapely
 from hypothesis import HealthCheck, assume, given, settings
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
-from mslice.check.checker import design_filament, total_filament
+from mslice.check import design_filament, total_filament
 from mslice.errors import MsliceError
-from mslice.plan.compile import compile_plan
+from mslice.plan import compile_plan
 from mslice.profile import load_profile
-from mslice.slicing.layers import Layer
-from mslice.motion.timing import MOTIONS
-from mslice.slicing.walls import plan_walls
+from mslice.slicing import Layer
+from mslice.motion import MoveKind
+from mslice.slicing import plan_walls
 
 from conftest import star_parts
 
@@ -39,7 +39,7 @@ def compiled(walls, profile=PROTOTYPE, homes=((-700.0, -450.0, math.pi),)):
 
 
 def rows_of(traj, kind):
-    return traj.motion == MOTIONS.index(kind)
+    return traj.motion == MoveKind.from_label(kind)
 
 
 @pytest.fixture(scope="module")
@@ -51,9 +51,9 @@ def test_a_square_from_outside_is_four_arcs_around_the_corners(square_plan):
     plan = square_plan
     assert plan.report.ok, plan.report.violations[:3]
     robot = plan.robots[0]
-    moves = [m for m in robot.timed.moves if m.layer == 0 and m.kind in ("print", "arc", "pivot")]
-    assert [m.kind for m in moves].count("arc") == 4
-    assert [m.kind for m in moves].count("pivot") == 0
+    moves = [m for m in robot.timed.moves if m.layer == 0 and m.kind in (MoveKind.PRINT, MoveKind.ARC, MoveKind.PIVOT)]
+    assert [m.kind for m in moves].count(MoveKind.ARC) == 4
+    assert [m.kind for m in moves].count(MoveKind.PIVOT) == 0
     traj = robot.trajectory
     arcs = rows_of(traj, "arc")
     nozzle = np.column_stack([traj.nozzle_x[arcs], traj.nozzle_y[arcs]])
@@ -142,7 +142,7 @@ def fixed_arm_plan():
 
 
 def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan):
-    from mslice.plan.compile import robot_summary
+    from mslice.io.summary import robot_summary
 
     walls, plan = fixed_arm_plan
     assert plan.report.ok, plan.report.violations[:3]
@@ -178,7 +178,7 @@ def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan)
 
 
 def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):
-    from mslice.check.checker import check_plan
+    from mslice.check import check_plan
 
     walls, plan = fixed_arm_plan
     traj = plan.robots[0].trajectory
@@ -199,7 +199,7 @@ def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):
     # A sample at the middle of the arc marked as printing: it, and the ends of the two sweeps it splits the one
     # into, are off the wall path; the middle by reach * (1 - cos 45 deg) from the walls, less the tolerance.
     motion = traj.motion.copy()
-    motion[middle] = MOTIONS.index("print")
+    motion[middle] = MoveKind.PRINT
     off = [v for v in failing(dataclasses.replace(traj, motion=motion)) if "extruding off the designed wall path" in v]
     assert len(off) == 3
     assert max(float(v.split(" by ")[1].split()[0]) for v in off) == pytest.approx(REACH * (1 - math.sqrt(0.5)) - 0.05, abs=0.5)
@@ -284,7 +284,7 @@ def test_edge_passes_refuse_what_they_cannot_plan():
 
 
 def test_speed_planning_survives_lengths_where_ruckig_fails():
-    from mslice.motion.timing import rest_to_rest
+    from mslice.motion import rest_to_rest
 
     # ruckig 0.19 raises on exactly this length (two of its profile shapes meet there); the retry holds every limit.
     profile = rest_to_rest(0.4 + 4e-16, 5.0, 20.0, 200.0)
@@ -296,7 +296,7 @@ def test_speed_planning_survives_lengths_where_ruckig_fails():
 
 
 def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
-    from mslice.motion.moves import PrintLine
+    from mslice.motion import PrintLine
     from mslice.motion.timing import Limits, move_limits, plan_profile, rest_to_rest
 
     # 125 mm of wall along which the arm turns 45 deg towards a corner's bisector (the sword's guard has these):
@@ -327,10 +327,10 @@ def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
 
 
 def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
-    from mslice.robot.kinematics import kinematics_for
-    from mslice.motion.loops import Pose, PrintSettingsForMotion, travel_moves
-    from mslice.motion.moves import Pivot
-    from mslice.plan.compile import pattern_params
+    from mslice.robot import kinematics_for
+    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.motion import Pivot
+    from mslice.projector import pattern_params
 
     # At the top of a 0.8 m ring the base steps 9 mm inwards, to the next wall: a quarter turn either way to drive
     # the step, forwards or backwards. Facing down, the pattern 310 mm behind the base is above it, off the image.
@@ -354,10 +354,10 @@ def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
 
 
 def test_travel_to_the_neighbouring_wall_sidesteps_instead_of_facing_it():
-    from mslice.robot.kinematics import kinematics_for
-    from mslice.motion.loops import Pose, PrintSettingsForMotion, travel_moves
-    from mslice.motion.moves import Pivot
-    from mslice.motion.timing import Limits, time_moves
+    from mslice.robot import kinematics_for
+    from mslice.motion import Pose, PrintSettingsForMotion, travel_moves
+    from mslice.motion import Pivot
+    from mslice.motion import Limits, time_moves
 
     # The next pass along a wall one bead further in starts 1 mm to the side of the base, at the same heading:
     # facing it takes two quarter turns.
@@ -398,7 +398,7 @@ def test_travel_keeps_clear_of_printed_walls_and_lifts_the_nozzle():
 
 
 def test_the_checker_catches_planted_violations(square_plan):
-    from mslice.check.checker import check_plan
+    from mslice.check import check_plan
 
     traj = square_plan.robots[0].trajectory
     walls = walls_of(box(-50, -50, 50, 50), layers=2)
@@ -475,10 +475,10 @@ def test_a_round_wall_is_printed_as_arcs_without_stopping_at_every_vertex():
 
 
 def test_a_point_on_the_chord_does_not_break_an_arc():
-    from mslice.robot.kinematics import kinematics_for
-    from mslice.motion.loops import PrintSettingsForMotion, loop_moves
-    from mslice.motion.moves import PrintArc
-    from mslice.fleet.partition import Path
+    from mslice.robot import kinematics_for
+    from mslice.motion import PrintSettingsForMotion, loop_moves
+    from mslice.motion import PrintArc
+    from mslice.motion import Path
 
     # A round wall's quarter, its vertices 5 mm apart, with a seam point put on one of its chords (as the slicer
     # places seams): the arm need not stop there, the quarter is one fitted arc.
@@ -543,7 +543,7 @@ def test_corner_overprint_passes_are_declared_and_skip_marked_points():
     plan = compiled(walls, profile)
     assert plan.report.ok, plan.report.violations[:3]
     robot = plan.robots[0]
-    passes = [m for m in robot.timed.moves if m.kind == "overprint"]
+    passes = [m for m in robot.timed.moves if m.kind == MoveKind.OVERPRINT]
     # Four corners, one marked as a point: three corners, two back-and-forth passes of 10 mm each.
     assert len(passes) == 3 * 2 * 2
     assert sum(m.length for m in passes) == pytest.approx(3 * 2 * 2 * 10.0)
@@ -552,7 +552,7 @@ def test_corner_overprint_passes_are_declared_and_skip_marked_points():
     assert (traj.v[over] < -1e-6).any() and (traj.v[over] > 1e-6).any()  # the base backs up and comes forward
     bead = (W - 0.4) * 0.4 + math.pi * 0.04
     filament = math.pi * 1.75**2 / 4
-    assert total_filament([traj], motion="overprint") == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
+    assert total_filament([traj], motion=MoveKind.OVERPRINT) == pytest.approx(120.0 * 0.5 * bead / filament, rel=1e-3)
     assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75), rel=1e-3)
 
 
@@ -585,7 +585,7 @@ def test_pressure_advance_leads_the_feed_and_keeps_the_total():
 
 def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
     """A synthetic schedule: a robot driving straight from x0 to x1 at height y, arm across its heading."""
-    from mslice.motion.timing import Trajectory
+    from mslice.motion import Trajectory
 
     t = np.arange(0.0, seconds + dt / 2, dt)
     n = len(t)
@@ -595,13 +595,13 @@ def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
     zeros = np.zeros(n)
     return Trajectory(t=t, x=x, y=np.full(n, y), theta=np.full(n, theta), v=np.full(n, (x1 - x0) / seconds), omega=zeros,
                       phi=phi, z=np.full(n, 5.0), nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1], feed=zeros,
-                      extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, MOTIONS.index("travel"), dtype=np.int8),
+                      extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, MoveKind.TRAVEL, dtype=np.int8),
                       move=np.zeros(n, dtype=np.int64))
 
 
 def test_the_checker_finds_robots_that_come_too_close():
-    from mslice.check.checker import check_plan
-    from mslice.plan.compile import check_params
+    from mslice.check import check_plan
+    from mslice.check import check_params
 
     params = check_params(PROTOTYPE, W)
     walls = walls_of(box(-50, -50, 50, 50))
@@ -619,9 +619,9 @@ def test_the_checker_finds_robots_that_come_too_close():
 
 @pytest.mark.parametrize("side", [1.0, -1.0])
 def test_an_open_path_ends_with_the_arm_turned_and_the_heading_steady(side):
-    from mslice.robot.kinematics import kinematics_for
-    from mslice.motion.loops import EXIT_TURN, PrintSettingsForMotion, loop_moves
-    from mslice.fleet.partition import Path
+    from mslice.robot import kinematics_for
+    from mslice.motion import EXIT_TURN, PrintSettingsForMotion, loop_moves
+    from mslice.motion import Path
 
     # A pass ending on a 30 mm stretch of wall (a sword's pommel face): the arm turns by EXIT_TURN there, the way
     # that lets the base run ahead; turned the other way the base all but stops and its heading swings round.

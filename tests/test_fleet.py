@@ -12,18 +12,19 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import MultiPolygon, box
 
-from mslice.check.checker import pair_gaps
+from mslice.check import pair_gaps
 from mslice.errors import MsliceError
-from mslice.robot.kinematics import kinematics_for
-from mslice.motion.loops import Block, Pose
-from mslice.motion.moves import Drive
-from mslice.fleet.partition import FleetShape, partition
-from mslice.plan.compile import compile_plan
+from mslice.robot import kinematics_for
+from mslice.fleet import Block
+from mslice.motion import Pose
+from mslice.motion import Drive, MoveKind
+from mslice.fleet import FleetShape, partition
+from mslice.plan import compile_plan
 from mslice.profile import load_profile
-from mslice.fleet.schedule import Shapes, schedule, step_order
-from mslice.slicing.layers import Layer
-from mslice.motion.timing import Limits, sample, time_moves
-from mslice.slicing.walls import plan_walls
+from mslice.fleet import Shapes, schedule, step_order
+from mslice.slicing import Layer
+from mslice.motion import Limits, sample, time_moves
+from mslice.slicing import plan_walls
 
 from conftest import star_parts
 
@@ -232,8 +233,9 @@ def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
     way from home suits. A pass onto the next wall in, a bead away, starts with the arm turned so that the base
     reaches it by a short drive along its heading, driving on forwards as well as backwards: not by a sidestep
     (a turn of a few degrees each way) or by turning to face it."""
-    from mslice.motion.loops import PrintSettingsForMotion, plan_moves
-    from mslice.plan.compile import home_pose, part_outline
+    from mslice.fleet import plan_moves
+    from mslice.motion import PrintSettingsForMotion
+    from mslice.plan import home_pose, part_outline
 
     ring = shapely.Point(0, 0).buffer(400, quad_segs=256).difference(shapely.Point(0, 0).buffer(380, quad_segs=256))
     walls = walls_of(ring, layers=1, walls=2)
@@ -248,7 +250,7 @@ def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
     limits = Limits.from_profile(PROTOTYPE)
     for r, robot_blocks in enumerate(blocks):
         paths = split.work[0][r]
-        hops = [b for b in robot_blocks[1:] if b.moves[0].kind == "lift" and any(m.extruding for m in b.moves)]
+        hops = [b for b in robot_blocks[1:] if b.moves[0].kind == MoveKind.LIFT and any(m.extruding for m in b.moves)]
         assert len(paths) == 4 and len(hops) == 3
         times = []
         for hop, before, after in zip(hops, paths, paths[1:]):
@@ -282,17 +284,18 @@ def test_robots_take_sectors_in_the_order_they_stand_round_the_part():
 def test_a_wait_asked_for_by_backtracking_is_kept_and_blames_no_robot():
     """Backtracking asks a block to wait at least 30 s; with the other robot far away and already still, the
     block waits just that (not refused for want of a robot to wait for), and no robot is named as the cause."""
-    from mslice.fleet.schedule import _delay, _Robot
+    from mslice.fleet.separation import delay_for
+    from mslice.fleet.timeline import Timeline
 
     limits = Limits.from_profile(PROTOTYPE)
     east = Drive(0, np.array([-900.0, 0.0]), 0.0, 100.0, 0.5 * math.pi, KIN.reach, 5.0)
     still = Drive(0, np.array([0.0, 1500.0]), 0.0, 10.0, 0.5 * math.pi, KIN.reach, 5.0)
     homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, 1500.0, 0.0, 0.5 * math.pi, 5.0)]
     timed = [[time_moves((east,), limits)], [time_moves((still,), limits)]]
-    fleet = [_Robot(t, h) for t, h in zip(timed, homes)]
+    fleet = [Timeline(t, h) for t, h in zip(timed, homes)]
     fleet[1].place(0, 0.0)
     assert fleet[1].settled < 10.0
-    delay, other = _delay(0, timed[0][0], 0.0, fleet, Shapes(KIN, SAFETY), least=30.0)
+    delay, other = delay_for(0, timed[0][0], 0.0, fleet, Shapes(KIN, SAFETY), least=30.0)
     assert other == -1
     assert 30.0 <= delay <= 30.0 + 0.25
 
@@ -325,7 +328,7 @@ def test_four_robots_share_a_ring_in_step():
     starts = []
     for robot in plan.robots:
         moves, t = robot.timed.moves, np.concatenate([[0.0], np.cumsum([p.duration for p in robot.timed.profiles])])
-        starts.append([t[k] for k in range(1, len(moves)) if moves[k].extruding and moves[k - 1].kind == "lift"])
+        starts.append([t[k] for k in range(1, len(moves)) if moves[k].extruding and moves[k - 1].kind == MoveKind.LIFT])
     assert all(len(s) == 2 * len(walls) for s in starts)
     assert np.ptp(np.array(starts), axis=0).max() < 0.5
     assert plan.makespan < 0.35 * plan.single_robot_time
@@ -340,7 +343,7 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     """On the sword, three or four robots running their arcs together cross each other's way even at the best
     junctions the partition finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
     tries that rescue a greedy search gone astray are skipped, and two robots share the blade."""
-    from mslice.plan.compile import pattern_params
+    from mslice.projector import pattern_params
 
     outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
     walls = walls_of(outer.difference(outer.buffer(-2.0, join_style="mitre")), layers=2)

@@ -11,8 +11,8 @@ import trimesh
 from shapely.geometry import box
 
 from mslice.errors import MsliceError
-from mslice.slicing.mesh import place, repair
-from mslice.io.meshfile import read_mesh
+from mslice.slicing import place, repair
+from mslice.io import read_mesh
 
 from conftest import EXAMPLES
 

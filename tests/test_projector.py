@@ -10,7 +10,7 @@ from matplotlib.image import imread
 from mslice.cli import main
 from mslice.errors import MsliceError
 from mslice.profile import load_profile
-from mslice.projector.homography import Homography, calibration_pattern, fit_homography, homography_for
+from mslice.projector import Homography, calibration_pattern, fit_homography, homography_for
 
 RESOLUTION = (800, 600)
 
@@ -90,9 +90,9 @@ def test_calibration_pattern_is_seeded():
 def _square_plan():
     import math
 
-    from mslice.plan.compile import compile_plan
-    from mslice.slicing.layers import Layer
-    from mslice.slicing.walls import plan_walls
+    from mslice.plan import compile_plan
+    from mslice.slicing import Layer
+    from mslice.slicing import plan_walls
     from shapely.geometry import MultiPolygon, box
 
     layer = Layer(index=0, z=0.4, height=0.4, outline=MultiPolygon([box(-50, -50, 50, 50)]))
@@ -102,7 +102,7 @@ def _square_plan():
 
 
 def test_pattern_track_follows_the_schedule_through_the_homography():
-    from mslice.projector.pattern import base_pose_at, pattern_pose
+    from mslice.projector import base_pose_at, pattern_pose
 
     plan, _, profile = _square_plan()
     assert plan.report.ok, plan.report.violations[:3]
@@ -125,7 +125,7 @@ def test_pattern_track_follows_the_schedule_through_the_homography():
 def test_the_checker_catches_bad_patterns():
     import dataclasses
 
-    from mslice.check.checker import check_plan
+    from mslice.check import check_plan
 
     plan, walls, profile = _square_plan()
     robot = plan.robots[0]
@@ -137,7 +137,7 @@ def test_the_checker_catches_bad_patterns():
     shifted = dataclasses.replace(track, u=track.u + 1.0)
     assert any("off the schedule's pose" in v.detail for v in failing([shifted]))
     # A pattern far out beside the robot leaves the image when the robot nears the floor's edge.
-    from mslice.projector.pattern import pattern_track
+    from mslice.projector import pattern_track
 
     def moved(offset):
         pattern = dataclasses.replace(plan.pattern, offset=offset)

@@ -11,8 +11,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LinearRing, MultiPolygon, Polygon, box
 
-from mslice.slicing.layers import Layer
-from mslice.slicing.walls import plan_walls, wall_rings
+from mslice.slicing import Layer
+from mslice.slicing import plan_walls, wall_rings
 
 from conftest import extrude, l_shape, layers_of, square_with_hole_and_island
 

@@ -1,1 +1,16 @@
-"""Files: the job directory, mesh files, schedules, G-code, job summary, previews."""
+"""Files: reading mesh files and job directories, writing them whole or not at all.
+
+files (atomic writing, JSON), meshfile (STL, OBJ, PLY, 3MF), jobdir (what a job
+directory holds after each command), summary (job.json's content), schedules
+(the controller's CSV files), gcode (the only G-code writer), preview (the
+pictures).
+"""
+
+from .files import dumps_json, write_file, write_job_dir
+from .jobdir import calibration_files, job_files, pattern_job_files, plan_job_files, read_job, read_walls, walls_document
+from .meshfile import read_mesh
+from .schedules import SCHEDULE_RESOLUTION, quantize, read_schedule, read_track, schedule_csv, track_csv
+
+__all__ = ["dumps_json", "write_file", "write_job_dir", "calibration_files", "job_files", "pattern_job_files",
+           "plan_job_files", "read_job", "read_walls", "walls_document", "read_mesh", "SCHEDULE_RESOLUTION", "quantize",
+           "read_schedule", "read_track", "schedule_csv", "track_csv"]

@@ -1,110 +1,48 @@
-"""The job directory: writing it whole or not at all, and reading its walls back.
+"""The job directory: what it holds after each command, and reading it back.
 
-Formats (docs/job-format.md):
+Formats (docs/job-format.md, docs/plan-format.md):
 
-- ``job.json``: what was made, from what, with which resolved profile.
+- ``job.json``: what was made, from what, with which resolved profile
+  (:mod:`mslice.io.summary`).
 - ``walls.json``: every layer's outline and wall loops, so that later stages
   (``mslice split``) work from the sliced walls without slicing again.
+- per robot the schedule, pattern track and G-code, and the pictures.
 
-Only this module and the G-code and preview writers know what the files look
-like. Everything is written into a hidden temporary directory next to the
-target, which is renamed into place at the end, so an error never leaves a
-partial job behind.
+Only the io modules know what the files look like; :mod:`mslice.io.files`
+writes them whole or not at all.
 """
 
 from __future__ import annotations
 
+import io
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
-from typing import Any, BinaryIO, Callable, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
+from matplotlib.image import imsave
 from shapely.geometry import MultiPolygon, Polygon
 
+from ..check.separation import pair_gaps
 from ..errors import MsliceError
+from ..plan.compile import Plan, RobotPlan
+from ..plan.patterns import Patterns
+from ..profile import Profile
+from ..progress import Progress, quiet
+from ..projector.calibration import CalibrationPattern, render_dots
+from ..projector.pattern import robot_colour
+from ..projector.video import contact_sheet, video_writer
+from ..slicing.job import SliceJob
 from ..slicing.layers import Layer
-from ..projector.pattern import Track
-from ..motion.timing import MOTIONS, Trajectory
 from ..slicing.walls import LayerWalls, Loop
+from . import preview
+from .files import Content, dumps_json
+from .gcode import robot_gcode, walls_gcode
+from .schedules import schedule_csv, track_csv
+from .summary import FORMAT_VERSION, JOB_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
 
-JOB_FORMAT = "mslice.job"
 WALLS_FORMAT = "mslice.walls"
-FORMAT_VERSION = 1
-
-
-def dumps_json(data: Any) -> bytes:
-    """Stable, readable JSON: sorted keys, fixed indentation, trailing newline."""
-    return (json.dumps(data, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n").encode("utf-8")
-
-
-def write_job_dir(target: Path, files: Mapping[str, "bytes | Callable[[BinaryIO], None]"]) -> None:
-    """Replace ``target`` with a directory holding exactly ``files``, atomically.
-
-    A file's content is bytes, or a function that writes it to a binary file
-    (for schedules too large to hold as one string).
-
-    An existing ``target`` is replaced only if it is an mslice job directory
-    (it holds a ``job.json``); anything else is refused, never deleted.
-    """
-    target = Path(target)
-    if target.exists() and not (target / "job.json").is_file():
-        raise MsliceError(f"{target}: exists and is not an mslice job directory; refusing to replace it")
-    parent = target.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
-    except OSError as exc:
-        raise MsliceError(f"{target}: cannot create the job directory: {exc.strerror}") from None
-    retired = None
-    try:
-        for name, data in files.items():
-            with open(staging / name, "wb") as out:
-                if callable(data):
-                    data(out)
-                else:
-                    out.write(data)
-        os.chmod(staging, 0o755)
-        if target.exists():
-            retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
-            os.rmdir(retired)
-            target.rename(retired)
-        staging.rename(target)
-    except BaseException as exc:
-        shutil.rmtree(staging, ignore_errors=True)
-        if retired is not None and retired.exists() and not target.exists():
-            retired.rename(target)
-        if isinstance(exc, OSError):
-            raise MsliceError(f"{target}: cannot write the job directory: {exc.strerror}") from None
-        raise
-    if retired is not None:
-        shutil.rmtree(retired, ignore_errors=True)
-
-
-def write_file(path: Path, data: "bytes | Callable[[BinaryIO], None]") -> None:
-    """Write one file whole or not at all: into a temporary file beside it, then renamed.
-
-    ``data`` is the content, or a function that writes it to a binary file.
-    """
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(handle, "wb") as out:
-            if callable(data):
-                data(out)
-            else:
-                out.write(data)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException as exc:
-        if "temporary" in locals() and os.path.exists(temporary):
-            os.unlink(temporary)
-        if isinstance(exc, OSError):
-            raise MsliceError(f"{path}: cannot write: {exc.strerror}") from None
-        raise
+"""walls.json's ``format``."""
 
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
@@ -127,6 +65,7 @@ def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
 
 
 def _coords(points) -> list[list[float]]:
+    """Coordinates rounded to 1 nm, as lists for JSON."""
     return np.round(np.asarray(points, dtype=np.float64), 6).tolist()
 
 
@@ -169,77 +108,6 @@ def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
         raise MsliceError(f"{path}: malformed walls file ({type(exc).__name__}: {exc})") from None
 
 
-SCHEDULE_COLUMNS = (
-    ("t", 6), ("x", 5), ("y", 5), ("theta", 7), ("v", 5), ("omega", 7), ("phi", 7), ("z", 5),
-    ("nozzle_x", 5), ("nozzle_y", 5), ("feed", 6),
-)
-"""Numeric schedule columns and the decimals each is written with."""
-
-
-SCHEDULE_RESOLUTION = {name: 10.0**-digits for name, digits in SCHEDULE_COLUMNS}
-"""Rounding step of each written column, for the checker."""
-
-
-def quantize(traj: Trajectory) -> Trajectory:
-    """Round the trajectory to the precision of its schedule file, so that checks see what is written.
-
-    Rounds the arrays in place (a long schedule is too large to copy) and returns the same trajectory.
-    """
-    for name, digits in SCHEDULE_COLUMNS:
-        column = getattr(traj, name)
-        np.round(column, digits, out=column)
-        column += 0.0
-    return traj
-
-
-def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
-    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock.
-
-    Returned as a writer that formats the rows in blocks, so that a schedule
-    of millions of rows never sits in memory as text.
-    """
-    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
-    fmt = ",".join(f"%.{digits}f" for _, digits in SCHEDULE_COLUMNS) + ",%d,%d,%s"
-
-    def write(out: BinaryIO, block: int = 65536) -> None:
-        out.write((",".join(names) + "\n").encode("ascii"))
-        for start in range(0, len(traj.t), block):
-            rows = slice(start, start + block)
-            columns = [(np.round(getattr(traj, name)[rows], digits) + 0.0).tolist() for name, digits in SCHEDULE_COLUMNS]
-            columns += [traj.extruding[rows].tolist(), traj.layer[rows].tolist(), [MOTIONS[m] for m in traj.motion[rows].tolist()]]
-            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
-
-    return write
-
-
-def read_schedule(path: Path) -> Trajectory:
-    """Read ``robotN.schedule.csv`` back (for ``mslice check``)."""
-    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
-    try:
-        with open(path, encoding="ascii") as f:
-            header = f.readline().strip().split(",")
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MsliceError(f"{path}: cannot read: {exc}") from None
-    if header != names:
-        raise MsliceError(f"{path}: not an mslice schedule (header {','.join(header[:4])}...)")
-    count = len(SCHEDULE_COLUMNS)
-    try:
-        numbers = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(count + 2), ndmin=2)
-        kinds = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[count + 2], dtype=str, ndmin=1)
-        motion = np.array([MOTIONS.index(k) for k in kinds], dtype=np.int8) if len(kinds) else np.zeros(0, np.int8)
-    except ValueError as exc:
-        raise MsliceError(f"{path}: malformed schedule ({exc})") from None
-    if len(numbers) == 0:
-        raise MsliceError(f"{path}: the schedule has no rows")
-    extruding = numbers[:, count].astype(np.int8)
-    layer = numbers[:, count + 1].astype(np.int64)
-    rows = numbers
-    columns = {name: numbers[:, i] for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
-    return Trajectory(extruding=extruding, layer=layer, motion=motion, move=np.zeros(len(rows), dtype=np.int64), **columns)
-
-
 def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[str, bytes]]:
     """A job directory's ``job.json``, its walls, bead width, and the bytes of the files slicing wrote."""
     jobdir = Path(jobdir)
@@ -255,36 +123,121 @@ def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[st
     return job, walls, bead, kept
 
 
-TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u", 4), ("v", 4), ("angle", 7))
-"""Pattern track columns and their decimals."""
+def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None = None,
+              progress: Progress = quiet) -> dict[str, bytes]:
+    """The files of the job directory, by name."""
+    p = job.profile.print
+    progress("writing G-code", 0, 1)
+    gcode, stats = walls_gcode(job.walls, job.profile, source_name=job.source_name, source_sha256=job.source_sha256)
+    files = {"walls.json": walls_document(job.walls, p.bead_width), "walls.gcode": gcode.encode("ascii")}
+    if previews and job.walls:
+        progress("drawing previews", 0, 3)
+        title = job.source_name
+        index = _preview_index(job.walls, preview_layer)
+        files["preview_top.png"] = preview.top_view(job.walls, title)
+        progress("drawing previews", 1, 3)
+        files["preview_angle.png"] = preview.angle_view(job.walls, title)
+        progress("drawing previews", 2, 3)
+        files["preview_layer.png"] = preview.layer_view(job.walls[index], p.bead_width, title)
+        progress("drawing previews", 3, 3)
+    files["job.json"] = dumps_json(job_report(job, stats, sorted(files)))
+    return files
 
 
-def track_csv(track: Track) -> Callable[[BinaryIO], None]:
-    """``robotN.pattern.csv``: a header row, then one row per projector frame."""
-    fmt = ",".join("%d" if digits == 0 else f"%.{digits}f" for _, digits in TRACK_COLUMNS)
-
-    def write(out: BinaryIO, block: int = 65536) -> None:
-        out.write((",".join(name for name, _ in TRACK_COLUMNS) + "\n").encode("ascii"))
-        for start in range(0, len(track.t), block):
-            rows = slice(start, start + block)
-            columns = [(np.round(getattr(track, name)[rows], digits) + 0.0).tolist() if digits else
-                       getattr(track, name)[rows].tolist() for name, digits in TRACK_COLUMNS]
-            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
-
-    return write
+def _preview_index(walls, preview_layer: int | None) -> int:
+    """The position of the layer the previews draw: ``preview_layer``, or the middle one."""
+    index = len(walls) // 2 if preview_layer is None else preview_layer
+    if not 0 <= index < len(walls):
+        raise MsliceError(f"preview layer {index} does not exist: the job has layers 0 to {len(walls) - 1}")
+    return index
 
 
-def read_track(path: Path) -> Track:
-    """Read ``robotN.pattern.csv`` back."""
-    names = [name for name, _ in TRACK_COLUMNS]
-    try:
-        with open(path, encoding="ascii") as f:
-            header = f.readline().strip().split(",")
-        if header != names:
-            raise MsliceError(f"{path}: not an mslice pattern track")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise MsliceError(f"{path}: cannot read the pattern track: {exc}") from None
-    return Track(*(data[:, i].astype(np.int64) if i == 0 else data[:, i] for i in range(len(names))))
+def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: dict[str, bytes], *,
+                   previews: bool = True, preview_layer: int | None = None) -> dict[str, Content]:
+    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated."""
+    files = {name: data for name, data in slice_files.items() if name != "job.json"}
+    index = _preview_index(walls, preview_layer)
+    title = job["source"]["file"]
+    robots = [_robot_files(files, robot, len(plan.robots), walls[index] if previews else None, profile, title)
+              for robot in plan.robots]
+    fleet = fleet_summary(plan)
+    if previews:
+        _fleet_previews(files, plan, walls[index], title)
+    fleet["previews"] = sorted(name for name in ("fleet_layer.png", "fleet_timeline.png", "separation.png") if name in files)
+    updated = dict(job)
+    updated["slice_files"] = job.get("slice_files", job.get("files", []))
+    updated["profile"] = profile_entry(profile)
+    updated["robots"] = robots
+    updated["plan"] = {
+        "robot_count": len(plan.robots),
+        "makespan": round(plan.makespan, 3),
+        **fleet,
+        "sample_rate": profile.robot.sample_rate,
+        "frame_rate": profile.projector.frame_rate,
+        "check": plan.report.summary(),
+    }
+    updated["files"] = sorted(set(files) | {"job.json"})
+    files["job.json"] = dumps_json(updated)
+    return files
+
+
+def _robot_files(files: dict, robot: RobotPlan, robots: int, lw: LayerWalls | None, profile: Profile, title: str) -> dict:
+    """Add one robot's schedule, pattern track, G-code and (given the layer ``lw`` to draw) previews to ``files``;
+    its entry in job.json."""
+    name = f"robot{robot.robot}"
+    entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
+             "pattern": f"{name}.pattern.csv", "pattern_colour": list(robot_colour(robot.robot, robots)),
+             **robot_summary(robot, profile)}
+    files[entry["schedule"]] = schedule_csv(robot.trajectory)
+    files[entry["pattern"]] = track_csv(robot.track)
+    files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
+    if lw is not None:
+        entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
+        files[entry["previews"][0]] = preview.robot_layer_view(robot.trajectory, lw, robot.robot, title)
+        files[entry["previews"][1]] = preview.robot_timeline(robot.trajectory, lw.layer.index, robot.robot, title)
+    return entry
+
+
+def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str) -> None:
+    """Add the layer by robot, the timeline and (several robots) the separation pictures to ``files``."""
+    trajectories = [r.trajectory for r in plan.robots]
+    colours = [robot_colour(r.robot, len(plan.robots)) for r in plan.robots]
+    files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, lw, plan.partition.junctions, colours, title)
+    files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
+    if len(plan.robots) > 1:
+        pairs = {(a.robot, b.robot): pair_gaps(a.trajectory, b.trajectory, plan.params.kinematics)
+                 for i, a in enumerate(plan.robots) for b in plan.robots[i + 1:]}
+        files["separation.png"] = preview.separation_view(pairs, plan.params.safety_distance, title)
+
+
+def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: Progress = quiet) -> dict[str, Content]:
+    """The files ``mslice pattern`` writes into a planned job: every robot's pattern track, the contact sheet, the
+    video if asked for, and job.json updated (``job`` is changed to match)."""
+    pattern = patterns.pattern
+    files: dict[str, Content] = {}
+    for entry, track, colour in zip(job["robots"], patterns.tracks, patterns.colours):
+        files[entry["pattern"]] = track_csv(track)
+        entry["pattern_colour"] = list(colour)
+    radius = pattern.dot_radius_px
+    files["pattern_contact.png"] = contact_sheet(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
+                                                 pattern.resolution, radius)
+    if video:
+        files["pattern.mp4"] = video_writer(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
+                                            pattern.resolution, patterns.frame_rate, radius, progress)
+    job["files"] = sorted(set(job.get("files", [])) | set(files))
+    job["pattern"] = {"frames": patterns.frames, "frame_rate": patterns.frame_rate,
+                      "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,
+                      "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
+    files["job.json"] = dumps_json(job)
+    return files
+
+
+def calibration_files(pattern: CalibrationPattern, resolution: tuple[int, int]) -> tuple[bytes, bytes]:
+    """The calibration pattern as ``PREFIX.csv`` (where every dot is, on the floor and in pixels, and its colour)
+    and ``PREFIX.png`` (the image to project)."""
+    buffer = io.BytesIO()
+    imsave(buffer, render_dots(pattern, resolution), format="png", metadata={"Software": "mslice"})
+    lines = ["dot,floor_x,floor_y,pixel_x,pixel_y,red,green,blue"]
+    lines += [f"{i},{fx:.4f},{fy:.4f},{u:.4f},{v:.4f},{r},{g},{b}"
+              for i, ((fx, fy), (u, v), (r, g, b)) in enumerate(zip(pattern.floor, pattern.pixels, pattern.colours.tolist()))]
+    return ("\n".join(lines) + "\n").encode("ascii"), buffer.getvalue()

@@ -2,36 +2,23 @@
 
 This is the input half of the I/O layer: it reads bytes and parses them, and
 says clearly when a file is not what it claims to be. Repairs and checks of
-the geometry belong to :mod:`mslice.mesh`.
+the geometry belong to :mod:`mslice.slicing.mesh`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import MsliceError
+from ..slicing.mesh import MeshData
 
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".3mf": "3mf"}
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attributes", "<u2")])
-
-
-@dataclass(frozen=True, eq=False)
-class MeshData:
-    """Triangles as read from a file, before any repair.
-
-    vertices : (n, 3) float32 (binary STL) or float64, the file's own coordinates
-    faces : (m, 3) int64 indices into ``vertices``
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    sha256: str
 
 
 def read_mesh(path: str | Path) -> MeshData:

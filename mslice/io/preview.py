@@ -24,6 +24,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 
+from ..geometry import closed
+from ..motion.moves import MoveKind
 from ..slicing.walls import LayerWalls
 
 WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
@@ -41,10 +43,6 @@ def _png(figure: Figure) -> bytes:
     return buffer.getvalue()
 
 
-def _closed(points: np.ndarray) -> np.ndarray:
-    return np.vstack([points, points[:1]])
-
-
 def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
     """All wall loops from above, coloured by layer height."""
     figure = _figure()
@@ -52,7 +50,7 @@ def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
     segments, heights = [], []
     for lw in walls:
         for loop in lw.loops:
-            segments.append(_closed(loop.points))
+            segments.append(closed(loop.points))
             heights.append(lw.layer.z)
     if segments:
         lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=0.6)
@@ -80,7 +78,7 @@ def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radi
     for lw in walls:
         z = lw.layer.z * stretch
         for loop in lw.loops:
-            p = _closed(loop.points)
+            p = closed(loop.points)
             u = p[:, 0] * ca - p[:, 1] * sa
             depth = p[:, 0] * sa + p[:, 1] * ca
             v = depth * se + z * ce
@@ -111,7 +109,7 @@ def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
     seams = np.asarray([loop.seam for loop in lw.loops]) if lw.loops else np.empty((0, 2))
     for loop in lw.loops:
         colour = WALL_COLOURS[loop.wall % len(WALL_COLOURS)]
-        p = _closed(loop.points)
+        p = closed(loop.points)
         whole.plot(p[:, 0], p[:, 1], color=colour, linewidth=1.0)
         bead = shapely.buffer(shapely.linearrings(loop.points), 0.5 * bead_width)
         _draw_polygons(close, bead, facecolor=colour, alpha=0.35, edgecolor="none")
@@ -164,8 +162,6 @@ def _draw_polygons(ax, shape, **style) -> None:
 
 def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     """One layer of one robot: nozzle path, base path, and where it pivots and arcs around corners."""
-    from ..motion.timing import MOTIONS
-
     figure = _figure(10.0, 8.0)
     ax = figure.add_subplot()
     _draw_outline(ax, lw)
@@ -175,18 +171,18 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     # A layer printed in pieces (edge passes) is drawn in pieces, not joined across the time between.
     apart = np.flatnonzero(np.diff(rows) > 1) + 1
     ax.plot(np.insert(x, apart, np.nan), np.insert(y, apart, np.nan), color="#ff7f0e", linewidth=0.8, label="base centre")
-    printing = motion == MOTIONS.index("print")
+    printing = motion == MoveKind.PRINT
     ax.plot(np.where(printing, nx, np.nan), np.where(printing, ny, np.nan), color="#1f77b4", linewidth=1.2, label="nozzle, printing")
-    sweeping = motion == MOTIONS.index("sweep")
+    sweeping = motion == MoveKind.SWEEP
     if sweeping.any():
         ax.plot(np.where(sweeping, nx, np.nan), np.where(sweeping, ny, np.nan), color="#8c564b", linewidth=1.2,
                 label="nozzle, fixed-arm sweep")
-    for kind, colour, marker in (("arc", "#2ca02c", "."), ("pivot", "#d62728", "o"), ("overprint", "#9467bd", "s"),
-                                 ("sweep", "#8c564b", "D")):
-        where = motion == MOTIONS.index(kind)
+    for kind, colour, marker in ((MoveKind.ARC, "#2ca02c", "."), (MoveKind.PIVOT, "#d62728", "o"),
+                                 (MoveKind.OVERPRINT, "#9467bd", "s"), (MoveKind.SWEEP, "#8c564b", "D")):
+        where = motion == kind
         if where.any():
-            ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == "arc" else 4, linestyle="none",
-                    label=f"base during {kind}")
+            ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == MoveKind.ARC else 4,
+                    linestyle="none", label=f"base during {kind.label}")
     _floor_axes(ax)
     ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
     return _png(figure)
@@ -236,14 +232,13 @@ def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: st
     return _png(figure)
 
 
-MOTION_COLOURS = {"print": "#1f77b4", "travel": "#7f7f7f", "arc": "#2ca02c", "pivot": "#d62728",
-                  "overprint": "#9467bd", "wait": "#ffbf00", "lift": "#17becf", "sweep": "#8c564b"}
+MOTION_COLOURS = {MoveKind.PRINT: "#1f77b4", MoveKind.TRAVEL: "#7f7f7f", MoveKind.ARC: "#2ca02c",
+                  MoveKind.PIVOT: "#d62728", MoveKind.OVERPRINT: "#9467bd", MoveKind.WAIT: "#ffbf00",
+                  MoveKind.LIFT: "#17becf", MoveKind.SWEEP: "#8c564b"}
 
 
 def fleet_timeline(trajectories, title: str) -> bytes:
     """What each robot does over the whole print: printing, travel, corner moves, waits, lifts."""
-    from ..motion.timing import MOTIONS
-
     figure = _figure(12.0, 1.2 + 0.8 * len(trajectories))
     ax = figure.add_subplot()
     labelled = set()
@@ -253,11 +248,11 @@ def fleet_timeline(trajectories, title: str) -> bytes:
         change = np.flatnonzero(np.diff(traj.motion)) + 1
         starts = np.concatenate([[0], change])
         ends = np.concatenate([change, [len(traj.t) - 1]])
-        for code, kind in enumerate(MOTIONS):
-            runs = [(traj.t[a] / 3600, (traj.t[b] - traj.t[a]) / 3600) for a, b in zip(starts, ends) if traj.motion[a] == code]
+        for kind in MoveKind:
+            runs = [(traj.t[a] / 3600, (traj.t[b] - traj.t[a]) / 3600) for a, b in zip(starts, ends) if traj.motion[a] == kind]
             if runs:
                 ax.broken_barh(runs, (robot - 0.4, 0.8), facecolors=MOTION_COLOURS[kind], linewidth=0,
-                               label=None if kind in labelled else kind)
+                               label=None if kind in labelled else kind.label)
                 labelled.add(kind)
     ax.legend(loc="upper center", ncol=len(labelled), fontsize="small", bbox_to_anchor=(0.5, 1.25))
     ax.set_yticks(range(1, len(trajectories) + 1), [f"robot {r}" for r in range(1, len(trajectories) + 1)])

@@ -1,1 +1,22 @@
-"""One robot's motion: primitives, loops, corners, travel, edge passes, timing."""
+"""One robot's motion: from the paths it prints to timed moves on the shared clock.
+
+moves (the primitives and their kinds) <- lines, arcs, corners (pieces of a
+path) <- loops (a whole path, and reaching it); travel (between paths, through
+free floor); edgepass (edges printed over several layers); footprint (the
+floor printed so far); timing (jerk-limited speed planning and sampling).
+"""
+
+from .edgepass import PassLayer, edge_pass_moves, pass_groups
+from .footprint import Footprint, material_outline
+from .loops import EXIT_TURN, loop_moves, reach_and_print
+from .moves import (ArcAround, ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose, PrintArc, PrintLine, Wait, entry_pose,
+                    pose_after, pose_at)
+from .path import Path, PrintSettingsForMotion, whole
+from .timing import Limits, TimedMoves, Trajectory, plan_profile, rest_to_rest, sample, state_at, time_moves
+from .travel import free_path, park_moves, travel_moves
+
+__all__ = ["PassLayer", "edge_pass_moves", "pass_groups", "Footprint", "material_outline", "EXIT_TURN", "loop_moves",
+           "reach_and_print", "ArcAround", "ArmTurn", "Drive", "Lift", "Move", "MoveKind", "Pivot", "Pose", "PrintArc",
+           "PrintLine", "Wait", "entry_pose", "pose_after", "pose_at", "Path", "PrintSettingsForMotion", "whole",
+           "Limits", "TimedMoves", "Trajectory", "plan_profile", "rest_to_rest", "sample", "state_at", "time_moves",
+           "free_path", "park_moves", "travel_moves"]

@@ -31,12 +31,18 @@ from typing import Sequence
 
 import numpy as np
 
+from ..constants import SAME_POINT, SHORTEST_PIECE
 from ..errors import MsliceError
-from .moves import Lift, Move, PrintArc, PrintLine
+from ..geometry import wrap_angle
 from ..slicing.walls import LayerWalls, Loop
+from .moves import Lift, Move, MoveKind, PrintArc, PrintLine
 
 GAP = 0.75
 """Wall left out (bead widths) at the joint end of an edge's passes above a group's first layer, at a right angle."""
+
+GAP_SINE_FLOOR = 1e-3
+"""Least sine of the corner angle the gap is divided by: an edge that doubles back on itself leaves out at most a
+thousand times GAP, and the edge-length check refuses it."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,7 @@ def edge_pass_moves(body: Sequence[Move], layers: Sequence[PassLayer], bead_widt
     for i, run in enumerate(runs):
         head, tail = (gap_before if i == 0 else 0.0), gaps_after[i]
         length = sum(m.length for m in run)
-        if head + tail >= length - 1e-6:
+        if head + tail >= length - SHORTEST_PIECE:
             x, y = _nozzle(run[0], 0.0)
             raise MsliceError(
                 f"layer {base.index} at ({x:.1f}, {y:.1f}) mm: edge passes need the {length:.2f} mm edge from there to "
@@ -125,9 +131,9 @@ def _tangents(run: Sequence[Move]) -> tuple[float, float]:
 def _gap(arriving: float, leaving: float, bead_width: float) -> float:
     """Wall left out at the end of the passes that arrive along ``arriving`` at a vertex the next edge leaves along
     ``leaving``: the nozzle on the next edge stays more than half a bead from where they end."""
-    turn = abs((leaving - arriving + math.pi) % (2 * math.pi) - math.pi)
+    turn = abs(wrap_angle(leaving - arriving))
     # Past a right angle the next edge runs back beside this one: the gap grows as it closes in.
-    return GAP * bead_width / (max(math.sin(turn), 1e-3) if turn > math.pi / 2 else 1.0)
+    return GAP * bead_width / (max(math.sin(turn), GAP_SINE_FLOOR) if turn > math.pi / 2 else 1.0)
 
 
 def _cut(run: Sequence[Move], head: float, tail: float) -> tuple[list[Move], list[Move], list[Move]]:
@@ -143,9 +149,9 @@ def _split(run: Sequence[Move], at: float) -> tuple[list[Move], list[Move]]:
     after: list[Move] = []
     done = 0.0
     for move in run:
-        if done + move.length <= at + 1e-9:
+        if done + move.length <= at + SAME_POINT:
             before.append(move)
-        elif done >= at - 1e-9:
+        elif done >= at - SAME_POINT:
             after.append(move)
         else:
             one, two = _split_move(move, at - done)
@@ -187,7 +193,7 @@ def _on(move: Move, layer: PassLayer) -> Move:
 
 def _as_travel(move: Move, layer: PassLayer) -> Move:
     """The nozzle along the same stretch of wall without printing, at the layer's height."""
-    return dataclasses.replace(move, layer=layer.index, z=layer.z, feed_per_mm=0.0, kind="travel", extruding=False)
+    return dataclasses.replace(move, layer=layer.index, z=layer.z, feed_per_mm=0.0, kind=MoveKind.TRAVEL, extruding=False)
 
 
 def _lift(after: Move, layer: int, z0: float, z1: float) -> Lift:
@@ -219,4 +225,4 @@ def _same_loop(a: Loop, b: Loop) -> bool:
     if a.hole != b.hole or a.points.shape != b.points.shape:
         return False
     seam = int(np.argmin(np.linalg.norm(b.points - a.points[0], axis=1)))
-    return bool(np.allclose(np.roll(b.points, -seam, axis=0), a.points, rtol=0.0, atol=1e-9))
+    return bool(np.allclose(np.roll(b.points, -seam, axis=0), a.points, rtol=0.0, atol=SAME_POINT))

@@ -2,10 +2,10 @@
 
 A move says where the base, the arm and the nozzle are for every u in
 [0, length], and how fast each of them moves per unit of u (its rates).
-Timing (how u runs in time) is decided later, by :mod:`mslice.timing`, so
+Timing (how u runs in time) is decided later, by :mod:`mslice.motion.timing`, so
 that one speed planner serves every primitive.
 
-Primitives (DESIGN.md, kinematic redundancy):
+Primitives (docs/architecture.md, kinematic redundancy):
 
 - ``PrintLine``: the nozzle runs along a straight piece of wall, extruding,
   while the arm direction alpha stays fixed (the base drives parallel to the
@@ -21,14 +21,62 @@ Primitives (DESIGN.md, kinematic redundancy):
 - ``Drive``: the base drives straight with the arm fixed (travel, nozzle lifted).
 - ``Lift``: only z moves (and the filament is retracted or primed).
 - ``Wait``: the robot holds still (for another robot, or for the layer below).
+
+Each move has a kind (:class:`MoveKind`): what the schedule's ``motion``
+column says the robot is doing.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
+
+from ..constants import HEADING_GRID, RATE_FLOOR, RATE_STEP, SAME_POINT
+
+
+class MoveKind(enum.IntEnum):
+    """What a move does, as the schedule's ``motion`` column names it; the value is its code in a trajectory."""
+
+    PRINT = 0
+    TRAVEL = 1
+    ARC = 2
+    PIVOT = 3
+    OVERPRINT = 4
+    WAIT = 5
+    LIFT = 6
+    SWEEP = 7
+
+    @property
+    def label(self) -> str:
+        """The name in files: ``print``, ``travel``, ``arc``, ``pivot``, ``overprint``, ``wait``, ``lift``, ``sweep``."""
+        return self.name.lower()
+
+    @classmethod
+    def from_label(cls, label: str) -> "MoveKind":
+        """The kind a file names; ValueError for a name that is none."""
+        try:
+            return cls[label.upper()]
+        except KeyError:
+            raise ValueError(f"unknown motion '{label}'") from None
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Base pose, arm angle and nozzle height: the robot's configuration between moves."""
+
+    x: float
+    y: float
+    theta: float
+    phi: float
+    z: float
+
+    @property
+    def base(self) -> np.ndarray:
+        return np.array([self.x, self.y])
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,12 +126,12 @@ class PrintLine:
     z: float
     feed_per_mm: float
     theta_hint: float
-    kind: str = "print"
+    kind: MoveKind = MoveKind.PRINT
     extruding: bool = True
     _grid: tuple = field(default=(), repr=False)
 
     def __post_init__(self):
-        u = np.linspace(0.0, self.length, 257)
+        u = np.linspace(0.0, self.length, HEADING_GRID)
         raw = self._base_direction_raw(u)
         # The heading follows the base's path; it may drive backwards through a cusp, so unwrap modulo pi.
         theta = np.unwrap(raw, period=math.pi)
@@ -122,9 +170,9 @@ class PrintLine:
         theta = self._theta(u)
         b = self._base_velocity(u)
         v = b[:, 0] * np.cos(theta) + b[:, 1] * np.sin(theta)
-        eps = 1e-4 * max(self.length, 1e-6)
+        eps = RATE_STEP * max(self.length, SAME_POINT)
         lo, hi = np.clip(u - eps, 0, self.length), np.clip(u + eps, 0, self.length)
-        omega = (self._theta(hi) - self._theta(lo)) / np.maximum(hi - lo, 1e-12)
+        omega = (self._theta(hi) - self._theta(lo)) / np.maximum(hi - lo, RATE_FLOOR)
         alpha_rate = (self.alpha1 - self.alpha0) / self.length
         return Rates(v, omega, alpha_rate - omega, np.zeros(n), np.ones(n), _const(self.feed_per_mm, n))
 
@@ -152,7 +200,7 @@ class PrintArc:
     z: float
     feed_per_mm: float
     theta0: float
-    kind: str = "print"
+    kind: MoveKind = MoveKind.PRINT
     extruding: bool = True
 
     @property
@@ -202,7 +250,7 @@ class ArcAround:
     reach: float
     z: float
     theta0: float
-    kind: str = "arc"
+    kind: MoveKind = MoveKind.ARC
     extruding: bool = False
 
     @property
@@ -248,7 +296,7 @@ class Pivot:
     reach: float
     z: float
     compensate: bool
-    kind: str = "pivot"
+    kind: MoveKind = MoveKind.PIVOT
     extruding: bool = False
     feed_per_mm: float = 0.0
 
@@ -287,7 +335,7 @@ class Drive:
     phi: float
     reach: float
     z: float
-    kind: str = "travel"
+    kind: MoveKind = MoveKind.TRAVEL
     extruding: bool = False
 
     @property
@@ -320,7 +368,7 @@ class Lift:
     z0: float
     z1: float
     filament: float
-    kind: str = "lift"
+    kind: MoveKind = MoveKind.LIFT
     extruding: bool = False
 
     @property
@@ -353,7 +401,7 @@ class ArmTurn:
     turn: float
     reach: float
     z: float
-    kind: str = "travel"
+    kind: MoveKind = MoveKind.TRAVEL
     extruding: bool = False
 
     @property
@@ -385,7 +433,7 @@ class Wait:
     reach: float
     z: float
     duration: float
-    kind: str = "wait"
+    kind: MoveKind = MoveKind.WAIT
     extruding: bool = False
 
     @property
@@ -404,3 +452,19 @@ class Wait:
 
 
 Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn | Wait
+
+
+def pose_at(move: Move, u: float) -> Pose:
+    """The configuration ``move`` puts the robot in at ``u`` along it."""
+    s = move.state(np.array([u]))
+    return Pose(float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
+
+
+def pose_after(move: Move) -> Pose:
+    """The configuration a move ends in."""
+    return pose_at(move, move.length)
+
+
+def entry_pose(moves: Sequence[Move]) -> Pose:
+    """The configuration a list of moves starts from."""
+    return pose_at(moves[0], 0.0)

@@ -27,11 +27,11 @@ from typing import Sequence
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as RuckigTrajectory
 
+from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROFILE_CHECK_STEP, RATE_FLOOR, RATE_GRID,
+                         SEGMENT_GRID, SLOWDOWN, SLOWDOWN_TRIES)
 from ..errors import MsliceError
-from .moves import Move, PrintLine, Wait
 from ..profile import Profile
-
-MOTIONS = ("print", "travel", "arc", "pivot", "overprint", "wait", "lift", "sweep")
+from .moves import Move, PrintLine, Wait
 
 
 @dataclass(frozen=True)
@@ -150,7 +150,7 @@ def _segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
     """A rest-to-rest profile over segments of ``move``, each as fast as its own stretch allows (see module)."""
     count = int(min(MAX_SEGMENTS, max(1, math.ceil(move.length / SEGMENT_LENGTH))))
     cuts = np.linspace(0.0, move.length, count + 1)
-    grid = cuts[:-1, None] + np.diff(cuts)[:, None] * np.linspace(0.0, 1.0, 9)[None, :]
+    grid = cuts[:-1, None] + np.diff(cuts)[:, None] * np.linspace(0.0, 1.0, SEGMENT_GRID)[None, :]
     bounds = np.column_stack(_span_limits(move, limits, grid, scale))
     lengths = np.diff(cuts)
     speeds = np.zeros(count + 1)
@@ -194,12 +194,12 @@ def _reachable(v0: float, length: float, a_max: float, j_max: float) -> float:
 
 
 def _limit(value: float, rate: np.ndarray) -> np.ndarray:
-    return np.where(rate > 1e-12, value / np.maximum(rate, 1e-300), np.inf)
+    return np.where(rate > RATE_FLOOR, value / np.maximum(rate, DIVISOR_FLOOR), np.inf)
 
 
 def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
     """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
-    grid = np.linspace(0.0, move.length, 33) if isinstance(move, PrintLine) else np.zeros(1)
+    grid = np.linspace(0.0, move.length, RATE_GRID) if isinstance(move, PrintLine) else np.zeros(1)
     v, a, j = _span_limits(move, limits, grid[None, :], scale)
     return float(v[0]), float(a[0]), float(j[0])
 
@@ -227,7 +227,7 @@ def _span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.
 
 def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
     """Whether a profile over a move with varying rates breaks a speed or acceleration limit, on a fine grid."""
-    tau = np.linspace(0.0, profile.duration, max(401, int(profile.duration / 0.005) + 1))
+    tau = np.linspace(0.0, profile.duration, max(PROFILE_CHECK_POINTS, int(profile.duration / PROFILE_CHECK_STEP) + 1))
     u, du, _ = profile.at(tau)
     r = move.rates(u)
     v, w, arm = r.v * du, r.omega * du, r.phi * du
@@ -240,8 +240,7 @@ def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
     ]
     if len(tau) > 2:
         checks += [(np.abs(np.diff(v, 2)) / dt**2, limits.max_jerk), (np.abs(np.diff(w, 2)) / dt**2, limits.max_angular_jerk)]
-    # A little margin: the schedule's own samples fall elsewhere than this grid's.
-    return any(float(values.max(initial=0.0)) > 0.97 * limit for values, limit in checks)
+    return any(float(values.max(initial=0.0)) > LIMIT_MARGIN * limit for values, limit in checks)
 
 
 def hold(duration: float) -> Profile1D:
@@ -255,11 +254,11 @@ def plan_profile(move: Move, limits: Limits) -> Profile1D:
         return hold(move.duration)
     varying = isinstance(move, PrintLine) and move.alpha0 != move.alpha1
     scale = 1.0
-    for _ in range(12):
+    for _ in range(SLOWDOWN_TRIES):
         profile = _segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
         if not varying or not _violates(move, profile, limits):
             return profile
-        scale *= 0.8
+        scale *= SLOWDOWN
     raise MsliceError(f"layer {move.layer}: no speed keeps the limits on a print line starting at "
                       f"({move.start[0]:.1f}, {move.start[1]:.1f}) mm")
 
@@ -268,8 +267,8 @@ def plan_profile(move: Move, limits: Limits) -> Profile1D:
 class Trajectory:
     """One robot's motion sampled on the shared clock; every field an (n,) array.
 
-    ``motion`` holds indices into :data:`MOTIONS`; ``move`` the index of the
-    move each sample belongs to.
+    ``motion`` holds :class:`~mslice.motion.moves.MoveKind` codes; ``move``
+    the index of the move each sample belongs to.
     """
 
     t: np.ndarray
@@ -347,5 +346,5 @@ def state_at(timed: TimedMoves, t: np.ndarray, pressure_advance: float = 0.0) ->
         columns["feed"][rows] = rates.feed * (du + pressure_advance * ddu if move.extruding else du)
         extruding[rows] = 1 if move.extruding else 0
         layer[rows] = move.layer
-        motion[rows] = MOTIONS.index(move.kind)
+        motion[rows] = move.kind
     return Trajectory(t=t, extruding=extruding, layer=layer, motion=motion, move=index, **columns)

@@ -1,4 +1,4 @@
-"""The projector: floor millimetres to projector pixels through a homography, and the calibration pattern.
+"""The projector's mapping: floor millimetres to projector pixels through a homography.
 
 The homography comes from the profile, either as a 3x3 matrix or from the
 floor positions of the image's four corners (top-left, top-right,
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import CORNER_FIT, HOMOGRAPHY_RANK, PIXEL_SIZE_GRID, SINGULAR
 from ..errors import MsliceError
 from ..profile import ProjectorSettings
 
@@ -38,7 +39,7 @@ class Homography:
     def pixel_size(self, resolution: tuple[int, int]) -> tuple[float, float, float]:
         """Floor size (mm) of one pixel's side: smallest, mean and largest over the image."""
         w, h = resolution
-        u, v = np.meshgrid(np.linspace(0.5, w - 0.5, 9), np.linspace(0.5, h - 0.5, 9))
+        u, v = np.meshgrid(np.linspace(0.5, w - 0.5, PIXEL_SIZE_GRID), np.linspace(0.5, h - 0.5, PIXEL_SIZE_GRID))
         centres = np.column_stack([u.ravel(), v.ravel()])
         right = self.to_floor(centres + [1.0, 0.0]) - self.to_floor(centres)
         down = self.to_floor(centres + [0.0, 1.0]) - self.to_floor(centres)
@@ -61,12 +62,12 @@ def fit_homography(floor_corners, resolution: tuple[int, int]) -> Homography:
         rows.append([0, 0, 0, x, y, 1, -v * x, -v * y, -v])
     a = np.array(rows)
     _, s, vt = np.linalg.svd(a)
-    if s[-2] < 1e-9 * s[0]:
+    if s[-2] < HOMOGRAPHY_RANK * s[0]:
         raise MsliceError("the four floor corners do not define a projection (three of them lie on one line)")
     matrix = vt[-1].reshape(3, 3)
     matrix = matrix / matrix[2, 2]
     mapped = Homography(matrix).to_pixels(floor)
-    if not np.allclose(mapped, image, atol=1e-6 * max(w, h)):
+    if not np.allclose(mapped, image, atol=CORNER_FIT * max(w, h)):
         raise MsliceError("the four floor corners do not define a projection")
     _check_orientation(floor)
     return Homography(matrix)
@@ -87,53 +88,7 @@ def homography_for(projector: ProjectorSettings) -> Homography:
         matrix = np.asarray(projector.homography, dtype=np.float64)
         if matrix.shape != (3, 3):
             raise MsliceError(f"[projector] homography must be 3 rows of 3 numbers, got shape {matrix.shape}")
-        if abs(np.linalg.det(matrix)) < 1e-12:
+        if abs(np.linalg.det(matrix)) < SINGULAR:
             raise MsliceError("[projector] homography is singular")
         return Homography(matrix / matrix[2, 2] if matrix[2, 2] != 0 else matrix)
     return fit_homography(projector.floor_corners, projector.resolution)
-
-
-@dataclass(frozen=True, eq=False)
-class CalibrationPattern:
-    """Random coloured dots covering the projected floor: floor (n, 2) mm, pixels (n, 2), colours (n, 3) 0-255."""
-
-    floor: np.ndarray
-    pixels: np.ndarray
-    colours: np.ndarray
-    radius: float
-
-
-def calibration_pattern(homography: Homography, resolution: tuple[int, int], *, dots: int, seed: int,
-                        radius: float = 2.0) -> CalibrationPattern:
-    """``dots`` dots at uniformly random pixel positions, each a random saturated colour; seeded."""
-    if dots < 1:
-        raise MsliceError(f"--dots must be at least 1, got {dots}")
-    rng = np.random.default_rng(seed)
-    w, h = resolution
-    margin = radius + 1.0
-    pixels = np.column_stack([rng.uniform(margin, w - margin, dots), rng.uniform(margin, h - margin, dots)])
-    hue = rng.uniform(0.0, 1.0, dots)
-    colours = np.round(255 * _saturated(hue)).astype(np.uint8)
-    return CalibrationPattern(homography.to_floor(pixels), pixels, colours, radius)
-
-
-def _saturated(hue: np.ndarray) -> np.ndarray:
-    """Fully saturated, full-value RGB (0..1) for hues in [0, 1)."""
-    k = (np.array([5.0, 3.0, 1.0])[None, :] + 6.0 * hue[:, None]) % 6.0
-    return 1.0 - np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
-
-
-def render_dots(pattern: CalibrationPattern, resolution: tuple[int, int]) -> np.ndarray:
-    """The pattern as an image (height, width, 3) uint8 on black: each dot a filled disc."""
-    w, h = resolution
-    image = np.zeros((h, w, 3), dtype=np.uint8)
-    r = pattern.radius
-    span = int(np.ceil(r))
-    offsets = np.array([(dx, dy) for dy in range(-span - 1, span + 2) for dx in range(-span - 1, span + 2)])
-    for (u, v), colour in zip(pattern.pixels, pattern.colours):
-        cells = np.floor([u, v]).astype(int) + offsets
-        centres = cells + 0.5
-        inside = np.hypot(centres[:, 0] - u, centres[:, 1] - v) <= r
-        cells = cells[inside & (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)]
-        image[cells[:, 1], cells[:, 0]] = colour
-    return image

@@ -10,12 +10,16 @@ rate and mapped to pixels through the homography.
 from __future__ import annotations
 
 import colorsys
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from .homography import Homography
+from ..constants import FLOOR_GUARD
+from ..geometry import frame_to_floor
 from ..motion.timing import Trajectory
+from ..profile import Profile
+from .homography import Homography, homography_for
 
 
 def dot_layout(count: int, spacing: float) -> np.ndarray:
@@ -55,6 +59,10 @@ class Track:
     v: np.ndarray
     angle: np.ndarray
 
+    def part(self, rows: slice) -> "Track":
+        """The frames ``rows`` of the track."""
+        return Track(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
+
 
 def base_pose_at(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The schedule's base pose at times ``t``, linearly between its samples, held after its end."""
@@ -64,13 +72,12 @@ def base_pose_at(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def pattern_pose(x, y, theta, offset) -> tuple[np.ndarray, np.ndarray]:
     """Pattern centres (n, 2) on the floor for base poses; the pattern heading is the base heading."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.column_stack([x + c * offset[0] - s * offset[1], y + s * offset[0] + c * offset[1]]), theta
+    return frame_to_floor(x, y, theta, [offset])[:, 0], theta
 
 
 def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float) -> Track:
     """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan)."""
-    frames = np.arange(int(np.floor(duration * frame_rate + 1e-9)) + 1)
+    frames = np.arange(int(np.floor(duration * frame_rate + FLOOR_GUARD)) + 1)
     t = frames / frame_rate
     x, y, theta = base_pose_at(traj, t)
     centre, heading = pattern_pose(x, y, theta, offset)
@@ -86,10 +93,35 @@ def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
     return frame_to_floor(track.x, track.y, track.theta, layout)
 
 
-def frame_to_floor(x, y, theta, points) -> np.ndarray:
-    """Floor positions (poses, points, 2) of ``points`` (k, 2) given in a frame at each pose (x, y, theta)."""
-    x, y, theta = (np.asarray(a, dtype=np.float64).reshape(-1)[:, None] for a in (x, y, theta))
-    points = np.asarray(points, dtype=np.float64)
-    c, s = np.cos(theta), np.sin(theta)
-    return np.stack([x + c * points[None, :, 0] - s * points[None, :, 1],
-                     y + s * points[None, :, 0] + c * points[None, :, 1]], axis=-1)
+@dataclass(frozen=True, eq=False)
+class PatternParams:
+    """The projector and the servo pattern, in house units: what the pattern stage and invariant 7 need."""
+
+    homography: Homography
+    resolution: tuple[int, int]
+    layout: np.ndarray
+    offset: tuple[float, float]
+    dot_size: float
+
+    @property
+    def dots(self) -> np.ndarray:
+        """Dot centres (n, 2) in the robot frame (x forward)."""
+        return np.asarray(self.layout) + np.asarray(self.offset)[None, :]
+
+    def image_on_floor(self) -> np.ndarray:
+        """The floor corners (4, 2) of the projected image: top-left, top-right, bottom-right, bottom-left."""
+        width, height = self.resolution
+        return self.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
+
+    @property
+    def dot_radius_px(self) -> float:
+        """Half a dot's diameter in projector pixels, at the image's mean scale."""
+        return 0.5 * self.dot_size / self.homography.pixel_size(self.resolution)[1]
+
+
+def pattern_params(profile: Profile) -> PatternParams:
+    """The projector and servo pattern of a profile."""
+    pr = profile.projector
+    return PatternParams(homography=homography_for(pr), resolution=tuple(pr.resolution),
+                         layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
+                         dot_size=pr.pattern_dot_size)

@@ -13,10 +13,9 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
-from .pattern import Track, dots_on_floor
+from ..progress import Progress
 from .homography import Homography
-
-Progress = Callable[[str, int, int], None]
+from .pattern import Track, dots_on_floor
 
 
 def _stamp(radius: float) -> np.ndarray:
@@ -31,9 +30,7 @@ def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homogr
     """Pixel positions of every robot's dots for frames ``start`` to ``stop``: list of (frames, dots, 2)."""
     out = []
     for track in tracks:
-        rows = slice(start, stop)
-        part = Track(*(getattr(track, f)[rows] for f in ("frame", "t", "x", "y", "theta", "u", "v", "angle")))
-        floor = dots_on_floor(part, layout)
+        floor = dots_on_floor(track.part(slice(start, stop)), layout)
         out.append(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape))
     return out
 
@@ -109,7 +106,7 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
 
 def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
                  progress: Progress | None = None) -> Callable[[BinaryIO], None]:
-    """The video as a file writer for :func:`mslice.jobdir.write_job_dir` (ffmpeg writes to a path, so it goes via one)."""
+    """The video as a file writer for :func:`mslice.io.files.write_job_dir` (ffmpeg writes to a path, so it goes via one)."""
     import os
     import tempfile
 

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import SAME_POINT
 from ..errors import MsliceError
+from ..geometry import frame_to_floor, point_segment, segment_segment
 from ..profile import RobotSettings
 
 
@@ -34,17 +36,14 @@ class DiffDriveArm:
     phi_max: float
     arm_width: float = 0.0
 
+    def joint(self, x, y, theta) -> np.ndarray:
+        """Arm joint positions (n, 2) for base poses (arrays of n)."""
+        return frame_to_floor(x, y, theta, [self.pivot])[:, 0]
+
     def nozzle(self, x, y, theta, phi) -> np.ndarray:
         """Nozzle positions (n, 2) for base poses and arm angles (arrays of n)."""
-        x, y, theta, phi = (np.asarray(a, dtype=np.float64) for a in (x, y, theta, phi))
-        c, s = np.cos(theta), np.sin(theta)
-        px, py = self.pivot
-        return np.column_stack(
-            [
-                x + c * px - s * py + self.reach * np.cos(theta + phi),
-                y + s * px + c * py + self.reach * np.sin(theta + phi),
-            ]
-        )
+        alpha = np.asarray(theta, dtype=np.float64).reshape(-1) + np.asarray(phi, dtype=np.float64).reshape(-1)
+        return self.joint(x, y, theta) + self.reach * np.column_stack([np.cos(alpha), np.sin(alpha)])
 
     def base_for(self, nozzle, alpha) -> np.ndarray:
         """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm pointing along ``alpha`` (world, rad).
@@ -69,11 +68,7 @@ class DiffDriveArm:
         of half ``arm_width`` around this segment, these are the robot's shapes
         for checks between robots.
         """
-        x, y, theta = (np.asarray(a, dtype=np.float64) for a in (x, y, theta))
-        c, s = np.cos(theta), np.sin(theta)
-        px, py = self.pivot
-        joint = np.column_stack([x + c * px - s * py, y + s * px + c * py])
-        return joint, self.nozzle(x, y, theta, phi)
+        return self.joint(x, y, theta), self.nozzle(x, y, theta, phi)
 
     @property
     def keep_out(self) -> float:
@@ -100,28 +95,20 @@ class DiffDriveArm:
         return np.minimum(np.linalg.norm(points - centre, axis=1) - self.base_radius,
                           point_segment(points, joint, nozzle) - 0.5 * self.arm_width)
 
-
-def point_segment(p, a, b) -> np.ndarray:
-    """Distance from points p to segments ab, row by row."""
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
-
-
-def segment_segment(a, b, c, d) -> np.ndarray:
-    """Least distance between segments ab and cd, row by row (they cross: zero)."""
-    def orient(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    crossing = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
-    least = np.minimum.reduce([point_segment(a, c, d), point_segment(b, c, d), point_segment(c, a, b), point_segment(d, a, b)])
-    return np.where(crossing, 0.0, least)
+    def dots_gap(self, one, other, dots: np.ndarray, dot_radius: float) -> np.ndarray:
+        """How far robot ``one``'s pattern dots (discs of ``dot_radius`` at ``dots`` (k, 2) in its frame) stay off
+        robot ``other``'s shape, pose by pose: the least over the dots; negative where one covers it."""
+        x, y, theta, _ = one
+        count = len(dots)
+        floor = frame_to_floor(x, y, theta, dots).reshape(-1, 2)
+        pose = tuple(np.repeat(a, count) for a in other)
+        return self.body_distance(floor, pose).reshape(-1, count).min(axis=1) - dot_radius
 
 
 def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
     """The kinematics model the profile names."""
     if robot.kind == "diff-drive-arm":
-        if math.hypot(*robot.arm_pivot) > 1e-9:
+        if math.hypot(*robot.arm_pivot) > SAME_POINT:
             raise MsliceError(
                 f"[robot] arm_pivot {list(robot.arm_pivot)}: rotation compensation needs the arm joint on the base's "
                 "rotation centre ([0, 0]); an offset arm is not supported yet"

@@ -14,6 +14,8 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
+from ..constants import FLOOR_GUARD
+from ..geometry import signed_area
 from .mesh import Solid
 
 
@@ -43,7 +45,7 @@ def layer_tops(part_height: float, layer_height: float, first_layer_height: floa
     """
     if part_height <= 0.5 * first_layer_height:
         return np.array([first_layer_height]) if part_height > 0 else np.empty(0)
-    count = 1 + int(np.floor((part_height - first_layer_height) / layer_height + 0.5 - 1e-9))
+    count = 1 + int(np.floor((part_height - first_layer_height) / layer_height + 0.5 - FLOOR_GUARD))
     return first_layer_height + layer_height * np.arange(count, dtype=np.float64)
 
 
@@ -74,7 +76,7 @@ def _outline(section, tolerance: float) -> MultiPolygon:
         rings = [np.asarray(r, dtype=np.float64) for r in part.to_polygons() if len(r) >= 3]
         if not rings:
             continue
-        areas = [_ring_area(r) for r in rings]
+        areas = [signed_area(r) for r in rings]
         outer = int(np.argmax(areas))
         holes = [r for i, r in enumerate(rings) if i != outer]
         raw = Polygon(rings[outer], holes)
@@ -89,8 +91,3 @@ def _outline(section, tolerance: float) -> MultiPolygon:
                 islands.append(shapely.geometry.polygon.orient(piece, 1.0))
     islands.sort(key=lambda p: (round(p.bounds[1], 6), round(p.bounds[0], 6), -p.area))
     return MultiPolygon(islands)
-
-
-def _ring_area(ring: np.ndarray) -> float:
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

@@ -18,10 +18,25 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from ..constants import FLAT_VOLUME
 from ..errors import MsliceError
 
 MAX_HOLE_FRACTION = 0.02
 """A hole is filled only if its patch is at most this fraction of the surface area."""
+
+
+@dataclass(frozen=True, eq=False)
+class MeshData:
+    """Triangles as read from a file, before any repair.
+
+    vertices : (n, 3) float32 (binary STL) or float64, the file's own coordinates
+    faces : (m, 3) int64 indices into ``vertices``
+    sha256 : digest of the file's bytes
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    sha256: str
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,7 +95,7 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
 
     volume = solid.volume()
     scale = float(np.ptp(vertices, axis=0).max())
-    if abs(volume) <= 1e-9 * scale**3:
+    if abs(volume) <= FLAT_VOLUME * scale**3:
         raise MsliceError("the surface encloses no volume (flat or folded onto itself)")
     if volume < 0:
         faces = faces[:, ::-1].copy()

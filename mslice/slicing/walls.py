@@ -16,6 +16,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from ..constants import AREA_FLOOR, DIVISOR_FLOOR, SAME_POINT
+from ..geometry import cumulative, point_at, ring_length, signed_area, vertex_turns
 from .layers import Layer
 
 MITRE_LIMIT = 4.0
@@ -23,6 +25,10 @@ MITRE_LIMIT = 4.0
 
 CORNER_ANGLE = np.radians(30.0)
 """A vertex turning by more than this is a corner where an aligned seam may hide."""
+
+MIDDLE_WEIGHT = 1e-6
+"""Of equally rear-most corners the seam takes the one nearest the middle in x: mm of rear given up per mm nearer,
+small enough never to outweigh a real difference in y."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,8 +48,7 @@ class Loop:
 
     @property
     def length(self) -> float:
-        closed = np.vstack([self.points, self.points[:1]])
-        return float(np.linalg.norm(np.diff(closed, axis=0), axis=1).sum())
+        return ring_length(self.points)
 
     @property
     def seam(self) -> np.ndarray:
@@ -132,24 +137,19 @@ def _inset(shape, distance: float):
 def _polygons(region) -> Iterable[Polygon]:
     """The pieces of an inset region with real area, in a fixed order."""
     pieces = [g for g in getattr(region, "geoms", [region]) if isinstance(g, Polygon) and not g.is_empty]
-    return sorted((p for p in pieces if p.area > 1e-6), key=lambda p: (round(p.bounds[1], 6), round(p.bounds[0], 6)))
+    return sorted((p for p in pieces if p.area > AREA_FLOOR), key=lambda p: (round(p.bounds[1], 6), round(p.bounds[0], 6)))
 
 
 def _ring(ring, *, ccw: bool) -> np.ndarray:
     points = np.asarray(ring.coords, dtype=np.float64)[:-1]
-    if (_signed_area(points) > 0) != ccw:
+    if (signed_area(points) > 0) != ccw:
         points = points[::-1]
     return _drop_duplicates(points)
 
 
 def _drop_duplicates(points: np.ndarray) -> np.ndarray:
     step = np.linalg.norm(points - np.roll(points, 1, axis=0), axis=1)
-    return points[step > 1e-9] if (step <= 1e-9).any() else points
-
-
-def _signed_area(points: np.ndarray) -> float:
-    x, y = points[:, 0], points[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    return points[step > SAME_POINT] if (step <= SAME_POINT).any() else points
 
 
 def _thin_features(layer: int, outline: Polygon, region, bead_width: float) -> list[SliceWarning]:
@@ -201,7 +201,7 @@ def _seam_base(mode, ring, wall, hole, layer, serial, seed, previous, position) 
         return _project(ring, position)[0]
     if mode == "random":
         rng = np.random.default_rng([seed, layer, serial])
-        return _point_at(ring, rng.uniform(0.0, _cumulative(ring)[-1]))
+        return point_at(ring, rng.uniform(0.0, cumulative(ring)[-1]))[0]
     if mode == "rear":
         return _rear(ring)
     if mode == "aligned":
@@ -225,23 +225,14 @@ def _best_corner(ring: np.ndarray, near: np.ndarray | None = None) -> np.ndarray
 
     Of equally sharp corners: the one nearest ``near`` (where the nozzle is), or else the rear-most.
     """
-    before = ring - np.roll(ring, 1, axis=0)
-    after = np.roll(ring, -1, axis=0) - ring
-    turn = np.arctan2(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0], np.einsum("ij,ij->i", before, after))
-    turn = np.round(turn, 6)
+    turn = np.round(vertex_turns(ring), 6)
     for score in (-turn, turn):
         if score.max() > CORNER_ANGLE:
             corners = ring[score == score.max()]
             if near is not None:
                 return corners[int(np.argmin(np.round(np.linalg.norm(corners - near, axis=1), 6)))]
-            return corners[int(np.argmax(corners[:, 1] - 1e-6 * np.abs(corners[:, 0] - corners[:, 0].mean())))]
+            return corners[int(np.argmax(corners[:, 1] - MIDDLE_WEIGHT * np.abs(corners[:, 0] - corners[:, 0].mean())))]
     return _rear(ring)
-
-
-def _cumulative(ring: np.ndarray) -> np.ndarray:
-    """Arc length at each vertex and, last, the full length: (n + 1,)."""
-    closed = np.vstack([ring, ring[:1]])
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
 
 
 def _project(ring: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
@@ -249,31 +240,24 @@ def _project(ring: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
     a = ring
     b = np.roll(ring, -1, axis=0)
     ab = b - a
-    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), DIVISOR_FLOOR)
     t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
     closest = a + t[:, None] * ab
     i = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
-    return closest[i], float(_cumulative(ring)[i] + t[i] * np.sqrt(denom[i]))
-
-
-def _point_at(ring: np.ndarray, s: float) -> np.ndarray:
-    cumulative = _cumulative(ring)
-    s = s % cumulative[-1]
-    closed = np.vstack([ring, ring[:1]])
-    return np.array([np.interp(s, cumulative, closed[:, 0]), np.interp(s, cumulative, closed[:, 1])])
+    return closest[i], float(cumulative(ring)[i] + t[i] * np.sqrt(denom[i]))
 
 
 def _start_at(ring: np.ndarray, base: np.ndarray, advance: float) -> np.ndarray:
     """The ring re-started at the point ``advance`` mm along it from ``base`` (inserted if between vertices)."""
-    cumulative = _cumulative(ring)
-    s = (_project(ring, base)[1] + advance) % cumulative[-1]
-    i = int(np.searchsorted(cumulative, s, side="right") - 1)
+    along = cumulative(ring)
+    s = (_project(ring, base)[1] + advance) % along[-1]
+    i = int(np.searchsorted(along, s, side="right") - 1)
     i = min(i, len(ring) - 1)
-    seam = _point_at(ring, s)
-    if np.linalg.norm(seam - ring[i]) <= 1e-9:
+    seam = point_at(ring, s)[0]
+    if np.linalg.norm(seam - ring[i]) <= SAME_POINT:
         return np.roll(ring, -i, axis=0)
     nxt = (i + 1) % len(ring)
-    if np.linalg.norm(seam - ring[nxt]) <= 1e-9:
+    if np.linalg.norm(seam - ring[nxt]) <= SAME_POINT:
         return np.roll(ring, -nxt, axis=0)
     return np.vstack([seam, np.roll(ring, -(i + 1), axis=0)])
 

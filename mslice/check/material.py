@@ -1,0 +1,157 @@
+"""Invariants 2 and 8: no base comes near printed material, and no nozzle passes through it.
+
+Material is what the schedules extrude, in pieces of up to PIECE samples,
+each with when it was printed and how high it stands; a sample is measured
+against the pieces that exist at its instant (the part of a piece still
+being printed only up to that instant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+
+from ..constants import CHECK_SLACK
+from ..motion.timing import Trajectory
+from .report import CheckParams, Collector
+
+
+@dataclass(frozen=True, eq=False)
+class Material:
+    """Printed material as short pieces: geometry, when each piece started and finished, its top height."""
+
+    pieces: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    top: np.ndarray
+    tree: shapely.STRtree
+    segments: dict
+
+
+PIECE = 100
+"""Samples per material piece: coarse pieces first, exact sample segments where timing matters."""
+
+
+def printed_material(trajectories: Sequence[Trajectory]) -> Material:
+    """Everything the robots extrude, as pieces of nozzle path with when they were printed and how high."""
+    pieces, first, last, top, segments = [], [], [], [], {}
+    for traj in trajectories:
+        extruding = traj.extruding.astype(bool)
+        both = np.flatnonzero(extruding[1:] & extruding[:-1])
+        if len(both) == 0:
+            continue
+        # Runs of consecutive printed intervals, cut into pieces of at most PIECE intervals.
+        breaks = np.flatnonzero(np.diff(both) != 1) + 1
+        for run in np.split(both, breaks):
+            for start in range(0, len(run), PIECE):
+                chunk = run[start:start + PIECE]
+                rows = np.append(chunk, chunk[-1] + 1)
+                xy = np.column_stack([traj.nozzle_x[rows], traj.nozzle_y[rows]])
+                segments[len(pieces)] = (xy, traj.t[rows])
+                pieces.append(shapely.linestrings(xy) if len(xy) >= 2 else shapely.points(xy[0]))
+                first.append(traj.t[rows[1]])
+                last.append(traj.t[rows[-1]])
+                top.append(float(traj.z[rows].max()))
+    pieces_arr = np.array(pieces, dtype=object)
+    return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments)
+
+
+def _near_material(material: Material, x, y, t, distance):
+    """Pairs (sample, piece) where the piece is within ``distance`` of the point and some of it exists at t."""
+    if len(material.pieces) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+    points = shapely.points(x, y)
+    sample, piece = material.tree.query(points, predicate="dwithin", distance=distance)
+    exists = material.first[piece] <= t[sample]
+    sample, piece = sample[exists], piece[exists]
+    gap = shapely.distance(points[sample], material.pieces[piece])
+    # Where the piece was still being printed, measure only to what was already there.
+    partial = np.flatnonzero(material.last[piece] > t[sample])
+    for k in partial:
+        xy, times = material.segments[int(piece[k])]
+        done = np.flatnonzero(times[1:] <= t[sample[k]])
+        if len(done) == 0:
+            gap[k] = math.inf
+            continue
+        upto = xy[: done[-1] + 2]
+        gap[k] = shapely.distance(points[sample[k]], shapely.linestrings(upto))
+    keep = gap <= distance
+    return sample[keep], piece[keep], gap[keep]
+
+
+def check_clearance(out: Collector, robot: int, traj: Trajectory, material: Material, params: CheckParams) -> None:
+    """Invariant 2: the base, grown by the clearance, keeps half a bead from material printed before that instant."""
+    kin = params.kinematics
+    need = kin.base_radius + kin.clearance + 0.5 * params.bead_width
+    rows = np.flatnonzero(_maybe_within(material, traj.x, traj.y, need))
+    sample, _, gap = _near_material(material, traj.x[rows], traj.y[rows], traj.t[rows], need - CHECK_SLACK)
+    mask = np.zeros(len(traj.t), dtype=bool)
+    excess = np.zeros(len(traj.t))
+    mask[rows[sample]] = True
+    np.maximum.at(excess, rows[sample], need - gap)
+    out.add(2, robot, traj, mask, excess, "mm", "base (with clearance) closer to printed walls than allowed")
+
+
+STRIDE = 16
+"""Samples per window of the coarse clearance pass."""
+
+
+def _maybe_within(material: Material, x, y, distance) -> np.ndarray:
+    """Samples that may come within ``distance`` of material at some time: all but the windows of STRIDE samples
+    whose first lies farther than that, plus how far the window spreads, from everything ever printed."""
+    n = len(x)
+    if len(material.pieces) == 0 or n == 0:
+        return np.zeros(n, dtype=bool)
+    windows = -(-n // STRIDE)
+    pad = windows * STRIDE - n
+    wx = np.concatenate([x, np.full(pad, x[-1])]).reshape(windows, STRIDE)
+    wy = np.concatenate([y, np.full(pad, y[-1])]).reshape(windows, STRIDE)
+    spread = np.hypot(wx - wx[:, :1], wy - wy[:, :1]).max(axis=1)
+    reach = distance + spread
+    points = shapely.points(wx[:, 0], wy[:, 0])
+    window, piece = material.tree.query(points, predicate="dwithin", distance=float(reach.max()))
+    near = np.zeros(windows, dtype=bool)
+    gap = shapely.distance(points[window], material.pieces[piece])
+    near[window[gap <= reach[window]]] = True
+    return np.repeat(near, STRIDE)[:n]
+
+
+def check_through(out: Collector, robot: int, traj: Trajectory, material: Material, params: CheckParams) -> None:
+    """Invariant 8: the nozzle never passes through printed material standing higher than its tip."""
+    if len(material.pieces) == 0:
+        return
+    # Only samples below the highest material printed so far can be inside material: find those first.
+    order = np.argsort(material.first, kind="stable")
+    highest = np.maximum.accumulate(material.top[order])
+    printed = np.searchsorted(material.first[order], traj.t, side="right")
+    below = np.flatnonzero((printed > 0) & (traj.z < highest[np.maximum(printed - 1, 0)] - CHECK_SLACK))
+    if len(below) == 0:
+        return
+    mask = np.zeros(len(traj.t), dtype=bool)
+    excess = np.zeros(len(traj.t))
+    # Samples by the lowest material top above them, each measured against only the material that high
+    # (a nozzle below a stack of walls is over every layer of it, and only the top few matter).
+    levels = np.unique(material.top)
+    level = np.searchsorted(levels, traj.z[below] + CHECK_SLACK, side="right")
+    for k in np.unique(level):
+        rows = below[level == k]
+        higher = np.flatnonzero((material.top >= levels[k]) & (material.first <= traj.t[rows].max()))
+        if len(higher) == 0:
+            continue
+        sample, piece, _ = _near_material(_subset(material, higher), traj.nozzle_x[rows], traj.nozzle_y[rows],
+                                          traj.t[rows], 0.5 * params.bead_width)
+        mask[rows[sample]] = True
+        np.maximum.at(excess, rows[sample], material.top[higher[piece]] - traj.z[rows[sample]])
+    out.add(8, robot, traj, mask, excess, "mm", "nozzle below the top of printed material it is over")
+
+
+def _subset(material: Material, pieces: np.ndarray) -> Material:
+    """The material of the given pieces only."""
+    geometry = material.pieces[pieces]
+    return Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
+                     shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)})
+

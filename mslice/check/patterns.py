@@ -1,0 +1,81 @@
+"""Invariant 7: every pattern track is its schedule's base pose on the shared clock, through the homography, and
+no pattern dot leaves the projected image or falls on a robot's base or arm."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..constants import PATTERN_HEADING_SLACK, PATTERN_PIXEL_SLACK
+from ..geometry import wrap_angle
+from ..motion.timing import Trajectory
+from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, pattern_pose
+from ..robot.kinematics import DiffDriveArm
+from .report import CheckParams, Collector
+
+FRAME_CHUNK = 100_000
+"""Frames checked at once for invariant 7 (bounds the memory of long prints)."""
+
+
+def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], params: CheckParams,
+                   pattern: PatternParams) -> None:
+    """Invariant 7: tracks follow the schedules; dots stay in the image and off every robot."""
+    kin = params.kinematics
+    for robot, (traj, track) in enumerate(zip(trajectories, tracks), start=1):
+        x, y, theta = base_pose_at(traj, track.t)
+        centre, heading = pattern_pose(x, y, theta, pattern.offset)
+        expected = pattern.homography.to_pixels(centre)
+        miss = np.hypot(expected[:, 0] - track.u, expected[:, 1] - track.v)
+        off = np.flatnonzero(miss > PATTERN_PIXEL_SLACK)
+        if len(off):
+            i = off[0]
+            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], miss[i] - PATTERN_PIXEL_SLACK, "px",
+                        f"pattern frame {int(track.frame[i])} is off the schedule's pose", len(off))
+        turned = np.abs(wrap_angle(heading - track.theta))
+        wrong = turned > PATTERN_HEADING_SLACK
+        if wrong.any():
+            i = int(np.argmax(wrong))
+            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], turned[i], "rad",
+                        f"pattern frame {int(track.frame[i])} turned from the schedule's heading", int(wrong.sum()))
+    for start in range(0, max((len(tr.t) for tr in tracks), default=0), FRAME_CHUNK):
+        _dots_where_seen(out, trajectories, tracks, kin, pattern, slice(start, start + FRAME_CHUNK))
+
+
+def _dots_where_seen(out: Collector, trajectories, tracks, kin: DiffDriveArm, pattern: PatternParams, rows: slice) -> None:
+    """For the frames ``rows``: every dot inside the projected image and off every robot's body."""
+    width, height = pattern.resolution
+    radius = 0.5 * pattern.dot_size
+    poses = []
+    for traj, track in zip(trajectories, tracks):
+        t = track.t[rows]
+        x, y, theta = base_pose_at(traj, t)
+        phi = np.interp(np.clip(t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
+        poses.append((x, y, theta, phi))
+    for robot, track in enumerate(tracks, start=1):
+        part = track.part(rows)
+        if len(part.t) == 0:
+            continue
+        dots = dots_on_floor(part, pattern.layout)
+        frames, count = dots.shape[:2]
+        flat = dots.reshape(-1, 2)
+        pixels = pattern.homography.to_pixels(flat)
+        # A dot's radius in pixels, from the local scale of the mapping.
+        scale = np.linalg.norm(pattern.homography.to_pixels(flat + [radius, 0.0]) - pixels, axis=1)
+        outside = np.maximum.reduce([scale - pixels[:, 0], pixels[:, 0] + scale - width, scale - pixels[:, 1],
+                                     pixels[:, 1] + scale - height])
+        bad = np.flatnonzero(outside > 0)
+        if len(bad):
+            i = bad[0]
+            u, v = pixels[i]
+            out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
+                        f"a pattern dot leaves the projected image (at pixel {u:.1f}, {v:.1f})", len(bad))
+        for other, pose in enumerate(poses, start=1):
+            depth = radius - kin.body_distance(flat, tuple(np.repeat(a, count) for a in pose))
+            covered = np.flatnonzero(depth > 0)
+            if len(covered):
+                i = covered[0]
+                whose = "its own" if other == robot else f"robot {other}'s"
+                out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], depth[i], "mm",
+                            f"a pattern dot falls on {whose} body", len(covered))
+

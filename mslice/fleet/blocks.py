@@ -1,0 +1,104 @@
+"""Every robot's moves, cut into blocks: the stretches the scheduler may delay as a whole.
+
+Each robot prints its paths layer by layer, travelling between them through
+free floor and going home while it has nothing to do; the moves of a path
+are cut at its corners, where the nozzle rests on a vertex and the robot may
+wait for another.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
+from ..motion.footprint import TRAVEL_MARGIN, Footprint
+from ..motion.loops import reach_and_print
+from ..motion.moves import Move, MoveKind, Pose, pose_after
+from ..motion.path import Path, PrintSettingsForMotion
+from ..motion.travel import park_moves
+from ..robot.kinematics import DiffDriveArm
+from ..slicing.bead import bead_area
+from ..slicing.walls import LayerWalls
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    """A stretch of one robot's moves the scheduler may delay as a whole (the robot waits at its start).
+
+    A path's moves (the travel to it and its printing) are cut at its corners;
+    a trip home is one block;
+    ``position`` is the layer's place in the walls (-1: the final parking);
+    ``opens_layer`` marks the robot's first block of that layer; ``shared``
+    names the loop (layer position, index among the layer's loops) of a pass
+    the robot shares with others, each printing an arc of it (None: a whole
+    loop, or a trip).
+    """
+
+    position: int
+    moves: tuple[Move, ...]
+    opens_layer: bool = False
+    shared: tuple[int, int] | None = None
+
+
+def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
+               settings: PrintSettingsForMotion, homes: Sequence[Pose]) -> tuple[list[list[Block]], dict[int, float]]:
+    """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home; and the
+    wall (mm) that edge passes leave out, per layer index.
+
+    ``work[k][r]`` are the paths robot r prints in the k-th layer. A robot
+    with nothing to do in a layer goes home meanwhile (if it is not there).
+    While printing, a base keeps clear of everything below and of the whole
+    layer (any robot may have printed any of it by then); travel keeps clear
+    of the same. With ``settings.edge_passes`` above 1, each run of that many
+    layers with the same loops is printed loop by loop and edge by edge
+    (:mod:`mslice.motion.edgepass`); the paths of its first layer stand for all.
+    """
+    robots = len(homes)
+    here = list(homes)
+    blocks: list[list[Block]] = [[] for _ in range(robots)]
+    printed = [False] * robots
+    left_out: dict[int, float] = {}
+    footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN)
+    for group in pass_groups(walls, settings.edge_passes):
+        for position in group:
+            footprint.add(walls[position].loops)
+        blocked = footprint.blocked
+        position, lw = group[0], walls[group[0]]
+        layers = [PassLayer(walls[q].layer.index, walls[q].layer.z,
+                            bead_area(settings.bead_width, walls[q].layer.height) / settings.filament_area) for q in group]
+        for r in range(robots):
+            paths = work[position][r]
+            if not paths:
+                trip = park_moves(lw.layer.index, here[r], homes[r], blocked, kin, settings)
+                if trip:
+                    blocks[r].append(Block(position, tuple(trip), opens_layer=True))
+                    here[r] = pose_after(trip[-1])
+            for n, path in enumerate(paths):
+                travel, body = reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r])
+                if len(layers) > 1:
+                    body, gaps = edge_pass_moves(body, layers, settings.bead_width)
+                    for index, length in gaps.items():
+                        left_out[index] = left_out.get(index, 0.0) + length
+                shared = None if path.closed else (position, next(i for i, l in enumerate(lw.loops) if l is path.loop))
+                for k, part in enumerate(_at_corners(travel + body)):
+                    blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
+                here[r] = pose_after(body[-1])
+                printed[r] = True
+    for r in range(robots):
+        park = park_moves(-1, here[r], homes[r], footprint.blocked, kin, settings)
+        if park:
+            blocks[r].append(Block(-1, tuple(park)))
+    return blocks, left_out
+
+
+def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:
+    """Moves cut before each corner move that follows printing: there the nozzle rests on a vertex, not
+    extruding, and a robot may wait for another."""
+    parts: list[list[Move]] = [[]]
+    for move in moves:
+        if parts[-1] and move.kind in (MoveKind.ARC, MoveKind.PIVOT) and parts[-1][-1].extruding:
+            parts.append([])
+        parts[-1].append(move)
+    return [tuple(p) for p in parts]
+

@@ -1,0 +1,161 @@
+"""Keeping robots apart on the shared clock: how long a robot must wait before a block so that it stays clear.
+
+Clear means the shapes of any two robots (base disc, arm capsule) keep the
+safety distance, and no robot's pattern dots fall on another robot's body.
+Robots are looked at on one grid of the shared clock (multiples of
+SCAN_STEP); between two samples a gap is taken to dip below the smaller
+sampled value by a share (BETWEEN) of how far the shapes move (base travel
+plus arm swing). The checker verifies the result again on every sample of
+the written schedules.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..constants import CHECK_SLACK, FLOOR_GUARD
+from ..errors import MsliceError
+from ..motion.timing import TimedMoves
+from ..robot.kinematics import DiffDriveArm
+from .timeline import Timeline, poses_at
+
+SCAN_STEP = 0.25
+"""Spacing (s) of the scheduler's look at the shared clock; a delayed block starts on this grid."""
+
+BETWEEN = 0.1
+"""Share of the motion between two scan samples by which a gap may dip below the smaller of its two sampled
+values: smooth motion over a quarter second bends little. The checker verifies every 50 Hz sample."""
+
+HORIZON = 30.0
+"""How far (s) past a block's end other robots are expected to run their next blocks (then taken to stand)."""
+
+MAX_WAIT = 4 * 3600.0
+"""Longest wait (s) tried at one block before the conflict is called unresolvable."""
+
+COARSE = 8
+"""Scan steps between the waits tried first."""
+
+DOTS_MARGIN = 100.0
+"""Robots whose centres are farther apart than their reach, pattern spread and this (mm) cannot cover each other's dots."""
+
+
+@dataclass(frozen=True, eq=False)
+class Shapes:
+    """What the scheduler keeps apart: robot shapes by the safety distance, pattern dots off other robots."""
+
+    kinematics: DiffDriveArm
+    safety: float
+    dots: np.ndarray | None = None
+    """Pattern dot centres in the robot frame (n, 2), mm; None: no patterns."""
+    dot_radius: float = 0.0
+
+
+def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeline], shapes: Shapes,
+              least: float = 0.0) -> tuple[float, int]:
+    """Least wait before robot r's next block that keeps it clear of every other robot, and which robot forced it
+    (-1 where none did: the wait is only the ``least`` asked for).
+
+    The others run as placed, then their next blocks as expected, then stand:
+    a robot about to move on is not taken to stand in the way, and this one
+    must stay clear for HORIZON after the block, standing where it ends. All
+    looks are on one grid of the shared clock (multiples of SCAN_STEP), so
+    that two robots' checks of the same instant agree; a delayed block starts
+    on that grid. Waits of at least ``least`` are tried coarsely (COARSE
+    steps), then finely before the first that works; waiting means standing,
+    which must stay clear too.
+    """
+    mine = fleet[r]
+    step = SCAN_STEP
+    base = int(math.ceil(mine.end / step - FLOOR_GUARD))
+    aligned = int(math.ceil(earliest / step - FLOOR_GUARD))
+    settle = max([o.settled for q, o in enumerate(fleet) if q != r] + [earliest])
+    span = int(math.ceil((block.duration + HORIZON) / step)) + 1
+    shifts = min(int(math.ceil((max(settle - earliest, least)) / step)) + 1, int(MAX_WAIT / step))
+    t = (base + np.arange(aligned - base + shifts + span + 1)) * step
+    others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
+    # As early as allowed: standing from where the robot stopped, then the block.
+    now = t[: aligned - base + span]
+    first = _in_the_way(poses_at(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0, others, shapes)
+    if first is None and least <= 0:
+        return 0.0, -1
+    met = r if first is None else first
+    first = -1 if first is None else first
+    # Standing still must stay clear: a wait may last only until the first sample where it does not.
+    standing = tuple(np.full(len(t), v) for v in mine.pose[:4])
+    limit = len(t)
+    for q, theirs in others:
+        bad = np.flatnonzero(shortfalls(standing, theirs, shapes) > CHECK_SLACK)
+        if len(bad) and int(bad[0]) < limit:
+            limit = int(bad[0])
+            met = q
+    own = poses_at(block.moves, block.profiles, block.starts, np.arange(span) * step, mine.pose)
+    lead = aligned - base
+    top = min(shifts, limit - lead)
+    low = int(math.ceil(least / step))
+    for coarse in range(low + COARSE, top + COARSE, COARSE):
+        m = min(coarse, top)
+        if m <= 0:
+            continue
+        blocker = _in_the_way(own, lead + m, others, shapes)
+        if blocker is not None:
+            met = blocker
+            continue
+        m = next((fine for fine in range(max(m - COARSE + 1, low, 1), m)
+                  if _in_the_way(own, lead + fine, others, shapes) is None), m)
+        return float(t[lead + m] - earliest), first
+    kin = shapes.kinematics
+    x, y = mine.pose[:2]
+    first = met if met != r else first
+    raise MsliceError(
+        f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
+        f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "
+        f"{kin.base_radius:g} mm, reach {kin.reach:g} mm); try fewer robots or other --homes"
+    )
+
+
+def _in_the_way(own, offset: int, others, shapes: Shapes) -> int | None:
+    """The first other robot (index) that poses ``own``, started ``offset`` scan steps into the others' poses, would
+    come too near; None where they stay clear."""
+    for q, theirs in others:
+        window = tuple(a[offset: offset + len(own[0])] for a in theirs)
+        if (shortfalls(own, window, shapes) > CHECK_SLACK).any():
+            return q
+    return None
+
+
+def _displacement(poses, lever: float, arm: bool = True) -> np.ndarray:
+    """How far any point within ``lever`` of the base centre, on the arm (or, not ``arm``, fixed to the base),
+    can move between samples."""
+    x, y, theta, phi = poses
+    turn = np.abs(np.diff(theta + phi if arm else theta))
+    return np.hypot(np.diff(x), np.diff(y)) + lever * turn
+
+
+def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
+    """Per scan interval: how far the least gap (shapes, or pattern dots to bodies) may fall short of what is needed."""
+    kin = shapes.kinematics
+    lever = kin.reach + 0.5 * kin.arm_width
+    moved = _displacement(pa, lever) + _displacement(pb, lever)
+    gap = kin.gap(pa, pb)
+    worst = shapes.safety - np.minimum(gap[:-1], gap[1:]) + BETWEEN * moved
+    if shapes.dots is None or not len(shapes.dots):
+        return worst
+    spread = float(np.linalg.norm(shapes.dots, axis=1).max()) + shapes.dot_radius
+    centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
+    near = np.flatnonzero(centres < spread + lever + DOTS_MARGIN)
+    near = near[near < len(worst)]
+    if len(near) == 0:
+        return worst
+    rows = np.unique(np.concatenate([near, near + 1]))
+    for one, other in ((pa, pb), (pb, pa)):
+        a = tuple(v[rows] for v in one)
+        b = tuple(v[rows] for v in other)
+        clear = np.full(len(centres), math.inf)
+        clear[rows] = kin.dots_gap(a, b, shapes.dots, shapes.dot_radius)
+        dots_moved = _displacement(one, spread, arm=False) + _displacement(other, lever)
+        worst[near] = np.maximum(worst[near], BETWEEN * dots_moved[near] - np.minimum(clear[near], clear[near + 1]))
+    return worst

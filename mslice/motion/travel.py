@@ -1,0 +1,213 @@
+"""Travel: from where the robot is to where it prints next, the nozzle lifted, through free floor.
+
+The nozzle lifts (retracting), the base drives a shortest path through free
+floor (outside all printed material grown by the base radius and clearance),
+turning in place between legs, and the nozzle lowers again (priming); a goal
+beside the base, to be reached at about its heading, is sidestepped to
+(drive, turn a little, drive slanted, turn back) rather than faced. Every
+leg is driven forwards or backwards, whichever turns least while keeping
+the robot's pattern dots in the projected image.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
+
+from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE, TURN_CHECK_STEP
+from ..errors import MsliceError
+from ..geometry import frame_to_floor, nearest_branch, wrap_angle
+from ..robot.kinematics import DiffDriveArm
+from .moves import ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose
+from .path import PrintSettingsForMotion
+
+
+VISIBILITY_GROWTH = 1.0
+"""mm the blocked floor grows by for the corners of the visibility graph, so that legs between them pass clear."""
+
+VISIBILITY_SIMPLIFY = 0.3
+"""mm the grown blocked floor may move when simplified, to keep the visibility graph's corners few."""
+
+
+def free_path(start: np.ndarray, goal: np.ndarray, blocked) -> list[np.ndarray]:
+    """Shortest polyline from ``start`` to ``goal`` that stays out of ``blocked`` (a shapely area), both ends included.
+
+    A visibility graph over the corners of ``blocked`` grown by VISIBILITY_GROWTH.
+    """
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    if blocked is None or blocked.is_empty or not LineString([start, goal]).intersects(blocked):
+        return [start, goal]
+    for point, name in ((start, "start"), (goal, "end")):
+        if blocked.contains(Point(point)):
+            raise MsliceError(f"travel {name} ({point[0]:.1f}, {point[1]:.1f}) mm lies within the clearance of printed walls")
+    grown = shapely.simplify(shapely.buffer(blocked, VISIBILITY_GROWTH, join_style="mitre", mitre_limit=2.0),
+                             VISIBILITY_SIMPLIFY)
+    corners = np.vstack([np.asarray(r.coords)[:-1] for p in getattr(grown, "geoms", [grown])
+                         for r in [p.exterior, *p.interiors]])
+    nodes = np.vstack([start, goal, corners])
+    count = len(nodes)
+    i, j = np.triu_indices(count, k=1)
+    segments = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
+    shapely.prepare(blocked)
+    visible = ~shapely.intersects(blocked, segments)
+    graph: list[list[tuple[int, float]]] = [[] for _ in range(count)]
+    for a, b in zip(i[visible].tolist(), j[visible].tolist()):
+        d = float(np.linalg.norm(nodes[a] - nodes[b]))
+        graph[a].append((b, d))
+        graph[b].append((a, d))
+    best = [math.inf] * count
+    previous = [-1] * count
+    best[0] = 0.0
+    queue = [(0.0, 0)]
+    while queue:
+        d, a = heapq.heappop(queue)
+        if a == 1:
+            break
+        if d > best[a]:
+            continue
+        for b, w in graph[a]:
+            if d + w < best[b]:
+                best[b], previous[b] = d + w, a
+                heapq.heappush(queue, (d + w, b))
+    if math.isinf(best[1]):
+        raise MsliceError(
+            f"no free path for the base from ({start[0]:.1f}, {start[1]:.1f}) to ({goal[0]:.1f}, {goal[1]:.1f}) mm: "
+            "printed walls enclose one of them"
+        )
+    path, k = [], 1
+    while k != -1:
+        path.append(nodes[k])
+        k = previous[k]
+    return path[::-1]
+
+
+def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+                 retract: bool) -> list[Move]:
+    """Lift (retracting), drive through free floor, turn arm and base into ``target``, lower (priming)."""
+    moves: list[Move] = []
+    high = max(here.z, target.z) + settings.z_hop
+    retraction = settings.retract_length if retract else 0.0
+    if high > here.z:
+        moves.append(Lift(layer, here.base, here.theta, here.phi, kin.reach, here.z, high, -retraction))
+    theta, phi = here.theta, here.phi
+    try:
+        path = free_path(here.base, target.base, blocked)
+    except MsliceError as exc:
+        raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
+    legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > SAME_POINT]
+    drives = sidestep(here.base, theta, target.base, target.theta, blocked, settings) if len(legs) == 1 else None
+    if drives is None:
+        drives, heading = [], theta
+        for k, (a, b) in enumerate(legs):
+            leg = b - a
+            heading = leg_heading(math.atan2(leg[1], leg[0]), heading, a, b if k == len(legs) - 1 else None,
+                                   target.theta, settings)
+            forward = math.cos(heading) * leg[0] + math.sin(heading) * leg[1] > 0
+            drives.append((a, heading, float(np.linalg.norm(leg)) * (1.0 if forward else -1.0)))
+    for a, heading, distance in drives:
+        if abs(heading - theta) > NO_TURN:
+            moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False, kind=MoveKind.TRAVEL))
+            theta = heading
+        if abs(distance) > SAME_POINT:
+            moves.append(Drive(layer, a, heading, distance, phi, kin.reach, high))
+    # End exactly on the target's own heading and arm angle, so that both stay continuous.
+    if abs(target.theta - theta) > NO_TURN:
+        moves.append(Pivot(layer, target.base, theta, target.theta - theta, phi, kin.reach, high, compensate=False,
+                           kind=MoveKind.TRAVEL))
+        theta = target.theta
+    if abs(target.phi - phi) > NO_TURN:
+        moves.append(ArmTurn(layer, target.base, theta, phi, target.phi - phi, kin.reach, high))
+    if target.z < high:
+        moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
+    return moves
+
+
+MOVE_OVERHEAD = 1.0
+"""Time (s) counted for each travel move on top of its length over the top rate: the ramps up and down."""
+
+
+SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0])
+"""Headings (off the current one) tried for the slanted leg of a sidestep."""
+
+
+def sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blocked,
+              settings: PrintSettingsForMotion) -> list[tuple[np.ndarray, float, float]] | None:
+    """A quicker way than turning to face the goal, where the goal lies beside the base and is to be reached
+    with about the same heading (the next pass along a neighbouring wall): drive along the heading, turn by
+    one of SIDESTEP_TURNS, drive slanted to the goal, turn to ``last``. Returns the two drives (start point,
+    heading, signed distance; the final turn is the caller's); None where facing the goal is as quick.
+
+    A differential-drive base cannot step sideways: facing a goal a millimetre to its side costs two quarter
+    turns (a minute at 0.05 rad/s), while a slant of a few degrees costs seconds.
+    """
+    if not (math.isfinite(settings.drive_speed) and math.isfinite(settings.turn_speed)):
+        return None
+    offset = goal - start
+    c, s = math.cos(theta), math.sin(theta)
+    along, across = c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]
+    if abs(across) < SAME_POINT:
+        return None
+
+    def cost(drives, turns):
+        return (sum(abs(d) for d in drives) / settings.drive_speed + sum(abs(t) for t in turns) / settings.turn_speed
+                + MOVE_OVERHEAD * (sum(abs(d) > SAME_POINT for d in drives) + sum(abs(t) > NO_TURN for t in turns)))
+
+    raw = math.atan2(offset[1], offset[0])
+    face = min((nearest_branch(raw, theta, math.pi) + k * math.pi for k in (-1, 0, 1)), key=lambda h: abs(h - theta))
+    best = cost([math.hypot(*offset)], [face - theta, last - face])
+    found = None
+    for turn in SIDESTEP_TURNS:
+        # Forwards turned towards the goal's side, or backwards turned away from it.
+        for heading in (theta + math.copysign(float(turn), across), theta - math.copysign(float(turn), across)):
+            slant = across / math.sin(heading - theta)
+            first = along - slant * math.cos(heading - theta)
+            here = cost([first, slant], [heading - theta, last - heading])
+            if here >= best:
+                continue
+            corner = start + first * np.array([c, s])
+            route = LineString([start, corner, goal])
+            if blocked is not None and not blocked.is_empty and route.intersects(blocked):
+                continue
+            if not (pattern_in_image(corner, theta, heading, settings) and pattern_in_image(goal, heading, last, settings)):
+                continue
+            best, found = here, [(start, theta, first), (corner, heading, slant)]
+    return found
+
+
+def leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray | None, last: float,
+                 settings: PrintSettingsForMotion) -> float:
+    """The heading to drive a leg along, forwards or backwards: the least turn from ``theta`` at ``start`` whose
+    pivot keeps the pattern in the image, and (the last leg, ending at ``end``) the final pivot to ``last`` too."""
+    near = nearest_branch(raw, theta, math.pi)
+    options = sorted((near, near - math.pi, near + math.pi), key=lambda h: abs(h - theta))
+    for heading in options:
+        if pattern_in_image(start, theta, heading, settings) and (
+                end is None or pattern_in_image(end, heading, last, settings)):
+            return heading
+    return options[0]
+
+
+def pattern_in_image(base: np.ndarray, theta0: float, theta1: float, settings: PrintSettingsForMotion) -> bool:
+    """Whether the pattern dots stay in the image while the base at ``base`` turns from ``theta0`` to ``theta1``."""
+    if settings.image is None:
+        return True
+    theta = np.linspace(theta0, theta1, max(2, int(abs(theta1 - theta0) / TURN_CHECK_STEP) + 2))
+    dots = frame_to_floor(np.full(len(theta), base[0]), np.full(len(theta), base[1]), theta, settings.pattern_dots)
+    return bool(shapely.contains_xy(settings.image, dots[..., 0].ravel(), dots[..., 1].ravel()).all())
+
+
+def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion) -> list[Move]:
+    """The trip home from ``here``, ending with the arm at its home angle (none if already there)."""
+    branches = [home.phi + 2 * math.pi * k for k in range(-2, 3)]
+    phi = min((b for b in branches if kin.phi_min - NO_TURN <= b <= kin.phi_max + NO_TURN), key=lambda b: abs(b - here.phi),
+              default=here.phi)
+    if (np.linalg.norm(here.base - home.base) < SHORTEST_PIECE and abs(wrap_angle(here.theta - home.theta)) < NO_TURN
+            and abs(phi - here.phi) < NO_TURN):
+        return []
+    park = Pose(home.x, home.y, nearest_branch(home.theta, here.theta, 2 * math.pi), phi, here.z)
+    return travel_moves(layer, here, park, blocked, kin, settings, retract=True)
+

@@ -1,0 +1,89 @@
+"""Where the robots start and park, and what is refused before anything is planned: homes inside or against the
+part, homes on each other, patterns off the image, a part the fleet cannot work around, idle robots in the way."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import shapely
+
+from ..errors import MsliceError
+from ..fleet.partition import Partition
+from ..geometry import closed, frame_to_floor
+from ..motion.moves import Pose
+from ..profile import Profile
+from ..projector.pattern import PatternParams
+from ..robot.kinematics import DiffDriveArm
+from ..slicing.walls import LayerWalls
+
+
+def part_outline(walls: Sequence[LayerWalls]):
+    """The floor the part covers on any layer (its outer loops filled)."""
+    return shapely.union_all([shapely.polygons(closed(l.points)) for lw in walls for l in lw.loops
+                              if not l.hole])
+
+
+def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float) -> Pose:
+    """A robot's home with its arm across the heading on the side away from the part (``outline``), so that a
+    robot standing at home reaches no nearer the work than its base does."""
+    sides = [phi for phi in (0.5 * math.pi, -0.5 * math.pi) if kin.phi_min <= phi <= kin.phi_max] or [0.5 * math.pi]
+    nozzles = [kin.nozzle([x], [y], [theta], [phi])[0] for phi in sides]
+    far = max(range(len(sides)), key=lambda k: float(shapely.distance(shapely.points(nozzles[k]), outline)))
+    return Pose(x, y, theta, sides[far], z)
+
+
+def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Profile,
+                pattern: PatternParams, bead_width: float) -> None:
+    """Refuse homes inside or against the part (``outline``), overlapping each other, or whose patterns leave
+    the image, and a part the robots cannot work around within the projected floor."""
+    floor = shapely.polygons(pattern.image_on_floor())
+    work = shapely.buffer(outline, kin.base_radius + 0.5 * kin.reach)
+    if not shapely.covers(floor, work):
+        x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
+        raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
+                          "outside the projected floor; move the part (--at) or the projector")
+    need = kin.keep_out + 0.5 * bead_width
+    for k, home in enumerate(homes, start=1):
+        where = f"[fleet] homes: robot {k}'s home ({home.x:.1f}, {home.y:.1f}) mm"
+        point = shapely.points(home.x, home.y)
+        if shapely.contains(outline, point):
+            raise MsliceError(f"{where} lies inside the part")
+        gap = float(shapely.distance(point, outline))
+        if gap < need:
+            raise MsliceError(f"{where} is {gap:.1f} mm from the part's walls; its base needs {need:.1f} mm "
+                              "(base radius + clearance + half a bead)")
+        pixels = pattern.homography.to_pixels(frame_to_floor(home.x, home.y, home.theta, pattern.dots)[0])
+        width, height = pattern.resolution
+        if ((pixels < 0) | (pixels > [width, height])).any():
+            raise MsliceError(f"{where} puts its pattern outside the projected image")
+    for a in range(len(homes)):
+        for b in range(a + 1, len(homes)):
+            one, other = homes[a], homes[b]
+            gap = float(kin.gap(*(tuple(np.array([v]) for v in (h.x, h.y, h.theta, h.phi)) for h in (one, other)))[0])
+            if gap < profile.fleet.safety_distance:
+                raise MsliceError(f"[fleet] homes: robots {a + 1} and {b + 1} at ({one.x:.1f}, {one.y:.1f}) and "
+                                  f"({other.x:.1f}, {other.y:.1f}) mm are {gap:.1f} mm apart, less than the safety "
+                                  f"distance {profile.fleet.safety_distance:g} mm")
+
+
+def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: DiffDriveArm, safety: float) -> None:
+    """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach."""
+    idle = [r for r in range(split.robots) if not any(layer[r] for layer in split.work)]
+    if not idle:
+        return
+    band = shapely.buffer(outline, kin.reach + kin.base_radius)
+    for r in idle:
+        home = homes[r]
+        joint, nozzle = kin.arm_segments([home.x], [home.y], [home.theta], [home.phi])
+        body = shapely.union(shapely.buffer(shapely.points(home.x, home.y), kin.base_radius),
+                             shapely.buffer(shapely.linestrings([joint[0], nozzle[0]]), 0.5 * kin.arm_width))
+        gap = float(shapely.distance(body, band))
+        if gap < safety:
+            raise MsliceError(
+                f"[fleet] homes: robot {r + 1} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm it stands "
+                f"{gap:.1f} mm from where the working robots reach (less than the safety distance {safety:g} mm): "
+                "move its home further out (--homes) or use fewer robots"
+            )
+

@@ -1,0 +1,47 @@
+"""The pattern stage of a plan already made: every robot's servo pattern track from its schedule, checked.
+
+``mslice pattern`` runs this on the schedules of a job directory, as a
+projector would be fed them: each robot's pattern at every projector frame
+is its schedule's base pose on the shared clock (invariant 7), in its own
+colour, and the plan with those tracks must pass the checker.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from ..check.checker import check_plan
+from ..check.report import CheckParams, CheckReport
+from ..motion.timing import Trajectory
+from ..profile import Profile
+from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colour
+from ..slicing.walls import LayerWalls
+
+
+@dataclass(frozen=True, eq=False)
+class Patterns:
+    """Every robot's pattern track and colour, the projector they are for, and the checker's verdict on the plan."""
+
+    pattern: PatternParams
+    tracks: tuple[Track, ...]
+    colours: tuple[tuple[int, int, int], ...]
+    frame_rate: float
+    report: CheckReport
+
+    @property
+    def frames(self) -> int:
+        return int(max(len(t.t) for t in self.tracks))
+
+
+def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], walls: Sequence[LayerWalls],
+                  profile: Profile, params: CheckParams) -> Patterns:
+    """The pattern tracks of robots ``robots`` (numbers, from 1) with schedules ``trajectories``, from t = 0 to the
+    plan's end at the projector's frame rate, and the check of the plan with them."""
+    pattern = pattern_params(profile)
+    makespan = max(t.duration for t in trajectories)
+    rate = profile.projector.frame_rate
+    tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
+    report = check_plan(trajectories, walls, params, tracks, pattern)
+    colours = tuple(robot_colour(robot, len(robots)) for robot in robots)
+    return Patterns(pattern, tracks, colours, rate, report)

@@ -1,0 +1,101 @@
+"""The package's layout as docs/architecture.md states it: stages in order, small modules, the README's table true."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "mslice"
+
+SHARED = ("errors", "constants", "geometry", "progress", "profile")
+"""Modules every stage may use, each only those before it."""
+
+STAGES = ("slicing", "robot", "motion", "fleet", "projector", "check", "plan", "io", "cli")
+"""The pipeline's packages in order: each imports only from those before it (and the shared modules)."""
+
+
+def _modules():
+    return sorted(p for p in PACKAGE.rglob("*.py"))
+
+
+def _unit(module: str) -> str:
+    """The shared module or stage a dotted module name belongs to."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def _rank(unit: str) -> int:
+    order = ("",) + SHARED + STAGES
+    return order.index(unit)
+
+
+def _imports(path: Path) -> list[tuple[str, int]]:
+    """The mslice modules that ``path`` imports, with the line."""
+    package = list(path.relative_to(ROOT).parts[:-1])
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target == "mslice" or target.startswith("mslice."):
+                names = [target + "." + alias.name for alias in node.names] if target.count(".") == 0 else [target]
+                found += [(name, node.lineno) for name in names]
+        elif isinstance(node, ast.Import):
+            found += [(alias.name, node.lineno) for alias in node.names if alias.name.startswith("mslice")]
+    return found
+
+
+def test_every_module_belongs_to_a_shared_module_or_a_stage():
+    units = {_unit(".".join(p.relative_to(ROOT).with_suffix("").parts)) for p in _modules()}
+    assert units - {"", "__init__", "__main__"} == set(SHARED) | set(STAGES)
+
+
+def test_no_stage_imports_a_later_one():
+    upward = []
+    for path in _modules():
+        own = _unit(".".join(path.relative_to(ROOT).with_suffix("").parts))
+        if own in ("", "__init__", "__main__"):
+            continue
+        for target, line in _imports(path):
+            other = _unit(target)
+            if other not in SHARED + STAGES or other == own:
+                continue
+            if _rank(other) > _rank(own):
+                upward.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert upward == []
+
+
+def test_modules_and_functions_stay_small():
+    large = []
+    for path in _modules():
+        text = path.read_text()
+        lines = len(text.splitlines())
+        if lines > 500:
+            large.append(f"{path.relative_to(ROOT)}: {lines} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > 80:
+                    large.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {length} lines")
+    assert large == []
+
+
+def test_the_readme_layout_table_lists_the_package_as_it_is():
+    readme = (ROOT / "README.md").read_text()
+    listed = set(re.findall(r"^\| `(mslice/[^`]*)` \|", readme, flags=re.M))
+    actual = {f"mslice/{p.name}/" for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    actual |= {f"mslice/{p.name}" for p in PACKAGE.glob("*.py") if p.name not in ("__init__.py", "__main__.py")}
+    assert listed == actual
+
+
+def test_nothing_points_outside_the_repository():
+    """The package, its help texts and its docs send the reader to docs/architecture.md, not to a design note they
+    do not have."""
+    texts = [p for p in _modules()] + sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+    mentions = [str(p.relative_to(ROOT)) for p in texts if re.search(r"DESIGN\.md|\.\./shared", p.read_text())]
+    assert mentions == []
