@@ -11,9 +11,12 @@ from __future__ import annotations
 import functools
 import math
 import os
+import signal
 import sys
 import time
+import threading
 import tomllib
+import warnings
 from pathlib import Path
 
 import click
@@ -56,24 +59,58 @@ class Progress:
         click.echo(f"mslice: {text}", err=True)
 
 
+EXIT_BAD_INPUT = 1
+"""Exit status for bad input or an impossible request: one line on stderr, nothing written."""
+
+EXIT_INTERNAL = 70
+"""Exit status for a bug in mslice (EX_SOFTWARE): one line on stderr, nothing written; MSLICE_DEBUG=1 shows the
+traceback. Usage errors keep click's status 2; a command stopped by SIGINT or SIGTERM exits 128 + the signal."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwind (files being written are removed) and exit 128 + the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _interrupt(signum, frame):
+    raise Interrupted(signum)
+
+
 def reports_errors(command):
-    """Turn :class:`MsliceError` into one line on stderr and exit status 1."""
+    """Run a command the way a script can rely on: :class:`MsliceError` is one line on stderr and exit status 1, a
+    bug one line and EXIT_INTERNAL, SIGINT and SIGTERM unwind cleanly; no Python warning reaches the user."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
+        import numpy as np
+
+        main_thread = threading.current_thread() is threading.main_thread()
+        handlers = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
         try:
-            return command(*args, **kwargs)
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore")
+                return command(*args, **kwargs)
         except MsliceError as exc:
             click.echo(f"mslice: error: {exc}", err=True)
-            sys.exit(1)
-        except (click.exceptions.Exit, click.ClickException, KeyboardInterrupt):
+            sys.exit(EXIT_BAD_INPUT)
+        except Interrupted as exc:
+            name = signal.Signals(exc.signum).name
+            click.echo(f"\nmslice: stopped by {name}: nothing was written", err=True)
+            sys.exit(128 + exc.signum)
+        except (click.exceptions.Exit, click.ClickException):
             raise
         except Exception as exc:  # a bug, not bad input: say so in one line, keep the traceback on request
             if os.environ.get("MSLICE_DEBUG"):
                 raise
             click.echo(f"mslice: internal error: {type(exc).__name__}: {exc} (a bug in mslice; set MSLICE_DEBUG=1 "
                        "for the traceback and please report it)", err=True)
-            sys.exit(2)
+            sys.exit(EXIT_INTERNAL)
+        finally:
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
 
     return wrapper
 
@@ -136,7 +173,7 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     $ mslice slice part.stl --walls 3 --seam rear --at 200,0 -o part.job
     """
     from .io.files import write_job_dir
-    from .io.jobdir import job_files
+    from .io.jobdir import job_files, previous_files
     from .io.meshfile import read_mesh
     from .profile import load_profile
     from .slicing.job import slice_model
@@ -171,7 +208,7 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     for repair in job.repairs:
         progress.message(f"repaired: {repair}")
     files = job_files(job, previews=not no_previews, preview_layer=preview_layer, progress=progress)
-    write_job_dir(output, files)
+    write_job_dir(output, files, replaced=previous_files(output))
     for warning in job.warnings[:10]:
         progress.message(f"warning: {warning}")
     if len(job.warnings) > 10:
@@ -186,6 +223,8 @@ def _parse_homes(text: str | None):
     homes = []
     for part in text.split(";"):
         values = _numbers(part.strip(), (2, 3), "X,Y[,THETA] poses separated by ';' (mm, mm, degrees)")
+        if len(values) == 3 and abs(values[2]) > 360.0:
+            raise click.BadParameter(f"a heading of {values[2]:g} deg: give one from -360 to 360 deg", param_hint="--homes")
         homes.append((values[0], values[1], math.radians(values[2]) if len(values) == 3 else 0.0))
     return homes
 
@@ -207,7 +246,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     $ mslice split examples/sword.job --robots 2
     """
     from .io.files import write_job_dir
-    from .io.jobdir import plan_job_files, read_job
+    from .io.jobdir import plan_job_files
+    from .io.readback import read_job
     from .io.schedules import SCHEDULE_RESOLUTION, quantize
     from .plan.compile import compile_plan
     from .profile import profile_from_dict
@@ -230,7 +270,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
                           f"({count} failing samples in all)")
     progress("writing files", 0, 1)
     files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer)
-    write_job_dir(jobdir, files)
+    write_job_dir(jobdir, files, replaced=job["files"])
     fleet = ""
     if len(plan.robots) > 1:
         fleet = (f" ({plan.single_robot_time / plan.makespan:.2f}x one robot's {plan.single_robot_time / 3600:.2f} h, "
@@ -252,28 +292,17 @@ def check_command(jobdir, quiet):
     $ mslice check examples/sword.job
     """
     from .check.checker import check_plan
-    from .check.report import check_params
-    from .io.jobdir import read_job
-    from .io.schedules import SCHEDULE_RESOLUTION, read_schedule, read_track
-    from .io.summary import declared_overlap_of
-    from .profile import profile_from_dict
+    from .io.readback import read_plan
     from .projector.pattern import pattern_params
 
-    job, walls, bead, _ = read_job(jobdir)
-    if not job.get("robots"):
-        raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
-    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
-    trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
-    tracks = [read_track(jobdir / entry["pattern"]) for entry in job["robots"]]
-    overlap = declared_overlap_of(job.get("plan", {}))
-    report = check_plan(trajectories, walls, check_params(profile, bead, SCHEDULE_RESOLUTION, overlap), tracks,
-                        pattern_params(profile))
+    stored = read_plan(jobdir)
+    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile))
     for violation in report.violations:
         click.echo(str(violation))
     if not report.ok:
         raise MsliceError(f"{jobdir}: {sum(report.counts.values())} failing samples")
     if not quiet:
-        click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(trajectories)} robot(s)")
+        click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(stored.trajectories)} robot(s)")
 
 
 @main.command("pattern")
@@ -297,28 +326,20 @@ def pattern_command(jobdir, no_video, quiet):
 
 def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
-    from .check.report import check_params
-    from .io.files import write_file
-    from .io.jobdir import pattern_job_files, read_job
-    from .io.schedules import SCHEDULE_RESOLUTION, read_schedule
-    from .io.summary import declared_overlap_of
+    from .io.files import write_job_dir
+    from .io.jobdir import pattern_job_files
+    from .io.readback import read_plan
     from .plan.patterns import plan_patterns
-    from .profile import profile_from_dict
 
-    job, walls, bead, _ = read_job(jobdir)
-    if not job.get("robots"):
-        raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
-    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
     progress("reading schedules", 0, 1)
-    trajectories = [read_schedule(jobdir / entry["schedule"]) for entry in job["robots"]]
+    stored = read_plan(jobdir, tracks=False)
     progress("checking the patterns", 0, 1)
-    params = check_params(profile, bead, SCHEDULE_RESOLUTION, declared_overlap_of(job.get("plan", {})))
-    patterns = plan_patterns(trajectories, [entry["robot"] for entry in job["robots"]], walls, profile, params)
+    patterns = plan_patterns(stored.trajectories, [entry["robot"] for entry in stored.job["robots"]], stored.walls,
+                             stored.profile, stored.params())
     if not patterns.report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
                           f"{patterns.report.violations[0]}")
-    for name, data in pattern_job_files(job, patterns, video=video, progress=progress).items():
-        write_file(jobdir / name, data)
+    write_job_dir(jobdir, pattern_job_files(stored.job, patterns, video=video, progress=progress))
     progress.message(f"wrote patterns for {len(patterns.tracks)} robot(s) to {jobdir}: {patterns.frames} frames at "
                      f"{patterns.frame_rate:g} Hz")
 
@@ -370,20 +391,17 @@ def calib_pattern(profile_name, output, dots, seed, radius):
     \b
     $ mslice calib-pattern -o calibration --dots 10000 --seed 0
     """
-    from .io.files import write_file
+    from .io.files import write_files
     from .io.jobdir import calibration_files
     from .profile import load_profile
     from .projector.calibration import calibration_pattern
     from .projector.homography import homography_for
 
-    if not radius > 0:
-        raise click.BadParameter(f"must be positive, got {radius}", param_hint="--radius")
     profile = load_profile(profile_name)
     resolution = profile.projector.resolution
     pattern = calibration_pattern(homography_for(profile.projector), resolution, dots=dots, seed=seed, radius=radius)
     table, image = calibration_files(pattern, resolution)
-    write_file(output.with_name(output.name + ".csv"), table)
-    write_file(output.with_name(output.name + ".png"), image)
+    write_files({output.with_name(output.name + ".csv"): table, output.with_name(output.name + ".png"): image})
     click.echo(f"mslice: wrote {output}.png and {output}.csv: {dots} dots", err=True)
 
 

@@ -99,6 +99,10 @@ PATTERN_PIXEL_SLACK = 0.5
 """px. How far a pattern track may be from its schedule's pose mapped through the homography: the track is written
 to 1e-4 px, and half a pixel is what the projector can show."""
 
+PATTERN_FLOOR_SLACK = 0.01
+"""mm. How far a pattern track's floor position may be from where its schedule's pose puts the pattern: both are
+written to 1e-4 mm, and a pixel of the prototype's projector covers 3 mm."""
+
 PATTERN_HEADING_SLACK = 1e-3
 """rad. How far a pattern track's heading may be from its schedule's."""
 

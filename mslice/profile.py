@@ -236,27 +236,52 @@ def _parse_toml(text: str, origin: str) -> dict:
         raise MsliceError(f"{origin}: not valid TOML: {exc}") from None
 
 
-def _read_profile_source(name_or_path: str) -> tuple[str, str, dict]:
-    """Find a profile by path or bundled name; return (name, origin, parsed TOML)."""
+def _read_profile_source(name_or_path: str, folder: Path | None = None) -> tuple[str, str, dict, Path | None]:
+    """Find a profile by path or bundled name; return (name, origin, parsed TOML, the file's folder or None for a
+    bundled one). A relative path is taken from ``folder`` (the folder of the profile that names it) where one is
+    given, else from the current directory."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
+    if folder is not None and not path.is_absolute():
+        path = folder / path
+    if path.suffix == ".toml" or path.is_file():
         if not path.is_file():
-            raise MsliceError(f"{name_or_path}: no such profile file")
+            raise MsliceError(f"{path}: no such profile file")
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            raise MsliceError(f"{name_or_path}: cannot read profile: {exc}") from None
-        return path.stem, str(path), _parse_toml(text, str(path))
+            raise MsliceError(f"{path}: cannot read profile: {exc}") from None
+        return path.stem, str(path), _parse_toml(text, str(path)), path.parent
     entry = resources.files("mslice.profiles").joinpath(f"{name_or_path}.toml")
     if not entry.is_file():
         known = ", ".join(bundled_profiles())
         raise MsliceError(f"{name_or_path}: no such profile (bundled: {known}; or give a path to a .toml file)")
-    return name_or_path, f"profiles/{name_or_path}.toml", _parse_toml(entry.read_text(encoding="utf-8"), name_or_path)
+    return (name_or_path, f"profiles/{name_or_path}.toml", _parse_toml(entry.read_text(encoding="utf-8"), name_or_path),
+            None)
 
 
 def profile_from_dict(data: Mapping[str, Any], origin: str, overrides: Mapping[str, Any] | None = None) -> Profile:
-    """Rebuild a resolved profile from its ``as_dict`` form (as job.json keeps it), validating every key."""
-    return _resolve([(origin, data)], overrides, str(data.get("name", "")), str(data.get("description", "")), origin)
+    """Rebuild a resolved profile from its ``as_dict`` form (as job.json keeps it), validating every key.
+
+    A resolved profile holds every key of every section, and nothing else: a
+    missing key is refused, not filled in with its default.
+    """
+    if not isinstance(data, Mapping):
+        raise MsliceError(f"{origin}: the profile must be a table of sections, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(SECTIONS) - {"name", "description"})
+    if unknown:
+        raise MsliceError(f"{origin}: unknown profile section or key '{unknown[0]}' (sections: {', '.join(SECTIONS)})")
+    for field_name in ("name", "description"):
+        if not isinstance(data.get(field_name), str):
+            raise MsliceError(f"{origin}: the profile's {field_name} must be a string, got {data.get(field_name)!r}")
+    for section, cls in SECTIONS.items():
+        table = data.get(section)
+        if not isinstance(table, Mapping):
+            raise MsliceError(f"{origin}: [{section}] is missing from the profile (a resolved profile has every section)")
+        missing = [f.name for f in dataclasses.fields(cls) if f.name not in table]
+        if missing:
+            raise MsliceError(f"{origin}: [{section}] {missing[0]} is missing from the profile (a resolved profile "
+                              "has every key)")
+    return _resolve([(origin, data)], overrides, data["name"], data["description"], origin)
 
 
 def _resolve(tables: Sequence[tuple[str, Mapping[str, Any]]], overrides: Mapping[str, Any] | None, name: str,
@@ -288,7 +313,7 @@ def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] |
     """
     chain: list[tuple[str, dict]] = []
     seen: set[str] = set()
-    name, origin, data = _read_profile_source(name_or_path)
+    name, origin, data, folder = _read_profile_source(name_or_path)
     top_name, description = name, ""
     while True:
         if origin in seen:
@@ -297,7 +322,9 @@ def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] |
         unknown = set(data) - set(SECTIONS) - {"inherits", "description"}
         if unknown:
             raise MsliceError(f"{origin}: unknown section or key '{sorted(unknown)[0]}' (sections: {', '.join(SECTIONS)})")
-        if not description and isinstance(data.get("description"), str):
+        if "description" in data and not isinstance(data["description"], str):
+            raise MsliceError(f"{origin}: description must be a string, got {data['description']!r}")
+        if not description and "description" in data:
             description = data["description"]
         chain.append((origin, data))
         parent = data.get("inherits")
@@ -305,7 +332,7 @@ def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] |
             break
         if not isinstance(parent, str):
             raise MsliceError(f"{origin}: inherits must be a profile name or path, got {parent!r}")
-        name, origin, data = _read_profile_source(parent)
+        name, origin, data, folder = _read_profile_source(parent, folder)
 
     return _resolve(list(reversed(chain)), overrides, top_name, description, chain[0][0])
 
@@ -385,6 +412,9 @@ def check_consistent(profile: Profile, origin: str) -> None:
         )
     if not profile.fleet.homes:
         raise MsliceError(f"{origin}: [fleet] homes needs at least one pose")
+    for k, (_, _, theta) in enumerate(profile.fleet.homes):
+        if abs(theta) > 2 * math.pi:
+            raise MsliceError(f"{origin}: [fleet] homes[{k}] heading {theta:g} rad: give one from -2 pi to 2 pi")
     if len(pr.floor_corners) != 4:
         raise MsliceError(f"{origin}: [projector] floor_corners needs 4 corners, got {len(pr.floor_corners)}")
     if any(v <= 0 for v in pr.resolution):

@@ -42,7 +42,7 @@ def sword_job(tmp_path_factory):
 def test_sword_job_directory(sword_job):
     assert sorted(os.listdir(sword_job)) == ["job.json", "preview_angle.png", "preview_layer.png", "preview_top.png", "walls.gcode", "walls.json"]
     job = json.loads((sword_job / "job.json").read_text())
-    assert job["format"] == "mslice.job" and job["version"] == 1
+    assert job["format"] == "mslice.job" and job["version"] == 2
     assert job["source"]["file"] == "sword.stl"
     assert len(job["source"]["sha256"]) == 64
     assert job["layer_count"] == 50
@@ -373,11 +373,11 @@ def test_split_refuses_damaged_job_files(tmp_path):
     job = json.loads((out / "job.json").read_text())
     (out / "job.json").write_text(json.dumps(dict(job, version=99)))
     result = CliRunner().invoke(main, ["split", str(out)])
-    assert result.exit_code == 1 and "job format version 99, this mslice reads 1" in result.stderr
+    assert result.exit_code == 1 and "job format version 99, this mslice reads 2" in result.stderr
     (out / "job.json").write_text(json.dumps(job))
     (out / "walls.json").write_text("{not json")
     result = CliRunner().invoke(main, ["split", str(out)])
-    assert result.exit_code == 1 and "walls.json: cannot read walls" in result.stderr
+    assert result.exit_code == 1 and "walls.json: changed since the model was sliced" in result.stderr
     result = CliRunner().invoke(main, ["check", str(out)])
     assert result.exit_code == 1
 
@@ -420,7 +420,8 @@ def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch)
 
     monkeypatch.setattr(mslice.io.jobdir, "job_files", broken)
     result = CliRunner().invoke(main, ["slice", str(EXAMPLES / "cuboid.stl"), "-o", str(tmp_path / "x.job"), "-q"])
-    assert result.exit_code == 2
+    # Its own status, distinct from click's 2 for usage errors.
+    assert result.exit_code == 70
     assert result.stderr.strip().splitlines() == [
         "mslice: internal error: ValueError: something inside went wrong (a bug in mslice; set MSLICE_DEBUG=1 "
         "for the traceback and please report it)"]

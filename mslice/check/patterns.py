@@ -7,10 +7,10 @@ from typing import Sequence
 
 import numpy as np
 
-from ..constants import PATTERN_HEADING_SLACK, PATTERN_PIXEL_SLACK
+from ..constants import PATTERN_FLOOR_SLACK, PATTERN_HEADING_SLACK, PATTERN_PIXEL_SLACK
 from ..geometry import wrap_angle
 from ..motion.timing import Trajectory
-from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, pattern_pose
+from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, pattern_pose
 from ..robot.kinematics import DiffDriveArm
 from .report import CheckParams, Collector
 
@@ -22,9 +22,21 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
                    pattern: PatternParams) -> None:
     """Invariant 7: tracks follow the schedules; dots stay in the image and off every robot."""
     kin = params.kinematics
+    frames = frame_count(max(t.duration for t in trajectories), pattern.frame_rate)
     for robot, (traj, track) in enumerate(zip(trajectories, tracks), start=1):
+        if len(track.t) != frames:
+            out.add_one(7, robot, track.t[-1], track.x[-1], track.y[-1], abs(frames - len(track.t)), "frames",
+                        f"the pattern track has {len(track.t)} frames, the plan {frames} at {pattern.frame_rate:g} Hz",
+                        1)
         x, y, theta = base_pose_at(traj, track.t)
         centre, heading = pattern_pose(x, y, theta, pattern.offset)
+        moved = np.hypot(centre[:, 0] - track.x, centre[:, 1] - track.y)
+        wrong = np.flatnonzero(moved > PATTERN_FLOOR_SLACK)
+        if len(wrong):
+            i = wrong[0]
+            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], moved[i] - PATTERN_FLOOR_SLACK, "mm",
+                        f"pattern frame {int(track.frame[i])} is not where the schedule's pose puts it on the floor",
+                        len(wrong))
         expected = pattern.homography.to_pixels(centre)
         miss = np.hypot(expected[:, 0] - track.u, expected[:, 1] - track.v)
         off = np.flatnonzero(miss > PATTERN_PIXEL_SLACK)

@@ -1,6 +1,6 @@
-"""The job directory: what it holds after each command, and reading it back.
+"""The job directory: what it holds after each command (:mod:`mslice.io.readback` reads it back).
 
-Formats (docs/job-format.md, docs/plan-format.md):
+What the commands write (docs/job-format.md, docs/plan-format.md):
 
 - ``job.json``: what was made, from what, with which resolved profile
   (:mod:`mslice.io.summary`).
@@ -14,6 +14,7 @@ writes them whole or not at all.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from pathlib import Path
@@ -21,7 +22,6 @@ from typing import Sequence
 
 import numpy as np
 from matplotlib.image import imsave
-from shapely.geometry import MultiPolygon, Polygon
 
 from ..check.separation import pair_gaps
 from ..errors import MsliceError
@@ -33,17 +33,12 @@ from ..projector.calibration import CalibrationPattern, render_dots
 from ..projector.pattern import robot_colour
 from ..projector.video import contact_sheet, video_writer
 from ..slicing.job import SliceJob
-from ..slicing.layers import Layer
-from ..slicing.walls import LayerWalls, Loop
+from ..slicing.walls import LayerWalls
 from . import preview
-from .files import Content, dumps_json
+from .files import Content, dumps_json, plain_name
 from .gcode import robot_gcode, walls_gcode
 from .schedules import schedule_csv, track_csv
-from .summary import FORMAT_VERSION, JOB_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
-
-WALLS_FORMAT = "mslice.walls"
-"""walls.json's ``format``."""
-
+from .summary import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
     """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm."""
@@ -69,58 +64,14 @@ def _coords(points) -> list[list[float]]:
     return np.round(np.asarray(points, dtype=np.float64), 6).tolist()
 
 
-def _read_document(path: Path, fmt: str, what: str, missing: str) -> dict:
-    """A JSON file of ours: parsed, its format and version checked; errors name the file."""
+def previous_files(jobdir: Path) -> list[str]:
+    """The files an earlier job in ``jobdir`` lists (none where there is no readable job.json): the ones a new job
+    written there supersedes."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MsliceError(missing) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MsliceError(f"{path}: cannot read {what}: {exc}") from None
-    if not isinstance(data, dict) or data.get("format") != fmt:
-        raise MsliceError(f"{path}: not an mslice {what} file")
-    if data.get("version") != FORMAT_VERSION:
-        raise MsliceError(f"{path}: {what} format version {data.get('version')!r}, this mslice reads {FORMAT_VERSION}")
-    return data
-
-
-def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
-    """Read ``walls.json`` back: the layers with their loops, and the bead width."""
-    data = _read_document(Path(path), WALLS_FORMAT, "walls", f"{path}: no such file")
-    try:
-        walls = []
-        for entry in data["layers"]:
-            outline = MultiPolygon([Polygon(rings[0], rings[1:]) for rings in entry["outline"]])
-            layer = Layer(index=int(entry["index"]), z=float(entry["z"]), height=float(entry["height"]), outline=outline)
-            loops = tuple(
-                Loop(
-                    layer=layer.index,
-                    island=int(l["island"]),
-                    wall=int(l["wall"]),
-                    hole=bool(l["hole"]),
-                    points=np.asarray(l["points"], dtype=np.float64).reshape(-1, 2),
-                )
-                for l in entry["loops"]
-            )
-            walls.append(LayerWalls(layer=layer, loops=loops))
-        return tuple(walls), float(data["bead_width"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise MsliceError(f"{path}: malformed walls file ({type(exc).__name__}: {exc})") from None
-
-
-def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[str, bytes]]:
-    """A job directory's ``job.json``, its walls, bead width, and the bytes of the files slicing wrote."""
-    jobdir = Path(jobdir)
-    job = _read_document(jobdir / "job.json", JOB_FORMAT, "job",
-                         f"{jobdir}: not a job directory (no job.json); make one with mslice slice")
-    walls, bead = read_walls(jobdir / "walls.json")
-    kept = {}
-    for name in job.get("slice_files", job.get("files", [])):
-        try:
-            kept[name] = (jobdir / name).read_bytes()
-        except OSError as exc:
-            raise MsliceError(f"{jobdir / name}: cannot read: {exc.strerror}") from None
-    return job, walls, bead, kept
+        files = json.loads((Path(jobdir) / "job.json").read_text(encoding="utf-8")).get("files", [])
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return []
+    return [name for name in files if plain_name(name)] if isinstance(files, list) else []
 
 
 def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None = None,
@@ -129,7 +80,8 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
     p = job.profile.print
     progress("writing G-code", 0, 1)
     gcode, stats = walls_gcode(job.walls, job.profile, source_name=job.source_name, source_sha256=job.source_sha256)
-    files = {"walls.json": walls_document(job.walls, p.bead_width), "walls.gcode": gcode.encode("ascii")}
+    walls = walls_document(job.walls, p.bead_width)
+    files = {"walls.json": walls, "walls.gcode": gcode.encode("ascii")}
     if previews and job.walls:
         progress("drawing previews", 0, 3)
         title = job.source_name
@@ -140,7 +92,7 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
         progress("drawing previews", 2, 3)
         files["preview_layer.png"] = preview.layer_view(job.walls[index], p.bead_width, title)
         progress("drawing previews", 3, 3)
-    files["job.json"] = dumps_json(job_report(job, stats, sorted(files)))
+    files["job.json"] = dumps_json(job_report(job, stats, sorted(files), hashlib.sha256(walls).hexdigest()))
     return files
 
 

@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
-from typing import BinaryIO, Callable
+from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
@@ -60,32 +61,108 @@ def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
     return write
 
 
-def read_schedule(path: Path) -> Trajectory:
-    """Read ``robotN.schedule.csv`` back (for ``mslice check``)."""
-    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
+SCHEDULE_NAMES = tuple(name for name, _ in SCHEDULE_COLUMNS) + ("extruding", "layer", "motion")
+"""The schedule's columns in order, as its header row names them."""
+
+TICK_SLACK = 1e-6
+"""s. How far a row's time may be from its tick: times are written to 1e-6 s."""
+
+
+def read_schedule(path: Path, sample_rate: float) -> Trajectory:
+    """Read ``robotN.schedule.csv`` back as a controller would, refusing what it could not run.
+
+    The header must be exactly the documented one; every row has every column,
+    every value is finite, ``extruding`` is 0 or 1, ``layer`` a whole number
+    from -1 up, ``motion`` one of the documented kinds, and the rows stand on
+    the tick of ``sample_rate`` (row k at k / sample_rate s) with none missing
+    or repeated, the last at the schedule's end, at most a tick after the one
+    before. A refusal names the file, the line and what is wrong.
+    """
+    rows = _rows(path, SCHEDULE_NAMES, "schedule")
+    count = len(SCHEDULE_COLUMNS)
+    numbers = _numbers(path, rows, SCHEDULE_NAMES, count + 2)
+    _finite(path, numbers, SCHEDULE_NAMES)
+    extruding, layer = numbers[:, count], numbers[:, count + 1]
+    _first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
+    _first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
+               "from -1 up")
+    kinds = np.array([row[row.rfind(",") + 1:] for row in rows])
+    known = np.isin(kinds, LABELS)
+    _first_bad(path, ~known, lambda i: f"motion '{kinds[i]}' is none of {', '.join(LABELS)}")
+    t = numbers[:, 0]
+    dt = 1.0 / sample_rate
+    ticks = np.arange(len(t)) * dt
+    off = np.abs(t - ticks) > TICK_SLACK
+    if len(t) > 1:
+        # The last row is the schedule's end: after the tick before it, at most a tick later.
+        off[-1] = not (TICK_SLACK < t[-1] - t[-2] <= dt + TICK_SLACK)
+    _first_bad(path, off, lambda i: (f"t = {t[i]:.6f} s where the {1 / dt:g} Hz clock's tick is {ticks[i]:.6f} s: a row "
+                                     "is missing or repeated before it" if i < len(t) - 1 else
+                                     f"t = {t[i]:.6f} s does not end the schedule (the row before is at {t[i - 1]:.6f} s)"))
+    motion = np.array([MoveKind.from_label(k) for k in kinds], dtype=np.int8)
+    columns = {name: numbers[:, i].copy() for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
+    return Trajectory(extruding=extruding.astype(np.int8), layer=layer.astype(np.int64), motion=motion,
+                      move=np.zeros(len(t), dtype=np.int64), **columns)
+
+
+def _rows(path: Path, names: Sequence[str], what: str) -> list[str]:
+    """The data rows of one of our CSV files, its header checked, every row holding every column."""
     try:
-        with open(path, encoding="ascii") as f:
-            header = f.readline().strip().split(",")
+        text = Path(path).read_bytes().decode("ascii")
     except FileNotFoundError:
         raise MsliceError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MsliceError(f"{path}: cannot read: {exc}") from None
-    if header != names:
-        raise MsliceError(f"{path}: not an mslice schedule (header {','.join(header[:4])}...)")
-    count = len(SCHEDULE_COLUMNS)
+    except IsADirectoryError:
+        raise MsliceError(f"{path}: is a directory, not an mslice {what}") from None
+    except OSError as exc:
+        raise MsliceError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise MsliceError(f"{path}: not an mslice {what}: byte {exc.start} is not text") from None
+    if not text.endswith("\n"):
+        raise MsliceError(f"{path}: the last line is cut short (the file does not end with a newline)")
+    lines = text[:-1].split("\n")
+    if lines[0] != ",".join(names):
+        raise MsliceError(f"{path}: not an mslice {what}: the header is not {','.join(names[:4])},...")
+    rows = lines[1:]
+    if not rows:
+        raise MsliceError(f"{path}: the {what} has no rows")
+    commas = np.char.count(np.array(rows), ",")
+    wrong = np.flatnonzero(commas != len(names) - 1)
+    if len(wrong):
+        i = int(wrong[0])
+        found = "is blank" if not rows[i].strip() else f"has {commas[i] + 1} columns, not {len(names)}"
+        raise MsliceError(f"{path}: line {i + 2} {found}")
+    return rows
+
+
+def _numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) -> np.ndarray:
+    """The first ``columns`` columns of the rows as numbers; a refusal names the line and column of a value that is
+    not one."""
     try:
-        numbers = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(count + 2), ndmin=2)
-        kinds = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[count + 2], dtype=str, ndmin=1)
-        motion = np.array([MoveKind.from_label(k) for k in kinds], dtype=np.int8) if len(kinds) else np.zeros(0, np.int8)
-    except ValueError as exc:
-        raise MsliceError(f"{path}: malformed schedule ({exc})") from None
-    if len(numbers) == 0:
-        raise MsliceError(f"{path}: the schedule has no rows")
-    extruding = numbers[:, count].astype(np.int8)
-    layer = numbers[:, count + 1].astype(np.int64)
-    rows = numbers
-    columns = {name: numbers[:, i] for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
-    return Trajectory(extruding=extruding, layer=layer, motion=motion, move=np.zeros(len(rows), dtype=np.int64), **columns)
+        return np.loadtxt(io.StringIO("\n".join(rows)), delimiter=",", usecols=range(columns), comments=None, ndmin=2)
+    except ValueError:
+        for i, row in enumerate(rows):
+            for name, value in zip(names[:columns], row.split(",")):
+                try:
+                    float(value)
+                except ValueError:
+                    raise MsliceError(f"{path}: line {i + 2}: {name} is '{value}', not a number") from None
+        raise
+
+
+def _finite(path: Path, numbers: np.ndarray, names: Sequence[str]) -> None:
+    bad = ~np.isfinite(numbers)
+    rows = np.flatnonzero(bad.any(axis=1))
+    if len(rows):
+        i = int(rows[0])
+        column = int(np.flatnonzero(bad[i])[0])
+        raise MsliceError(f"{path}: line {i + 2}: {names[column]} is {numbers[i, column]}, not a finite number")
+
+
+def _first_bad(path: Path, bad: np.ndarray, why) -> None:
+    """Refuse the file at the first row where ``bad`` holds, saying ``why(row)``."""
+    rows = np.flatnonzero(bad)
+    if len(rows):
+        raise MsliceError(f"{path}: line {int(rows[0]) + 2}: {why(int(rows[0]))}")
 
 
 TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u", 4), ("v", 4), ("angle", 7))
@@ -107,18 +184,16 @@ def track_csv(track: Track) -> Callable[[BinaryIO], None]:
     return write
 
 
-def read_track(path: Path) -> Track:
-    """Read ``robotN.pattern.csv`` back."""
-    names = [name for name, _ in TRACK_COLUMNS]
-    try:
-        with open(path, encoding="ascii") as f:
-            header = f.readline().strip().split(",")
-        if header != names:
-            raise MsliceError(f"{path}: not an mslice pattern track")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise MsliceError(f"{path}: cannot read the pattern track: {exc}") from None
-    return Track(*(data[:, i].astype(np.int64) if i == 0 else data[:, i] for i in range(len(names))))
-
+def read_track(path: Path, frame_rate: float) -> Track:
+    """Read ``robotN.pattern.csv`` back as a projector would: the documented header, every value finite, frames
+    numbered 0, 1, 2, ... each at frame / ``frame_rate`` s. A refusal names the file, the line and what is wrong."""
+    names = tuple(name for name, _ in TRACK_COLUMNS)
+    rows = _rows(path, names, "pattern track")
+    data = _numbers(path, rows, names, len(names))
+    _finite(path, data, names)
+    frame, t = data[:, 0], data[:, 1]
+    _first_bad(path, frame != np.arange(len(frame)), lambda i: f"frame {frame[i]:g} where frame {i} comes: frames "
+               "are missing, repeated or out of order")
+    _first_bad(path, np.abs(t - frame / frame_rate) > TICK_SLACK,
+               lambda i: f"t = {t[i]:.6f} s, but frame {i} shows at {i / frame_rate:.6f} s ({frame_rate:g} Hz)")
+    return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names))))

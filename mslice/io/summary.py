@@ -22,8 +22,12 @@ from .gcode import GcodeStats
 JOB_FORMAT = "mslice.job"
 """job.json's ``format``."""
 
-FORMAT_VERSION = 1
-"""The version of the job directory's formats (job.json, walls.json); a reader refuses any other."""
+WALLS_FORMAT = "mslice.walls"
+"""walls.json's ``format``."""
+
+FORMAT_VERSION = 2
+"""The version of the job directory's formats (job.json, walls.json); a reader refuses any other. Version 2 added
+job.json's ``walls_sha256``."""
 
 
 def profile_entry(profile: Profile) -> dict:
@@ -31,8 +35,9 @@ def profile_entry(profile: Profile) -> dict:
     return {"name": profile.name, "description": profile.description, **profile.as_dict()}
 
 
-def job_report(job: SliceJob, stats: GcodeStats, files: list[str]) -> dict:
-    """The content of ``job.json`` after ``mslice slice``."""
+def job_report(job: SliceJob, stats: GcodeStats, files: list[str], walls_sha256: str) -> dict:
+    """The content of ``job.json`` after ``mslice slice``; ``walls_sha256``: the digest of the walls.json written
+    beside it, by which later commands know the walls were not changed since."""
     p = job.profile.print
     per_layer = []
     total_length = total_volume = 0.0
@@ -73,6 +78,7 @@ def job_report(job: SliceJob, stats: GcodeStats, files: list[str]) -> dict:
         },
         "units": {"length": "mm", "volume": "mm^3", "mass": "g", "time": "s", "angle": "rad"},
         "files": files,
+        "walls_sha256": walls_sha256,
         "warnings": [{"layer": w.layer, "x": round(w.x, 3), "y": round(w.y, 3), "message": w.message} for w in job.warnings],
     }
 

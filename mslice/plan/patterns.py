@@ -40,7 +40,7 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], wal
     plan's end at the projector's frame rate, and the check of the plan with them."""
     pattern = pattern_params(profile)
     makespan = max(t.duration for t in trajectories)
-    rate = profile.projector.frame_rate
+    rate = pattern.frame_rate
     tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern)
     colours = tuple(robot_colour(robot, len(robots)) for robot in robots)

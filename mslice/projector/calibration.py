@@ -7,12 +7,18 @@ floor follows from the homography.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import MsliceError
 from .homography import Homography
+
+
+MAX_DOTS = 1_000_000
+"""Most dots a calibration pattern may have: the paper projects 10,000, and a million fill an 800 x 600 image
+(480,000 pixels) twice over."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,8 +36,16 @@ def calibration_pattern(homography: Homography, resolution: tuple[int, int], *, 
     """``dots`` dots at uniformly random pixel positions, each a random saturated colour; seeded."""
     if dots < 1:
         raise MsliceError(f"--dots must be at least 1, got {dots}")
-    rng = np.random.default_rng(seed)
+    if dots > MAX_DOTS:
+        raise MsliceError(f"--dots must be at most {MAX_DOTS}, got {dots}")
+    if seed < 0:
+        raise MsliceError(f"--seed must be a whole number from 0 up, got {seed}")
     w, h = resolution
+    largest = 0.25 * min(w, h) - 1.0
+    if not (math.isfinite(radius) and 0 < radius <= largest):
+        raise MsliceError(f"--radius must be more than 0 and at most {largest:g} px (a quarter of the image's "
+                          f"shorter side), got {radius:g}")
+    rng = np.random.default_rng(seed)
     margin = radius + 1.0
     pixels = np.column_stack([rng.uniform(margin, w - margin, dots), rng.uniform(margin, h - margin, dots)])
     hue = rng.uniform(0.0, 1.0, dots)

@@ -75,9 +75,14 @@ def pattern_pose(x, y, theta, offset) -> tuple[np.ndarray, np.ndarray]:
     return frame_to_floor(x, y, theta, [offset])[:, 0], theta
 
 
+def frame_count(duration: float, frame_rate: float) -> int:
+    """Projector frames from t = 0 to ``duration`` (the plan's makespan), both ends included."""
+    return int(np.floor(duration * frame_rate + FLOOR_GUARD)) + 1
+
+
 def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float) -> Track:
     """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan)."""
-    frames = np.arange(int(np.floor(duration * frame_rate + FLOOR_GUARD)) + 1)
+    frames = np.arange(frame_count(duration, frame_rate))
     t = frames / frame_rate
     x, y, theta = base_pose_at(traj, t)
     centre, heading = pattern_pose(x, y, theta, offset)
@@ -102,6 +107,7 @@ class PatternParams:
     layout: np.ndarray
     offset: tuple[float, float]
     dot_size: float
+    frame_rate: float = 30.0
 
     @property
     def dots(self) -> np.ndarray:
@@ -124,4 +130,4 @@ def pattern_params(profile: Profile) -> PatternParams:
     pr = profile.projector
     return PatternParams(homography=homography_for(pr), resolution=tuple(pr.resolution),
                          layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
-                         dot_size=pr.pattern_dot_size)
+                         dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate)

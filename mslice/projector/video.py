@@ -106,12 +106,15 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
 
 def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
                  progress: Progress | None = None) -> Callable[[BinaryIO], None]:
-    """The video as a file writer for :func:`mslice.io.files.write_job_dir` (ffmpeg writes to a path, so it goes via one)."""
+    """The video as a file writer for :func:`mslice.io.files.write_files`: ffmpeg writes to a path, so it goes via
+    a hidden temporary beside the file being written, removed whatever happens."""
     import os
     import tempfile
 
     def write(out: BinaryIO) -> None:
-        handle, temporary = tempfile.mkstemp(suffix=".mp4")
+        name = getattr(out, "name", None)
+        folder = os.path.dirname(name) if isinstance(name, str) else None
+        handle, temporary = tempfile.mkstemp(prefix=".pattern.", suffix=".mslice-tmp.mp4", dir=folder or None)
         os.close(handle)
         try:
             write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress)
