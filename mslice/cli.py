@@ -81,25 +81,21 @@ def _interrupt(signum, frame):
 
 def reports_errors(command):
     """Run a command the way a script can rely on: :class:`MsliceError` is one line on stderr and exit status 1, a
-    bug one line and EXIT_INTERNAL, SIGINT and SIGTERM unwind cleanly; no Python warning reaches the user."""
+    bug one line and EXIT_INTERNAL, SIGINT and SIGTERM unwind cleanly."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
-        import numpy as np
-
         main_thread = threading.current_thread() is threading.main_thread()
         handlers = {s: signal.signal(s, _interrupt) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
         try:
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore")
-                return command(*args, **kwargs)
+            return command(*args, **kwargs)
         except MsliceError as exc:
             click.echo(f"mslice: error: {exc}", err=True)
             sys.exit(EXIT_BAD_INPUT)
-        except Interrupted as exc:
-            name = signal.Signals(exc.signum).name
-            click.echo(f"\nmslice: stopped by {name}: nothing was written", err=True)
-            sys.exit(128 + exc.signum)
+        except (Interrupted, KeyboardInterrupt) as exc:
+            signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+            click.echo(f"\nmslice: stopped by {signal.Signals(signum).name}: nothing was written", err=True)
+            sys.exit(128 + signum)
         except (click.exceptions.Exit, click.ClickException):
             raise
         except Exception as exc:  # a bug, not bad input: say so in one line, keep the traceback on request
@@ -460,5 +456,12 @@ def _toml_value(value) -> str:
     return str(value)
 
 
-if __name__ == "__main__":
+def run() -> None:
+    """The ``mslice`` program: the command line with no Python warning shown (a warning the user cannot act on is
+    noise; the tests turn the ones that matter into errors)."""
+    warnings.simplefilter("ignore")
     main()
+
+
+if __name__ == "__main__":
+    run()

@@ -66,6 +66,10 @@ SINGULAR = 1e-12
 """Determinant below which a given homography matrix counts as singular: floor millimetres to pixels scale by
 about 0.3 px/mm, so a real projector's matrix is far above it."""
 
+LARGEST_VALUE = 1e7
+"""Largest magnitude of any number read from a job directory (mm, s, rad, mm/s): 10 km, 115 days, a million
+turns. Nothing real comes near it, and squares of it stay far from overflowing."""
+
 # The checker's tolerances: how closely a plan must keep each invariant ------------------------------------------
 
 NOZZLE_AGREEMENT = 1e-4

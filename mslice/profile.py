@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import tomllib
 import typing
@@ -202,7 +203,7 @@ def key_specs() -> list[KeySpec]:
     """Every key of every section, in declaration order."""
     specs = []
     for section, cls in SECTIONS.items():
-        hints = typing.get_type_hints(cls)
+        hints = _hints(section)
         for f in dataclasses.fields(cls):
             m = f.metadata
             specs.append(
@@ -337,6 +338,12 @@ def load_profile(name_or_path: str = "prototype", overrides: Mapping[str, Any] |
     return _resolve(list(reversed(chain)), overrides, top_name, description, chain[0][0])
 
 
+@functools.cache
+def _hints(section: str) -> dict[str, Any]:
+    """The declared type of every key of a section (resolving them is slow, and they never change)."""
+    return typing.get_type_hints(SECTIONS[section])
+
+
 def _validate(origin: str, section: str, key: str, raw: Any) -> Any:
     cls = SECTIONS[section]
     names = {f.name: f for f in dataclasses.fields(cls)}
@@ -347,7 +354,7 @@ def _validate(origin: str, section: str, key: str, raw: Any) -> Any:
         raise MsliceError(f"{origin}: [{section}] unknown key '{key}'{hint}")
     f = names[key]
     m = f.metadata
-    kind = typing.get_type_hints(cls)[key]
+    kind = _hints(section)[key]
     unit = f" {m['unit']}" if m["unit"] else ""
     value = _coerce(where, kind, raw, unit)
     if m["choices"] is not None and value not in m["choices"]:

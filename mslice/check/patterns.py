@@ -10,7 +10,7 @@ import numpy as np
 from ..constants import PATTERN_FLOOR_SLACK, PATTERN_HEADING_SLACK, PATTERN_PIXEL_SLACK
 from ..geometry import wrap_angle
 from ..motion.timing import Trajectory
-from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, pattern_pose
+from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
 from ..robot.kinematics import DiffDriveArm
 from .report import CheckParams, Collector
 
@@ -30,26 +30,21 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
                         1)
         x, y, theta = base_pose_at(traj, track.t)
         centre, heading = pattern_pose(x, y, theta, pattern.offset)
-        moved = np.hypot(centre[:, 0] - track.x, centre[:, 1] - track.y)
-        wrong = np.flatnonzero(moved > PATTERN_FLOOR_SLACK)
-        if len(wrong):
-            i = wrong[0]
-            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], moved[i] - PATTERN_FLOOR_SLACK, "mm",
-                        f"pattern frame {int(track.frame[i])} is not where the schedule's pose puts it on the floor",
-                        len(wrong))
-        expected = pattern.homography.to_pixels(centre)
-        miss = np.hypot(expected[:, 0] - track.u, expected[:, 1] - track.v)
-        off = np.flatnonzero(miss > PATTERN_PIXEL_SLACK)
-        if len(off):
-            i = off[0]
-            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], miss[i] - PATTERN_PIXEL_SLACK, "px",
-                        f"pattern frame {int(track.frame[i])} is off the schedule's pose", len(off))
-        turned = np.abs(wrap_angle(heading - track.theta))
-        wrong = turned > PATTERN_HEADING_SLACK
-        if wrong.any():
-            i = int(np.argmax(wrong))
-            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], turned[i], "rad",
-                        f"pattern frame {int(track.frame[i])} turned from the schedule's heading", int(wrong.sum()))
+        pixels, angle = image_pose(pattern.homography, centre, heading)
+        for off, slack, unit, what in (
+                (np.hypot(centre[:, 0] - track.x, centre[:, 1] - track.y), PATTERN_FLOOR_SLACK, "mm",
+                 "is not where the schedule's pose puts it on the floor"),
+                (np.hypot(pixels[:, 0] - track.u, pixels[:, 1] - track.v), PATTERN_PIXEL_SLACK, "px",
+                 "is off the schedule's pose"),
+                (np.abs(wrap_angle(heading - track.theta)), PATTERN_HEADING_SLACK, "rad",
+                 "turned from the schedule's heading"),
+                (np.abs(wrap_angle(angle - track.angle)), PATTERN_HEADING_SLACK, "rad",
+                 "is turned in the image from the schedule's heading")):
+            wrong = np.flatnonzero(off > slack)
+            if len(wrong):
+                i = wrong[0]
+                out.add_one(7, robot, track.t[i], track.x[i], track.y[i], off[i] - slack, unit,
+                            f"pattern frame {int(track.frame[i])} {what}", len(wrong))
     for start in range(0, max((len(tr.t) for tr in tracks), default=0), FRAME_CHUNK):
         _dots_where_seen(out, trajectories, tracks, kin, pattern, slice(start, start + FRAME_CHUNK))
 

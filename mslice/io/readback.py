@@ -20,6 +20,7 @@ import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
 
 from ..check.report import CheckParams, check_params
+from ..constants import LARGEST_VALUE
 from ..errors import MsliceError
 from ..motion.timing import Trajectory
 from ..profile import Profile, profile_from_dict
@@ -67,7 +68,7 @@ def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
     """Read ``walls.json`` back: the layers with their loops, and the bead width; every value checked."""
     data = _document(Path(path), WALLS_FORMAT, "walls", f"{path}: no such file")
     bead = data.get("bead_width")
-    if isinstance(bead, bool) or not isinstance(bead, (int, float)) or not bead > 0:
+    if isinstance(bead, bool) or not isinstance(bead, (int, float)) or not 0 < bead <= LARGEST_VALUE:
         raise MsliceError(f"{path}: bead_width must be a positive number, got {bead!r}")
     layers = data.get("layers")
     if not isinstance(layers, list):
@@ -115,7 +116,7 @@ def _layer_walls(path: Path, position: int, entry: Any, below: float) -> LayerWa
 
 def _positive(where: str, entry: dict, key: str) -> float:
     value = entry.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= LARGEST_VALUE:
         raise MsliceError(f"{where}: {key} must be a positive number, got {value!r}")
     return float(value)
 
@@ -137,9 +138,9 @@ def _points(where: str, raw: Any) -> np.ndarray:
         raise MsliceError(f"{where}: points must be a list of [x, y] pairs")
     if len(points) < 3:
         raise MsliceError(f"{where}: {len(points)} points do not make a closed loop (at least 3)")
-    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    bad = np.flatnonzero(~(np.isfinite(points) & (np.abs(points) <= LARGEST_VALUE)).all(axis=1))
     if len(bad):
-        raise MsliceError(f"{where}: point {bad[0]} is {points[bad[0]].tolist()}, not finite")
+        raise MsliceError(f"{where}: point {bad[0]} is {points[bad[0]].tolist()}, not a finite position on the floor")
     return points
 
 
@@ -161,6 +162,9 @@ def read_job(jobdir: Path) -> tuple[dict, tuple[LayerWalls, ...], float, dict[st
         raise MsliceError(f"{walls_path}: changed since the model was sliced (job.json records another digest); the "
                           f"walls come from slicing: run mslice slice MODEL -o {jobdir} again")
     walls, bead = read_walls(walls_path)
+    sliced = profile_from_dict(job["profile"], str(path)).print.bead_width
+    if bead != sliced:
+        raise MsliceError(f"{walls_path}: bead_width is {bead:g} mm, but the job's profile sliced {sliced:g} mm beads")
     if len(walls) != job["layer_count"]:
         raise MsliceError(f"{path}: layer_count is {job['layer_count']}, but walls.json holds {len(walls)} layers")
     kept = {}

@@ -9,6 +9,7 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
+from ..constants import LARGEST_VALUE
 from ..errors import MsliceError
 from ..motion.moves import MoveKind
 from ..motion.timing import Trajectory
@@ -86,9 +87,10 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     _first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
     _first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
                "from -1 up")
-    kinds = np.array([row[row.rfind(",") + 1:] for row in rows])
-    known = np.isin(kinds, LABELS)
-    _first_bad(path, ~known, lambda i: f"motion '{kinds[i]}' is none of {', '.join(LABELS)}")
+    labels, codes = np.unique(np.char.rpartition(np.array(rows), ",")[:, 2], return_inverse=True)
+    unknown = [label for label in labels if label not in LABELS]
+    _first_bad(path, np.isin(labels[codes.reshape(-1)], unknown),
+               lambda i: f"motion '{labels[codes.reshape(-1)[i]]}' is none of {', '.join(LABELS)}")
     t = numbers[:, 0]
     dt = 1.0 / sample_rate
     ticks = np.arange(len(t)) * dt
@@ -99,7 +101,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     _first_bad(path, off, lambda i: (f"t = {t[i]:.6f} s where the {1 / dt:g} Hz clock's tick is {ticks[i]:.6f} s: a row "
                                      "is missing or repeated before it" if i < len(t) - 1 else
                                      f"t = {t[i]:.6f} s does not end the schedule (the row before is at {t[i - 1]:.6f} s)"))
-    motion = np.array([MoveKind.from_label(k) for k in kinds], dtype=np.int8)
+    motion = np.array([MoveKind.from_label(label) for label in labels], dtype=np.int8)[codes.reshape(-1)]
     columns = {name: numbers[:, i].copy() for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
     return Trajectory(extruding=extruding.astype(np.int8), layer=layer.astype(np.int64), motion=motion,
                       move=np.zeros(len(t), dtype=np.int64), **columns)
@@ -150,12 +152,15 @@ def _numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) ->
 
 
 def _finite(path: Path, numbers: np.ndarray, names: Sequence[str]) -> None:
-    bad = ~np.isfinite(numbers)
+    """Refuse a value that is not finite, or larger than any plan holds (LARGEST_VALUE)."""
+    bad = ~np.isfinite(numbers) | (np.abs(numbers) > LARGEST_VALUE)
     rows = np.flatnonzero(bad.any(axis=1))
     if len(rows):
         i = int(rows[0])
         column = int(np.flatnonzero(bad[i])[0])
-        raise MsliceError(f"{path}: line {i + 2}: {names[column]} is {numbers[i, column]}, not a finite number")
+        value = numbers[i, column]
+        why = "not a finite number" if not np.isfinite(value) else f"larger than any plan holds ({LARGEST_VALUE:g})"
+        raise MsliceError(f"{path}: line {i + 2}: {names[column]} is {value}, {why}")
 
 
 def _first_bad(path: Path, bad: np.ndarray, why) -> None:

@@ -105,6 +105,8 @@ def validate_job(data: Any, path: Path) -> None:
         if not plain_name(entry.value):
             entry.refuse(f"'{entry.value}' is not a plain file name")
     job["mslice_version"].text()
+    if "profile" not in data:
+        raise MsliceError(f"{path}: profile is missing")
     source = job["source"]
     source["file"].text()
     source["sha256"].text()

@@ -86,11 +86,15 @@ def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: 
     t = frames / frame_rate
     x, y, theta = base_pose_at(traj, t)
     centre, heading = pattern_pose(x, y, theta, offset)
-    ahead = centre + np.column_stack([np.cos(heading), np.sin(heading)])
+    pixels, angle = image_pose(homography, centre, heading)
+    return Track(frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1], angle)
+
+
+def image_pose(homography: Homography, centre: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pattern centres (n, 2) in projector pixels and headings in the image, for centres and headings on the floor."""
     pixels = homography.to_pixels(centre)
-    towards = homography.to_pixels(ahead) - pixels
-    return Track(frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1],
-                 np.arctan2(towards[:, 1], towards[:, 0]))
+    towards = homography.to_pixels(centre + np.column_stack([np.cos(heading), np.sin(heading)])) - pixels
+    return pixels, np.arctan2(towards[:, 1], towards[:, 0])
 
 
 def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
