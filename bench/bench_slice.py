@@ -6,7 +6,7 @@ Makes a ~1M-triangle torus (280 mm across, 80 mm tall: 200 layers of 0.4 mm)
 and takes the bundled examples, then slices each with mslice and, in the same
 run on the same files, with PrusaSlicer (classic perimeters) and CuraEngine,
 all set to 0.4 mm layers, two walls of 0.9 mm beads, no infill, no top or
-bottom layers, no skirt (profile `peer-compare`, shared/PEERS.md). Installs
+bottom layers, no skirt (profile `peer-compare`). Installs
 the peers from Debian if they are missing (needs root).
 
 Prints per mesh: wall time and peak memory of each slicer, the ratio

@@ -41,7 +41,9 @@ def solid_of(mesh: trimesh.Trimesh, floor=None, z_travel: float = 1000.0):
 
 
 def layers_of(mesh: trimesh.Trimesh, layer_height=0.4, first_layer_height=0.4, tolerance=0.0):
-    return slice_solid(solid_of(mesh), layer_height=layer_height, first_layer_height=first_layer_height, simplify_tolerance=tolerance)
+    layers, _ = slice_solid(solid_of(mesh), layer_height=layer_height, first_layer_height=first_layer_height,
+                            simplify_tolerance=tolerance)
+    return layers
 
 
 def write_mesh(path: Path, mesh: trimesh.Trimesh) -> Path:

@@ -166,9 +166,10 @@ def binary_stl_variants(tmp_path):
     files = {"truncated.stl": (data[:-7], "truncated or corrupt"), "lying.stl": (bytes(lying), "header says 999 triangles"),
              "nan.stl": (bytes(nan), "NaN or infinite coordinates")}
     box = trimesh.creation.box((10, 10, 10))
-    top = np.all(box.vertices[box.faces][:, :, 2] > 4.9, axis=1)
-    open_box = trimesh.Trimesh(box.vertices, box.faces[~top], process=False)
-    files["open.stl"] = (open_box.export(file_type="stl"), "open surface that cannot be closed")
+    # Two opposite sides and nothing else: no layer's cut closes (a box open only at the top slices as its walls).
+    sides = np.abs(box.face_normals[:, 0]) > 0.9
+    open_box = trimesh.Trimesh(box.vertices, box.faces[sides], process=False)
+    files["open.stl"] = (open_box.export(file_type="stl"), "no layer of the mesh holds a closed outline")
     flat = trimesh.Trimesh([[0, 0, 0], [10, 0, 0], [0, 10, 0], [3, 3, 0]], [[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]], process=False)
     files["flat.stl"] = (flat.export(file_type="stl"), "encloses no volume")
     return files

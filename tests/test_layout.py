@@ -96,6 +96,7 @@ def test_the_readme_layout_table_lists_the_package_as_it_is():
 def test_nothing_points_outside_the_repository():
     """The package, its help texts and its docs send the reader to docs/architecture.md, not to a design note they
     do not have."""
-    texts = [p for p in _modules()] + sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+    texts = ([p for p in _modules()] + sorted((ROOT / "docs").glob("*.md")) + sorted((ROOT / "profiles").glob("*"))
+             + sorted((ROOT / "bench").glob("*.py")) + [ROOT / "README.md"])
     mentions = [str(p.relative_to(ROOT)) for p in texts if re.search(r"DESIGN\.md|\.\./shared", p.read_text())]
     assert mentions == []

@@ -11,7 +11,7 @@ import trimesh
 from shapely.geometry import box
 
 from mslice.errors import MsliceError
-from mslice.slicing import place, repair
+from mslice.slicing import place, repair, slice_solid
 from mslice.io import read_mesh
 
 from conftest import EXAMPLES
@@ -75,20 +75,119 @@ def test_a_small_hole_is_filled():
     assert mesh.volume == pytest.approx(trimesh.Trimesh(v, f).volume, rel=1e-3)
 
 
-def test_a_large_hole_is_refused():
-    cube = trimesh.creation.box((10, 10, 10))
-    v, f = arrays(cube)
-    # Drop both triangles of the +z face.
-    top = np.flatnonzero(np.all(v[f][:, :, 2] > 4.9, axis=1))
-    with pytest.raises(MsliceError, match=r"open surface that cannot be closed: a hole near \(0.000, 0.000, 5.000\) spans 100.0 mm\^2, 20% of the surface"):
-        repair(v, np.delete(f, top, axis=0))
+def sections_of(vertices, faces, layer_height=1.0):
+    """Layers and warnings of an imperfect mesh, sliced as mslice slices it."""
+    solid = place(repair(vertices, faces), floor=FLOOR, z_travel=100)
+    return slice_solid(solid, layer_height=layer_height, first_layer_height=layer_height, simplify_tolerance=0.0)
 
 
-def test_non_manifold_edges_are_refused():
+def test_a_box_open_at_the_top_is_sliced_as_the_walls_it_has():
+    """A hole too large to fill (the whole top face): every layer's section is still a closed square."""
     v, f = arrays(trimesh.creation.box((10, 10, 10)))
-    fin = np.vstack([v, [[0, 0, 20]]])
-    with pytest.raises(MsliceError, match="shared by more than two triangles"):
-        repair(fin, np.vstack([f, [[f[0, 0], f[0, 1], 8]]]))
+    top = np.flatnonzero(np.all(v[f][:, :, 2] > 4.9, axis=1))
+    repaired = repair(v, np.delete(f, top, axis=0))
+    assert repaired.manifold is None
+    assert repaired.repairs[-1].startswith("not a closed solid (4 open boundary edges, first near (")
+    layers, warnings = sections_of(v, np.delete(f, top, axis=0))
+    assert len(layers) == 10 and warnings == ()
+    assert [layer.outline.area for layer in layers] == pytest.approx([100.0] * 10)
+
+
+def test_non_manifold_edges_slice_with_the_open_fins_left_out_and_said():
+    """Two fin triangles on edges of a box (three triangles share each): one sticks out sideways from a vertical edge,
+    its cut an open piece left out of every layer, said with its place; the other rises 15 mm above the top, and the
+    layers above the box, which hold only it, are not printed."""
+    v, f = arrays(trimesh.creation.box((10, 10, 10)))
+    bottom, top = (int(np.flatnonzero(np.all(v == corner, axis=1))[0]) for corner in ([-5, -5, -5], [-5, -5, 5]))
+    high = [int(k) for k in f[0, :2]]
+    vertices = np.vstack([v, [[-12.0, -12.0, 0.0], [0.0, 0.0, 20.0]]])
+    faces = np.vstack([f, [[bottom, top, 8], [high[0], high[1], 9]]])
+    repaired = repair(vertices, faces)
+    assert repaired.manifold is None and "2 edges shared by more than two triangles" in repaired.repairs[-1]
+    layers, warnings = sections_of(vertices, faces)
+    assert len(layers) == 10
+    assert [layer.outline.area for layer in layers] == pytest.approx([100.0] * 10)
+    pieces = [w for w in warnings if "an open piece of the section" in w.message]
+    assert [w.layer for w in pieces] == list(range(10))
+    # On the fin's diagonal plane, outside the box (placed with the whole mesh centred: the box spans x -1.5 to 8.5).
+    assert all(w.x == pytest.approx(w.y) and w.x < -1.5 + 1e-9 for w in pieces)
+    assert all("left out: the mesh is open there by more than print.gap_closing (0.5 mm)" in w.message for w in pieces)
+    assert str(warnings[-1]) == ("layer 10 at (0.0, 0.0) mm: 15 layers from here up hold no closed outline (only an "
+                                 "open surface): not printed")
+
+
+def test_two_boxes_touching_along_an_edge_slice_as_both():
+    one = trimesh.creation.box((10, 10, 10))
+    other = one.copy()
+    other.apply_translation([10, 10, 0])
+    mesh = trimesh.util.concatenate([one, other])
+    mesh.merge_vertices()
+    v, f = arrays(mesh)
+    layers, warnings = sections_of(v, f)
+    assert warnings == () and [layer.outline.area for layer in layers] == pytest.approx([200.0] * 10)
+
+
+def test_a_crack_narrower_than_the_gap_closing_is_closed_in_every_layer():
+    """A side of a box split along its height by a 0.3 mm crack whose two sides were never joined, and a fin that
+    keeps the mesh from being repaired whole: each layer's two chain ends 0.3 mm apart are joined."""
+    v, f = arrays(trimesh.creation.box((10, 10, 10)))
+    # Cut the +x face's two triangles apart: the second gets its own copies of the shared vertices, moved 0.3 mm.
+    side = np.flatnonzero(np.all(np.isclose(v[f][:, :, 0], 5.0), axis=1))
+    shared = sorted(set(f[side[0]]) & set(f[side[1]]))
+    moved = {}
+    vertices = list(v)
+    for k in shared:
+        moved[k] = len(vertices)
+        vertices.append(v[k] + [0.0, 0.3 if v[k, 1] > 0 else -0.3, 0.0])
+    faces = f.copy()
+    faces[side[1]] = [moved.get(k, k) for k in f[side[1]]]
+    vertices = np.array(vertices)
+    vertices = np.vstack([vertices, [[0, 0, 20]]])
+    faces = np.vstack([faces, [[f[0, 0], f[0, 1], len(vertices) - 1]]])
+    layers, warnings = sections_of(vertices, faces)
+    assert [layer.outline.area for layer in layers] == pytest.approx([100.0] * 10, abs=1.0)
+    assert all(len(layer.outline.geoms) == 1 and len(layer.outline.geoms[0].interiors) == 0 for layer in layers)
+
+
+def test_an_open_layer_under_closed_ones_refuses_the_part_saying_where():
+    """A box whose lower half lacks one side: those layers cannot close (the gap is 10 mm), and the upper half would
+    stand on them."""
+    v, f = arrays(trimesh.creation.box((10, 10, 10), transform=trimesh.transformations.translation_matrix([0, 0, 5])))
+    # A box made of two stacked halves: drop the lower half's +x side.
+    lower = trimesh.creation.box((10, 10, 5), transform=trimesh.transformations.translation_matrix([0, 0, 2.5]))
+    upper = trimesh.creation.box((10, 10, 5), transform=trimesh.transformations.translation_matrix([0, 0, 7.5]))
+    lv, lf = arrays(lower)
+    side = np.flatnonzero(np.all(np.isclose(lv[lf][:, :, 0], 5.0), axis=1))
+    uv, uf = arrays(upper)
+    vertices = np.vstack([lv, uv])
+    faces = np.vstack([np.delete(lf, side, axis=0), uf + len(lv)])
+    with pytest.raises(MsliceError, match=r"^layer 0 at \(5\.0, -?[0-9.]+\) mm: no closed outline can be formed"):
+        sections_of(vertices, faces)
+
+
+def test_a_boundary_touching_itself_is_filled_loop_by_loop():
+    """Two small holes meeting at one vertex (a triangle gone from each of two faces of a finely meshed box, sharing
+    only a corner): the boundary walks through that vertex twice; each loop is filled on its own, the box is closed."""
+    mesh = trimesh.creation.box((10, 10, 10)).subdivide().subdivide()
+    v, f = arrays(mesh)
+    normals = mesh.face_normals
+    corner = int(np.argmax(v.sum(axis=1)))
+    around = np.flatnonzero((f == corner).any(axis=1))
+    pairs = [(a, b) for a in around for b in around if normals[a][0] > 0.9 and normals[b][1] > 0.9
+             and len(set(f[a]) & set(f[b])) == 1]
+    repaired = repair(v, np.delete(f, pairs[0], axis=0))
+    assert repaired.manifold is not None and repaired.repairs == ("filled 2 holes in the surface",)
+    assert repaired.manifold.volume() == pytest.approx(1000.0, rel=1e-9)
+
+
+def test_a_surface_with_no_closed_section_anywhere_is_refused():
+    """Two opposite sides of a box and nothing else: every layer's cut is two open pieces 10 mm apart."""
+    mesh = trimesh.creation.box((10, 10, 10))
+    v, f = arrays(mesh)
+    sides = np.flatnonzero(np.abs(mesh.face_normals[:, 0]) > 0.9)
+    with pytest.raises(MsliceError, match=r"^no layer of the mesh holds a closed outline \(near -?5\.0, -?5\.0 mm\): it is a "
+                                          r"surface open too wide to print"):
+        sections_of(v, f[sides])
 
 
 def test_no_volume_is_refused():

@@ -53,14 +53,15 @@ def slice_model(
         rotation=rotation,
         at=at,
     )
-    layers = slice_solid(
+    layers, cut_warnings = slice_solid(
         solid,
         layer_height=p.layer_height,
         first_layer_height=p.first_layer_height,
         simplify_tolerance=p.simplify_tolerance,
+        gap_closing=p.gap_closing,
         progress=lambda done, total: progress("slicing", done, total),
     )
-    walls, warnings = plan_walls(
+    walls, wall_warnings = plan_walls(
         layers,
         bead_width=p.bead_width,
         walls=p.walls,
@@ -76,12 +77,12 @@ def slice_model(
         solid=solid,
         repairs=repaired.repairs,
         walls=walls,
-        warnings=warnings,
+        warnings=cut_warnings + wall_warnings,
     )
 
 
 WALL_SHAPING = ("print.bead_width", "print.layer_height", "print.first_layer_height", "print.walls", "print.seam",
-                "print.seam_seed", "print.seam_stagger", "print.simplify_tolerance")
+                "print.seam_seed", "print.seam_stagger", "print.simplify_tolerance", "print.gap_closing")
 """Keys that shaped the walls when slicing: changing them needs a new slice, not a new plan."""
 
 

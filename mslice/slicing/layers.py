@@ -1,8 +1,10 @@
 """Slice a solid into layers: the outline of every layer as shapely polygons with holes.
 
-Each layer is cut at its mid-height (exactly at a face height the libraries
-disagree on which side a horizontal face belongs to), with manifold3d in
-float64. The outline is then simplified within a stated tolerance.
+Each layer is cut at its mid-height, with manifold3d in float64; a surface
+that is not closed is cut section by section (:mod:`mslice.slicing.sections`).
+A face lying exactly in a cutting plane goes to the side above (PrusaSlicer
+gives it to the side below); cutting at mid-heights makes that rare. The
+outline is then simplified within a stated tolerance.
 """
 
 from __future__ import annotations
@@ -15,8 +17,23 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from ..constants import FLOOR_GUARD
+from ..errors import MsliceError
 from ..geometry import signed_area
 from .mesh import Solid
+from .sections import section
+
+
+@dataclass(frozen=True)
+class SliceWarning:
+    """Something printed differently from the model, with where it happens."""
+
+    layer: int
+    x: float
+    y: float
+    message: str
+
+    def __str__(self) -> str:
+        return f"layer {self.layer} at ({self.x:.1f}, {self.y:.1f}) mm: {self.message}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,18 +72,57 @@ def slice_solid(
     layer_height: float,
     first_layer_height: float,
     simplify_tolerance: float,
+    gap_closing: float = 0.5,
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[Layer, ...]:
-    """Cut ``solid`` into layers from the floor up."""
+) -> tuple[tuple[Layer, ...], tuple[SliceWarning, ...]]:
+    """Cut ``solid`` into layers from the floor up; and what could not be sliced as modelled, where.
+
+    A surface that is not closed (``solid.manifold`` is None) is cut section
+    by section, gaps up to ``gap_closing`` closed; layers at its top or bottom
+    that hold no closed outline are left out, and a layer between with none
+    refuses the part (:class:`MsliceError` naming the layer and place).
+    """
     tops = layer_tops(float(solid.bounds[1, 2]), layer_height, first_layer_height)
-    layers = []
+    layers, warnings = [], []
     for index, z in enumerate(tops.tolist()):
         height = first_layer_height if index == 0 else layer_height
-        section = solid.manifold.slice(z - 0.5 * height)
-        layers.append(Layer(index=index, z=z, height=height, outline=_outline(section, simplify_tolerance)))
+        cut = z - 0.5 * height
+        if solid.manifold is not None:
+            outline = _outline(solid.manifold.slice(cut), simplify_tolerance)
+        else:
+            found = section(solid.vertices, solid.faces, cut, gap_closing)
+            outline = _outline(found.outline, simplify_tolerance)
+            warnings += [SliceWarning(index, x, y, f"an open piece of the section, {length:.1f} mm long, left out: the "
+                                      f"mesh is open there by more than print.gap_closing ({gap_closing:g} mm)")
+                         for length, (x, y) in found.open_pieces]
+        layers.append(Layer(index=index, z=z, height=height, outline=outline))
         if progress is not None:
             progress(index + 1, len(tops))
-    return tuple(layers)
+    if solid.manifold is None:
+        layers, warnings = _trim_open(layers, warnings)
+    return tuple(layers), tuple(warnings)
+
+
+def _trim_open(layers: list[Layer], warnings: list[SliceWarning]) -> tuple[list[Layer], list[SliceWarning]]:
+    """Layers of an open surface without the ones at its top that hold no outline (said once); refused where a layer
+    below one that has an outline holds only open pieces (what stands on it would stand on nothing)."""
+    filled = [k for k, layer in enumerate(layers) if not layer.outline.is_empty]
+    if not filled:
+        where = next(iter(warnings), None)
+        place = f" (near {where.x:.1f}, {where.y:.1f} mm)" if where else ""
+        raise MsliceError(f"no layer of the mesh holds a closed outline{place}: it is a surface open too wide to print")
+    top = filled[-1]
+    for layer in layers[:top]:
+        where = next((w for w in warnings if w.layer == layer.index), None)
+        if layer.outline.is_empty and where is not None:
+            raise MsliceError(f"layer {layer.index} at ({where.x:.1f}, {where.y:.1f}) mm: no closed outline can be "
+                              "formed (the mesh is open there by more than print.gap_closing), and layers above stand "
+                              "on it")
+    kept = [w for w in warnings if w.layer <= top]
+    if top < len(layers) - 1:
+        kept.append(SliceWarning(top + 1, 0.0, 0.0, f"{len(layers) - 1 - top} layers from here up hold no closed outline "
+                                 "(only an open surface): not printed"))
+    return layers[:top + 1], kept
 
 
 def _outline(section, tolerance: float) -> MultiPolygon:

@@ -1,11 +1,14 @@
-"""Validate, repair and place a mesh: triangle arrays in, a closed solid on the floor out.
+"""Validate, repair and place a mesh: triangle arrays in, a solid on the floor out.
 
 ``repair`` merges a triangle soup into a connected surface and fixes what can
 be fixed without guessing (duplicate and degenerate triangles, inconsistent
-winding, small holes, an inside-out surface), saying what it did; it refuses
-what cannot be made a closed solid. ``place`` scales, rotates and moves the
-solid onto the floor and checks it against the projected floor area and the
-z travel.
+winding, small holes, an inside-out surface), saying what it did. A surface
+it cannot close (edges shared by more than two triangles, a boundary that
+touches itself, a hole too large to fill) is kept and said so: it is sliced
+layer by layer, as PrusaSlicer slices such files, and only a layer where no
+closed outline can be formed refuses the part. ``place`` scales, rotates and
+moves the solid onto the floor and checks it against the projected floor
+area and the z travel.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from shapely.geometry import Polygon
 
 from ..constants import FLAT_VOLUME
 from ..errors import MsliceError
+from .sections import signed_volume
 
 MAX_HOLE_FRACTION = 0.02
 """A hole is filled only if its patch is at most this fraction of the surface area."""
@@ -41,15 +45,16 @@ class MeshData:
 
 @dataclass(frozen=True, eq=False)
 class RepairedMesh:
-    """A closed, consistently wound, outward-facing triangle surface.
+    """A consistently wound, outward-facing triangle surface: closed, unless ``manifold`` is None.
 
     vertices : (n, 3) float64;  faces : (m, 3) int64;  repairs : what was changed, in words.
-    manifold : the same surface as a ``manifold3d.Manifold``.
+    manifold : the same surface as a ``manifold3d.Manifold``; None where repair could not close it (the surface
+    is then sliced layer by layer, its sections chained into closed outlines).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
-    manifold: manifold3d.Manifold
+    manifold: manifold3d.Manifold | None
     repairs: tuple[str, ...]
 
 
@@ -58,13 +63,14 @@ class Solid:
     """A placed solid: floor coordinates, lowest point at z = 0.
 
     placement : (4, 4) float64 mapping the file's coordinates to the floor's.
-    manifold : the same surface as a ``manifold3d.Manifold``, ready to slice.
+    manifold : the same surface as a ``manifold3d.Manifold``, ready to slice; None for a surface that is not
+    closed (sliced section by section).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     placement: np.ndarray
-    manifold: manifold3d.Manifold
+    manifold: manifold3d.Manifold | None
     volume: float
 
     @property
@@ -83,15 +89,20 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
     if not keep.all():
         repairs.append(f"removed {int((~keep).sum())} degenerate triangles")
         faces = faces[keep]
+    # Doubled triangles first: manifold3d takes a surface and its doubled copy as a closed solid of no volume.
+    _, first = _unique_rows(np.sort(faces, axis=1), len(vertices), return_index=True)
+    if len(first) < len(faces):
+        repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
+        faces = faces[np.sort(first)]
     if len(faces) < 4:
         raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
 
     solid, _ = _manifold(vertices, faces)
     if solid is None:
         vertices, faces = _close_and_orient(vertices, faces, repairs)
-        solid, why = _manifold(vertices, faces)
+        solid, _ = _manifold(vertices, faces)
         if solid is None:
-            raise MsliceError(f"not a closed solid after repair ({why})")
+            return _open_surface(vertices, faces, repairs)
 
     volume = solid.volume()
     scale = float(np.ptp(vertices, axis=0).max())
@@ -116,29 +127,41 @@ def _manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[manifold3d.Manif
 
 
 def _close_and_orient(vertices: np.ndarray, faces: np.ndarray, repairs: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The slow path, for a mesh manifold3d refused: duplicates, diagnosis, winding, holes."""
-    _, first = _unique_rows(np.sort(faces, axis=1), len(vertices), return_index=True)
-    if len(first) < len(faces):
-        repairs.append(f"removed {len(faces) - len(first)} duplicate triangles")
-        faces = faces[np.sort(first)]
-    if len(faces) < 4:
-        raise MsliceError(f"only {len(faces)} distinct triangles: the surface encloses no volume")
+    """The slow path, for a mesh manifold3d refused: winding, and holes where the surface allows filling them."""
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, first_edge, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
-    if (counts > 2).any():
-        n = int((counts > 2).sum())
-        x, y, z = vertices[edges[first_edge[np.argmax(counts > 2)], 0]]
-        raise MsliceError(
-            f"{n} edges are shared by more than two triangles (non-manifold), first near ({x:.3f}, {y:.3f}, {z:.3f}): "
-            "not a closed solid"
-        )
+    _, counts = _unique_rows(edges, len(vertices), return_counts=True)
     faces, flipped = _fix_winding(vertices, faces)
     if flipped:
         repairs.append(f"flipped {flipped} triangles to make the winding consistent")
-    if (counts == 1).any():
-        vertices, faces, filled = _fill_holes(vertices, faces)
+    if (counts == 1).any() and not (counts > 2).any():
+        try:
+            vertices, faces, filled = _fill_holes(vertices, faces)
+        except MsliceError:
+            return vertices, faces
         repairs.append(f"filled {filled} hole{'s' * (filled != 1)} in the surface")
     return vertices, faces
+
+
+def _open_surface(vertices: np.ndarray, faces: np.ndarray, repairs: list[str]) -> RepairedMesh:
+    """A surface that repair could not close: kept for slicing layer by layer (:mod:`mslice.slicing.sections`),
+    turned outward if it faces in, with what is wrong with it said where."""
+    volume = signed_volume(vertices, faces)
+    scale = float(np.ptp(vertices, axis=0).max())
+    if abs(volume) <= FLAT_VOLUME * scale**3:
+        raise MsliceError("the surface encloses no volume (flat, folded onto itself, or open wide)")
+    if volume < 0:
+        faces = faces[:, ::-1].copy()
+        repairs.append("the surface was inside out: turned all normals outward")
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, first, counts = _unique_rows(edges, len(vertices), return_index=True, return_counts=True)
+    problems = []
+    for what, bad in (("edges shared by more than two triangles", counts > 2), ("open boundary edges", counts == 1)):
+        if bad.any():
+            x, y, z = vertices[edges[first[np.argmax(bad)], 0]]
+            problems.append(f"{int(bad.sum())} {what}, first near ({x:.3f}, {y:.3f}, {z:.3f})")
+    repairs.append(f"not a closed solid ({'; '.join(problems) or 'self-intersecting'}): each layer's section is chained "
+                   "into closed outlines, gaps up to print.gap_closing closed")
+    return RepairedMesh(vertices=vertices, faces=faces, manifold=None, repairs=tuple(repairs))
 
 
 def _merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -233,51 +256,61 @@ def _fix_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, i
 
 
 def _fill_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """Close each boundary loop with a fan around its centroid, if the hole is small."""
+    """Close each boundary loop with a fan around its centroid, if the hole is small; a boundary that touches itself
+    is split where it does into loops of their own. Raises :class:`MsliceError` where a hole cannot be filled."""
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     undirected = np.sort(directed, axis=1)
     _, inverse, counts = _unique_rows(undirected, len(vertices), return_inverse=True, return_counts=True)
     boundary = directed[counts[inverse.reshape(-1)] == 1]
-    # A hole is walked against the direction of its border edges.
-    nxt: dict[int, int] = {}
-    for a, b in boundary.tolist():
-        if b in nxt:
-            x, y, z = vertices[b]
-            raise MsliceError(
-                f"an open surface that cannot be closed: the boundary touches itself near ({x:.3f}, {y:.3f}, {z:.3f})"
-            )
-        nxt[b] = a
     surface = _area(vertices, faces)
-    new_vertices, new_faces, holes = [vertices], [faces], 0
+    new_vertices, new_faces = [vertices], [faces]
     count = len(vertices)
-    while nxt:
-        start = next(iter(nxt))
-        ring = [start]
-        while True:
-            step = nxt.pop(ring[-1], None)
-            if step is None:
-                x, y, z = vertices[ring[-1]]
-                raise MsliceError(
-                    f"an open surface that cannot be closed: a boundary ends near ({x:.3f}, {y:.3f}, {z:.3f})"
-                )
-            if step == start:
-                break
-            ring.append(step)
+    for ring in _boundary_loops(vertices, boundary):
         ring_arr = np.array(ring)
         centre = vertices[ring_arr].mean(axis=0)
         fan = np.column_stack([ring_arr, np.roll(ring_arr, -1), np.full(len(ring_arr), count)])
-        patch = _area(np.vstack([vertices, centre]), fan)
+        patch = _area(np.vstack([vertices, centre]), np.where(fan == count, len(vertices), fan))
         if patch > MAX_HOLE_FRACTION * surface:
             x, y, z = centre
-            raise MsliceError(
-                f"an open surface that cannot be closed: a hole near ({x:.3f}, {y:.3f}, {z:.3f}) spans "
-                f"{patch:.1f} mm^2, {100 * patch / surface:.0f}% of the surface (at most {100 * MAX_HOLE_FRACTION:g}% is filled)"
-            )
+            raise MsliceError(f"a hole near ({x:.3f}, {y:.3f}, {z:.3f}) spans {patch:.1f} mm^2, "
+                              f"{100 * patch / surface:.0f}% of the surface (at most {100 * MAX_HOLE_FRACTION:g}% is filled)")
         new_vertices.append(centre[None, :])
         new_faces.append(fan)
         count += 1
-        holes += 1
-    return np.vstack(new_vertices), np.vstack(new_faces), holes
+    return np.vstack(new_vertices), np.vstack(new_faces), len(new_faces) - 1
+
+
+def _boundary_loops(vertices: np.ndarray, boundary: np.ndarray) -> list[list[int]]:
+    """The surface's boundary edges (a, b) as closed loops of vertices, each walked against its edges' direction; a
+    walk that comes back to a vertex it passed closes a loop there."""
+    following: dict[int, list[int]] = {}
+    for a, b in boundary.tolist():
+        following.setdefault(b, []).append(a)
+    loops = []
+    while following:
+        start = next(iter(following))
+        walk, where = [start], {start: 0}
+        while walk:
+            here = walk[-1]
+            options = following.get(here)
+            if not options:
+                x, y, z = vertices[here]
+                raise MsliceError(f"a boundary ends near ({x:.3f}, {y:.3f}, {z:.3f})")
+            step = options.pop()
+            if not options:
+                del following[here]
+            if step not in where:
+                where[step] = len(walk)
+                walk.append(step)
+                continue
+            k = where[step]
+            loops.append(walk[k:])
+            for vertex in walk[k + 1:]:
+                del where[vertex]
+            walk = walk[:k + 1]
+            if k == 0 and start not in following:
+                break
+    return loops
 
 
 def _unique_rows(rows: np.ndarray, n: int, **kwargs):
@@ -340,6 +373,9 @@ def place(
     if height > z_travel:
         raise MsliceError(f"the part is {height:.1f} mm tall, {height - z_travel:.1f} mm more than the z travel of {z_travel:g} mm")
     _check_floor(vertices, floor)
+    if mesh.manifold is None:
+        return Solid(vertices=vertices, faces=mesh.faces, placement=matrix, manifold=None,
+                     volume=abs(signed_volume(vertices, mesh.faces)))
     solid = mesh.manifold.transform(matrix[:3, :4])
     return Solid(vertices=vertices, faces=mesh.faces, placement=matrix, manifold=solid, volume=float(solid.volume()))
 

@@ -18,7 +18,7 @@ from shapely.geometry import Polygon
 
 from ..constants import AREA_FLOOR, DIVISOR_FLOOR, SAME_POINT
 from ..geometry import cumulative, point_at, ring_length, signed_area, vertex_turns
-from .layers import Layer
+from .layers import Layer, SliceWarning
 
 MITRE_LIMIT = 4.0
 """Inset corners are kept sharp up to this ratio of mitre length to offset distance."""
@@ -53,19 +53,6 @@ class Loop:
     @property
     def seam(self) -> np.ndarray:
         return self.points[0]
-
-
-@dataclass(frozen=True)
-class SliceWarning:
-    """Something printed differently from the model, with where it happens."""
-
-    layer: int
-    x: float
-    y: float
-    message: str
-
-    def __str__(self) -> str:
-        return f"layer {self.layer} at ({self.x:.1f}, {self.y:.1f}) mm: {self.message}"
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,215 @@
+"""Imperfect meshes, as real CAD exports are: mslice's walls beside PrusaSlicer's on the same files.
+
+    python bench/bench_imperfect.py [--keep DIR]
+
+Builds 100 mm parts with the faults real files carry (a face missing, a fin on
+an edge shared by three triangles, two bodies touching along an edge, a crack
+in a side, every triangle doubled, T-junctions, a few small holes), and the
+same parts without the fault; slices each with mslice (profile
+`peer-compare`) and with PrusaSlicer (classic perimeters, the same beads and
+layers; see bench_slice.py). Per mesh, layer by layer (Hausdorff distance):
+how far each slicer's walls on the faulty mesh are from its own walls on the
+clean part, and how far mslice's are from PrusaSlicer's. Targets: wherever
+PrusaSlicer prints the part, mslice prints it too, with walls within 0.1 mm
+of the clean part's (median over layers) and 0.2 mm at worst. Installs
+PrusaSlicer from Debian if missing (needs root).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from bench_slice import ensure_peers, mslice_command, prusa_command, prusa_perimeters  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def box(size=(100.0, 60.0, 20.0), at=(0.0, 0.0, 10.0), subdivisions: int = 0) -> trimesh.Trimesh:
+    mesh = trimesh.creation.box(size, transform=trimesh.transformations.translation_matrix(at))
+    for _ in range(subdivisions):
+        mesh = mesh.subdivide()
+    return mesh
+
+
+def arrays(mesh: trimesh.Trimesh):
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+
+
+def open_top():
+    v, f = arrays(box())
+    return v, f[np.asarray(box().face_normals)[:, 2] < 0.9]
+
+
+def fin():
+    v, f = arrays(box())
+    corner = [int(np.flatnonzero(np.all(np.isclose(v, p), axis=1))[0]) for p in ([-50, -30, 0], [-50, -30, 20])]
+    return np.vstack([v, [[-70.0, -50.0, 10.0]]]), np.vstack([f, [[corner[0], corner[1], len(v)]]])
+
+
+def touching():
+    mesh = trimesh.util.concatenate([box((50, 30, 20), (-25, -15, 10)), box((50, 30, 20), (25, 15, 10))])
+    mesh.merge_vertices()
+    return arrays(mesh)
+
+
+def crack():
+    """The +x side cut apart along its diagonal, one half moved 0.3 mm sideways, and a fin so that repair cannot
+    close the surface first."""
+    mesh = box()
+    v, f = arrays(mesh)
+    side = np.flatnonzero(np.asarray(mesh.face_normals)[:, 0] > 0.9)
+    shared = sorted(set(f[side[0]]) & set(f[side[1]]))
+    vertices, moved = list(v), {}
+    for k in shared:
+        moved[k] = len(vertices)
+        vertices.append(v[k] + [0.0, 0.3 if v[k, 1] > 0 else -0.3, 0.0])
+    faces = f.copy()
+    faces[side[1]] = [moved.get(k, k) for k in f[side[1]]]
+    vertices = np.array(vertices)
+    corner = [int(np.flatnonzero(np.all(np.isclose(v, p), axis=1))[0]) for p in ([-50, -30, 0], [-50, -30, 20])]
+    return np.vstack([vertices, [[-70.0, -50.0, 10.0]]]), np.vstack([faces, [[corner[0], corner[1], len(vertices)]]])
+
+
+def doubled():
+    v, f = arrays(box())
+    return v, np.vstack([f, f[:, ::-1]])
+
+
+def t_junctions():
+    """The top face split at the middle of its long edges, the sides beside it not: three-way T-junctions."""
+    mesh = box(subdivisions=0)
+    v, f = arrays(mesh)
+    top = np.flatnonzero(np.asarray(mesh.face_normals)[:, 2] > 0.9)
+    keep = np.delete(f, top, axis=0)
+    extra = np.array([[0.0, 30.0, 20.0], [0.0, -30.0, 20.0]])
+    vertices = np.vstack([v, extra])
+    corners = {tuple(p): k for k, p in enumerate(v.tolist())}
+    a, b, c, d = (corners[p] for p in ((-50.0, -30.0, 20.0), (50.0, -30.0, 20.0), (50.0, 30.0, 20.0), (-50.0, 30.0, 20.0)))
+    n, s = len(v), len(v) + 1
+    quads = [[a, s, n], [a, n, d], [s, b, c], [s, c, n]]
+    return vertices, np.vstack([keep, quads])
+
+
+def small_holes():
+    v, f = arrays(box(subdivisions=3))
+    return v, np.delete(f, [7, 150, 301, 600], axis=0)
+
+
+def one_box():
+    return arrays(box())
+
+
+def two_boxes():
+    return arrays(trimesh.util.concatenate([box((50, 30, 20), (-25, -15, 10)), box((50, 30, 20), (25, 15, 10))]))
+
+
+MESHES = {"open top": (open_top, one_box), "fin (non-manifold edge)": (fin, one_box),
+          "bodies touching along an edge": (touching, two_boxes), "0.3 mm crack and a fin": (crack, one_box),
+          "every triangle doubled": (doubled, one_box), "T-junctions": (t_junctions, one_box),
+          "four small holes": (small_holes, one_box)}
+"""Each faulty mesh, and the clean part it stands for."""
+
+
+def write(path: Path, vertices, faces) -> Path:
+    trimesh.Trimesh(vertices, faces, process=False).export(path)
+    return path
+
+
+def ours(job: Path) -> dict:
+    """mslice's wall loops per layer height (mm, to 1 um), as shapely lines, in the mesh file's own coordinates
+    (PrusaSlicer keeps them; mslice centres the part on the floor, and job.json says by how much)."""
+    import shapely
+
+    from mslice.io import read_walls
+
+    walls, _ = read_walls(job / "walls.json")
+    placement = np.array(json.loads((job / "job.json").read_text())["placement"])
+    shift = placement[:2, 3]
+    return {round(lw.layer.z, 3): shapely.MultiLineString([np.vstack([l.points, l.points[:1]]) - shift for l in lw.loops])
+            for lw in walls if lw.loops}
+
+
+def theirs(gcode: Path) -> dict:
+    """PrusaSlicer's perimeters per layer height, as shapely lines."""
+    import shapely
+
+    return {z: shapely.MultiLineString(paths) for z, paths in prusa_perimeters(gcode).items()}
+
+
+def apart(one: dict, other: dict) -> tuple[float, float, int]:
+    """Median and largest Hausdorff distance (mm) over the layers both hold, and how many those are."""
+    import shapely
+
+    h = sorted(shapely.hausdorff_distance(one[z], other[z], densify=0.05) for z in set(one) & set(other))
+    return (h[len(h) // 2], h[-1], len(h)) if h else (float("nan"), float("nan"), 0)
+
+
+def slice_both(mesh: Path, work: Path) -> tuple[dict | None, dict | None, str]:
+    """Both slicers' walls of ``mesh`` (None where one refused it) and what mslice said of the mesh."""
+    job, gcode = work / f"{mesh.stem}.job", work / f"{mesh.stem}.prusa.gcode"
+    done = subprocess.run(mslice_command(mesh, job), capture_output=True, text=True)
+    peer = subprocess.run(prusa_command(mesh, gcode), capture_output=True, text=True)
+    if done.returncode:
+        said = done.stderr.strip().splitlines()[-1]
+    else:
+        record = json.loads((job / "job.json").read_text())
+        said = "; ".join(record["source"]["repairs"]) or "no repair"
+        said += f"; {len(record['warnings'])} warnings" if record["warnings"] else ""
+    return (None if done.returncode else ours(job)), (None if peer.returncode else theirs(gcode)), said
+
+
+def main() -> int:
+    sys.path.insert(0, str(ROOT))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--keep", type=Path, help="keep the meshes and outputs in this directory")
+    args = parser.parse_args()
+    ensure_peers()
+    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-imperfect-"))
+    work.mkdir(parents=True, exist_ok=True)
+    rows, verdicts = [], []
+    for k, (name, (faulty, clean)) in enumerate(MESHES.items()):
+        clean_ours, clean_theirs, _ = slice_both(write(work / f"clean{k}.stl", *clean()), work)
+        mine, peer, said = slice_both(write(work / f"mesh{k}.stl", *faulty()), work)
+        row = {"mesh": name, "said": said, "ours": mine, "theirs": peer}
+        row["to clean (mslice)"] = apart(mine, clean_ours) if mine else None
+        row["to clean (Prusa)"] = apart(peer, clean_theirs) if peer else None
+        row["to Prusa"] = apart(mine, peer) if mine and peer else None
+        rows.append(row)
+    print("\nHausdorff distances per layer (mm): median / worst, over the layers compared\n")
+    print("| mesh | mslice layers | mslice to clean part | PrusaSlicer layers | PrusaSlicer to clean part | mslice to "
+          "PrusaSlicer | what mslice said |")
+    print("|---|---|---|---|---|---|---|")
+
+    def cell(value):
+        return "-" if value is None else f"{value[0]:.3f} / {value[1]:.3f} ({value[2]})"
+
+    for r in rows:
+        print(f"| {r['mesh']} | {len(r['ours']) if r['ours'] else 'refused'} | {cell(r['to clean (mslice)'])} | "
+              f"{len(r['theirs']) if r['theirs'] else 'refused'} | {cell(r['to clean (Prusa)'])} | {cell(r['to Prusa'])} | "
+              f"{r['said']} |")
+        if r["theirs"]:
+            verdicts.append((f"{r['mesh']}: sliced where PrusaSlicer slices", r["ours"] is not None,
+                             "sliced" if r["ours"] else "refused"))
+        if r["ours"]:
+            median, worst, count = r["to clean (mslice)"]
+            verdicts.append((f"{r['mesh']}: walls within 0.1 mm (median) and 0.2 mm (worst) of the clean part's",
+                             median <= 0.1 and worst <= 0.2, f"{median:.3f} / {worst:.3f} mm over {count} layers"))
+    print()
+    for what, ok, value in verdicts:
+        print(f"{'PASS' if ok else 'MISS'}  {what}: {value}")
+    if args.keep is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
