@@ -29,6 +29,7 @@ import numpy as np
 import trimesh
 
 from bench_slice import ensure_peers, mslice_command, prusa_command, prusa_perimeters  # noqa: E402
+from measure import print_verdicts  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -203,9 +204,7 @@ def main() -> int:
             median, worst, count = r["to clean (mslice)"]
             verdicts.append((f"{r['mesh']}: walls within 0.1 mm (median) and 0.2 mm (worst) of the clean part's",
                              median <= 0.1 and worst <= 0.2, f"{median:.3f} / {worst:.3f} mm over {count} layers"))
-    print()
-    for what, ok, value in verdicts:
-        print(f"{'PASS' if ok else 'MISS'}  {what}: {value}")
+    print_verdicts(verdicts)
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
     return 0

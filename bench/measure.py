@@ -1,4 +1,4 @@
-"""Timing and peak memory of a child process, shared by the bench scripts."""
+"""Timing and peak memory of a child process, and the verdict lines, shared by the bench scripts."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import os
 import subprocess
 import time
 from pathlib import Path
+from typing import Iterable
 
 
 def measure(command: list[str], log: Path) -> tuple[float, float]:
@@ -23,3 +24,10 @@ def measure(command: list[str], log: Path) -> tuple[float, float]:
     if code != 0:
         raise RuntimeError(f"{command[0]} failed ({code}); see {log}")
     return elapsed, usage.ru_maxrss / 1024.0
+
+
+def print_verdicts(verdicts: Iterable[tuple[str, bool, str]]) -> None:
+    """One line per target: PASS or MISS, what it is, and the value measured."""
+    print()
+    for what, ok, value in verdicts:
+        print(f"{'PASS' if ok else 'MISS'}  {what}: {value}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,16 @@ from mslice.profile import load_profile
 from mslice.slicing import slice_solid
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+FAST = ["--set", "robot.sample_rate=10", "--set", "projector.frame_rate=5", "--set", "robot.max_angular_speed=0.5",
+        "--set", "robot.max_angular_accel=1", "--set", "robot.max_angular_jerk=5"]
+"""A quick plan: few rows, few frames, corners turned fast."""
+
+
+PROGRESS = re.compile(r"^mslice: [a-z ]+( \(\d+\))?$")
+"""A progress line on stderr (a stage's name, maybe with its count)."""
+
+
 
 
 def extrude(shape, height: float) -> trimesh.Trimesh:
@@ -64,3 +75,26 @@ def star_parts(draw, smallest: float, largest: float):
     angles = 2 * math.pi * np.cumsum(gaps) / gaps.sum()
     radii = np.array(draw(st.lists(st.floats(smallest, largest), min_size=n, max_size=n)))
     return Polygon(np.round(np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]), 3))
+
+
+@pytest.fixture(scope="session")
+def tiny_plan(tmp_path_factory):
+    """A 60 mm x 40 mm box, two layers of one wall, planned for one robot: a job directory checked in a tenth of a
+    second."""
+    base = tmp_path_factory.mktemp("tiny")
+    from click.testing import CliRunner
+
+    from mslice.cli import main
+
+    def invoke(*args):
+        return CliRunner().invoke(main, [str(a) for a in args])
+
+    mesh = write_mesh(base / "tiny.stl", extrude(box(-30, -20, 30, 20), 0.8))
+    job = base / "tiny.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews", "--homes", "-330,0,0", *FAST)
+    assert result.exit_code == 0, result.output
+    assert invoke("check", job, "-q").exit_code == 0
+    return job
+
+

@@ -7,7 +7,6 @@ import errno
 import hashlib
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -17,16 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from shapely.geometry import box
 
 from mslice.cli import main
 
-from conftest import EXAMPLES, extrude, write_mesh
-
-FAST = ["--set", "robot.sample_rate=10", "--set", "projector.frame_rate=5", "--set", "robot.max_angular_speed=0.5",
-        "--set", "robot.max_angular_accel=1", "--set", "robot.max_angular_jerk=5"]
-"""A quick plan: few rows, few frames, corners turned fast."""
-
+from conftest import EXAMPLES, FAST, PROGRESS
 
 def invoke(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
@@ -44,24 +37,6 @@ def one_error_line(result, *fragments):
     assert len(lines) == 1 and lines[0].startswith("mslice: error: "), lines
     for fragment in fragments:
         assert fragment in lines[0], lines[0]
-
-
-PROGRESS = re.compile(r"^mslice: [a-z ]+( \(\d+\))?$")
-"""A progress line on stderr (a stage's name, maybe with its count)."""
-
-
-@pytest.fixture(scope="module")
-def tiny_plan(tmp_path_factory):
-    """A 60 mm x 40 mm box, two layers of one wall, planned for one robot: a job directory checked in a tenth of a
-    second."""
-    base = tmp_path_factory.mktemp("tiny")
-    mesh = write_mesh(base / "tiny.stl", extrude(box(-30, -20, 30, 20), 0.8))
-    job = base / "tiny.job"
-    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
-    result = invoke("split", job, "-q", "--no-previews", "--homes", "-330,0,0", *FAST)
-    assert result.exit_code == 0, result.output
-    assert invoke("check", job, "-q").exit_code == 0
-    return job
 
 
 @pytest.fixture
@@ -228,37 +203,35 @@ def test_no_python_warning_reaches_a_user(tmp_path):
     assert done.returncode == 0 and "Warning" not in done.stderr and done.stderr == ""
 
 
-def sigterm_while_writing(monkeypatch, name: str):
-    """Make the writing of file ``name`` receive SIGTERM halfway, as a user's kill would."""
+def trouble_while_writing(monkeypatch, name: str, trouble) -> None:
+    """Make the writing of file ``name`` meet ``trouble()`` halfway through."""
     import mslice.io.files
 
     stage = mslice.io.files._stage
 
-    def interrupted(target, data):
-        if target.name == name:
-            def write(out):
-                out.write(b"half a file")
-                os.kill(os.getpid(), signal.SIGTERM)
-            return stage(target, write)
-        return stage(target, data)
+    def staged(target, data):
+        if target.name != name:
+            return stage(target, data)
 
-    monkeypatch.setattr(mslice.io.files, "_stage", interrupted)
+        def write(out):
+            out.write(b"half a file")
+            trouble()
+
+        return stage(target, write)
+
+    monkeypatch.setattr(mslice.io.files, "_stage", staged)
+
+
+def sigterm_while_writing(monkeypatch, name: str):
+    """Make the writing of file ``name`` receive SIGTERM halfway, as a user's kill would."""
+    trouble_while_writing(monkeypatch, name, lambda: os.kill(os.getpid(), signal.SIGTERM))
 
 
 def disk_full_while_writing(monkeypatch, name: str):
-    import mslice.io.files
+    def full():
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    stage = mslice.io.files._stage
-
-    def full(target, data):
-        if target.name == name:
-            def write(out):
-                out.write(b"half a file")
-                raise OSError(errno.ENOSPC, "No space left on device")
-            return stage(target, write)
-        return stage(target, data)
-
-    monkeypatch.setattr(mslice.io.files, "_stage", full)
+    trouble_while_writing(monkeypatch, name, full)
 
 
 @pytest.mark.parametrize("trouble", [sigterm_while_writing, disk_full_while_writing])

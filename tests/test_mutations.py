@@ -16,8 +16,7 @@ from hypothesis import strategies as st
 
 from mslice.cli import main
 
-from test_files import FAST, PROGRESS  # noqa: F401  (the tiny plan's fixture comes with them)
-from test_files import tiny_plan  # noqa: F401
+from conftest import PROGRESS
 
 MUTATIONS = 500
 """Mutations tried per file kind."""
@@ -155,18 +154,19 @@ def track(work):
     return (work / "robot1.pattern.csv").read_text()
 
 
-@given(data=st.data())
-@EXAMPLES
-def test_schedule_damage_is_refused_or_failed(work, schedule, data):
-    rows = schedule.count("\n") - 1
+def damage_csv(work, name: str, text: str, tolerances: dict, data) -> None:
+    """Rows moved about (the check must fail), or one cell changed: garbage must fail, a number moved beyond its
+    column's tolerance must fail, anything else may pass if every invariant still holds."""
+    rows = text.count("\n") - 1
     if data.draw(st.booleans()):
-        # Rows gone, repeated, swapped or cut: the tick, the counts or the invariants see it.
-        mutated(work, "robot1.schedule.csv", damage_rows(schedule, data.draw(row_damage(rows))), must_fail)
+        mutated(work, name, damage_rows(text, data.draw(row_damage(rows))), must_fail)
         return
-    damage = data.draw(cell_damage(rows, 14))
-    text, column, change = damage_cell(schedule, damage)
-    # The last row's time is the schedule's end: job.json keeps it to a millisecond.
-    tolerance = 1e-3 if column == "t" and damage[0] >= rows else SCHEDULE_TOLERANCE.get(column)
+    damage = data.draw(cell_damage(rows, text.split("\n", 1)[0].count(",") + 1))
+    changed, column, change = damage_cell(text, damage)
+    tolerance = tolerances.get(column)
+    if name.endswith("schedule.csv") and column == "t" and damage[0] >= rows:
+        # The last row's time is the schedule's end: job.json keeps it to a millisecond.
+        tolerance = 1e-3
 
     def check(code, stdout, stderr):
         assert_clean(code, stdout, stderr)
@@ -175,7 +175,13 @@ def test_schedule_damage_is_refused_or_failed(work, schedule, data):
         elif tolerance is not None and abs(change) > tolerance:
             assert code == 1, (column, change)
 
-    mutated(work, "robot1.schedule.csv", text, check)
+    mutated(work, name, changed, check)
+
+
+@given(data=st.data())
+@EXAMPLES
+def test_schedule_damage_is_refused_or_failed(work, schedule, data):
+    damage_csv(work, "robot1.schedule.csv", schedule, SCHEDULE_TOLERANCE, data)
 
 
 TRACK_TOLERANCE = {"frame": 0.5, "t": 1e-6, "x": 0.02, "y": 0.02, "theta": 2e-3, "u": 0.6, "v": 0.6, "angle": 2e-3}
@@ -185,18 +191,7 @@ TRACK_TOLERANCE = {"frame": 0.5, "t": 1e-6, "x": 0.02, "y": 0.02, "theta": 2e-3,
 @given(data=st.data())
 @EXAMPLES
 def test_pattern_track_damage_is_refused_or_failed(work, track, data):
-    rows = track.count("\n") - 1
-    if data.draw(st.booleans()):
-        mutated(work, "robot1.pattern.csv", damage_rows(track, data.draw(row_damage(rows))), must_fail)
-        return
-    text, column, change = damage_cell(track, data.draw(cell_damage(rows, 8)))
-
-    def check(code, stdout, stderr):
-        assert_clean(code, stdout, stderr)
-        if change is None or abs(change) > TRACK_TOLERANCE[column]:
-            assert code == 1, (column, change)
-
-    mutated(work, "robot1.pattern.csv", text, check)
+    damage_csv(work, "robot1.pattern.csv", track, TRACK_TOLERANCE, data)
 
 
 def json_paths(value, prefix=()):

@@ -67,16 +67,14 @@ def _document(path: Path, fmt: str, what: str, missing: str) -> dict:
 def read_walls(path: Path) -> tuple[tuple[LayerWalls, ...], float]:
     """Read ``walls.json`` back: the layers with their loops, and the bead width; every value checked."""
     data = _document(Path(path), WALLS_FORMAT, "walls", f"{path}: no such file")
-    bead = data.get("bead_width")
-    if isinstance(bead, bool) or not isinstance(bead, (int, float)) or not 0 < bead <= LARGEST_VALUE:
-        raise MsliceError(f"{path}: bead_width must be a positive number, got {bead!r}")
+    bead = _positive(str(path), data, "bead_width")
     layers = data.get("layers")
     if not isinstance(layers, list):
         raise MsliceError(f"{path}: layers must be a list")
     walls = []
     for position, entry in enumerate(layers):
         walls.append(_layer_walls(path, position, entry, walls[-1].layer.z if walls else -math.inf))
-    return tuple(walls), float(bead)
+    return tuple(walls), bead
 
 
 def _layer_walls(path: Path, position: int, entry: Any, below: float) -> LayerWalls:
