@@ -85,6 +85,16 @@ def frame_to_floor(x, y, theta, points) -> np.ndarray:
                      y + s * points[None, :, 0] + c * points[None, :, 1]], axis=-1)
 
 
+def floor_to_frame(x, y, theta, points) -> np.ndarray:
+    """Positions (poses, points, 2) in a frame at each pose (x, y, theta) of floor ``points`` (k, 2): the inverse of
+    :func:`frame_to_floor`."""
+    x, y, theta = (np.asarray(a, dtype=np.float64).reshape(-1)[:, None] for a in (x, y, theta))
+    points = np.asarray(points, dtype=np.float64)
+    dx, dy = points[None, :, 0] - x, points[None, :, 1] - y
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
 def point_segment(p, a, b) -> np.ndarray:
     """Distance from points p to segments ab, row by row."""
     ab = b - a

@@ -1,7 +1,7 @@
 """Profiles: every setting of the machine and the print, typed and validated.
 
 A profile is a TOML file with the sections ``[print]``, ``[robot]``,
-``[projector]`` and ``[fleet]``. Every key has a default (the reference
+``[projector]``, ``[fleet]`` and ``[camera]``. Every key has a default (the reference
 prototype's value), a unit, a range and a short description, all declared once
 here; the loader, ``mslice profiles show`` and ``docs/profiles.md`` all read
 these declarations. A profile may name another with ``inherits = "NAME"`` and
@@ -29,6 +29,7 @@ from .geometry import signed_area
 
 SEAM_MODES = ("aligned", "nearest", "rear", "random")
 CORNER_MODES = ("compensate", "fixed-arm")
+LENS_MODELS = ("pinhole", "radtan", "fisheye")
 
 
 def _key(default, unit: str, doc: str, *, min=None, max=None, above=None, choices=None):
@@ -109,6 +110,10 @@ class RobotSettings:
     max_jerk: float = _key(200.0, "mm/s^3", "Largest linear jerk of the base.", above=0.0, max=1e7)
     max_angular_jerk: float = _key(0.5, "rad/s^3", "Largest angular jerk of the base.", above=0.0, max=1e5)
     max_wheel_speed: float = _key(30.0, "mm/s", "Fastest speed of either wheel over the floor.", above=0.0, max=10000.0)
+    body_height: float = _key(192.0, "mm", "Height of the base's body above the floor (a TurtleBot3 Burger's), for lines of "
+                              "sight.", min=0.0, max=5000.0)
+    arm_height: float = _key(60.0, "mm", "Height of the arm's top above the nozzle tip, for lines of sight.", min=0.0,
+                             max=5000.0)
     sample_rate: float = _key(50.0, "Hz", "Rows per second of the schedule: the shared clock's tick.", above=0.0, max=1000.0)
     corner_mode: str = _key("compensate", "", (
         "How the base turns at a corner bulging away from it: compensate (the arm turns back, the nozzle stays on the "
@@ -139,6 +144,32 @@ class ProjectorSettings:
 
 
 @dataclass(frozen=True)
+class CameraSettings:
+    """Each robot's camera, which watches the robot's own pattern on the floor (docs/camera.md gives the sources)."""
+
+    model: str = _key("pinhole", "", "Lens model: pinhole, radtan (radial-tangential distortion) or fisheye "
+                      "(equidistant).", choices=LENS_MODELS)
+    resolution: tuple[int, int] = _key((640, 480), "px", "Image size [width, height].")
+    fov: tuple[float, float] = _key((1.085595, 0.851721), "rad", "Field of view [horizontal, vertical] the intrinsics "
+                                    "follow from where none are given (a Raspberry Pi Camera v2: 62.2 x 48.8 deg).")
+    intrinsics: tuple[float, ...] = _key((), "px", "Focal lengths and principal point [fx, fy, cx, cy]; empty: from fov, "
+                                         "centred.")
+    distortion: tuple[float, ...] = _key((), "", "Lens distortion: [k1, k2, p1, p2] for radtan, [k1, k2, k3, k4] for "
+                                         "fisheye; empty: none.")
+    mount: tuple[float, float, float] = _key((-100.0, 0.0, 205.0), "mm", "Camera position [x, y, height] in the robot "
+                                             "frame (x forward), at the back of the body, above it.")
+    mount_angles: tuple[float, float, float] = _key((math.pi, 0.82, 0.0), "rad", "Camera [yaw, pitch down, roll] in "
+                                                    "the robot frame: by default facing backwards, 47 deg down, at the "
+                                                    "pattern.")
+    frame_rate: float = _key(30.0, "Hz", "Frames per second the camera delivers.", above=0.0, max=1000.0)
+    latency: float = _key(0.1, "s", "Time from a frame's exposure to its use by the controller.", min=0.0, max=10.0)
+    pixel_noise: float = _key(0.25, "px", "Standard deviation of a tracked dot's position in the image.", min=0.0,
+                              max=100.0)
+    dropout: float = _key(0.02, "fraction", "Share of the dots in view the tracker loses in any one frame.", min=0.0,
+                          max=0.9)
+
+
+@dataclass(frozen=True)
 class FleetSettings:
     """Several robots on one floor."""
 
@@ -166,6 +197,7 @@ class Profile:
     robot: RobotSettings = field(default_factory=RobotSettings)
     projector: ProjectorSettings = field(default_factory=ProjectorSettings)
     fleet: FleetSettings = field(default_factory=FleetSettings)
+    camera: CameraSettings = field(default_factory=CameraSettings)
 
     def as_dict(self) -> dict[str, dict[str, Any]]:
         """Sections and keys as plain JSON-ready values (tuples become lists)."""
@@ -177,6 +209,7 @@ SECTIONS: dict[str, type] = {
     "robot": RobotSettings,
     "projector": ProjectorSettings,
     "fleet": FleetSettings,
+    "camera": CameraSettings,
 }
 
 
@@ -432,6 +465,22 @@ def check_consistent(profile: Profile, origin: str) -> None:
         raise MsliceError(f"{origin}: [projector] resolution must be positive, got {list(pr.resolution)}")
     if signed_area(np.asarray(pr.floor_corners, dtype=np.float64)) == 0.0:
         raise MsliceError(f"{origin}: [projector] floor_corners enclose no area")
+    _check_camera(profile.camera, origin)
+
+
+def _check_camera(c: CameraSettings, origin: str) -> None:
+    if any(v <= 0 for v in c.resolution):
+        raise MsliceError(f"{origin}: [camera] resolution must be positive, got {list(c.resolution)}")
+    top = math.pi if c.model != "fisheye" else 2 * math.pi
+    if not all(0 < a < top for a in c.fov):
+        raise MsliceError(f"{origin}: [camera] fov must be between 0 and {'pi' if top == math.pi else '2 pi'} rad for a "
+                          f"{c.model} lens, got {list(c.fov)}")
+    if c.intrinsics and (len(c.intrinsics) != 4 or c.intrinsics[0] <= 0 or c.intrinsics[1] <= 0):
+        raise MsliceError(f"{origin}: [camera] intrinsics must be [fx, fy, cx, cy] with positive focal lengths, got "
+                          f"{list(c.intrinsics)}")
+    if c.distortion and (c.model == "pinhole" or len(c.distortion) != 4):
+        raise MsliceError(f"{origin}: [camera] distortion must be empty for a pinhole lens and 4 numbers for radtan or "
+                          f"fisheye, got {list(c.distortion)}")
 
 
 EDGE_PASSES_ALONE = "edge passes are planned for one robot, without overprint passes or fixed-arm sweeps"
