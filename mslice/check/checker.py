@@ -6,7 +6,7 @@ every violation with the invariant, the robot, the time, the place and the
 size. docs/architecture.md states the invariants; each has its module:
 1 :mod:`~mslice.check.path`, 2 and 8 :mod:`~mslice.check.material`, 3 and 4
 :mod:`~mslice.check.limits`, 5 :mod:`~mslice.check.feed`, 6
-:mod:`~mslice.check.separation`, 7 :mod:`~mslice.check.patterns`.
+:mod:`~mslice.check.separation`, 7 :mod:`~mslice.check.patterns`, 9 :mod:`~mslice.check.visibility`.
 """
 
 from __future__ import annotations
@@ -23,11 +23,13 @@ from .path import check_path
 from .patterns import check_patterns
 from .report import CheckParams, CheckReport, Collector
 from .separation import check_separation
+from .visibility import check_visibility
 
 
 def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
                tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None) -> CheckReport:
-    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 given their pattern tracks."""
+    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
+    tracks."""
     out = Collector()
     if tracks is not None and pattern is not None:
         check_patterns(out, trajectories, tracks, params, pattern)
@@ -43,6 +45,18 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
     for robot, traj in enumerate(trajectories, start=1):
         check_clearance(out, robot, traj, material, params)
         check_through(out, robot, traj, material, params)
+    if tracks is not None and pattern is not None and params.sight is not None:
+        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, material)
     check_total(out, trajectories, walls, params)
     out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
     return CheckReport(tuple(out.violations), dict(out.counts), sum(len(t.t) for t in trajectories))
+
+
+def check_calibration_run(trajectory: Trajectory, params: CheckParams) -> CheckReport:
+    """Invariants 3 and 4 on a calibration run's motion: it prints nothing and is driven alone, so the others do
+    not apply."""
+    out = Collector()
+    check_limits(out, 1, trajectory, params)
+    check_sideways(out, 1, trajectory)
+    out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
+    return CheckReport(tuple(out.violations), dict(out.counts), len(trajectory.t))

@@ -60,7 +60,7 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments)
 
 
-def _near_material(material: Material, x, y, t, distance):
+def near_material(material: Material, x, y, t, distance):
     """Pairs (sample, piece) where the piece is within ``distance`` of the point and some of it exists at t."""
     if len(material.pieces) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -87,8 +87,8 @@ def check_clearance(out: Collector, robot: int, traj: Trajectory, material: Mate
     """Invariant 2: the base, grown by the clearance, keeps half a bead from material printed before that instant."""
     kin = params.kinematics
     need = kin.base_radius + kin.clearance + 0.5 * params.bead_width
-    rows = np.flatnonzero(_maybe_within(material, traj.x, traj.y, need))
-    sample, _, gap = _near_material(material, traj.x[rows], traj.y[rows], traj.t[rows], need - CHECK_SLACK)
+    rows = np.flatnonzero(maybe_within(material, traj.x, traj.y, need))
+    sample, _, gap = near_material(material, traj.x[rows], traj.y[rows], traj.t[rows], need - CHECK_SLACK)
     mask = np.zeros(len(traj.t), dtype=bool)
     excess = np.zeros(len(traj.t))
     mask[rows[sample]] = True
@@ -100,7 +100,7 @@ STRIDE = 16
 """Samples per window of the coarse clearance pass."""
 
 
-def _maybe_within(material: Material, x, y, distance) -> np.ndarray:
+def maybe_within(material: Material, x, y, distance) -> np.ndarray:
     """Samples that may come within ``distance`` of material at some time: all but the windows of STRIDE samples
     whose first lies farther than that, plus how far the window spreads, from everything ever printed."""
     n = len(x)
@@ -142,7 +142,7 @@ def check_through(out: Collector, robot: int, traj: Trajectory, material: Materi
         higher = np.flatnonzero((material.top >= levels[k]) & (material.first <= traj.t[rows].max()))
         if len(higher) == 0:
             continue
-        sample, piece, _ = _near_material(_subset(material, higher), traj.nozzle_x[rows], traj.nozzle_y[rows],
+        sample, piece, _ = near_material(_subset(material, higher), traj.nozzle_x[rows], traj.nozzle_y[rows],
                                           traj.t[rows], 0.5 * params.bead_width)
         mask[rows[sample]] = True
         np.maximum.at(excess, rows[sample], material.top[higher[piece]] - traj.z[rows[sample]])

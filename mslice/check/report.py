@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..camera.model import Camera, camera_for
 from ..motion.timing import Limits, Trajectory
 from ..profile import Profile
 from ..robot.kinematics import DiffDriveArm, kinematics_for
@@ -19,11 +20,22 @@ INVARIANTS = {
     6: "robots keep the safety distance",
     7: "patterns on the shared clock, in the image, off the robots",
     8: "nozzle never through material",
+    9: "every pattern dot seen by its camera",
 }
 """The invariants every plan must satisfy, by number (docs/architecture.md says each in full)."""
 
 KEEP = 20
 """Violations kept per invariant and robot (all are counted)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Sight:
+    """What invariant 9 needs: the camera every robot carries, the bodies' heights, the beads' width (mm)."""
+
+    camera: Camera
+    body_height: float
+    arm_height: float
+    bead_width: float
 
 
 @dataclass(frozen=True)
@@ -44,6 +56,8 @@ class CheckParams:
     overlap: dict = field(default_factory=dict)
     """Wall length (mm) printed twice at junctions between robots, per layer index: declared extra material
     (negative where edge passes leave wall out at their joints)."""
+    sight: Sight | None = None
+    """The cameras and bodies, for invariant 9; None: not checked."""
 
 
 def check_params(profile: Profile, bead_width: float, resolution: dict | None = None,
@@ -62,6 +76,7 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
         z_travel=profile.robot.z_travel,
         resolution=dict(resolution or {}),
         overlap=dict(overlap or {}),
+        sight=Sight(camera_for(profile.camera), profile.robot.body_height, profile.robot.arm_height, bead_width),
     )
 
 

@@ -1,0 +1,119 @@
+"""Invariant 9: every pattern dot seen by its robot's camera. Planted faults must be caught, named by frame, robot
+and dot; the planner keeps real plans clean."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import shutil
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mslice.check.checker import check_plan
+from mslice.check.material import printed_material
+from mslice.check.report import Collector, check_params
+from mslice.check.visibility import check_visibility
+from mslice.cli import main
+from mslice.io.readback import read_plan
+from mslice.motion.moves import MoveKind
+from mslice.motion.timing import Trajectory
+from mslice.profile import load_profile
+from mslice.projector.pattern import pattern_params, pattern_track
+from mslice.robot.kinematics import kinematics_for
+
+
+def _dots(lines):
+    """The dot numbers violations name."""
+    return {int(re.search(r"at frame \d+ dot (\d+)", line).group(1)) for line in lines}
+
+
+def _check(job):
+    return CliRunner().invoke(main, ["check", str(job), "-q"])
+
+
+def test_the_tiny_plan_is_clean_and_a_camera_turned_a_quarter_round_sees_no_dot(tiny_plan, tmp_path):
+    assert _check(tiny_plan).exit_code == 0
+    job = tmp_path / "turned.job"
+    shutil.copytree(tiny_plan, job)
+    doc = json.loads((job / "job.json").read_text())
+    doc["profile"]["camera"]["mount_angles"][0] = math.pi / 2
+    (job / "job.json").write_text(json.dumps(doc))
+    result = _check(job)
+    assert result.exit_code == 1
+    lines = [line for line in result.output.splitlines() if line.startswith("invariant 9")]
+    # The camera looks to the robot's left: all five dots of robot 1's pattern are out of the image from frame 0.
+    assert len(lines) == 5
+    assert all("robot 1 at t = 0.00 s" in line and "at frame 0 dot" in line and "is not in its camera's image" in line
+               for line in lines)
+    assert _dots(lines) == {0, 1, 2, 3, 4}
+
+
+def test_a_pattern_moved_under_a_wall_is_caught_at_that_frame(tiny_plan):
+    stored = read_plan(tiny_plan)
+    track = stored.tracks[0]
+    pattern = pattern_params(stored.profile)
+    # Late in the print (the first layer is down): put the pattern's centre dot on the box's wall at (30, 0).
+    frame = int(0.9 * len(track.t))
+    heading = float(track.theta[frame])
+    x, y = track.x.copy(), track.y.copy()
+    x[frame], y[frame] = 30.0, 0.0
+    moved = dataclasses.replace(track, x=x, y=y)
+    report = check_plan(stored.trajectories, stored.walls, stored.params(), [moved], pattern)
+    on_wall = [v for v in report.violations if v.invariant == 9 and "falls on printed material" in v.detail]
+    assert on_wall, [str(v) for v in report.violations]
+    assert all(v.robot == 1 and f"at frame {frame} " in v.detail for v in on_wall)
+    # The dot at the pattern's centre (dot 0) lands on the bead, 0.5 mm wide: it overlaps by its radius, 6 mm,
+    # plus half the bead.
+    centre = [v for v in on_wall if " dot 0 " in v.detail]
+    assert centre and centre[0].amount == pytest.approx(6.0 + 0.5, abs=0.6)
+    assert abs(heading) < 10 * math.pi
+
+
+def _standing(x, y, theta, phi, seconds=2.0, rate=10.0):
+    n = int(seconds * rate) + 1
+    kin = kinematics_for(load_profile("prototype").robot)
+    nozzle = kin.nozzle([x], [y], [theta], [phi])[0]
+    full = lambda value: np.full(n, float(value))  # noqa: E731
+    return Trajectory(t=np.arange(n) / rate, x=full(x), y=full(y), theta=full(theta), v=full(0), omega=full(0),
+                      phi=full(phi), z=full(5.0), nozzle_x=full(nozzle[0]), nozzle_y=full(nozzle[1]), feed=full(0),
+                      extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, int(MoveKind.WAIT),
+                      dtype=np.int8), move=np.zeros(n, dtype=np.int64))
+
+
+def _visibility(trajectories):
+    profile = load_profile("prototype", {"projector.frame_rate": 5.0})
+    pattern = pattern_params(profile)
+    tracks = [pattern_track(t, pattern.homography, pattern.offset, 5.0, 2.0) for t in trajectories]
+    params = check_params(profile, 1.0)
+    out = Collector()
+    check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, printed_material(trajectories))
+    return out
+
+
+def test_another_robots_arm_across_the_line_of_sight_is_caught():
+    alone = _visibility([_standing(-600.0, 0.0, 0.0, math.pi / 2), _standing(600.0, 0.0, 0.0, math.pi / 2)])
+    assert alone.violations == []
+    # Robot 2 stands beside robot 1's pattern with its arm reaching across, low, between robot 1's camera (at
+    # x = -700) and the dots 230 to 350 mm behind robot 1.
+    out = _visibility([_standing(-600.0, 0.0, 0.0, math.pi / 2), _standing(-870.0, 230.0, 0.0, -math.pi / 2)])
+    hidden = [v for v in out.violations if "hidden from its camera by robot 2's body" in v.detail]
+    assert hidden, [str(v) for v in out.violations]
+    assert all(v.robot == 1 and "at frame 0 " in v.detail for v in hidden)
+    # Only the dots whose lines of sight pass under the arm (those at y > 10 mm where they cross it): dot 3, the
+    # one to the side.
+    assert _dots(v.detail for v in hidden) == {3}
+    # Every frame of the two seconds at 5 Hz.
+    assert out.counts[9] == 11
+
+
+def test_the_own_arm_swung_behind_hides_the_pattern():
+    out = _visibility([_standing(0.0, 0.0, 0.0, math.pi)])
+    hidden = [v for v in out.violations if "by its own robot's arm" in v.detail]
+    # The arm reaches 200 mm straight back (its strip 20 mm further), from the nozzle 5 mm up to 65 mm: the lines of
+    # sight from the camera 205 mm up at x = -100 to the dots at x = -230 and -270 pass under 65 mm there; those to
+    # the dots 310 and 350 mm back, at 107 mm and more, pass over it.
+    assert _dots(v.detail for v in hidden) == {1, 2}
