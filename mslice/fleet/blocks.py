@@ -59,23 +59,23 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
     blocks: list[list[Block]] = [[] for _ in range(robots)]
     printed = [False] * robots
     left_out: dict[int, float] = {}
-    footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN)
+    footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN, settings.dot_radius)
     for group in pass_groups(walls, settings.edge_passes):
         for position in group:
             footprint.add(walls[position].loops)
-        blocked = footprint.blocked
+        blocked, shade = footprint.blocked, footprint.shade
         position, lw = group[0], walls[group[0]]
         layers = [PassLayer(walls[q].layer.index, walls[q].layer.z,
                             bead_area(settings.bead_width, walls[q].layer.height) / settings.filament_area) for q in group]
         for r in range(robots):
             paths = work[position][r]
             if not paths:
-                trip = park_moves(lw.layer.index, here[r], homes[r], blocked, kin, settings)
+                trip = park_moves(lw.layer.index, here[r], homes[r], blocked, kin, settings, shade)
                 if trip:
                     blocks[r].append(Block(position, tuple(trip), opens_layer=True))
                     here[r] = pose_after(trip[-1])
             for n, path in enumerate(paths):
-                travel, body = reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r])
+                travel, body = reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r], shade)
                 if len(layers) > 1:
                     body, gaps = edge_pass_moves(body, layers, settings.bead_width)
                     for index, length in gaps.items():
@@ -86,7 +86,7 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
                 here[r] = pose_after(body[-1])
                 printed[r] = True
     for r in range(robots):
-        park = park_moves(-1, here[r], homes[r], footprint.blocked, kin, settings)
+        park = park_moves(-1, here[r], homes[r], footprint.blocked, kin, settings, footprint.shade)
         if park:
             blocks[r].append(Block(-1, tuple(park)))
     return blocks, left_out

@@ -16,6 +16,10 @@ TRAVEL_MARGIN = 1.0
 """Extra distance (mm) travel keeps beyond the clearance: polygons approximate the round keep-out from inside, and a
 millimetre more covers the chords."""
 
+SHADE_MARGIN = 0.5
+"""Extra distance (mm) the pattern dots keep from printed material: polygons approximate round outlines from inside,
+and dots move a little between the poses at which planning tests them."""
+
 
 def material_outline(loops: Sequence[Loop], bead_width: float):
     """Floor area covered by the beads of ``loops``."""
@@ -31,11 +35,13 @@ class Footprint:
     polygon unions of long curved walls are the costliest step of planning.
     """
 
-    def __init__(self, bead_width: float, grow: float):
-        self.bead_width, self.grow = bead_width, grow
+    def __init__(self, bead_width: float, grow: float, dot_radius: float = 0.0):
+        self.bead_width, self.grow, self.dot_radius = bead_width, grow, dot_radius
         self.printed = None
         self.blocked = None
         self.covered = None
+        self.shade = None
+        """Where a pattern dot's centre may not go: the printed floor grown by a dot's radius and SHADE_MARGIN."""
 
     def _merged(self, loops: Sequence[Loop]):
         bead = material_outline(loops, self.bead_width)
@@ -55,4 +61,5 @@ class Footprint:
             self.printed = area
             self.blocked = self._grown(area, self.grow + FOOTPRINT_TOLERANCE)
             self.covered = self._grown(area, FOOTPRINT_TOLERANCE)
+            self.shade = self._grown(area, self.dot_radius + SHADE_MARGIN)
 

@@ -30,7 +30,7 @@ from .heading import turning
 from .lines import DEVIATIONS, edge_pieces, print_line
 from .moves import Move, MoveKind, Pivot, Pose, entry_pose, pose_after
 from .path import Path, PrintSettingsForMotion, whole
-from .travel import travel_moves
+from .travel import travel_moves, unseen
 
 EXIT_TURN = math.radians(10.0)
 """Arm turn from a right angle at an open path's end: the base ends reach * (1 - cos) nearer the wall, so that a
@@ -47,17 +47,19 @@ ENTRY_TURN = 0.1
 
 def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
                theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False,
-               entry_alpha: float | None = None) -> list[Move]:
+               entry_alpha: float | None = None, shade=None) -> list[Move]:
     """The moves that print one loop (or one robot's arc of a loop), with the arm's angles inside its range.
 
     See :func:`_loop_moves` (``backwards``: the base drives the path in
     reverse, the arm on its other side); this shifts the arm angle by whole
     turns where that keeps it within ``phi_min`` .. ``phi_max``. ``entry_alpha``:
     the arm direction an open path starts with (blending to the usual one).
+    ``shade``: where the pattern dots may not go; the base turns round to drive
+    on the other way where that keeps them off it.
     """
     path = whole(loop) if isinstance(loop, Loop) else loop
     moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards,
-                        entry_alpha=entry_alpha)
+                        entry_alpha=entry_alpha, shade=shade)
     low, high = _phi_span(moves)
     if low >= kin.phi_min and high <= kin.phi_max:
         return moves
@@ -66,8 +68,8 @@ def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, se
         x, y = path.start
         raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
                           f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
-    return _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint + turn, blocked, pin_phi=True,
-                       backwards=backwards, entry_alpha=entry_alpha)
+    return _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, phi_turn=turn,
+                       backwards=backwards, entry_alpha=entry_alpha, shade=shade)
 
 
 def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
@@ -95,9 +97,9 @@ class _Edges:
 
 
 def _edges(path: Path, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion, theta_hint: float,
-           phi_hint: float, pin_phi: bool, backwards: bool) -> _Edges:
+           phi_hint: float, phi_turn: float, backwards: bool) -> _Edges:
     """The edges of ``path``; the arm angle of its first edge's right angle is taken as near ``phi_hint`` as the arm's
-    range allows (exactly there, with ``pin_phi``)."""
+    range allows, then turned by ``phi_turn`` (whole turns)."""
     points = path.points
     side = path.side
     step = np.roll(points, -1, axis=0) - points
@@ -110,8 +112,9 @@ def _edges(path: Path, height: float, kin: DiffDriveArm, settings: PrintSettings
     first_heading = nearest_branch(float(directions[0]), theta_hint, math.pi)
     phi = nearest_branch(perpendicular[0] - first_heading, phi_hint, 2 * math.pi)
     middle = 0.5 * (kin.phi_min + kin.phi_max)
-    if not pin_phi and abs(phi - middle) > 0.5 * (kin.phi_max - kin.phi_min) - math.pi:
+    if abs(phi - middle) > 0.5 * (kin.phi_max - kin.phi_min) - math.pi:
         phi = nearest_branch(phi, middle, 2 * math.pi)
+    phi += phi_turn
     shift = phi - (perpendicular[0] - first_heading)
     # Driving forwards the arm points across the heading to the wall's side; backwards, the other way.
     preferred = (-side if backwards else side) * math.pi / 2
@@ -120,8 +123,8 @@ def _edges(path: Path, height: float, kin: DiffDriveArm, settings: PrintSettings
 
 
 def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
-                theta_hint: float, phi_hint: float, blocked=None, pin_phi: bool = False,
-                backwards: bool = False, entry_alpha: float | None = None) -> list[Move]:
+                theta_hint: float, phi_hint: float, blocked=None, phi_turn: float = 0.0,
+                backwards: bool = False, entry_alpha: float | None = None, shade=None) -> list[Move]:
     """The moves that print one path, starting with the nozzle on its first point and the base in place.
 
     A closed path (a whole loop) has corners everywhere; an open one (an arc
@@ -133,7 +136,7 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
     while printing. Raises :class:`MsliceError` for a corner the base cannot
     reach from its side.
     """
-    edges = _edges(path, height, kin, settings, theta_hint, phi_hint, pin_phi, backwards)
+    edges = _edges(path, height, kin, settings, theta_hint, phi_hint, phi_turn, backwards)
     # Alpha at each vertex where a corner bulges away from the base: on the bisector (or a fixed-arm sweep).
     away = path.side * edges.turns < -NO_TURN
     sweeps = sweep_corners(path, edges.turns, away, edges.lengths, edges.count, kin, settings) if settings.fixed_arm else {}
@@ -144,13 +147,7 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
         if edges.lengths[e] <= SAME_POINT:
             e += 1
             continue
-        end = laying.arc(e)
-        if end is not None:
-            e = end
-            continue
-        laying.straight(e)
-        laying.corner(e)
-        e += 1
+        e = laying.piece_in_sight(e, shade)
     return laying.moves
 
 
@@ -164,6 +161,52 @@ class _Laying:
         self.moves: list[Move] = []
         self.theta = theta
         self.alpha: float | None = None
+        self.preferred = edges.preferred
+        """The arm angle (alpha - heading) driving wants: across the heading to the wall's side forwards, to the
+        other side backwards; it changes sign where the base turns round."""
+
+    def piece_in_sight(self, e: int, shade) -> int:
+        """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
+        fall on ``shade`` or behind the arm, lay it again with the base turned round and keep that if it hides
+        fewer. Returns the vertex the piece ends at."""
+        mark = (len(self.moves), self.theta, self.alpha, self.preferred)
+        end = self._piece(e)
+        hits = unseen(self.moves[mark[0]:], self.kin, self.settings, shade)
+        if hits == 0 or self.alpha is None or mark[0] == 0:
+            return end
+        laid = (self.moves[mark[0]:], self.theta, self.alpha, self.preferred, end)
+        del self.moves[mark[0]:]
+        self.theta, self.alpha, self.preferred = mark[1:]
+        try:
+            self._turn_round(self.path.points[e])
+            end = self._piece(e)
+        except MsliceError:
+            hits_turned = math.inf
+        else:
+            hits_turned = unseen(self.moves[mark[0]:], self.kin, self.settings, shade)
+        if hits_turned < hits:
+            return end
+        del self.moves[mark[0]:]
+        self.moves += laid[0]
+        self.theta, self.alpha, self.preferred = laid[1:4]
+        return laid[4]
+
+    def _turn_round(self, vertex: np.ndarray) -> None:
+        """Pivot the base half a turn with the nozzle still on ``vertex``, so that it drives on the other way. It
+        turns the way that swings the arm across its front (with the arm on its left, anticlockwise), out of the
+        camera's sight behind, and the pattern round the side away from the wall."""
+        sign = 1.0 if self.preferred > 0 else -1.0
+        self._add(turn_in_place(self.path.layer, vertex, self.alpha, self.theta, self.theta + sign * math.pi, self.kin,
+                                self.z))
+        self.preferred = -self.preferred
+
+    def _piece(self, e: int) -> int:
+        end = self.arc(e)
+        if end is not None:
+            return end
+        self.straight(e)
+        self.corner(e)
+        return e + 1
 
     def _add(self, moves: Sequence[Move]) -> None:
         self.moves += moves
@@ -174,7 +217,7 @@ class _Laying:
         """From the arm direction the last piece ended in to ``alpha``, the nozzle still on ``vertex``."""
         if self.alpha is not None:
             self._add(vertex_moves(self.path.layer, vertex, self.alpha, alpha, self.theta, self.kin, self.z,
-                                   self.edges.preferred))
+                                   self.preferred))
 
     def _last(self, e: int) -> bool:
         """Whether the pieces from edge ``e`` on end an open path."""
@@ -197,7 +240,7 @@ class _Laying:
             return None
         vertex = path.points[e]
         self._reach_vertex(vertex, float(arc.alpha_at(0.0)))
-        arc = turned(arc, self.theta, edges.preferred)
+        arc = turned(arc, self.theta, self.preferred)
         if self.moves:
             self._add(turn_in_place(path.layer, vertex, float(arc.alpha_at(0.0)), self.theta, arc.theta0, self.kin, self.z))
         self._add([arc])
@@ -232,7 +275,7 @@ class _Laying:
         self._reach_vertex(path.points[e], pieces[0][2])
         for start, piece, alpha0, alpha1 in pieces:
             line = print_line(path.layer, start, direction, piece, alpha0, alpha1, kin, self.z, edges.feed, self.theta,
-                              edges.preferred)
+                              self.preferred)
             if self.moves:
                 self._add(turn_in_place(path.layer, start, alpha0, self.theta,
                                         float(line.state(np.array([0.0])).theta[0]), kin, self.z))
@@ -259,34 +302,42 @@ class _Laying:
 
 
 def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
-                    settings: PrintSettingsForMotion, retract: bool) -> tuple[list[Move], list[Move]]:
+                    settings: PrintSettingsForMotion, retract: bool, shade=None) -> tuple[list[Move], list[Move]]:
     """Travel to ``path`` and print it with the least turning on the way and in its first print move: driving it
     forwards or backwards, and (an open path starting near) with the arm turned at its start so that the base only
-    drives along its heading."""
+    drives along its heading. ``shade``: where the pattern dots may not go (see
+    :func:`~mslice.motion.travel.travel_moves`)."""
     options = []
     failure = None
 
-    def attempt(backwards: bool, entry: float | None) -> None:
+    def attempt(backwards: bool, entry: float | None, winding: float = 0.0) -> None:
         nonlocal failure
         try:
-            body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta, here.phi, blocked,
-                              backwards=backwards, entry_alpha=entry)
+            body = loop_moves(path, lw.layer.z, lw.layer.height, kin, settings, here.theta + winding, here.phi, blocked,
+                              backwards=backwards, entry_alpha=entry, shade=shade)
         except MsliceError as exc:
             failure = failure or exc
             return
-        travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract)
+        travel = travel_moves(lw.layer.index, here, entry_pose(body), blocked, kin, settings, retract=retract,
+                              shade=shade)
         lead = next((k for k, m in enumerate(body) if m.extruding), len(body))
-        options.append((turning(travel + body[:lead + 1]), len(options), travel, body))
+        options.append((unseen(travel + body, kin, settings, shade), turning(travel + body[:lead + 1]), len(options),
+                        travel, body))
 
     for backwards in (False, True):
         attempt(backwards, None)
-    if not path.closed and options and min(option[0] for option in options) > ENTRY_TURN:
+    if not path.closed and options and min(option[1] for option in options) > ENTRY_TURN:
         for entry in _entry_alphas(path, here, kin):
             for backwards in (False, True):
                 attempt(backwards, entry)
+    if options and min(option[0] for option in options) > 0:
+        # Turning the other way round on the way there may keep the pattern in sight.
+        for winding in (-2 * math.pi, 2 * math.pi):
+            for backwards in (False, True):
+                attempt(backwards, None, winding)
     if not options:
         raise failure
-    _, _, travel, body = min(options, key=lambda option: option[:2])
+    _, _, _, travel, body = min(options, key=lambda option: option[:3])
     return travel, body
 
 

@@ -65,6 +65,10 @@ class PrintSettingsForMotion:
     """Where on the floor a servo pattern dot's centre may go (the projected image, less a dot's radius); None: anywhere."""
     pattern_dots: tuple = ()
     """Centres of the robot's pattern dots in its own frame (x forward), mm."""
+    camera_at: tuple = ()
+    """Plan position (x, y) of the robot's camera in its own frame, mm; empty: the arm is not kept out of its sight."""
+    dot_radius: float = 0.0
+    """Radius (mm) of a pattern dot on the floor: travel keeps dots that far off printed material."""
     drive_speed: float = math.inf
     """Fastest base speed (mm/s), to weigh driving against turning when travel picks a way; inf: turning only."""
     turn_speed: float = math.inf

@@ -20,9 +20,9 @@ from shapely.geometry import LineString, Point
 
 from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE, TURN_CHECK_STEP
 from ..errors import MsliceError
-from ..geometry import frame_to_floor, nearest_branch, wrap_angle
+from ..geometry import frame_to_floor, nearest_branch, segment_segment, wrap_angle
 from ..robot.kinematics import DiffDriveArm
-from .moves import ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose
+from .moves import ArcAround, ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose
 from .path import PrintSettingsForMotion
 
 
@@ -86,8 +86,12 @@ def free_path(start: np.ndarray, goal: np.ndarray, blocked) -> list[np.ndarray]:
 
 
 def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
-                 retract: bool) -> list[Move]:
-    """Lift (retracting), drive through free floor, turn arm and base into ``target``, lower (priming)."""
+                 retract: bool, shade=None) -> list[Move]:
+    """Lift (retracting), drive through free floor, turn arm and base into ``target``, lower (priming).
+
+    ``shade`` is where the robot's pattern dots may not go (printed material, grown by a dot's radius): the
+    camera would see them displaced on it. Each leg is driven the way that keeps them off it, where one does.
+    """
     moves: list[Move] = []
     high = max(here.z, target.z) + settings.z_hop
     retraction = settings.retract_length if retract else 0.0
@@ -99,13 +103,13 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveAr
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > SAME_POINT]
-    drives = sidestep(here.base, theta, target.base, target.theta, blocked, settings) if len(legs) == 1 else None
+    drives = sidestep(here.base, theta, target.base, target.theta, blocked, settings, shade) if len(legs) == 1 else None
     if drives is None:
         drives, heading = [], theta
         for k, (a, b) in enumerate(legs):
             leg = b - a
-            heading = leg_heading(math.atan2(leg[1], leg[0]), heading, a, b if k == len(legs) - 1 else None,
-                                   target.theta, settings)
+            heading = leg_heading(math.atan2(leg[1], leg[0]), heading, a, b, target.theta if k == len(legs) - 1 else None,
+                                  settings, shade)
             forward = math.cos(heading) * leg[0] + math.sin(heading) * leg[1] > 0
             drives.append((a, heading, float(np.linalg.norm(leg)) * (1.0 if forward else -1.0)))
     for a, heading, distance in drives:
@@ -135,7 +139,7 @@ SIDESTEP_TURNS = np.radians([2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0])
 
 
 def sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blocked,
-              settings: PrintSettingsForMotion) -> list[tuple[np.ndarray, float, float]] | None:
+             settings: PrintSettingsForMotion, shade=None) -> list[tuple[np.ndarray, float, float]] | None:
     """A quicker way than turning to face the goal, where the goal lies beside the base and is to be reached
     with about the same heading (the next pass along a neighbouring wall): drive along the heading, turn by
     one of SIDESTEP_TURNS, drive slanted to the goal, turn to ``last``. Returns the two drives (start point,
@@ -172,42 +176,105 @@ def sidestep(start: np.ndarray, theta: float, goal: np.ndarray, last: float, blo
             route = LineString([start, corner, goal])
             if blocked is not None and not blocked.is_empty and route.intersects(blocked):
                 continue
-            if not (pattern_in_image(corner, theta, heading, settings) and pattern_in_image(goal, heading, last, settings)):
+            if not (pattern_clear(corner, theta, heading, settings, shade)
+                    and pattern_clear(goal, heading, last, settings, shade)
+                    and drive_clear(start, corner, theta, settings, shade)
+                    and drive_clear(corner, goal, heading, settings, shade)):
                 continue
             best, found = here, [(start, theta, first), (corner, heading, slant)]
     return found
 
 
-def leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray | None, last: float,
-                 settings: PrintSettingsForMotion) -> float:
-    """The heading to drive a leg along, forwards or backwards: the least turn from ``theta`` at ``start`` whose
-    pivot keeps the pattern in the image, and (the last leg, ending at ``end``) the final pivot to ``last`` too."""
+def leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray, last: float | None,
+                settings: PrintSettingsForMotion, shade=None) -> float:
+    """The heading to drive a leg from ``start`` to ``end`` along, forwards or backwards: the least turn from
+    ``theta`` whose pivot and drive keep the pattern in the image and off ``shade``, and (the last leg, ``last``
+    given) the final pivot to ``last`` too."""
     near = nearest_branch(raw, theta, math.pi)
     options = sorted((near, near - math.pi, near + math.pi), key=lambda h: abs(h - theta))
     for heading in options:
-        if pattern_in_image(start, theta, heading, settings) and (
-                end is None or pattern_in_image(end, heading, last, settings)):
+        if (pattern_clear(start, theta, heading, settings, shade) and drive_clear(start, end, heading, settings, shade)
+                and (last is None or pattern_clear(end, heading, last, settings, shade))):
             return heading
     return options[0]
 
 
-def pattern_in_image(base: np.ndarray, theta0: float, theta1: float, settings: PrintSettingsForMotion) -> bool:
-    """Whether the pattern dots stay in the image while the base at ``base`` turns from ``theta0`` to ``theta1``."""
-    if settings.image is None:
+def drive_clear(start: np.ndarray, end: np.ndarray, heading: float, settings: PrintSettingsForMotion,
+                shade=None) -> bool:
+    """Whether the pattern dots stay off ``shade`` while the base drives from ``start`` to ``end`` at ``heading``."""
+    if shade is None or shade.is_empty or not settings.pattern_dots:
+        return True
+    count = max(2, int(math.ceil(float(np.linalg.norm(end - start)) / SHADE_STEP)) + 1)
+    share = np.linspace(0.0, 1.0, count)[:, None]
+    base = start[None, :] + share * (end - start)[None, :]
+    dots = frame_to_floor(base[:, 0], base[:, 1], np.full(count, heading), settings.pattern_dots)
+    return not shapely.intersects_xy(shade, dots[..., 0].ravel(), dots[..., 1].ravel()).any()
+
+
+def pattern_clear(base: np.ndarray, theta0: float, theta1: float, settings: PrintSettingsForMotion, shade=None) -> bool:
+    """Whether the pattern dots stay in the image, and out of ``shade``, while the base at ``base`` turns from
+    ``theta0`` to ``theta1``."""
+    if not settings.pattern_dots or (settings.image is None and shade is None):
         return True
     theta = np.linspace(theta0, theta1, max(2, int(abs(theta1 - theta0) / TURN_CHECK_STEP) + 2))
     dots = frame_to_floor(np.full(len(theta), base[0]), np.full(len(theta), base[1]), theta, settings.pattern_dots)
-    return bool(shapely.contains_xy(settings.image, dots[..., 0].ravel(), dots[..., 1].ravel()).all())
+    x, y = dots[..., 0].ravel(), dots[..., 1].ravel()
+    if settings.image is not None and not shapely.contains_xy(settings.image, x, y).all():
+        return False
+    return shade is None or not shapely.intersects_xy(shade, x, y).any()
 
 
-def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion) -> list[Move]:
-    """The trip home from ``here``, ending with the arm at its home angle (none if already there)."""
-    branches = [home.phi + 2 * math.pi * k for k in range(-2, 3)]
-    phi = min((b for b in branches if kin.phi_min - NO_TURN <= b <= kin.phi_max + NO_TURN), key=lambda b: abs(b - here.phi),
-              default=here.phi)
+SHADE_STEP = 5.0
+"""mm (or 5 mrad of turn per mm, for moves measured in radians). Spacing of the poses at which a move's pattern
+dots are tested against the shade: under half a dot."""
+
+
+def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) -> int:
+    """How many of the pattern dots' positions, at poses every SHADE_STEP along ``moves``, the camera cannot see
+    well: on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip crosses the line from the
+    camera to the dot)."""
+    if not settings.pattern_dots:
+        return 0
+    dots = np.asarray(settings.pattern_dots, dtype=np.float64)
+    camera = np.asarray(settings.camera_at, dtype=np.float64)
+    hits = 0
+    for move in moves:
+        step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
+        state = move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1)))
+        if shade is not None and not shade.is_empty:
+            floor = frame_to_floor(state.x, state.y, state.theta, dots)
+            hits += int(shapely.intersects_xy(shade, floor[..., 0].ravel(), floor[..., 1].ravel()).sum())
+        if settings.camera_at:
+            n = len(state.phi)
+            joint = np.tile(np.asarray(kin.pivot, dtype=np.float64), (n * len(dots), 1))
+            tip = joint + kin.reach * np.repeat(np.column_stack([np.cos(state.phi), np.sin(state.phi)]), len(dots), axis=0)
+            sight = segment_segment(joint, tip, np.tile(camera, (n * len(dots), 1)), np.tile(dots, (n, 1)))
+            hits += int((sight < 0.5 * kin.arm_width).sum())
+    return hits
+
+
+def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+               shade=None) -> list[Move]:
+    """The trip home from ``here``, ending with the arm at its home angle (none if already there).
+
+    Nothing follows the trip, so the arm may end on any branch of its home angle within its range and the base
+    on either winding of its home heading: of the two nearest of each, the trip that keeps the most pattern dots
+    in sight (off ``shade``, not behind the arm) and then turns the least is taken."""
+    branches = sorted((home.phi + 2 * math.pi * k for k in range(-2, 3)
+                       if kin.phi_min - NO_TURN <= home.phi + 2 * math.pi * k <= kin.phi_max + NO_TURN),
+                      key=lambda b: abs(b - here.phi))[:2] or [here.phi]
     if (np.linalg.norm(here.base - home.base) < SHORTEST_PIECE and abs(wrap_angle(here.theta - home.theta)) < NO_TURN
-            and abs(phi - here.phi) < NO_TURN):
+            and abs(branches[0] - here.phi) < NO_TURN):
         return []
-    park = Pose(home.x, home.y, nearest_branch(home.theta, here.theta, 2 * math.pi), phi, here.z)
-    return travel_moves(layer, here, park, blocked, kin, settings, retract=True)
-
+    near = nearest_branch(home.theta, here.theta, 2 * math.pi)
+    best, found = None, []
+    for phi in branches:
+        for winding, theta in enumerate((near, near + 2 * math.pi if near < here.theta else near - 2 * math.pi)):
+            trip = travel_moves(layer, here, Pose(home.x, home.y, theta, phi, here.z), blocked, kin, settings,
+                                retract=True, shade=shade)
+            score = (unseen(trip, kin, settings, shade), winding, abs(phi - here.phi))
+            if best is None or score < best:
+                best, found = score, trip
+            if score[0] == 0:
+                return found
+    return found

@@ -165,6 +165,7 @@ def motion_settings(profile: Profile, bead_width: float, pattern: PatternParams)
                                   overprint_passes=p.overprint_passes, overprint_skip=tuple(p.overprint_skip),
                                   fixed_arm=profile.robot.corner_mode == "fixed-arm", edge_passes=p.edge_passes,
                                   image=image, pattern_dots=tuple(map(tuple, pattern.dots)),
+                                  dot_radius=0.5 * pattern.dot_size, camera_at=tuple(profile.camera.mount[:2]),
                                   drive_speed=min(profile.robot.max_speed, p.travel_speed),
                                   turn_speed=profile.robot.max_angular_speed)
 

@@ -38,6 +38,9 @@ class DiffDriveArm:
 
     def joint(self, x, y, theta) -> np.ndarray:
         """Arm joint positions (n, 2) for base poses (arrays of n)."""
+        x, y = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (x, y))
+        if self.pivot == (0.0, 0.0):
+            return np.column_stack([x, y])
         return frame_to_floor(x, y, theta, [self.pivot])[:, 0]
 
     def nozzle(self, x, y, theta, phi) -> np.ndarray:
