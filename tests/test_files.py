@@ -165,7 +165,7 @@ JOB_EDITS = {
     "a number for the files": (lambda j: j.__setitem__("files", 7), "job.json: files must be a list"),
     "max_speed removed": (lambda j: j["profile"]["robot"].pop("max_speed"), "[robot] max_speed is missing from the profile"),
     "an unknown section": (lambda j: j.__setitem__("extras", {}), "job.json: unknown field 'extras'"),
-    "an unknown profile section": (lambda j: j["profile"].__setitem__("camera", {}), "unknown profile section or key 'camera'"),
+    "an unknown profile section": (lambda j: j["profile"].__setitem__("lights", {}), "unknown profile section or key 'lights'"),
     "a schedule outside the job": (lambda j: j["robots"][0].__setitem__("schedule", "../robot1.schedule.csv"),
                                    "robots[0].schedule '../robot1.schedule.csv' is not a plain file name"),
     "a robot numbered twice": (lambda j: j["robots"][0].__setitem__("robot", 2), "robots[0].robot is 2, where robot 1 comes"),

@@ -37,7 +37,7 @@ def _figure(width_in: float = 10.0, height_in: float = 7.5) -> Figure:
     return figure
 
 
-def _png(figure: Figure) -> bytes:
+def png(figure: Figure) -> bytes:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", metadata={"Software": "mslice"})
     return buffer.getvalue()
@@ -62,7 +62,7 @@ def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
     ax.set_ylabel("y (mm)")
     ax.set_title(f"{title}: {len(walls)} layers from above")
     ax.grid(True, linewidth=0.3)
-    return _png(figure)
+    return png(figure)
 
 
 def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radians(-50), elevation: float = np.radians(30)) -> bytes:
@@ -93,7 +93,7 @@ def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radi
     ax.set_axis_off()
     note = f", z drawn x{stretch:.1f}" if stretch > 1.0 else ""
     ax.set_title(f"{title}: {len(walls)} layers at an angle{note}")
-    return _png(figure)
+    return png(figure)
 
 
 def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
@@ -134,7 +134,7 @@ def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
         close.set_xlim(cx - 1.5 * half, cx + 1.5 * half)
         close.set_ylim(cy - half, cy + half)
     close.set_title(f"close-up at the first seam: beads {bead_width:g} mm wide")
-    return _png(figure)
+    return png(figure)
 
 
 def _floor_axes(ax) -> None:
@@ -185,7 +185,7 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
                     linestyle="none", label=f"base during {kind.label}")
     _floor_axes(ax)
     ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
-    return _png(figure)
+    return png(figure)
 
 
 def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
@@ -206,7 +206,7 @@ def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
         ax.grid(True, linewidth=0.3)
     axes[-1].set_xlabel("time on the shared clock (s)")
     axes[0].set_title(f"{title}: robot {robot}, layer {layer}")
-    return _png(figure)
+    return png(figure)
 
 
 def _hex(rgb: tuple[int, int, int]) -> str:
@@ -229,7 +229,7 @@ def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: st
         ax.plot([j.x for j in here], [j.y for j in here], "kx", markersize=8, label="junctions")
     _floor_axes(ax)
     ax.set_title(f"{title}: layer {lw.layer.index} by robot (bases faint)")
-    return _png(figure)
+    return png(figure)
 
 
 MOTION_COLOURS = {MoveKind.PRINT: "#1f77b4", MoveKind.TRAVEL: "#7f7f7f", MoveKind.ARC: "#2ca02c",
@@ -259,7 +259,7 @@ def fleet_timeline(trajectories, title: str) -> bytes:
     ax.set_xlabel("time on the shared clock (h)")
     ax.set_title(f"{title}: what each robot does", pad=40)
     figure.tight_layout()
-    return _png(figure)
+    return png(figure)
 
 
 def separation_view(pairs, safety: float, title: str) -> bytes:
@@ -275,4 +275,4 @@ def separation_view(pairs, safety: float, title: str) -> bytes:
     ax.grid(True, linewidth=0.3)
     ax.legend(loc="upper right", fontsize="small")
     ax.set_title(f"{title}: separation between robots")
-    return _png(figure)
+    return png(figure)

@@ -79,17 +79,17 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     or repeated, the last at the schedule's end, at most a tick after the one
     before. A refusal names the file, the line and what is wrong.
     """
-    rows = _rows(path, SCHEDULE_NAMES, "schedule")
+    rows = csv_rows(path, SCHEDULE_NAMES, "schedule")
     count = len(SCHEDULE_COLUMNS)
-    numbers = _numbers(path, rows, SCHEDULE_NAMES, count + 2)
-    _finite(path, numbers, SCHEDULE_NAMES)
+    numbers = csv_numbers(path, rows, SCHEDULE_NAMES, count + 2)
+    csv_finite(path, numbers, SCHEDULE_NAMES)
     extruding, layer = numbers[:, count], numbers[:, count + 1]
-    _first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
-    _first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
+    first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
+    first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
                "from -1 up")
     labels, codes = np.unique(np.char.rpartition(np.array(rows), ",")[:, 2], return_inverse=True)
     unknown = [label for label in labels if label not in LABELS]
-    _first_bad(path, np.isin(labels[codes.reshape(-1)], unknown),
+    first_bad(path, np.isin(labels[codes.reshape(-1)], unknown),
                lambda i: f"motion '{labels[codes.reshape(-1)[i]]}' is none of {', '.join(LABELS)}")
     t = numbers[:, 0]
     dt = 1.0 / sample_rate
@@ -98,7 +98,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     if len(t) > 1:
         # The last row is the schedule's end: after the tick before it, at most a tick later.
         off[-1] = not (TICK_SLACK < t[-1] - t[-2] <= dt + TICK_SLACK)
-    _first_bad(path, off, lambda i: (f"t = {t[i]:.6f} s where the {1 / dt:g} Hz clock's tick is {ticks[i]:.6f} s: a row "
+    first_bad(path, off, lambda i: (f"t = {t[i]:.6f} s where the {1 / dt:g} Hz clock's tick is {ticks[i]:.6f} s: a row "
                                      "is missing or repeated before it" if i < len(t) - 1 else
                                      f"t = {t[i]:.6f} s does not end the schedule (the row before is at {t[i - 1]:.6f} s)"))
     motion = np.array([MoveKind.from_label(label) for label in labels], dtype=np.int8)[codes.reshape(-1)]
@@ -107,7 +107,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
                       move=np.zeros(len(t), dtype=np.int64), **columns)
 
 
-def _rows(path: Path, names: Sequence[str], what: str) -> list[str]:
+def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:
     """The data rows of one of our CSV files, its header checked, every row holding every column."""
     try:
         text = Path(path).read_bytes().decode("ascii")
@@ -136,7 +136,7 @@ def _rows(path: Path, names: Sequence[str], what: str) -> list[str]:
     return rows
 
 
-def _numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) -> np.ndarray:
+def csv_numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) -> np.ndarray:
     """The first ``columns`` columns of the rows as numbers; a refusal names the line and column of a value that is
     not one."""
     try:
@@ -151,7 +151,7 @@ def _numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) ->
         raise
 
 
-def _finite(path: Path, numbers: np.ndarray, names: Sequence[str]) -> None:
+def csv_finite(path: Path, numbers: np.ndarray, names: Sequence[str]) -> None:
     """Refuse a value that is not finite, or larger than any plan holds (LARGEST_VALUE)."""
     bad = ~np.isfinite(numbers) | (np.abs(numbers) > LARGEST_VALUE)
     rows = np.flatnonzero(bad.any(axis=1))
@@ -163,7 +163,7 @@ def _finite(path: Path, numbers: np.ndarray, names: Sequence[str]) -> None:
         raise MsliceError(f"{path}: line {i + 2}: {names[column]} is {value}, {why}")
 
 
-def _first_bad(path: Path, bad: np.ndarray, why) -> None:
+def first_bad(path: Path, bad: np.ndarray, why) -> None:
     """Refuse the file at the first row where ``bad`` holds, saying ``why(row)``."""
     rows = np.flatnonzero(bad)
     if len(rows):
@@ -193,12 +193,12 @@ def read_track(path: Path, frame_rate: float) -> Track:
     """Read ``robotN.pattern.csv`` back as a projector would: the documented header, every value finite, frames
     numbered 0, 1, 2, ... each at frame / ``frame_rate`` s. A refusal names the file, the line and what is wrong."""
     names = tuple(name for name, _ in TRACK_COLUMNS)
-    rows = _rows(path, names, "pattern track")
-    data = _numbers(path, rows, names, len(names))
-    _finite(path, data, names)
+    rows = csv_rows(path, names, "pattern track")
+    data = csv_numbers(path, rows, names, len(names))
+    csv_finite(path, data, names)
     frame, t = data[:, 0], data[:, 1]
-    _first_bad(path, frame != np.arange(len(frame)), lambda i: f"frame {frame[i]:g} where frame {i} comes: frames "
+    first_bad(path, frame != np.arange(len(frame)), lambda i: f"frame {frame[i]:g} where frame {i} comes: frames "
                "are missing, repeated or out of order")
-    _first_bad(path, np.abs(t - frame / frame_rate) > TICK_SLACK,
+    first_bad(path, np.abs(t - frame / frame_rate) > TICK_SLACK,
                lambda i: f"t = {t[i]:.6f} s, but frame {i} shows at {i / frame_rate:.6f} s ({frame_rate:g} Hz)")
     return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names))))

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import click
 
-from . import __version__
-from .errors import MsliceError
+from .. import __version__
+from ..errors import MsliceError
 
 
 class Progress:
@@ -168,11 +168,11 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     $ mslice slice examples/sword.stl
     $ mslice slice part.stl --walls 3 --seam rear --at 200,0 -o part.job
     """
-    from .io.files import write_job_dir
-    from .io.jobdir import job_files, previous_files
-    from .io.meshfile import read_mesh
-    from .profile import load_profile
-    from .slicing.job import slice_model
+    from ..io.files import write_job_dir
+    from ..io.jobdir import job_files, previous_files
+    from ..io.meshfile import read_mesh
+    from ..profile import load_profile
+    from ..slicing.job import slice_model
 
     at = _numbers(at_text, (2,), "X,Y in mm")
     angles = _numbers(rotate_text, (1, 3), "Z or X,Y,Z in degrees")
@@ -241,13 +241,13 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     \b
     $ mslice split examples/sword.job --robots 2
     """
-    from .io.files import write_job_dir
-    from .io.jobdir import plan_job_files
-    from .io.readback import read_job
-    from .io.schedules import SCHEDULE_RESOLUTION, quantize
-    from .plan.compile import compile_plan
-    from .profile import profile_from_dict
-    from .slicing.job import WALL_SHAPING
+    from ..io.files import write_job_dir
+    from ..io.jobdir import plan_job_files
+    from ..io.readback import read_job
+    from ..io.schedules import SCHEDULE_RESOLUTION, quantize
+    from ..plan.compile import compile_plan
+    from ..profile import profile_from_dict
+    from ..slicing.job import WALL_SHAPING
 
     progress = Progress(quiet)
     overrides = _parse_set(settings)
@@ -287,9 +287,9 @@ def check_command(jobdir, quiet):
     \b
     $ mslice check examples/sword.job
     """
-    from .check.checker import check_plan
-    from .io.readback import read_plan
-    from .projector.pattern import pattern_params
+    from ..check.checker import check_plan
+    from ..io.readback import read_plan
+    from ..projector.pattern import pattern_params
 
     stored = read_plan(jobdir)
     report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile))
@@ -322,10 +322,10 @@ def pattern_command(jobdir, no_video, quiet):
 
 def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
-    from .io.files import write_job_dir
-    from .io.jobdir import pattern_job_files
-    from .io.readback import read_plan
-    from .plan.patterns import plan_patterns
+    from ..io.files import write_job_dir
+    from ..io.jobdir import pattern_job_files
+    from ..io.readback import read_plan
+    from ..plan.patterns import plan_patterns
 
     progress("reading schedules", 0, 1)
     stored = read_plan(jobdir, tracks=False)
@@ -356,8 +356,8 @@ def projector_fit(profile_name, corners):
     \b
     $ mslice projector fit --corners "-1220,910;1220,910;1220,-910;-1220,-910"
     """
-    from .profile import load_profile
-    from .projector.homography import fit_homography
+    from ..profile import load_profile
+    from ..projector.homography import fit_homography
 
     profile = load_profile(profile_name)
     if corners is None:
@@ -387,11 +387,11 @@ def calib_pattern(profile_name, output, dots, seed, radius):
     \b
     $ mslice calib-pattern -o calibration --dots 10000 --seed 0
     """
-    from .io.files import write_files
-    from .io.jobdir import calibration_files
-    from .profile import load_profile
-    from .projector.calibration import calibration_pattern
-    from .projector.homography import homography_for
+    from ..io.files import write_files
+    from ..io.jobdir import calibration_files
+    from ..profile import load_profile
+    from ..projector.calibration import calibration_pattern
+    from ..projector.homography import homography_for
 
     profile = load_profile(profile_name)
     resolution = profile.projector.resolution
@@ -406,7 +406,7 @@ def calib_pattern(profile_name, output, dots, seed, radius):
 def profiles_group(ctx):
     """List the bundled profiles; `show NAME` prints one resolved, `keys` documents every key."""
     if ctx.invoked_subcommand is None:
-        from .profile import bundled_profiles
+        from ..profile import bundled_profiles
 
         for name, description in bundled_profiles().items():
             click.echo(f"{name:16} {description}")
@@ -418,7 +418,7 @@ def profiles_group(ctx):
 @reports_errors
 def profiles_show(name, settings):
     """Print profile NAME (bundled name or .toml path) with every key resolved, with units."""
-    from .profile import key_specs, load_profile
+    from ..profile import key_specs, load_profile
 
     profile = load_profile(name, _parse_set(settings))
     click.echo(f"# {profile.name}: {profile.description}")
@@ -436,7 +436,7 @@ def profiles_show(name, settings):
 @profiles_group.command("keys")
 def profiles_keys():
     """Print every profile key with unit, default, range and meaning, as a Markdown table."""
-    from .profile import key_specs
+    from ..profile import key_specs
 
     section = None
     for spec in key_specs():
@@ -454,6 +454,11 @@ def _toml_value(value) -> str:
     if isinstance(value, float):
         return f"{value:.6g}" if abs(value) < 1e6 else repr(value)
     return str(value)
+
+
+from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above)
+
+main.add_command(lbvs_group)
 
 
 def run() -> None:
