@@ -155,12 +155,17 @@ def _train(rec: Recording, settings: TrainSettings, report) -> InteractionModel:
                             coverage(fit.u, rec.resolution), dict(rec.truth))
 
 
-def flow_rms(model: Mlp | Planar, samples: FlowSamples) -> float:
-    """Root mean square (px) of ``||L_e(u) w - f||`` over ``samples``."""
+def flow_rms(model: Mlp | Planar, samples: FlowSamples, chunk: int = 65536) -> float:
+    """Root mean square (px) of ``||L_e(u) w - f||`` over ``samples``, ``chunk`` samples at a time (the MLP's
+    activations for all of them at once would take gigabytes)."""
     if len(samples) == 0:
         return float("nan")
-    residual = np.einsum("nrc,nc->nr", model.matrices(samples.u), samples.w) - samples.f
-    return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+    total = 0.0
+    for start in range(0, len(samples), chunk):
+        rows = slice(start, start + chunk)
+        residual = np.einsum("nrc,nc->nr", model.matrices(samples.u[rows]), samples.w[rows]) - samples.f[rows]
+        total += float(np.sum(residual**2))
+    return math.sqrt(total / len(samples))
 
 
 def coverage(u: np.ndarray, resolution: tuple[int, int]) -> np.ndarray:
