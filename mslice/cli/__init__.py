@@ -239,7 +239,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     """Compile the sliced walls of JOBDIR into robot motion: schedules, G-code, checked.
 
     \b
-    $ mslice split examples/sword.job --robots 2
+    $ mslice split examples/sword.job
+    $ mslice split examples/cuboid.job --robots 2
     """
     from ..io.files import write_job_dir
     from ..io.jobdir import plan_job_files
