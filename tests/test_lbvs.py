@@ -271,3 +271,64 @@ def test_a_recording_the_robot_never_turned_in_cannot_teach_the_turn_column(shor
     result = invoke("lbvs", "train", still, "--delay", "0.1", "-q")
     assert result.exit_code == 1 and "never turned" in result.output
     assert math.isfinite(rec.t[-1])
+
+
+def _damaged_run(source, target, how):
+    import shutil
+
+    shutil.copytree(source, target)
+    if how == "no run.json":
+        (target / "run.json").unlink()
+    elif how == "dot_radius":
+        doc = json.loads((target / "run.json").read_text())
+        doc["dot_radius"] = "big"
+        (target / "run.json").write_text(json.dumps(doc))
+    elif how == "dot renumbered":
+        lines = (target / "pattern.csv").read_text().splitlines(keepends=True)
+        lines[3] = "7" + lines[3][lines[3].index(","):]
+        (target / "pattern.csv").write_text("".join(lines))
+    elif how == "schedule cut":
+        lines = (target / "run.schedule.csv").read_text().splitlines(keepends=True)
+        (target / "run.schedule.csv").write_text("".join(lines[:50] + lines[51:]))
+    return target
+
+
+@pytest.mark.parametrize("how, message", [
+    ("no run.json", "not a calibration run folder (no run.json"),
+    ("dot_radius", "dot_radius is 'big', not a size in mm"),
+    ("dot renumbered", "pattern.csv: line 4: dot is 7, not 2"),
+    ("schedule cut", "run.schedule.csv: line 51: t = "),
+])
+def test_a_damaged_run_folder_is_refused_in_one_line(short_run, tmp_path, how, message):
+    run = _damaged_run(short_run, tmp_path / "d.run", how)
+    result = invoke("lbvs", "synth", run, "-o", tmp_path / "r.npz", "-q")
+    assert result.exit_code == 1, result.output
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "r.npz").exists()
+
+
+@pytest.mark.parametrize("case, message", [
+    ("log backwards", "velocities.csv: line 4: t = 0.01 s is not after the row before (0.02 s)"),
+    ("log too short", "the log runs from 0 to 0.02 s, but the frames from 0 to 0.0333333 s"),
+    ("no frames", "no PNG frames in this folder"),
+    ("junk frame", "frame_00001.png: not a readable PNG image"),
+    ("frame rate", "--frame-rate must be more than 0 and at most 1000 Hz, got 0"),
+])
+def test_tracking_bad_input_is_refused_in_one_line(tmp_path, case, message):
+    from PIL import Image
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    if case != "no frames":
+        for k in range(2):
+            Image.fromarray(np.zeros((48, 64), dtype=np.uint8), mode="L").save(frames / f"frame_{k:05d}.png")
+    if case == "junk frame":
+        (frames / "frame_00001.png").write_bytes(b"not a picture")
+    times = {"log backwards": "0,0.02,0.01", "log too short": "0,0.01,0.02"}.get(case, "0,0.5,1")
+    log = tmp_path / "velocities.csv"
+    log.write_text("t,v,omega\n" + "".join(f"{t},1.0,0.0\n" for t in times.split(",")))
+    extra = ["--frame-rate", "0"] if case == "frame rate" else ["--frame-rate", "30"]
+    result = invoke("lbvs", "track", frames, "--velocities", log, "-o", tmp_path / "r.npz", "-q", *extra)
+    assert result.exit_code == 1, result.output
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "r.npz").exists()

@@ -20,10 +20,14 @@ import numpy as np
 
 from ..constants import DIVISOR_FLOOR
 from ..errors import MsliceError
+from ..geometry import floor_to_frame
 from ..profile import CameraSettings
 
 UNDISTORT_STEPS = 30
 """Newton steps taken to undo a lens's distortion; each squares the error, a handful already reach 1e-12."""
+
+VIEW_REACH = 3000.0
+"""mm. Floor points farther than this from the camera are not looked for (a few pixels wide at most, on any lens)."""
 
 UNDISTORT_DIFFERENCE = 1e-7
 """Step (in normalised image units, about 5e-5 px) of the finite differences in that Newton's method."""
@@ -147,6 +151,18 @@ def sees(camera: Camera, points: np.ndarray, radius: float = 0.0, body_height: f
     if body_height > 0:
         visible &= ~behind_body(camera, points, radius, body_height)
     return pixels, visible
+
+
+def visible_dots(camera: Camera, pose, dots: np.ndarray, body: tuple[float, float] = (0.0, 0.0), margin: float = 0.0,
+                 view: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which of the floor ``dots`` (n, 2) the camera sees from the robot at ``pose`` (x, y, theta), past its
+    ``body`` (base radius, body height) and ``margin`` px inside the image: their indices (ascending), positions in
+    the robot frame and pixels. ``view``: the camera's :func:`footprint` within VIEW_REACH, if already known."""
+    centre, reach = view if view is not None else footprint(camera, VIEW_REACH)
+    local = floor_to_frame(*pose, dots)[0]
+    near = np.flatnonzero(np.linalg.norm(local - centre, axis=1) < reach)
+    pixels, seen = sees(camera, local[near], *body, margin=margin)
+    return near[seen], local[near][seen], pixels[seen]
 
 
 def footprint(camera: Camera, reach: float) -> tuple[np.ndarray, float]:

@@ -10,14 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import floor_to_frame
-from .model import Camera, footprint, on_floor, sees
+from .model import Camera, on_floor, visible_dots
 
 BLOB_EXTENT = 4.0
 """Standard deviations each blob is drawn out to."""
-
-REACH = 3000.0
-"""mm. Dots farther than this from the camera are not drawn (a few pixels wide at most, on any lens)."""
 
 WINDOW_GROWTH = 1.5
 """Ratio of the window sizes blobs are drawn in, group by group."""
@@ -31,12 +27,8 @@ def render_frame(camera: Camera, pose: tuple[float, float, float], dots: np.ndar
     """A grey image (height, width), uint8, of floor ``dots`` (n, 2) mm as the camera sees them from the robot at
     ``pose`` (x, y, theta); ``body``: the robot's base radius and body height, which hide dots behind them."""
     width, height = camera.resolution
-    local = floor_to_frame(*pose, dots)[0]
-    view, reach = footprint(camera, REACH)
-    local = local[np.linalg.norm(local - view, axis=1) < reach]
-    pixels, visible = sees(camera, local, *body)
+    _, local, centre = visible_dots(camera, pose, dots, body)
     step = 0.5 * dot_radius
-    local, centre = local[visible], pixels[visible]
     offsets = np.array([[step, 0.0], [0.0, step], [-step, 0.0], [0.0, -step]])
     around = camera.project(on_floor((local[:, None, :] + offsets[None, :, :]).reshape(-1, 2)))[0].reshape(-1, 4, 2)
     keep = np.isfinite(around).all(axis=(1, 2))

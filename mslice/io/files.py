@@ -1,4 +1,4 @@
-"""Writing files whole or not at all, and JSON as mslice writes it.
+"""Writing files whole or not at all, JSON as mslice writes it, and reading a file of ours as input.
 
 Every file is first written under a hidden temporary name beside its target
 (``.NAME.XXXXXX.mslice-tmp``); only when all of a command's files are
@@ -158,3 +158,16 @@ def _unlink(path: Path) -> None:
         os.unlink(path)
     except FileNotFoundError:
         pass
+
+
+def input_bytes(path: Path, what: str) -> bytes:
+    """The bytes of ``path``, one of our files (a ``what``); a missing, unreadable or directory path refused in one
+    line naming it."""
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise MsliceError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise MsliceError(f"{path}: is a directory, not an mslice {what}") from None
+    except OSError as exc:
+        raise MsliceError(f"{path}: cannot read: {exc.strerror or exc}") from None

@@ -23,6 +23,7 @@ from ..lbvs.track import opencv
 from ..lbvs.learn import COVERAGE_CELLS, FITS, HIDDEN, InteractionModel, Mlp, Planar, Scales
 from ..motion.timing import Trajectory
 from ..profile import Profile, profile_from_dict
+from .files import input_bytes
 from .readback import load_json
 from .schedules import csv_finite, csv_numbers, csv_rows, first_bad, read_schedule, schedule_csv
 from .summary import profile_entry
@@ -58,16 +59,11 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 def _read_npz(path: Path, fmt: str, what: str) -> tuple[dict, dict[str, np.ndarray]]:
     """The metadata and arrays of one of our NPZ files; its format and version checked."""
+    content = input_bytes(path, what)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with np.load(io.BytesIO(content), allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise MsliceError(f"{path}: is a directory, not an mslice {what}") from None
-    except OSError as exc:
-        raise MsliceError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
         raise MsliceError(f"{path}: not an mslice {what}: {exc}") from None
     if not isinstance(arrays, dict) or "meta" not in arrays or arrays["meta"].dtype.kind != "U" or arrays["meta"].ndim:
         raise MsliceError(f"{path}: not an mslice {what} (no metadata)")

@@ -14,6 +14,7 @@ from ..errors import MsliceError
 from ..motion.moves import MoveKind
 from ..motion.timing import Trajectory
 from ..projector.pattern import Track
+from .files import input_bytes
 
 LABELS = [kind.label for kind in MoveKind]
 """The ``motion`` column's names, by code."""
@@ -110,13 +111,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
 def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:
     """The data rows of one of our CSV files, its header checked, every row holding every column."""
     try:
-        text = Path(path).read_bytes().decode("ascii")
-    except FileNotFoundError:
-        raise MsliceError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise MsliceError(f"{path}: is a directory, not an mslice {what}") from None
-    except OSError as exc:
-        raise MsliceError(f"{path}: cannot read: {exc.strerror}") from None
+        text = input_bytes(path, what).decode("ascii")
     except UnicodeDecodeError as exc:
         raise MsliceError(f"{path}: not an mslice {what}: byte {exc.start} is not text") from None
     if not text.endswith("\n"):

@@ -11,16 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera.model import Camera, footprint, sees
-from ..geometry import floor_to_frame, frame_to_floor
+from ..camera.model import VIEW_REACH, Camera, footprint, visible_dots
 from ..motion.timing import Trajectory
 from .run import poses_at
 
 EDGE_MARGIN = 3.0
 """px. How far inside the image's edge a dot must be for a tracker to follow it (a blob touching the edge is cut)."""
-
-VIEW_REACH = 3000.0
-"""mm. Dots farther than this from the camera are not looked for (far beyond any lens's use on a floor)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,15 +77,11 @@ def synthesize(camera: Camera, run: Trajectory, dots: np.ndarray, *, imperfect: 
     rng = np.random.default_rng(seed)
     exposed = np.arange(0.0, run.duration + 1e-9, 1.0 / imperfect.frame_rate)
     x, y, theta = poses_at(run, exposed).T
-    centre, reach = footprint(camera, VIEW_REACH)
-    view = frame_to_floor(x, y, theta, [centre])[:, 0]
+    view = footprint(camera, VIEW_REACH)
     tracked = np.zeros(0, dtype=np.int64)
     frames, ids, pixels = [], [], []
     for k in range(len(exposed)):
-        near = np.flatnonzero(np.linalg.norm(dots - view[k], axis=1) < reach)
-        local = floor_to_frame(x[k], y[k], theta[k], dots[near])[0]
-        seen_pixels, seen = sees(camera, local, *body, margin=margin)
-        visible, where = near[seen], seen_pixels[seen]
+        visible, _, where = visible_dots(camera, (x[k], y[k], theta[k]), dots, body, margin, view)
         kept = tracked[np.isin(tracked, visible)]
         room = max_dots - len(kept)
         if room > 0:
