@@ -229,7 +229,7 @@ def _parse_homes(text: str | None):
 @click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("-n", "--robots", type=int, default=1, show_default=True, help="Number of robots sharing the print.")
 @click.option("--homes", metavar="X,Y[,DEG];...", help="Start and park poses, overriding [fleet] homes.")
-@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a robot, fleet or projector key.")
+@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a robot, fleet, projector or camera key.")
 @click.option("--preview-layer", type=int, help="Layer drawn in the robot previews [default: the middle one].")
 @click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
 @click.option("--video", is_flag=True, help="Also render the projector video and contact sheet (as mslice pattern does).")
@@ -261,6 +261,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
                         resolution=SCHEDULE_RESOLUTION, progress=progress)
     for note in plan.notes:
         progress.message(f"warning: {note}")
+    if plan.notes:
+        progress.message(f"recovered: scheduled {plan.scheduled_as}")
     if not plan.report.ok:
         count = sum(plan.report.counts.values())
         raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "

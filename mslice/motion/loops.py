@@ -167,35 +167,38 @@ class _Laying:
 
     def piece_in_sight(self, e: int, shade) -> int:
         """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
-        fall on ``shade`` or behind the arm, lay it again with the base turned round and keep that if it hides
-        fewer. Returns the vertex the piece ends at."""
-        mark = (len(self.moves), self.theta, self.alpha, self.preferred)
+        fall on ``shade`` or behind the arm, lay it again with the base turned round, either way, and keep the way
+        that hides fewest. Returns the vertex the piece ends at."""
+        mark, state = len(self.moves), (self.theta, self.alpha, self.preferred)
         end = self._piece(e)
-        hits = unseen(self.moves[mark[0]:], self.kin, self.settings, shade)
-        if hits == 0 or self.alpha is None or mark[0] == 0:
+        hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
+        if hits == 0 or state[1] is None or mark == 0:
             return end
-        laid = (self.moves[mark[0]:], self.theta, self.alpha, self.preferred, end)
-        del self.moves[mark[0]:]
-        self.theta, self.alpha, self.preferred = mark[1:]
-        try:
-            self._turn_round(self.path.points[e])
-            end = self._piece(e)
-        except MsliceError:
-            hits_turned = math.inf
-        else:
-            hits_turned = unseen(self.moves[mark[0]:], self.kin, self.settings, shade)
-        if hits_turned < hits:
-            return end
-        del self.moves[mark[0]:]
-        self.moves += laid[0]
-        self.theta, self.alpha, self.preferred = laid[1:4]
-        return laid[4]
+        best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
+        first = 1.0 if state[2] > 0 else -1.0
+        for sign in (first, -first):
+            del self.moves[mark:]
+            self.theta, self.alpha, self.preferred = state
+            try:
+                self._turn_round(self.path.points[e], sign)
+                end = self._piece(e)
+            except MsliceError:
+                continue
+            hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
+            if hits < best[0]:
+                best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
+            if hits == 0:
+                break
+        del self.moves[mark:]
+        self.moves += best[1]
+        self.theta, self.alpha, self.preferred = best[2:5]
+        return best[5]
 
-    def _turn_round(self, vertex: np.ndarray) -> None:
-        """Pivot the base half a turn with the nozzle still on ``vertex``, so that it drives on the other way. It
-        turns the way that swings the arm across its front (with the arm on its left, anticlockwise), out of the
-        camera's sight behind, and the pattern round the side away from the wall."""
-        sign = 1.0 if self.preferred > 0 else -1.0
+    def _turn_round(self, vertex: np.ndarray, sign: float) -> None:
+        """Pivot the base half a turn (anticlockwise for ``sign`` 1) with the nozzle still on ``vertex``, so that it
+        drives on the other way. Turned with the arm on its left anticlockwise, the arm swings across its front,
+        out of the sight of a camera looking backwards; a camera looking sideways may need the other way, which
+        swings the pattern round through free floor."""
         self._add(turn_in_place(self.path.layer, vertex, self.alpha, self.theta, self.theta + sign * math.pi, self.kin,
                                 self.z))
         self.preferred = -self.preferred

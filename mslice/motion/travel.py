@@ -231,26 +231,39 @@ dots are tested against the shade: under half a dot."""
 
 def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) -> int:
     """How many of the pattern dots' positions, at poses every SHADE_STEP along ``moves``, the camera cannot see
-    well: on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip crosses the line from the
-    camera to the dot)."""
+    well: off the projected image, on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip
+    crosses the line from the camera to the dot)."""
     if not settings.pattern_dots:
         return 0
     dots = np.asarray(settings.pattern_dots, dtype=np.float64)
-    camera = np.asarray(settings.camera_at, dtype=np.float64)
+    shaded = shade is not None and not shade.is_empty
     hits = 0
     for move in moves:
         step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
         state = move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1)))
-        if shade is not None and not shade.is_empty:
+        if shaded or settings.image is not None:
             floor = frame_to_floor(state.x, state.y, state.theta, dots)
-            hits += int(shapely.intersects_xy(shade, floor[..., 0].ravel(), floor[..., 1].ravel()).sum())
+            x, y = floor[..., 0].ravel(), floor[..., 1].ravel()
+            if shaded:
+                hits += int(shapely.intersects_xy(shade, x, y).sum())
+            if settings.image is not None:
+                hits += int(len(x) - shapely.contains_xy(settings.image, x, y).sum())
         if settings.camera_at:
-            n = len(state.phi)
-            joint = np.tile(np.asarray(kin.pivot, dtype=np.float64), (n * len(dots), 1))
-            tip = joint + kin.reach * np.repeat(np.column_stack([np.cos(state.phi), np.sin(state.phi)]), len(dots), axis=0)
-            sight = segment_segment(joint, tip, np.tile(camera, (n * len(dots), 1)), np.tile(dots, (n, 1)))
-            hits += int((sight < 0.5 * kin.arm_width).sum())
+            hits += arm_in_sight(kin, state.phi, settings.camera_at, dots)
     return hits
+
+
+def arm_in_sight(kin: DiffDriveArm, phi: np.ndarray, camera_at, dots) -> int:
+    """How many (arm angle, dot) pairs have the arm's strip across the line from the camera (``camera_at``, robot
+    frame) to the dot, in plan view: conservatively, the arm hides the dot."""
+    phi = np.atleast_1d(np.asarray(phi, dtype=np.float64))
+    dots = np.asarray(dots, dtype=np.float64)
+    n = len(phi)
+    joint = np.tile(np.asarray(kin.pivot, dtype=np.float64), (n * len(dots), 1))
+    tip = joint + kin.reach * np.repeat(np.column_stack([np.cos(phi), np.sin(phi)]), len(dots), axis=0)
+    sight = segment_segment(joint, tip, np.tile(np.asarray(camera_at, dtype=np.float64), (n * len(dots), 1)),
+                            np.tile(dots, (n, 1)))
+    return int((sight < 0.5 * kin.arm_width).sum())
 
 
 def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,

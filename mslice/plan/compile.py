@@ -75,6 +75,8 @@ class Plan:
     """What the planner had to give up on the way, in words (e.g. fewer robots sharing an island)."""
     left_out: dict = field(default_factory=dict)
     """Wall (mm) left out at the joints of edge passes, per layer index: declared missing material."""
+    scheduled_as: str = ""
+    """How the schedule that worked was made: robots an island at most, and the try (e.g. in step)."""
 
     @property
     def makespan(self) -> float:
@@ -108,7 +110,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     """
     report = progress or quiet
     setup = _setup(walls, bead_width, profile, robots, homes)
-    split, sched, left_out, notes = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report)
+    split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report)
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
@@ -123,7 +125,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
     single = (single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1
               else makespan)
-    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out)
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how)
 
 
 def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,
@@ -144,7 +146,8 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
     kin = kinematics_for(profile.robot)
     pattern = pattern_params(profile)
     outline = part_outline(walls)
-    poses = tuple(home_pose(x, y, theta, outline, kin, profile.print.z_hop) for x, y, theta in homes[:robots])
+    poses = tuple(home_pose(x, y, theta, outline, kin, profile.print.z_hop, profile.camera.mount[:2], pattern.dots)
+                  for x, y, theta in homes[:robots])
     check_fleet(poses, outline, kin, profile, pattern, bead_width)
     f, p = profile.fleet, profile.print
     fleet = FleetShape(kinematics=kin, safety=f.safety_distance, overlap=f.junction_overlap * bead_width,
@@ -158,6 +161,7 @@ def motion_settings(profile: Profile, bead_width: float, pattern: PatternParams)
     """What motion planning needs of a profile: the print's keys, and where the pattern may go on the floor."""
     p = profile.print
     image = shapely.polygons(pattern.image_on_floor()).buffer(-0.5 * pattern.dot_size - IMAGE_MARGIN)
+    shapely.prepare(image)
     return PrintSettingsForMotion(bead_width=bead_width, filament_area=filament_area(p.filament_diameter),
                                   z_hop=p.z_hop, retract_length=p.retract_length,
                                   arc_tolerance=0.5 * p.path_tolerance, overprint_length=p.overprint_length,
@@ -187,8 +191,9 @@ sidesteps."""
 
 
 def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: float,
-               report: Progress) -> tuple[Partition, Schedule, dict[int, float], list[str]]:
-    """The partition, the schedule, the wall edge passes leave out, and the notes of what failed on the way.
+               report: Progress) -> tuple[Partition, Schedule, dict[int, float], list[str], str]:
+    """The partition, the schedule, the wall edge passes leave out, the notes of what failed on the way, and how
+    the schedule that worked was made.
 
     Robots that cannot be kept apart sharing islands share them less, down to
     one robot an island; each share level goes through TRIES (one, for one
@@ -219,7 +224,8 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             report("scheduling", 0, 1)
             try:
                 return split, schedule(blocks, timed, setup.poses, setup.shapes, setup.bead_width,
-                                       in_step=attempt.in_step), left_out, notes
+                                       in_step=attempt.in_step), left_out, notes, \
+                    f"with up to {share} robots on an island, {attempt.how}"
             except MsliceError as exc:
                 notes.append(f"with up to {share} robots on an island, {attempt.how}: {exc}")
                 if split.crossing:

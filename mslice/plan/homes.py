@@ -13,6 +13,7 @@ from ..errors import MsliceError
 from ..fleet.partition import Partition
 from ..geometry import closed, frame_to_floor
 from ..motion.moves import Pose
+from ..motion.travel import arm_in_sight
 from ..profile import Profile
 from ..projector.pattern import PatternParams
 from ..robot.kinematics import DiffDriveArm
@@ -25,13 +26,18 @@ def part_outline(walls: Sequence[LayerWalls]):
                               if not l.hole])
 
 
-def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float) -> Pose:
-    """A robot's home with its arm across the heading on the side away from the part (``outline``), so that a
-    robot standing at home reaches no nearer the work than its base does."""
+def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float, camera_at=(), dots=()) -> Pose:
+    """A robot's home with its arm across the heading, out of its camera's sight of its pattern (``camera_at`` and
+    ``dots`` in the robot frame) and on the side away from the part (``outline``), so that a robot standing at home
+    sees its pattern and reaches no nearer the work than its base does."""
     sides = [phi for phi in (0.5 * math.pi, -0.5 * math.pi) if kin.phi_min <= phi <= kin.phi_max] or [0.5 * math.pi]
-    nozzles = [kin.nozzle([x], [y], [theta], [phi])[0] for phi in sides]
-    far = max(range(len(sides)), key=lambda k: float(shapely.distance(shapely.points(nozzles[k]), outline)))
-    return Pose(x, y, theta, sides[far], z)
+
+    def rank(phi: float) -> tuple[int, float]:
+        hidden = arm_in_sight(kin, np.array([phi]), camera_at, dots) if len(camera_at) and len(dots) else 0
+        nozzle = kin.nozzle([x], [y], [theta], [phi])[0]
+        return hidden, -float(shapely.distance(shapely.points(nozzle), outline))
+
+    return Pose(x, y, theta, min(sides, key=rank), z)
 
 
 def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Profile,
