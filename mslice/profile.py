@@ -134,7 +134,7 @@ class ProjectorSettings:
     pattern_spacing: float = _key(40.0, "mm", "Distance between neighbouring dots of a servo pattern.", above=0.0, max=1000.0)
     pattern_dot_size: float = _key(12.0, "mm", "Diameter of one pattern dot on the floor.", above=0.0, max=200.0)
     pattern_offset: tuple[float, float] = _key(
-        (-310.0, 0.0), "mm", "Centre [x, y] of the servo pattern in the robot frame (x forward), in the camera's view, beyond the arm's reach."
+        (0.0, -310.0), "mm", "Centre [x, y] of the servo pattern in the robot frame (x forward), in the camera's view, beyond the arm's reach: by default to the base's right, away from the wall its arm reaches to on its left."
     )
     floor_corners: tuple[tuple[float, float], ...] = _key(
         ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
@@ -156,10 +156,10 @@ class CameraSettings:
                                          "centred.")
     distortion: tuple[float, ...] = _key((), "", "Lens distortion: [k1, k2, p1, p2] for radtan, [k1, k2, k3, k4] for "
                                          "fisheye; empty: none.")
-    mount: tuple[float, float, float] = _key((-100.0, 0.0, 205.0), "mm", "Camera position [x, y, height] in the robot "
-                                             "frame (x forward), at the back of the body, above it.")
-    mount_angles: tuple[float, float, float] = _key((math.pi, 0.82, 0.0), "rad", "Camera [yaw, pitch down, roll] in "
-                                                    "the robot frame: by default facing backwards, 47 deg down, at the "
+    mount: tuple[float, float, float] = _key((0.0, -100.0, 205.0), "mm", "Camera position [x, y, height] in the robot "
+                                             "frame (x forward), on the right of the body, above it.")
+    mount_angles: tuple[float, float, float] = _key((-math.pi / 2, 0.82, 0.0), "rad", "Camera [yaw, pitch down, roll] in "
+                                                    "the robot frame: by default facing right, 47 deg down, at the "
                                                     "pattern.")
     frame_rate: float = _key(30.0, "Hz", "Frames per second the camera delivers.", above=0.0, max=1000.0)
     latency: float = _key(0.1, "s", "Time from a frame's exposure to its use by the controller.", min=0.0, max=10.0)

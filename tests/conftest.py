@@ -24,6 +24,11 @@ FAST = ["--set", "robot.sample_rate=10", "--set", "projector.frame_rate=5", "--s
 """A quick plan: few rows, few frames, corners turned fast."""
 
 
+BACK_CAMERA = {"camera.mount": [-100.0, 0.0, 205.0], "camera.mount_angles": [math.pi, 0.82, 0.0],
+               "projector.pattern_offset": [-310.0, 0.0]}
+"""Profile overrides for a camera at the back of the base looking backwards, at a pattern 230 to 350 mm behind it."""
+
+
 PROGRESS = re.compile(r"^mslice: [a-z ]+( \(\d+\))?$")
 """A progress line on stderr (a stage's name, maybe with its count)."""
 

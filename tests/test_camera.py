@@ -40,7 +40,7 @@ def test_a_pixel_sees_the_floor_point_that_projects_back_onto_it(lens, u, v):
     assert np.allclose(pixel[0], [u, v], atol=1e-6)
 
 
-def test_the_default_camera_is_a_pi_camera_v2_looking_back_at_the_pattern():
+def test_the_default_camera_is_a_pi_camera_v2_looking_right_at_the_pattern():
     cam = camera()
     assert cam.resolution == (640, 480)
     assert cam.focal[0] == pytest.approx(320 / math.tan(math.radians(31.1)), rel=1e-4)
@@ -49,8 +49,8 @@ def test_the_default_camera_is_a_pi_camera_v2_looking_back_at_the_pattern():
     pixels = dots_in_view(cam, dots)
     # The pattern sits in the middle of the image: every dot well inside it.
     assert (cam.in_image(pixels, 0.0) > 100).all()
-    # The dot straight behind the camera, on its axis, is at the image's centre column.
-    centre = dots_in_view(cam, np.array([[-310.0, 0.0]]))[0]
+    # The dot straight to the right of the camera, on its axis, is at the image's centre column.
+    centre = dots_in_view(cam, np.array([[0.0, -310.0]]))[0]
     assert centre[0] == pytest.approx(320.0, abs=1e-3)
 
 
@@ -71,12 +71,12 @@ def test_the_interaction_matrix_predicts_the_flow_of_a_small_motion(lens):
     assert (np.abs(after - pixels) > 0.01).any()
 
 
-def test_the_body_hides_the_floor_close_behind_it():
+def test_the_body_hides_the_floor_close_beside_it():
     cam = camera()
-    points = np.array([[-100.0, 0.0], [-170.0, 0.0], [-190.0, 0.0], [0.0, 0.0]])
+    points = np.array([[0.0, -100.0], [0.0, -170.0], [0.0, -190.0], [0.0, 0.0]])
     hidden = behind_body(cam, points, 105.0, 192.0)
     # Under the camera and under the base: hidden. The line from the camera 205 mm up, 5 mm inside the body's edge,
-    # to a point 70 mm behind it crosses the edge at 190.4 mm, under the body's top; to a point 90 mm behind it, at
+    # to a point 70 mm beyond it crosses the edge at 190.4 mm, under the body's top; to a point 90 mm beyond it, at
     # 193.6 mm: seen.
     assert hidden.tolist() == [True, True, False, True]
     assert behind_body(cam, points[2:3], 105.0, 194.0).tolist() == [True]
@@ -93,7 +93,7 @@ def test_a_fisheye_wider_than_a_full_turn_is_refused():
 def test_rendered_dots_are_centred_where_the_model_projects_them():
     cam = camera()
     rng = np.random.default_rng(1)
-    local = np.column_stack([rng.uniform(-500, -200, 80), rng.uniform(-150, 150, 80)])
+    local = np.column_stack([rng.uniform(-150, 150, 80), rng.uniform(-500, -200, 80)])
     # Keep dots apart, so that their blobs do not overlap.
     keep = [0]
     for k in range(1, len(local)):

@@ -19,7 +19,7 @@ from mslice.slicing import Layer
 from mslice.motion import MoveKind
 from mslice.slicing import plan_walls
 
-from conftest import star_parts
+from conftest import BACK_CAMERA, star_parts
 
 PROTOTYPE = load_profile("prototype")
 W = PROTOTYPE.print.bead_width
@@ -114,6 +114,12 @@ def test_an_l_shape_pivots_with_compensation_at_its_inner_corner():
     gap = min(shapely.distance(shapely.Point(base[0]), w) for w in walls)
     assert KEEP <= gap <= REACH * math.sin(math.pi / 4) + 1e-6
     assert gap == pytest.approx(REACH * math.sin(math.pi / 4), abs=1e-6)
+    # The base backs out of the notch with its arm on its right, which would stand the pattern on the part beyond
+    # the 180 mm wall after it: it turns half round on the vertex first, clockwise, the pattern swinging through
+    # the notch's free quarter, and drives on forwards.
+    half_turns = [m for m in plan.robots[0].timed.moves
+                  if m.kind == MoveKind.PIVOT and abs(abs(m.turn) - math.pi) < 1e-9]
+    assert len(half_turns) == 1 and half_turns[0].turn < 0
 
 
 def test_a_corner_too_sharp_from_outside_is_refused_with_what_would_work():
@@ -141,19 +147,13 @@ def fixed_arm_plan():
     return walls, compiled(walls, FIXED_ARM)
 
 
-def test_fixed_arm_sweeps_the_inner_corner_round_declares_it_and_sweeps_the_pattern_over_walls(fixed_arm_plan):
+def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan):
     from mslice.io.summary import robot_summary
 
     walls, plan = fixed_arm_plan
     robot = plan.robots[0]
-    # The base pivots 90 deg 200 mm from both walls of the notch, and its pattern, 230 to 350 mm behind it, sweeps
-    # over them whichever way it drives: the one thing wrong with the plan, refused by invariant 9 at the sweeps.
-    sweeps = [(start, start + profile.duration) for move, start, profile
-              in zip(robot.timed.moves, robot.timed.starts, robot.timed.profiles) if move.kind == MoveKind.SWEEP]
-    assert set(plan.report.counts) == {9} and len(plan.report.violations) >= 10
-    for v in plan.report.violations:
-        assert any(a <= v.t <= b for a, b in sweeps), v
-        assert v.detail.endswith(("falls on printed material", "hidden from its camera by printed material")), v
+    # The base pivots 90 deg 200 mm from both walls of the notch, its pattern to its right, away from them.
+    assert plan.report.ok, plan.report.violations[:3]
     counts = robot.counts()
     # One sweep a layer at the notch; the five corners bulging towards the base are still arcs around.
     assert counts["sweep"] == 2 and counts["pivot"] == 0 and counts["arc"] == 2 * 4
@@ -182,6 +182,22 @@ def test_fixed_arm_sweeps_the_inner_corner_round_declares_it_and_sweeps_the_patt
     filament = math.pi * 1.75**2 / 4
     left_out = 2 * 2 * REACH * bead / filament
     assert total_filament([traj]) == pytest.approx(design_filament(walls, W, 1.75) - left_out, rel=1e-3)
+
+
+def test_fixed_arm_sweeps_the_pattern_of_a_camera_looking_backwards_over_the_walls(fixed_arm_plan):
+    walls, _ = fixed_arm_plan
+    back = load_profile("prototype", {**BACK_CAMERA, "robot.corner_mode": "fixed-arm"})
+    plan = compiled(walls, back)
+    robot = plan.robots[0]
+    # The pattern, 230 to 350 mm behind the base, farther than the reach, sweeps over the notch's walls whichever
+    # way the base drives: the one thing wrong with the plan, refused by invariant 9 at the sweeps.
+    sweeps = [(start, start + profile.duration) for move, start, profile
+              in zip(robot.timed.moves, robot.timed.starts, robot.timed.profiles) if move.kind == MoveKind.SWEEP]
+    assert len(sweeps) == 2
+    assert set(plan.report.counts) == {9} and len(plan.report.violations) >= 10
+    for v in plan.report.violations:
+        assert any(a <= v.t <= b for a, b in sweeps), v
+        assert v.detail.endswith(("falls on printed material", "hidden from its camera by printed material")), v
 
 
 def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):
@@ -340,8 +356,9 @@ def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
     from mslice.projector import pattern_params
 
     # At the top of a 0.8 m ring the base steps 9 mm inwards, to the next wall: a quarter turn either way to drive
-    # the step, forwards or backwards. Facing down, the pattern 310 mm behind the base is above it, off the image.
-    pattern = pattern_params(PROTOTYPE)
+    # the step, forwards or backwards. With a camera looking backwards, facing down puts the pattern 310 mm behind
+    # the base above it, off the image.
+    pattern = pattern_params(load_profile("prototype", BACK_CAMERA))
     dots = np.asarray(pattern.layout) + np.asarray(pattern.offset)[None, :]
     image = box(-1220 + 7, -910 + 7, 1220 - 7, 910 - 7)
     kin = kinematics_for(PROTOTYPE.robot)

@@ -26,7 +26,7 @@ from mslice.slicing import Layer
 from mslice.motion import Limits, sample, time_moves
 from mslice.slicing import plan_walls
 
-from conftest import star_parts
+from conftest import BACK_CAMERA, star_parts
 
 PROTOTYPE = load_profile("prototype")
 FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
@@ -168,6 +168,22 @@ def test_bad_fleets_are_refused(robots, homes, message):
     walls = walls_of(box(-200, -100, 200, 100), layers=1)
     with pytest.raises(MsliceError, match=message):
         compile_plan(walls, W, FAST, robots=robots, homes=homes)
+
+
+def test_a_home_holds_the_arm_out_of_the_cameras_sight_then_away_from_the_part():
+    from mslice.plan import home_pose
+    from mslice.projector import pattern_params
+
+    part = box(-100, -100, 100, 100)
+    dots = pattern_params(PROTOTYPE).dots
+    camera = PROTOTYPE.camera.mount[:2]
+    # Facing -x at (0, -600) the part is on the base's right, with its camera: the arm goes left, away from both.
+    assert home_pose(0.0, -600.0, math.pi, part, KIN, 1.0, camera, dots).phi == pytest.approx(math.pi / 2)
+    # Facing +x the part is on its left: the arm still goes left, out of the camera's sight (its nozzle 300 mm
+    # from the part, not 700 mm)...
+    assert home_pose(0.0, -600.0, 0.0, part, KIN, 1.0, camera, dots).phi == pytest.approx(math.pi / 2)
+    # ... where without a camera to keep in view it goes away from the part.
+    assert home_pose(0.0, -600.0, 0.0, part, KIN, 1.0).phi == pytest.approx(-math.pi / 2)
 
 
 def test_a_fleet_that_cannot_fit_around_the_part_is_refused():
@@ -314,11 +330,15 @@ def test_robots_sharing_a_loop_start_each_pass_when_all_have_finished_the_one_be
 
 
 def test_four_robots_share_a_ring_in_step():
+    # Robots all round a ring 0.8 m across: a camera looking sideways would put their patterns, 310 mm out from
+    # bases 200 mm out from the wall, beyond the 1.82 m floor; one looking backwards keeps them along the tracks.
+    back = load_profile("prototype", BACK_CAMERA)
+    back = dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0))
     ring = shapely.Point(0, 0).buffer(400, quad_segs=64).difference(shapely.Point(0, 0).buffer(390, quad_segs=64))
     walls = walls_of(ring, layers=2)
     homes = [(-850.0, -540.0, math.radians(32.4)), (850.0, 540.0, math.radians(212.4)),
              (850.0, -540.0, math.radians(147.6)), (-850.0, 540.0, math.radians(-32.4))]
-    plan = compile_plan(walls, W, FAST, robots=4, homes=homes)
+    plan = compile_plan(walls, W, back, robots=4, homes=homes)
     assert plan.report.ok, plan.report.violations[:3]
     assert plan.notes == ()
     for k in range(len(walls)):
@@ -342,7 +362,8 @@ SWORD = [(-100.5, 39.5), (-100.5, 149.5), (-129.5, 149.5), (-129.5, 24.5), (-399
 def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     """On the sword, three or four robots running their arcs together cross each other's way even at the best
     junctions the partition finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
-    tries that rescue a greedy search gone astray are skipped, and two robots share the blade."""
+    tries that rescue a greedy search gone astray are skipped, and two robots share the blade. (With a camera
+    looking backwards: one looking sideways lets three robots share a layer of the sword.)"""
     from mslice.projector import pattern_params
 
     outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
@@ -354,7 +375,9 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     for robots, crossing in ((2, 0), (3, 2), (4, 2)):
         homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:robots]]
         assert partition(walls, robots, _corner_weighted, fleet, homes).crossing == crossing
-    plan = compile_plan(walls[:1], W, FAST, robots=3)
+    back = load_profile("prototype", BACK_CAMERA)
+    plan = compile_plan(walls[:1], W, dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0)),
+                        robots=3)
     skipped = [n for n in plan.notes if n.startswith("with up to 3 robots on an island: on 1 island(s) three or more")]
     assert len(skipped) == 1 and not any(n.startswith("with up to 3 robots on an island, not in step") for n in plan.notes)
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0

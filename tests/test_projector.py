@@ -111,15 +111,15 @@ def test_pattern_track_follows_the_schedule_through_the_homography():
     # One frame per 1/30 s from 0 to the end of the plan.
     assert len(track.t) == int(np.floor(plan.makespan * 30 + 1e-9)) + 1
     assert np.diff(track.t) == pytest.approx(np.full(len(track.t) - 1, 1 / 30))
-    # At frames that fall on schedule samples the pose is exactly the sample's, 310 mm behind the base.
+    # At frames that fall on schedule samples the pose is exactly the sample's, 310 mm to the right of the base.
     traj = robot.trajectory
     on_sample = np.flatnonzero(np.isclose((track.t * 50) % 1, 0, atol=1e-9))[:200]
     rows = np.round(track.t[on_sample] * 50).astype(int)
-    centre, _ = pattern_pose(traj.x[rows], traj.y[rows], traj.theta[rows], (-310.0, 0.0))
+    centre, _ = pattern_pose(traj.x[rows], traj.y[rows], traj.theta[rows], (0.0, -310.0))
     pixels = homography_for(profile.projector).to_pixels(centre)
     assert np.abs(pixels - np.column_stack([track.u[on_sample], track.v[on_sample]])).max() < 1e-6
     x, y, theta = base_pose_at(traj, track.t)
-    assert np.hypot(track.x - (x - 310 * np.cos(theta)), track.y - (y - 310 * np.sin(theta))).max() < 1e-6
+    assert np.hypot(track.x - (x + 310 * np.sin(theta)), track.y - (y - 310 * np.cos(theta))).max() < 1e-6
 
 
 def test_the_checker_catches_bad_patterns():

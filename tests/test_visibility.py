@@ -40,12 +40,13 @@ def test_the_tiny_plan_is_clean_and_a_camera_turned_a_quarter_round_sees_no_dot(
     job = tmp_path / "turned.job"
     shutil.copytree(tiny_plan, job)
     doc = json.loads((job / "job.json").read_text())
-    doc["profile"]["camera"]["mount_angles"][0] = math.pi / 2
+    doc["profile"]["camera"]["mount_angles"][0] = 0.0
     (job / "job.json").write_text(json.dumps(doc))
     result = _check(job)
     assert result.exit_code == 1
     lines = [line for line in result.output.splitlines() if line.startswith("invariant 9")]
-    # The camera looks to the robot's left: all five dots of robot 1's pattern are out of the image from frame 0.
+    # The camera looks ahead instead of to the right: all five dots of robot 1's pattern are out of the image from
+    # frame 0.
     assert len(lines) == 5
     assert all("robot 1 at t = 0.00 s" in line and "at frame 0 dot" in line and "is not in its camera's image" in line
                for line in lines)
@@ -95,25 +96,25 @@ def _visibility(trajectories):
 
 
 def test_another_robots_arm_across_the_line_of_sight_is_caught():
-    alone = _visibility([_standing(-600.0, 0.0, 0.0, math.pi / 2), _standing(600.0, 0.0, 0.0, math.pi / 2)])
+    alone = _visibility([_standing(-600.0, 0.0, -math.pi / 2, math.pi), _standing(600.0, 0.0, -math.pi / 2, math.pi)])
     assert alone.violations == []
-    # Robot 2 stands beside robot 1's pattern with its arm reaching across, low, between robot 1's camera (at
-    # x = -700) and the dots 230 to 350 mm behind robot 1.
-    out = _visibility([_standing(-600.0, 0.0, 0.0, math.pi / 2), _standing(-870.0, 230.0, 0.0, -math.pi / 2)])
+    # Robot 1 faces -y, its camera at x = -700 looking at its dots at x = -870 and -910, y = -80 to 40. Robot 2
+    # stands beside them facing -x, its arm reaching across (to -y), low, between the camera and the dots.
+    out = _visibility([_standing(-600.0, 0.0, -math.pi / 2, math.pi), _standing(-870.0, 230.0, math.pi, math.pi / 2)])
     hidden = [v for v in out.violations if "hidden from its camera by robot 2's body" in v.detail]
     assert hidden, [str(v) for v in out.violations]
     assert all(v.robot == 1 and "at frame 0 " in v.detail for v in hidden)
-    # Only the dots whose lines of sight pass under the arm (those at y > 10 mm where they cross it): dot 3, the
-    # one to the side.
-    assert _dots(v.detail for v in hidden) == {3}
+    # Only the dots whose lines of sight pass under the arm (those at y > 10 mm where they cross it): dot 4, at
+    # (-910, 40), whose line of sight crosses the arm's strip 39 mm up, under its top at 65 mm.
+    assert _dots(v.detail for v in hidden) == {4}
     # Every frame of the two seconds at 5 Hz.
     assert out.counts[9] == 11
 
 
-def test_the_own_arm_swung_behind_hides_the_pattern():
-    out = _visibility([_standing(0.0, 0.0, 0.0, math.pi)])
+def test_the_own_arm_swung_to_the_camera_side_hides_the_pattern():
+    out = _visibility([_standing(0.0, 0.0, 0.0, -math.pi / 2)])
     hidden = [v for v in out.violations if "by its own robot's arm" in v.detail]
-    # The arm reaches 200 mm straight back (its strip 20 mm further), from the nozzle 5 mm up to 65 mm: the lines of
-    # sight from the camera 205 mm up at x = -100 to the dots at x = -230 and -270 pass under 65 mm there; those to
-    # the dots 310 and 350 mm back, at 107 mm and more, pass over it.
-    assert _dots(v.detail for v in hidden) == {1, 2}
+    # The arm reaches 200 mm straight to the right (its strip 20 mm further), from the nozzle 5 mm up to 65 mm: the
+    # line of sight from the camera 205 mm up at y = -100 to the dot at (0, -270) passes under 65 mm there (60 mm at
+    # y = -220); those to the dots 310 mm out pass over it (88 mm and more).
+    assert _dots(v.detail for v in hidden) == {3}
