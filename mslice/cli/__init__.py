@@ -460,8 +460,10 @@ def _toml_value(value) -> str:
 
 
 from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above)
+from .view import view_command  # noqa: E402
 
 main.add_command(lbvs_group)
+main.add_command(view_command)
 
 
 def run() -> None:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import BinaryIO, Callable, Sequence
 
@@ -88,7 +87,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
     first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
                "from -1 up")
-    labels, codes = np.unique(np.char.rpartition(np.array(rows), ",")[:, 2], return_inverse=True)
+    labels, codes = np.unique([row[row.rfind(",") + 1:] for row in rows], return_inverse=True)
     unknown = [label for label in labels if label not in LABELS]
     first_bad(path, np.isin(labels[codes.reshape(-1)], unknown),
                lambda i: f"motion '{labels[codes.reshape(-1)[i]]}' is none of {', '.join(LABELS)}")
@@ -122,7 +121,7 @@ def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:
     rows = lines[1:]
     if not rows:
         raise MsliceError(f"{path}: the {what} has no rows")
-    commas = np.char.count(np.array(rows), ",")
+    commas = np.fromiter((row.count(",") for row in rows), dtype=np.int64, count=len(rows))
     wrong = np.flatnonzero(commas != len(names) - 1)
     if len(wrong):
         i = int(wrong[0])
@@ -135,7 +134,7 @@ def csv_numbers(path: Path, rows: list[str], names: Sequence[str], columns: int)
     """The first ``columns`` columns of the rows as numbers; a refusal names the line and column of a value that is
     not one."""
     try:
-        return np.loadtxt(io.StringIO("\n".join(rows)), delimiter=",", usecols=range(columns), comments=None, ndmin=2)
+        return np.loadtxt(rows, delimiter=",", usecols=range(columns), comments=None, ndmin=2)
     except ValueError:
         for i, row in enumerate(rows):
             for name, value in zip(names[:columns], row.split(",")):

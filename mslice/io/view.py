@@ -1,0 +1,55 @@
+"""The replay page of `mslice view`: one self-contained HTML file, its script and data inside it.
+
+The page (``view_page.html`` and ``view_page.js`` beside this module) draws
+on plain canvases; the data are the replay's arrays as base64 typed arrays
+(little-endian) and its numbers as JSON, so that the page needs no server
+and no network.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from importlib import resources
+
+import numpy as np
+
+from ..view import MOTIONS, Replay
+
+
+def _packed(values: np.ndarray, dtype: str) -> str:
+    return base64.b64encode(np.ascontiguousarray(values, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()).decode()
+
+
+ROBOT_ARRAYS = (("t", "f8"), ("x", "f4"), ("y", "f4"), ("theta", "f4"), ("phi", "f4"), ("nozzle_x", "f4"),
+                ("nozzle_y", "f4"), ("z", "f4"), ("feed", "f4"), ("speed", "f4"), ("layer", "i4"), ("motion", "u1"),
+                ("extruding", "u1"))
+"""Each robot's arrays and the typed array each is packed as (f8: Float64Array, f4: Float32Array, ...)."""
+
+
+def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict) -> dict:
+    """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary."""
+    robots = []
+    for robot, colour in zip(replay.robots, colours):
+        packed = {name: {"type": dtype, "data": _packed(getattr(robot, name), dtype)} for name, dtype in ROBOT_ARRAYS}
+        packed["runs"] = {"type": "f8", "data": _packed(robot.runs.ravel(), "f8")}
+        robots.append({"robot": robot.robot, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed})
+    return {
+        "format": "mslice.view", "version": 1, "title": title, "makespan": replay.makespan,
+        "motions": list(MOTIONS), "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
+        "arm_width": replay.arm_width, "pivot": list(replay.pivot), "dots": replay.dots.round(3).tolist(),
+        "dot_size": replay.dot_size, "floor": replay.floor.round(3).tolist(),
+        "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},
+        "gaps": [{"pair": list(pair), "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
+                 for pair, gap in replay.gaps.items()],
+        "robots": robots, "waits": waits, "junctions": junctions, "check": check,
+    }
+
+
+def view_page(data: dict) -> bytes:
+    """The HTML page with ``data`` inside it."""
+    folder = resources.files(__package__)
+    page = (folder / "view_page.html").read_text(encoding="utf-8")
+    script = (folder / "view_page.js").read_text(encoding="utf-8")
+    text = json.dumps(data, separators=(",", ":"), sort_keys=True).replace("</", "<\\/")
+    return (page.replace("/*SCRIPT*/", script.replace("</", "<\\/")).replace("/*DATA*/", text)).encode("utf-8")
