@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -88,8 +90,6 @@ def test_calibration_pattern_is_seeded():
 
 
 def _square_plan():
-    import math
-
     from mslice.plan import compile_plan
     from mslice.slicing import Layer
     from mslice.slicing import plan_walls
@@ -148,3 +148,26 @@ def test_the_checker_catches_bad_patterns():
     assert not any("off the schedule's pose" in v.detail for v in far)
     # A pattern under the robot falls on its own body.
     assert any("falls on its own body" in v.detail for v in failing(*moved((-50.0, 0.0))))
+
+
+def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
+    from mslice.projector.video import _stamp, render
+
+    radius = 1.97  # the prototype's 12 mm dots on its 2.44 m x 1.82 m floor at 800 x 600
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(20.0, 80.0, (40, 2))
+    stamp = _stamp(radius)
+    for centre in centres:
+        image = render([centre[None, None, :]], 0, [(255, 0, 0)], (100, 100), stamp, False, radius)
+        weight = image[:, :, 0].astype(np.float64)
+        rows, cols = np.mgrid[0:100, 0:100]
+        found = np.array([(weight * (cols + 0.5)).sum(), (weight * (rows + 0.5)).sum()]) / weight.sum()
+        # The intensity-weighted centroid is the track's position, not the pixel it falls in.
+        assert np.hypot(*(found - centre)) < 0.05
+        # The disc's area in whole-pixel units of light: pi r^2, and pi / 12 more for the ramp across its edge.
+        assert weight.sum() / 255 == pytest.approx(math.pi * (radius**2 + 1 / 12), rel=0.03)
+        assert image[:, :, 1:].max() == 0
+    # Two positions a quarter pixel apart draw different frames: the pattern moves smoothly.
+    a = render([np.array([[[50.3, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
+    b = render([np.array([[[50.55, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
+    assert (a != b).any()

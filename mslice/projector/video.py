@@ -19,11 +19,23 @@ from .pattern import Track, dots_on_floor
 
 
 def _stamp(radius: float) -> np.ndarray:
-    """Pixel offsets (k, 2) of a filled disc of ``radius`` pixels around a pixel centre."""
-    span = int(np.ceil(radius))
+    """Pixel offsets (k, 2) of the square window, around the pixel a dot's centre falls in, that its anti-aliased
+    disc of ``radius`` pixels can touch."""
+    span = int(np.ceil(radius + 0.5))
     dy, dx = np.mgrid[-span:span + 1, -span:span + 1]
-    inside = dx**2 + dy**2 <= radius**2
-    return np.column_stack([dx[inside], dy[inside]])
+    return np.column_stack([dx.ravel(), dy.ravel()])
+
+
+def coverage(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels (k, 2) around each dot centre (n, 2) and the share (k,) of each that a disc of ``radius`` covers,
+    from its pixel centre's distance to the dot's: 1 inside radius - 1/2, 0 beyond radius + 1/2, linear between.
+    Drawn at its sub-pixel centre, a dot's intensity-weighted centroid is that centre (within 0.01 px): a pattern
+    moves smoothly, not in whole-pixel steps."""
+    cells = (np.floor(centres).astype(np.int64)[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
+    offset = (cells + 0.5) - np.repeat(centres, len(stamp), axis=0)
+    share = np.clip(radius + 0.5 - np.hypot(offset[:, 0], offset[:, 1]), 0.0, 1.0)
+    keep = share > 0.0
+    return cells[keep], share[keep]
 
 
 def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int):
@@ -36,16 +48,20 @@ def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homogr
 
 
 def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int],
-           stamp: np.ndarray, first: bool) -> np.ndarray:
-    """One frame (height, width, 3) uint8: robot k's dots at ``pixels[k][index]`` in ``colours[k]``."""
+           stamp: np.ndarray, first: bool, radius: float) -> np.ndarray:
+    """One frame (height, width, 3) uint8: robot k's dots at ``pixels[k][index]`` in ``colours[k]``, anti-aliased
+    discs of ``radius`` pixels at their sub-pixel centres, blended over the background robot by robot."""
     width, height = resolution
     image = np.full((height, width, 3), 255 if first else 0, dtype=np.uint8)
     for dots, colour in zip(pixels, colours):
-        centres = np.floor(dots[index]).astype(np.int64)
-        cells = (centres[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
+        cells, share = coverage(dots[index], stamp, radius)
         keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
-        cells = cells[keep]
-        image[cells[:, 1], cells[:, 0]] = colour
+        where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
+        alpha = np.zeros(len(where))
+        np.maximum.at(alpha, inverse.reshape(-1), share[keep])
+        rows, cols = np.divmod(where, width)
+        below = image[rows, cols].astype(np.float64)
+        image[rows, cols] = np.round(below + (np.asarray(colour, dtype=np.float64) - below) * alpha[:, None]).astype(np.uint8)
     return image
 
 
@@ -69,7 +85,7 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
             stop = min(start + block, frames)
             pixels = frame_pixels(tracks, layout, homography, start, stop)
             for k in range(stop - start):
-                writer.send(render(pixels, k, colours, resolution, stamp, first=start + k == 0))
+                writer.send(render(pixels, k, colours, resolution, stamp, start + k == 0, dot_radius_px))
             if progress is not None:
                 progress("rendering video", stop, frames)
     finally:
@@ -86,7 +102,8 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
 
     frames = max(len(t.t) for t in tracks)
     picks = np.unique(np.linspace(0, frames - 1, count).round().astype(int))
-    stamp = _stamp(max(dot_radius_px, 2.0))
+    radius = max(dot_radius_px, 2.0)
+    stamp = _stamp(radius)
     columns = 4
     rows = int(np.ceil(len(picks) / columns))
     figure = Figure(figsize=(4 * columns, 3.2 * rows), dpi=100)
@@ -94,7 +111,7 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
     for n, frame in enumerate(picks):
         ax = figure.add_subplot(rows, columns, n + 1)
         pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1)
-        ax.imshow(render(pixels, 0, colours, resolution, stamp, first=frame == 0), interpolation="nearest")
+        ax.imshow(render(pixels, 0, colours, resolution, stamp, frame == 0, radius), interpolation="nearest")
         t = tracks[0].t[min(frame, len(tracks[0].t) - 1)]
         ax.set_title(f"frame {frame}, t = {t / 3600:.2f} h" if t >= 3600 else f"frame {frame}, t = {t:.1f} s", fontsize=9)
         ax.set_axis_off()
