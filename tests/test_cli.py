@@ -411,6 +411,12 @@ def test_pattern_video_and_contact_sheet(tmp_path):
     colour = np.array(job["robots"][0]["pattern_colour"])
     assert np.abs(patch - colour).sum(axis=1).min() < 90
     assert (out / "pattern_contact.png").stat().st_size > 10_000
+    # Same plan, same video, byte for byte.
+    again = tmp_path / "again.job"
+    shutil.copytree(out, again)
+    (again / "pattern.mp4").unlink()
+    assert run("pattern", again, "-q").exit_code == 0
+    assert (again / "pattern.mp4").read_bytes() == (out / "pattern.mp4").read_bytes()
 
 
 def test_an_internal_error_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
