@@ -17,7 +17,7 @@ from mslice.errors import MsliceError
 from mslice.robot import kinematics_for
 from mslice.fleet import Block
 from mslice.motion import Pose
-from mslice.motion import Drive, MoveKind
+from mslice.motion import ArmTurn, Drive, MoveKind
 from mslice.fleet import FleetShape, partition
 from mslice.plan import compile_plan
 from mslice.profile import load_profile
@@ -383,3 +383,15 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
     # Two robots, two junctions on each of the layer's two loops.
     assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4
+
+
+def test_no_robot_unwinds_its_arm_a_whole_turn_past_its_camera():
+    """Two robots share an L 500 mm across. A path whose arm angle fits its range on two branches starts on the one
+    nearest the arm's: unwinding it a whole turn on the way there would sweep the arm past the camera's sight of
+    the pattern (invariant 9) and take 50 s."""
+    l_big = shapely.Polygon([(-250, -250), (250, -250), (250, 0), (0, 0), (0, 250), (-250, 250)])
+    plan = compile_plan(walls_of(l_big, layers=3), W, FAST, robots=2)
+    assert plan.report.ok, [str(v) for v in plan.report.violations[:3]]
+    for robot in plan.robots:
+        turns = [abs(m.turn) for m in robot.timed.moves if isinstance(m, ArmTurn)]
+        assert max(turns, default=0.0) < math.pi

@@ -62,7 +62,16 @@ def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, se
                         entry_alpha=entry_alpha, shade=shade)
     low, high = _phi_span(moves)
     if low >= kin.phi_min and high <= kin.phi_max:
-        return moves
+        # Within range; still, the arm should not start a whole turn from where it is (unwinding it would sweep it
+        # past the camera's sight of the pattern, and takes time).
+        start = float(moves[0].state(np.array([0.0])).phi[0]) if moves else phi_hint
+        toward = 2 * math.pi * round((phi_hint - start) / (2 * math.pi))
+        if toward == 0.0 or low + toward < kin.phi_min or high + toward > kin.phi_max:
+            return moves
+        turned_moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, phi_turn=toward,
+                                   backwards=backwards, entry_alpha=entry_alpha, shade=shade)
+        low, high = _phi_span(turned_moves)
+        return turned_moves if low >= kin.phi_min and high <= kin.phi_max else moves
     turn = 2 * math.pi * round((0.5 * (kin.phi_min + kin.phi_max) - 0.5 * (low + high)) / (2 * math.pi))
     if high - low > kin.phi_max - kin.phi_min or turn == 0.0:
         x, y = path.start
