@@ -89,6 +89,17 @@ def test_view_writes_one_self_contained_page(two_robot_job, tmp_path):
     assert run("view", tmp_path / "missing.job", "-q").exit_code == 1
 
 
+def test_view_of_a_job_without_a_plan_is_refused_in_one_line_and_writes_nothing(tmp_path):
+    mesh = write_mesh(tmp_path / "small.stl", extrude(box(-30, -20, 30, 20), 0.8))
+    job = tmp_path / "small.job"
+    assert run("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
+    before = sorted(p.name for p in job.iterdir())
+    result = run("view", job, "-q")
+    assert result.exit_code == 1
+    assert result.stderr.strip().splitlines() == [f"mslice: error: {job}: holds no plan yet; make one with mslice split"]
+    assert sorted(p.name for p in job.iterdir()) == before
+
+
 def _chromium():
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if found is None:

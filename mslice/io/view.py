@@ -14,7 +14,8 @@ from importlib import resources
 
 import numpy as np
 
-from ..view import MOTIONS, Replay
+from ..view import Replay
+from .schedules import LABELS
 
 
 def _packed(values: np.ndarray, dtype: str) -> str:
@@ -36,7 +37,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         robots.append({"robot": robot.robot, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed})
     return {
         "format": "mslice.view", "version": 1, "title": title, "makespan": replay.makespan,
-        "motions": list(MOTIONS), "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
+        "motions": list(LABELS), "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
         "arm_width": replay.arm_width, "pivot": list(replay.pivot), "dots": replay.dots.round(3).tolist(),
         "dot_size": replay.dot_size, "floor": replay.floor.round(3).tolist(),
         "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},

@@ -55,11 +55,15 @@ const fx = floorCanvas.getContext("2d");
 // The view frames where the robots go (bases, arms and patterns), within the projected floor.
 const xs = D.floor.map((p) => p[0]), ys = D.floor.map((p) => p[1]);
 const spread = D.base_radius + Math.max(D.reach, ...D.dots.map(([dx, dy]) => Math.hypot(dx, dy))) + 20;
-const span = (name, pick) => robots.reduce((m, r) => pick(m, r.a[name].reduce((p, q) => pick(p, q), pick === Math.min ? Infinity : -Infinity)),
-                                           pick === Math.min ? Infinity : -Infinity);
+function extent(name) {
+  let lo = Infinity, hi = -Infinity;
+  for (const r of robots) for (const v of r.a[name]) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  return [lo, hi];
+}
+const [bx0, bx1] = extent("x"), [by0, by1] = extent("y");
 const box = {
-  x0: Math.max(Math.min(...xs), span("x", Math.min) - spread) - 20, x1: Math.min(Math.max(...xs), span("x", Math.max) + spread) + 20,
-  y0: Math.max(Math.min(...ys), span("y", Math.min) - spread) - 20, y1: Math.min(Math.max(...ys), span("y", Math.max) + spread) + 20,
+  x0: Math.max(Math.min(...xs), bx0 - spread) - 20, x1: Math.min(Math.max(...xs), bx1 + spread) + 20,
+  y0: Math.max(Math.min(...ys), by0 - spread) - 20, y1: Math.min(Math.max(...ys), by1 + spread) + 20,
 };
 const fitted = Math.min(floorCanvas.width / (box.x1 - box.x0), floorCanvas.height / (box.y1 - box.y0));
 let scale = fitted, x0 = box.x0, y0 = box.y0;

@@ -29,7 +29,7 @@ def _stamp(radius: float) -> np.ndarray:
 def coverage(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """The pixels (k, 2) around each dot centre (n, 2) and the share (k,) of each that a disc of ``radius`` covers,
     from its pixel centre's distance to the dot's: 1 inside radius - 1/2, 0 beyond radius + 1/2, linear between.
-    Drawn at its sub-pixel centre, a dot's intensity-weighted centroid is that centre (within 0.01 px): a pattern
+    Drawn at its sub-pixel centre, a dot's intensity-weighted centroid is that centre (within 0.05 px): a pattern
     moves smoothly, not in whole-pixel steps."""
     cells = (np.floor(centres).astype(np.int64)[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
     offset = (cells + 0.5) - np.repeat(centres, len(stamp), axis=0)

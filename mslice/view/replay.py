@@ -16,7 +16,6 @@ from typing import Sequence
 import numpy as np
 
 from ..check import pair_gaps
-from ..motion.moves import MoveKind
 from ..motion.timing import Trajectory
 from ..robot.kinematics import DiffDriveArm
 
@@ -28,9 +27,6 @@ TOLERANCE = 0.5
 
 GAP_STEP = 1.0
 """Seconds between the samples of the gaps between robots that the replay plots."""
-
-MOTIONS = tuple(kind.label for kind in MoveKind)
-"""Motion labels by their code, as the replay names them."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +122,8 @@ def robot_replay(robot: int, traj: Trajectory, step: float = STEP) -> RobotRepla
 
 def binned_least(t: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """The least of ``value`` over each interval of ``grid`` (from each grid time to the next), so that no dip
-    between the grid's samples is lost; an interval without a sample holds the one before."""
+    between the grid's samples is lost; an interval holding no sample takes the first one after it, and one past
+    the last sample the last."""
     out = np.full(len(grid), np.inf)
     if len(t) == 0:
         return out
