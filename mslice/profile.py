@@ -1,10 +1,10 @@
 """Profiles: every setting of the machine and the print, typed and validated.
 
 A profile is a TOML file with the sections ``[print]``, ``[robot]``,
-``[projector]``, ``[fleet]`` and ``[camera]``. Every key has a default (the reference
+``[projector]``, ``[fleet]``, ``[camera]`` and ``[sim]``. Every key has a default (the reference
 prototype's value), a unit, a range and a short description, all declared once
-here; the loader, ``mslice profiles show`` and ``docs/profiles.md`` all read
-these declarations. A profile may name another with ``inherits = "NAME"`` and
+in :mod:`mslice.settings`; the loader here, ``mslice profiles show`` and
+``docs/profiles.md`` all read these declarations. A profile may name another with ``inherits = "NAME"`` and
 change only some keys. Values are in mm, s and rad unless the unit says
 otherwise.
 """
@@ -26,165 +26,7 @@ import numpy as np
 
 from .errors import MsliceError
 from .geometry import signed_area
-
-SEAM_MODES = ("aligned", "nearest", "rear", "random")
-CORNER_MODES = ("compensate", "fixed-arm")
-LENS_MODELS = ("pinhole", "radtan", "fisheye")
-
-
-def _key(default, unit: str, doc: str, *, min=None, max=None, above=None, choices=None):
-    """Declare one profile key: default, unit, inclusive ``min``/``max`` or exclusive ``above``."""
-    return field(
-        default=default,
-        metadata={"unit": unit, "doc": doc, "min": min, "max": max, "above": above, "choices": choices},
-    )
-
-
-@dataclass(frozen=True)
-class PrintSettings:
-    """How the walls are laid down: beads, layers, speeds, temperatures."""
-
-    nozzle_diameter: float = _key(0.8, "mm", "Nozzle bore.", above=0.0, max=10.0)
-    bead_width: float = _key(1.0, "mm", "Width of one bead; walls are spaced by it.", above=0.0, max=20.0)
-    layer_height: float = _key(0.4, "mm", "Height of every layer above the first.", above=0.0, max=10.0)
-    first_layer_height: float = _key(0.4, "mm", "Height of the first layer.", above=0.0, max=10.0)
-    walls: int = _key(2, "", "Wall loops per island; wall 0 is the outermost.", min=1, max=100)
-    seam: str = _key("aligned", "", "Where each loop starts and ends.", choices=SEAM_MODES)
-    seam_seed: int = _key(0, "", "Seed of the `random` seam mode.", min=0)
-    seam_stagger: float = _key(3.0, "mm", "Distance along the loop between the seams of successive walls.", min=0.0)
-    path_tolerance: float = _key(0.05, "mm", "How far the nozzle may be from the designed wall path while extruding.", above=0.0, max=5.0)
-    z_hop: float = _key(1.0, "mm", "Nozzle lift above everything printed, for travel.", min=0.0, max=100.0)
-    overprint_length: float = _key(0.0, "mm", "Wall retraced at each sharp corner with extra material; 0 for none.", min=0.0, max=1000.0)
-    overprint_angle: float = _key(0.785398, "rad", "Corners turning more than this get an overprint pass.", min=0.0, max=3.15)
-    overprint_flow: float = _key(0.5, "fraction", "Material of an overprint pass, as a share of a full bead.", above=0.0, max=2.0)
-    overprint_passes: int = _key(1, "", "Back-and-forth overprint passes at each corner.", min=1, max=20)
-    overprint_skip: tuple[tuple[float, float], ...] = _key(
-        (), "mm", "Corners [x, y] on the floor that get no overprint (points such as a sword's tip), within 5 mm."
-    )
-    edge_passes: int = _key(
-        1, "", "Layers each edge is printed on, back and forth, before the base turns to the next edge; odd, 1 for "
-        "layer by layer (one robot only).", min=1, max=15
-    )
-    simplify_tolerance: float = _key(
-        0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
-    )
-    gap_closing: float = _key(
-        0.5, "mm", "Largest gap in a layer's section that is closed by a straight piece of outline, for a mesh that is "
-        "not a closed solid (a hole, a seam of triangles that do not meet).", min=0.0, max=10.0
-    )
-    print_speed: float = _key(20.0, "mm/s", "Nozzle speed along the walls.", above=0.0, max=1000.0)
-    first_layer_speed: float = _key(10.0, "mm/s", "Nozzle speed along the walls of the first layer.", above=0.0, max=1000.0)
-    travel_speed: float = _key(25.0, "mm/s", "Nozzle speed between walls, not extruding.", above=0.0, max=1000.0)
-    filament_diameter: float = _key(1.75, "mm", "Diameter of the filament fed to the hotend.", above=0.0, max=10.0)
-    filament_density: float = _key(1.24, "g/cm^3", "Density of the material, for the mass estimate.", above=0.0, max=25.0)
-    pressure_advance: float = _key(0.0, "s", "Feed leads nozzle speed by this times its acceleration; 0 for none.", min=0.0, max=2.0)
-    retract_length: float = _key(1.0, "mm", "Filament pulled back before a travel.", min=0.0, max=50.0)
-    retract_speed: float = _key(30.0, "mm/s", "Filament speed while retracting and priming.", above=0.0, max=500.0)
-    nozzle_temperature: float = _key(210.0, "degC", "Hotend temperature.", min=0.0, max=500.0)
-    first_layer_nozzle_temperature: float = _key(215.0, "degC", "Hotend temperature for the first layer.", min=0.0, max=500.0)
-    fan_speed: float = _key(1.0, "fraction", "Part cooling fan from the second layer on, 0 to 1.", min=0.0, max=1.0)
-
-
-@dataclass(frozen=True)
-class RobotSettings:
-    """The printing robot: differential-drive base, revolute arm, lead-screw z axis."""
-
-    kind: str = _key("diff-drive-arm", "", "Kinematics of the robot.", choices=("diff-drive-arm",))
-    base_radius: float = _key(105.0, "mm", "Radius of the base's disc footprint.", above=0.0, max=5000.0)
-    clearance: float = _key(15.0, "mm", "Gap the base keeps from printed material.", min=0.0, max=1000.0)
-    wheel_separation: float = _key(160.0, "mm", "Distance between the two drive wheels.", above=0.0, max=5000.0)
-    arm_pivot: tuple[float, float] = _key((0.0, 0.0), "mm", "Arm joint position [x, y] in the robot frame (x forward).")
-    arm_reach: float = _key(200.0, "mm", "Horizontal distance from the arm joint to the nozzle.", above=0.0, max=10000.0)
-    arm_width: float = _key(40.0, "mm", "Width of the arm from joint to nozzle, for checks between robots.", min=0.0, max=1000.0)
-    phi_min: float = _key(-2 * math.pi, "rad", "Lowest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
-    phi_max: float = _key(2 * math.pi, "rad", "Highest arm joint angle, relative to the heading.", min=-20.0, max=20.0)
-    max_arm_rate: float = _key(0.5, "rad/s", "Fastest arm joint rotation.", above=0.0, max=100.0)
-    max_arm_accel: float = _key(1.0, "rad/s^2", "Largest arm joint acceleration.", above=0.0, max=1000.0)
-    z_travel: float = _key(150.0, "mm", "Nozzle height range of the lead screw, from the floor up.", above=0.0, max=10000.0)
-    max_z_speed: float = _key(5.0, "mm/s", "Fastest lead-screw motion.", above=0.0, max=1000.0)
-    max_z_accel: float = _key(20.0, "mm/s^2", "Largest lead-screw acceleration.", above=0.0, max=10000.0)
-    max_speed: float = _key(25.0, "mm/s", "Fastest linear speed of the base.", above=0.0, max=10000.0)
-    max_angular_speed: float = _key(0.05, "rad/s", "Fastest turning rate of the base.", above=0.0, max=100.0)
-    max_accel: float = _key(50.0, "mm/s^2", "Largest linear acceleration of the base.", above=0.0, max=100000.0)
-    max_angular_accel: float = _key(0.1, "rad/s^2", "Largest angular acceleration of the base.", above=0.0, max=1000.0)
-    max_jerk: float = _key(200.0, "mm/s^3", "Largest linear jerk of the base.", above=0.0, max=1e7)
-    max_angular_jerk: float = _key(0.5, "rad/s^3", "Largest angular jerk of the base.", above=0.0, max=1e5)
-    max_wheel_speed: float = _key(30.0, "mm/s", "Fastest speed of either wheel over the floor.", above=0.0, max=10000.0)
-    body_height: float = _key(192.0, "mm", "Height of the base's body above the floor (a TurtleBot3 Burger's), for lines of "
-                              "sight.", min=0.0, max=5000.0)
-    arm_height: float = _key(60.0, "mm", "Height of the arm's top above the nozzle tip, for lines of sight.", min=0.0,
-                             max=5000.0)
-    sample_rate: float = _key(50.0, "Hz", "Rows per second of the schedule: the shared clock's tick.", above=0.0, max=1000.0)
-    corner_mode: str = _key("compensate", "", (
-        "How the base turns at a corner bulging away from it: compensate (the arm turns back, the nozzle stays on the "
-        "vertex) or fixed-arm (the prototype's: the arm held, the nozzle sweeps the corner round)."
-    ), choices=CORNER_MODES)
-
-
-@dataclass(frozen=True)
-class ProjectorSettings:
-    """The ceiling projector whose image on the floor guides the robots."""
-
-    resolution: tuple[int, int] = _key((800, 600), "px", "Image size [width, height].")
-    frame_rate: float = _key(30.0, "Hz", "Frames per second the projector plays.", above=0.0, max=1000.0)
-    homography: tuple[tuple[float, float, float], ...] = _key(
-        (), "", "Floor (mm) to pixel matrix, 3 rows of 3; empty: fitted to floor_corners."
-    )
-    pattern_dots: int = _key(5, "", "Dots in each robot's servo pattern.", min=2, max=50)
-    pattern_spacing: float = _key(40.0, "mm", "Distance between neighbouring dots of a servo pattern.", above=0.0, max=1000.0)
-    pattern_dot_size: float = _key(12.0, "mm", "Diameter of one pattern dot on the floor.", above=0.0, max=200.0)
-    pattern_offset: tuple[float, float] = _key(
-        (0.0, -310.0), "mm", "Centre [x, y] of the servo pattern in the robot frame (x forward), in the camera's view, beyond the arm's reach: by default to the base's right, away from the wall its arm reaches to on its left."
-    )
-    floor_corners: tuple[tuple[float, float], ...] = _key(
-        ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
-        "mm",
-        "Floor positions [x, y] of the image corners: top-left, top-right, bottom-right, bottom-left.",
-    )
-
-
-@dataclass(frozen=True)
-class CameraSettings:
-    """Each robot's camera, which watches the robot's own pattern on the floor (docs/camera.md gives the sources)."""
-
-    model: str = _key("pinhole", "", "Lens model: pinhole, radtan (radial-tangential distortion) or fisheye "
-                      "(equidistant).", choices=LENS_MODELS)
-    resolution: tuple[int, int] = _key((640, 480), "px", "Image size [width, height].")
-    fov: tuple[float, float] = _key((1.085595, 0.851721), "rad", "Field of view [horizontal, vertical] the intrinsics "
-                                    "follow from where none are given (a Raspberry Pi Camera v2: 62.2 x 48.8 deg).")
-    intrinsics: tuple[float, ...] = _key((), "px", "Focal lengths and principal point [fx, fy, cx, cy]; empty: from fov, "
-                                         "centred.")
-    distortion: tuple[float, ...] = _key((), "", "Lens distortion: [k1, k2, p1, p2] for radtan, [k1, k2, k3, k4] for "
-                                         "fisheye; empty: none.")
-    mount: tuple[float, float, float] = _key((0.0, -100.0, 205.0), "mm", "Camera position [x, y, height] in the robot "
-                                             "frame (x forward), on the right of the body, above it.")
-    mount_angles: tuple[float, float, float] = _key((-math.pi / 2, 0.82, 0.0), "rad", "Camera [yaw, pitch down, roll] in "
-                                                    "the robot frame: by default facing right, 47 deg down, at the "
-                                                    "pattern.")
-    frame_rate: float = _key(30.0, "Hz", "Frames per second the camera delivers.", above=0.0, max=1000.0)
-    latency: float = _key(0.1, "s", "Time from a frame's exposure to its use by the controller.", min=0.0, max=10.0)
-    pixel_noise: float = _key(0.25, "px", "Standard deviation of a tracked dot's position in the image.", min=0.0,
-                              max=100.0)
-    dropout: float = _key(0.02, "fraction", "Share of the dots in view the tracker loses in any one frame.", min=0.0,
-                          max=0.9)
-
-
-@dataclass(frozen=True)
-class FleetSettings:
-    """Several robots on one floor."""
-
-    safety_distance: float = _key(50.0, "mm", "Least gap between the shapes of any two robots.", min=0.0, max=10000.0)
-    homes: tuple[tuple[float, float, float], ...] = _key(
-        ((-700.0, -450.0, math.pi), (700.0, 450.0, 0.0), (700.0, -450.0, 0.0), (-700.0, 450.0, math.pi)),
-        "mm, mm, rad",
-        "Start and park poses [x, y, theta] of the robots, in order.",
-    )
-    junction_overlap: float = _key(2.0, "bead widths", "Wall printed by both robots at each junction between their arcs, so that the joint bonds.",
-                                   min=0.0, max=20.0)
-    junction_stagger: float = _key(10.0, "mm", "Distance along the wall that junctions move from one layer to the next, against a weak vertical seam.",
-                                   min=0.0, max=1000.0)
-    junction_corner_distance: float = _key(20.0, "mm", "Least distance along the wall from a junction to a corner: junctions sit on straight stretches.",
-                                           min=0.0, max=1000.0)
+from .settings import CameraSettings, FleetSettings, PrintSettings, ProjectorSettings, RobotSettings, SimSettings
 
 
 @dataclass(frozen=True)
@@ -198,6 +40,7 @@ class Profile:
     projector: ProjectorSettings = field(default_factory=ProjectorSettings)
     fleet: FleetSettings = field(default_factory=FleetSettings)
     camera: CameraSettings = field(default_factory=CameraSettings)
+    sim: SimSettings = field(default_factory=SimSettings)
 
     def as_dict(self) -> dict[str, dict[str, Any]]:
         """Sections and keys as plain JSON-ready values (tuples become lists)."""
@@ -210,6 +53,7 @@ SECTIONS: dict[str, type] = {
     "projector": ProjectorSettings,
     "fleet": FleetSettings,
     "camera": CameraSettings,
+    "sim": SimSettings,
 }
 
 
@@ -465,6 +309,9 @@ def check_consistent(profile: Profile, origin: str) -> None:
         raise MsliceError(f"{origin}: [projector] resolution must be positive, got {list(pr.resolution)}")
     if signed_area(np.asarray(pr.floor_corners, dtype=np.float64)) == 0.0:
         raise MsliceError(f"{origin}: [projector] floor_corners enclose no area")
+    if any(not 0 <= c <= 255 for colour in pr.pattern_colours for c in colour):
+        raise MsliceError(f"{origin}: [projector] pattern_colours must be [r, g, b] values from 0 to 255, got "
+                          f"{[list(c) for c in pr.pattern_colours]}")
     _check_camera(profile.camera, origin)
 
 

@@ -9,10 +9,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "mslice"
 
-SHARED = ("errors", "constants", "geometry", "progress", "profile")
+SHARED = ("errors", "constants", "geometry", "progress", "pool", "settings", "profile")
 """Modules every stage may use, each only those before it."""
 
-STAGES = ("slicing", "robot", "motion", "fleet", "projector", "camera", "check", "plan", "lbvs", "view", "io", "cli")
+STAGES = ("slicing", "robot", "motion", "fleet", "projector", "camera", "check", "plan", "lbvs", "view", "sim", "io", "cli")
 """The pipeline's packages in order: each imports only from those before it (and the shared modules)."""
 
 

@@ -460,10 +460,12 @@ def _toml_value(value) -> str:
 
 
 from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above)
+from .simulate import simulate_command  # noqa: E402
 from .view import view_command  # noqa: E402
 
 main.add_command(lbvs_group)
 main.add_command(view_command)
+main.add_command(simulate_command)
 
 
 def run() -> None:

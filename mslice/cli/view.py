@@ -46,7 +46,7 @@ def view_command(jobdir, output, run_check, quiet):
                    pattern.dots, pattern.dot_size, pattern.image_on_floor())
     count = len(stored.trajectories)
     data = view_data(shown, f"{stored.job['source']['file']}: {count} robot(s), {shown.makespan / 3600:.2f} h",
-                     [robot_colour(r, count) for r in range(1, count + 1)], plan["waits"]["list"],
+                     [robot_colour(r, count, stored.profile.projector.pattern_colours) for r in range(1, count + 1)], plan["waits"]["list"],
                      plan["junctions"], check)
     target = output or jobdir / "view.html"
     progress("writing the page", 0, 1)

@@ -114,9 +114,10 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
               for robot in plan.robots]
     fleet = fleet_summary(plan)
     if previews:
-        _fleet_previews(files, plan, walls[index], title)
+        _fleet_previews(files, plan, walls[index], title, profile.projector.pattern_colours)
     fleet["previews"] = sorted(name for name in ("fleet_layer.png", "fleet_timeline.png", "separation.png") if name in files)
     updated = dict(job)
+    updated.pop("simulation", None)
     updated["slice_files"] = job.get("slice_files", job.get("files", []))
     updated["profile"] = profile_entry(profile)
     updated["robots"] = robots
@@ -138,7 +139,7 @@ def _robot_files(files: dict, robot: RobotPlan, robots: int, lw: LayerWalls | No
     its entry in job.json."""
     name = f"robot{robot.robot}"
     entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
-             "pattern": f"{name}.pattern.csv", "pattern_colour": list(robot_colour(robot.robot, robots)),
+             "pattern": f"{name}.pattern.csv", "pattern_colour": list(robot_colour(robot.robot, robots, profile.projector.pattern_colours)),
              **robot_summary(robot, profile)}
     files[entry["schedule"]] = schedule_csv(robot.trajectory)
     files[entry["pattern"]] = track_csv(robot.track)
@@ -150,10 +151,10 @@ def _robot_files(files: dict, robot: RobotPlan, robots: int, lw: LayerWalls | No
     return entry
 
 
-def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str) -> None:
+def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, chosen) -> None:
     """Add the layer by robot, the timeline and (several robots) the separation pictures to ``files``."""
     trajectories = [r.trajectory for r in plan.robots]
-    colours = [robot_colour(r.robot, len(plan.robots)) for r in plan.robots]
+    colours = [robot_colour(r.robot, len(plan.robots), chosen) for r in plan.robots]
     files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, lw, plan.partition.junctions, colours, title)
     files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
     if len(plan.robots) > 1:
@@ -172,10 +173,11 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
         entry["pattern_colour"] = list(colour)
     radius = pattern.dot_radius_px
     files["pattern_contact.png"] = contact_sheet(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
-                                                 pattern.resolution, radius)
+                                                 pattern.resolution, radius, rendering=pattern.dot_rendering)
     if video:
         files["pattern.mp4"] = video_writer(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
-                                            pattern.resolution, patterns.frame_rate, radius, progress)
+                                            pattern.resolution, patterns.frame_rate, radius, progress,
+                                            pattern.dot_rendering)
     job["files"] = sorted(set(job.get("files", [])) | set(files))
     job["pattern"] = {"frames": patterns.frames, "frame_rate": patterns.frame_rate,
                       "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,

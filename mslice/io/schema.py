@@ -24,6 +24,9 @@ PLAN_KEYS = {"slice_files", "robots", "plan"}
 PATTERN_KEYS = {"pattern"}
 """The field ``mslice pattern`` adds."""
 
+SIM_KEYS = {"simulation"}
+"""The field ``mslice simulate`` adds."""
+
 
 class _Field:
     """One field of job.json, by its path (``plan.junctions[2].layer``): its value, checked."""
@@ -96,7 +99,7 @@ def validate_job(data: Any, path: Path) -> None:
     """Refuse a job.json that does not hold what mslice wrote (see docs/job-format.md and docs/plan-format.md)."""
     job = _Field(path, "", data)
     job.table()
-    allowed = SLICE_KEYS | PLAN_KEYS | PATTERN_KEYS
+    allowed = SLICE_KEYS | PLAN_KEYS | PATTERN_KEYS | SIM_KEYS
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise MsliceError(f"{path}: unknown field '{unknown[0]}' (a job holds {', '.join(sorted(allowed))})")
@@ -127,6 +130,14 @@ def validate_job(data: Any, path: Path) -> None:
         pattern = job["pattern"]
         pattern["frames"].whole(1)
         pattern["frame_rate"].number(0.0)
+    if "simulation" in data:
+        simulation = job["simulation"]
+        simulation["report"].file(files)
+        simulation["mode"].text()
+        simulation["seed"].whole()
+        for name in ("runs", "pictures"):
+            for entry in simulation[name].items():
+                entry.file(files)
 
 
 def _validate_plan(job: _Field, files: set[str], layer_count: int) -> None:

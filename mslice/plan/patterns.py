@@ -43,5 +43,5 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], wal
     rate = pattern.frame_rate
     tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern)
-    colours = tuple(robot_colour(robot, len(robots)) for robot in robots)
+    colours = tuple(robot_colour(robot, len(robots), profile.projector.pattern_colours) for robot in robots)
     return Patterns(pattern, tracks, colours, rate, report)

@@ -12,10 +12,12 @@ from __future__ import annotations
 import colorsys
 import dataclasses
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from ..constants import FLOOR_GUARD
+from ..errors import MsliceError
 from ..geometry import frame_to_floor
 from ..motion.timing import Trajectory
 from ..profile import Profile
@@ -35,8 +37,14 @@ def dot_layout(count: int, spacing: float) -> np.ndarray:
     return spacing * np.array(steps[:count], dtype=np.float64)
 
 
-def robot_colour(robot: int, robots: int) -> tuple[int, int, int]:
-    """A saturated colour for each robot, hues spread evenly round the wheel (8-bit RGB)."""
+def robot_colour(robot: int, robots: int, chosen: Sequence[Sequence[int]] = ()) -> tuple[int, int, int]:
+    """Robot ``robot``'s pattern colour (8-bit RGB): the ``chosen`` one (``projector.pattern_colours``) if any, else a
+    saturated colour with the robots' hues spread evenly round the wheel."""
+    if chosen:
+        if len(chosen) < robots:
+            raise MsliceError(f"[projector] pattern_colours gives {len(chosen)} colour(s) for {robots} robots: give one "
+                              "per robot, or none")
+        return tuple(int(c) for c in chosen[robot - 1])
     hue = ((robot - 1) / max(robots, 2)) % 1.0
     r, g, b = colorsys.hsv_to_rgb(hue, 1.0, 1.0)
     return round(255 * r), round(255 * g), round(255 * b)
@@ -97,6 +105,12 @@ def image_pose(homography: Homography, centre: np.ndarray, heading: np.ndarray) 
     return pixels, np.arctan2(towards[:, 1], towards[:, 0])
 
 
+def drawn(pixels: np.ndarray, rendering: str) -> np.ndarray:
+    """Where the projector puts dots whose centres fall at ``pixels`` (..., 2): there when drawn anti-aliased
+    (``projector.dot_rendering``), at the centre of the pixel they fall in when drawn whole-pixel."""
+    return pixels if rendering == "anti-aliased" else np.floor(pixels) + 0.5
+
+
 def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
     """Floor positions (frames, dots, 2) of every dot of the pattern at every frame."""
     return frame_to_floor(track.x, track.y, track.theta, layout)
@@ -112,6 +126,7 @@ class PatternParams:
     offset: tuple[float, float]
     dot_size: float
     frame_rate: float = 30.0
+    dot_rendering: str = "anti-aliased"
 
     @property
     def dots(self) -> np.ndarray:
@@ -134,4 +149,4 @@ def pattern_params(profile: Profile) -> PatternParams:
     pr = profile.projector
     return PatternParams(homography=homography_for(pr), resolution=tuple(pr.resolution),
                          layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
-                         dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate)
+                         dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate, dot_rendering=pr.dot_rendering)

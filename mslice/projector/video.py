@@ -15,7 +15,7 @@ import numpy as np
 
 from ..progress import Progress
 from .homography import Homography
-from .pattern import Track, dots_on_floor
+from .pattern import Track, dots_on_floor, drawn
 
 
 def _stamp(radius: float) -> np.ndarray:
@@ -38,12 +38,14 @@ def coverage(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.
     return cells[keep], share[keep]
 
 
-def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int):
-    """Pixel positions of every robot's dots for frames ``start`` to ``stop``: list of (frames, dots, 2)."""
+def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int,
+                 rendering: str = "anti-aliased"):
+    """Pixel positions, as drawn (``rendering``: ``projector.dot_rendering``), of every robot's dots for frames
+    ``start`` to ``stop``: list of (frames, dots, 2)."""
     out = []
     for track in tracks:
         floor = dots_on_floor(track.part(slice(start, stop)), layout)
-        out.append(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape))
+        out.append(drawn(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape), rendering))
     return out
 
 
@@ -67,7 +69,8 @@ def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int
 
 def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
                 colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], frame_rate: float,
-                dot_radius_px: float, progress: Progress | None = None, block: int = 2000) -> int:
+                dot_radius_px: float, progress: Progress | None = None, block: int = 2000,
+                rendering: str = "anti-aliased") -> int:
     """Encode every frame into an MP4 at ``path``; returns the number of frames."""
     import imageio_ffmpeg
 
@@ -83,7 +86,7 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
     try:
         for start in range(0, frames, block):
             stop = min(start + block, frames)
-            pixels = frame_pixels(tracks, layout, homography, start, stop)
+            pixels = frame_pixels(tracks, layout, homography, start, stop, rendering)
             for k in range(stop - start):
                 writer.send(render(pixels, k, colours, resolution, stamp, start + k == 0, dot_radius_px))
             if progress is not None:
@@ -95,7 +98,7 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
 
 def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
                   colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], dot_radius_px: float,
-                  count: int = 12) -> bytes:
+                  count: int = 12, rendering: str = "anti-aliased") -> bytes:
     """A PNG of ``count`` frames spread evenly over the print, each titled with its time."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -110,7 +113,7 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
     FigureCanvasAgg(figure)
     for n, frame in enumerate(picks):
         ax = figure.add_subplot(rows, columns, n + 1)
-        pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1)
+        pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1, rendering)
         ax.imshow(render(pixels, 0, colours, resolution, stamp, frame == 0, radius), interpolation="nearest")
         t = tracks[0].t[min(frame, len(tracks[0].t) - 1)]
         ax.set_title(f"frame {frame}, t = {t / 3600:.2f} h" if t >= 3600 else f"frame {frame}, t = {t:.1f} s", fontsize=9)
@@ -122,7 +125,7 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
 
 
 def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
-                 progress: Progress | None = None) -> Callable[[BinaryIO], None]:
+                 progress: Progress | None = None, rendering: str = "anti-aliased") -> Callable[[BinaryIO], None]:
     """The video as a file writer for :func:`mslice.io.files.write_files`: ffmpeg writes to a path, so it goes via
     a hidden temporary beside the file being written, removed whatever happens."""
     import os
@@ -134,7 +137,8 @@ def video_writer(tracks, layout, homography, colours, resolution, frame_rate, do
         handle, temporary = tempfile.mkstemp(prefix=".pattern.", suffix=".mslice-tmp.mp4", dir=folder or None)
         os.close(handle)
         try:
-            write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress)
+            write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress,
+                        rendering=rendering)
             with open(temporary, "rb") as source:
                 while chunk := source.read(1 << 20):
                     out.write(chunk)

@@ -1,0 +1,36 @@
+"""Independent work on several processes, with the same results whatever their number."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from typing import Callable, Sequence, TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def cores() -> int:
+    """The cores this process may run on: the default number of workers."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:
+        return max(os.cpu_count() or 1, 1)
+
+
+def _worker_signals() -> None:
+    """Workers leave SIGINT and SIGTERM to the parent, which stops them all itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[R]:
+    """``work`` applied to every item, results in the items' order, on up to ``jobs`` worker processes (1: in this
+    one). Workers are forked, so ``work`` may use whatever the caller set up before; the items and results travel
+    pickled. Any failure, or the parent being stopped, ends every worker."""
+    if jobs <= 1 or len(items) <= 1:
+        return [work(item) for item in items]
+    context = multiprocessing.get_context("fork")
+    with context.Pool(min(jobs, len(items)), initializer=_worker_signals) as pool:
+        return pool.map(work, items, chunksize=1)

@@ -1,0 +1,258 @@
+"""The controller a robot runs: from the camera's dots to wheel speed commands (the paper's LBVS law).
+
+In: the blobs the camera's colour filter finds in each frame (pixels), the
+schedule's base speeds at the robot's clock, and an interaction matrix model
+``L_e(u)`` (learned by ``mslice lbvs learn``, or the camera's own). Out: the
+rim speeds of the two wheels. The arm, the lead screw and the extruder are not
+its business: they run open-loop from the schedule on the same clock.
+
+The error is ``e = u - u*``, stacked over the tracked dots, where ``u*`` is
+where the camera sees each dot when the robot keeps to its plan; the pose
+error it shows is ``d = L_e^+ e`` (the base motion ``[distance, turn]`` that
+would make that flow). Two modes:
+
+- ``paper``: ``[v, omega] = -lambda d``, lambda split by the error's size
+  (``gain`` far, ``gain_near`` near), capped at the robot's speed limits, and
+  steering on any ``min_dots`` dots (the rotation mode). Without the
+  constraints: one gain, no caps, and the whole pattern needed; with part of it
+  lost the last command is held, as the paper saw its robot do.
+- ``feedforward``: the schedule's ``[v, omega]`` corrected by a tracking law
+  on the pose error ``-d``, now with a sideways column beside ``L_e``'s (with
+  the pattern beside the base, sideways error is what moves the nozzle off
+  the wall, and ``L_e`` alone cannot see it), low-pass filtered
+  (``error_filter``) against pixel noise; with the pattern lost, the
+  schedule's speeds alone.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..camera.model import Camera, on_floor
+from ..profile import Profile
+
+Interaction = Callable[[np.ndarray], np.ndarray]
+"""``L_e`` (n, 2, 2) at pixels (n, 2): pixel velocity per base speed (mm/s) and turn rate (rad/s)."""
+
+REACQUIRE = 0.5
+"""s. A dot unseen for longer than this is looked for where the dots found with it say it should be."""
+
+TRACKING, LOST = 0, 1
+"""Controller states, as the simulation's CSV writes them."""
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The controller's settings (``[sim]``) and the robot figures it needs."""
+
+    mode: str
+    gain: float
+    gain_near: float
+    near_error: float
+    constraints: bool
+    min_dots: int
+    max_speed: float
+    max_turn: float
+    half_track: float
+    gate: float
+    smoothing: float
+    """Share of a new frame's pose error taken into the feedforward mode's filtered one (from ``error_filter``)."""
+
+
+def control_settings(profile: Profile, mode: str | None = None) -> ControlSettings:
+    """The controller of the profile's robot; ``mode`` overrides ``sim.control_mode``."""
+    s, r = profile.sim, profile.robot
+    smoothing = 1.0 - math.exp(-1.0 / (profile.camera.frame_rate * s.error_filter)) if s.error_filter > 0 else 1.0
+    return ControlSettings(mode or s.control_mode, s.gain, s.gain_near, s.near_error, bool(s.constraints), s.min_dots,
+                           r.max_speed, r.max_angular_speed, 0.5 * r.wheel_separation, s.track_gate, smoothing)
+
+
+class FlowTable:
+    """The flow of a floor point seen at each pixel per unit of base motion, [forward mm, sideways mm, turn rad]:
+    a model sampled on a grid over the image, read back bilinearly in plain floats (cheap enough for every dot of
+    every frame)."""
+
+    def __init__(self, values: np.ndarray, step: float, shape: tuple[int, int]):
+        self.step = step
+        self.columns, self.rows = shape
+        self.values = [array("d", values[:, :, k].ravel()) for k in range(6)]
+
+    def at(self, u: float, v: float) -> list[float]:
+        """The 2 x 3 matrix at pixel (u, v), row by row: [du/forward, du/sideways, du/turn, dv/...]."""
+        cu = min(max(u / self.step, 0.0), self.columns - 1.000001)
+        cv = min(max(v / self.step, 0.0), self.rows - 1.000001)
+        i, j = int(cu), int(cv)
+        fx, fy = cu - i, cv - j
+        k = j * self.columns + i
+        w00, w01, w10, w11 = (1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy
+        below = k + self.columns
+        return [t[k] * w00 + t[k + 1] * w01 + t[below] * w10 + t[below + 1] * w11 for t in self.values]
+
+
+def flow_table(camera: Camera, interaction: Interaction | None = None, cell: float = 10.0) -> FlowTable:
+    """The flow table of ``interaction`` (a learned ``L_e``; None: the camera's true one), every ``cell`` px.
+
+    Its sideways column no calibration run can teach (a differential-drive base never moves sideways), so it comes
+    from the camera's model, as the true forward and turn columns do."""
+    width, height = camera.resolution
+    columns, rows = int(math.ceil(width / cell)) + 1, int(math.ceil(height / cell)) + 1
+    us, vs = np.arange(columns) * cell, np.arange(rows) * cell
+    grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+    matrices = np.nan_to_num((interaction or camera.interaction)(grid))
+    p = camera.floor_points(grid)
+    shift = 0.01
+    left = camera.project(on_floor(p + [0.0, -shift]))[0]
+    right = camera.project(on_floor(p + [0.0, shift]))[0]
+    sideways = np.nan_to_num((left - right) / (2 * shift))
+    values = np.stack([matrices[:, :, 0], sideways, matrices[:, :, 1]], axis=2).reshape(-1, 6)
+    return FlowTable(values.reshape(rows, columns, 6), cell, (columns, rows))
+
+
+class Tracker:
+    """Gives each blob of a frame its dot's number: the nearest blob within the gate of where the dot was last
+    seen (or, unseen a while, of where the dots found with it say it is)."""
+
+    def __init__(self, desired: np.ndarray, gate: float):
+        self.desired = [tuple(map(float, d)) for d in desired]
+        self.last = list(self.desired)
+        self.seen = [-math.inf] * len(desired)
+        self.gate = gate
+
+    def assign(self, blobs: list[tuple[float, float]], stamp: float) -> list[tuple[int, float, float]]:
+        """The tracked dots among ``blobs`` of a frame taken at ``stamp``: (number, u, v), by number."""
+        fresh = [i for i in range(len(self.desired)) if stamp - self.seen[i] <= REACQUIRE]
+        free = list(range(len(blobs)))
+        found = self._match(blobs, free, fresh, self.last)
+        stale = [i for i in range(len(self.desired)) if stamp - self.seen[i] > REACQUIRE]
+        if stale and free:
+            if found:
+                shifts = sorted(u - self.desired[i][0] for i, u, _ in found), sorted(v - self.desired[i][1]
+                                                                                   for i, _, v in found)
+                du, dv = shifts[0][len(found) // 2], shifts[1][len(found) // 2]
+            else:
+                du = dv = 0.0
+            found += self._match(blobs, free, stale, [(u + du, v + dv) for u, v in self.desired])
+        for i, u, v in found:
+            self.last[i] = (u, v)
+            self.seen[i] = stamp
+        return sorted(found)
+
+    def _match(self, blobs, free: list[int], wanted: list[int], predicted) -> list[tuple[int, float, float]]:
+        """Nearest pairs first, each blob and dot used once; ``free`` loses the blobs taken."""
+        gate2 = self.gate * self.gate
+        pairs = []
+        for i in wanted:
+            pu, pv = predicted[i]
+            for b in free:
+                d = (blobs[b][0] - pu) ** 2 + (blobs[b][1] - pv) ** 2
+                if d <= gate2:
+                    pairs.append((d, i, b))
+        pairs.sort()
+        taken_dots, taken_blobs, found = set(), set(), []
+        for _, i, b in pairs:
+            if i not in taken_dots and b not in taken_blobs:
+                taken_dots.add(i)
+                taken_blobs.add(b)
+                found.append((i, blobs[b][0], blobs[b][1]))
+        free[:] = [b for b in free if b not in taken_blobs]
+        return found
+
+
+class Controller:
+    """The law: tracked dots and the schedule's speeds in, wheel rim speeds (mm/s) out."""
+
+    def __init__(self, settings: ControlSettings, desired: np.ndarray, flow: FlowTable):
+        self.settings = settings
+        self.desired = [tuple(map(float, d)) for d in desired]
+        self.flow = flow
+        self.last = (0.0, 0.0)
+        self.state = TRACKING
+        self.error = 0.0
+        self.correction = (0.0, 0.0, 0.0)
+
+    def pose_error(self, tracked: list[tuple[int, float, float]]) -> tuple[float, float, float]:
+        """The base motion [forward mm, sideways mm, turn rad] that would make the tracked dots' error
+        ``e = u - u*``, by least squares over them: ``L_e^+ e`` (paper mode: forward and turn only, as the paper's
+        ``L_e`` has no sideways column)."""
+        sideways = self.settings.mode == "feedforward"
+        a = [0.0] * 6
+        r = [0.0, 0.0, 0.0]
+        for i, u, v in tracked:
+            m = self.flow.at(u, v)
+            eu, ev = u - self.desired[i][0], v - self.desired[i][1]
+            for row, e in ((m[0:3], eu), (m[3:6], ev)):
+                f, s, t = row if sideways else (row[0], 0.0, row[2])
+                a[0] += f * f
+                a[1] += f * s
+                a[2] += f * t
+                a[3] += s * s
+                a[4] += s * t
+                a[5] += t * t
+                r[0] += f * e
+                r[1] += s * e
+                r[2] += t * e
+        if not sideways:
+            det = a[0] * a[5] - a[2] * a[2]
+            if abs(det) < 1e-12:
+                return (0.0, 0.0, 0.0)
+            return ((a[5] * r[0] - a[2] * r[2]) / det, 0.0, (a[0] * r[2] - a[2] * r[0]) / det)
+        return _solve3(a, r)
+
+    def command(self, tracked: list[tuple[int, float, float]] | None, planned: tuple[float, float]
+                ) -> tuple[float, float]:
+        """The rim speeds (left, right) for a new frame's tracked dots (None: no new frame; the last frame's
+        correction holds) and the schedule's [v, omega] now."""
+        s = self.settings
+        if tracked is not None:
+            needed = s.min_dots if (s.constraints or s.mode == "feedforward") else len(self.desired)
+            self.state = TRACKING if len(tracked) >= max(needed, 1) else LOST
+            if self.state == TRACKING:
+                self.error = math.sqrt(sum((u - self.desired[i][0]) ** 2 + (v - self.desired[i][1]) ** 2
+                                           for i, u, v in tracked) / (2 * len(tracked)))
+                new = self.pose_error(tracked)
+                if s.mode == "feedforward":
+                    self.correction = tuple(c + s.smoothing * (n - c) for c, n in zip(self.correction, new))
+                else:
+                    self.correction = new
+        if s.mode == "feedforward":
+            v, omega = planned
+            if self.state == TRACKING:
+                # The plan's pose relative to the robot's is minus the motion that made the error. The sideways
+                # term turns with the direction of travel and the heading term does not, so the law corrects
+                # driving forwards and backwards alike.
+                ex, ey, eth = (-c for c in self.correction)
+                v = v * math.cos(eth) + s.gain * ex
+                omega = omega + s.gain * math.sin(eth) + s.gain * s.gain / (4 * s.max_speed ** 2) * planned[0] * ey
+        elif self.state == LOST:
+            v, omega = (0.0, 0.0) if s.constraints else self.last
+        else:
+            gain = s.gain_near if s.constraints and self.error < s.near_error else s.gain
+            v, omega = -gain * self.correction[0], -gain * self.correction[2]
+            if s.constraints:
+                v = max(-s.max_speed, min(s.max_speed, v))
+                omega = max(-s.max_turn, min(s.max_turn, omega))
+        self.last = (v, omega)
+        return v - omega * s.half_track, v + omega * s.half_track
+
+
+def _solve3(a: list[float], r: list[float]) -> tuple[float, float, float]:
+    """The solution of the symmetric 3 x 3 system (upper triangle ``a`` by rows) for ``r``, by Cramer's rule; zeros
+    where it is singular."""
+    a00, a01, a02, a11, a12, a22 = a
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if abs(det) < 1e-12:
+        return (0.0, 0.0, 0.0)
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return ((c00 * r[0] + c01 * r[1] + c02 * r[2]) / det,
+            (c01 * r[0] + c11 * r[1] + c12 * r[2]) / det,
+            (c02 * r[0] + c12 * r[1] + c22 * r[2]) / det)

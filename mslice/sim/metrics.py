@@ -1,0 +1,125 @@
+"""How a simulated print compares with its plan: trajectory error, nozzle deviation from the wall, tracking losses."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import shapely
+
+from ..motion.timing import Trajectory
+from ..slicing.walls import LayerWalls
+from .control import LOST
+from .run import SimRun
+
+LOST_FOR = 0.25
+"""s. The shortest loss of the pattern reported as a tracking loss: shorter ones are a frame or a few whose dots the
+tracker dropped, and the controller coasts through them on its last estimate."""
+
+DRIVING = 5.0
+"""mm/s. The least planned speed at which the commanded speed is compared with it."""
+
+WORST_APART = 60.0
+"""s. Least time between two of the worst stretches reported."""
+
+
+def stats(values: np.ndarray) -> dict:
+    """RMS, mean, median, standard deviation, least and most of ``values`` (all zero when empty), as evo_ape gives
+    them."""
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) == 0:
+        return {"rms": 0.0, "mean": 0.0, "median": 0.0, "std": 0.0, "min": 0.0, "max": 0.0}
+    return {"rms": float(np.sqrt(np.mean(values**2))), "mean": float(values.mean()), "median": float(np.median(values)),
+            "std": float(values.std()), "min": float(values.min()), "max": float(values.max())}
+
+
+def se2_alignment(points: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation (2, 2) and translation (2,) that best lay ``points`` (n, 2) onto ``reference`` (n, 2) in the
+    least-squares sense (Umeyama 1991, without scale): what ``evo_ape -a`` does in SE(3), on the floor."""
+    mp, mr = points.mean(axis=0), reference.mean(axis=0)
+    covariance = (reference - mr).T @ (points - mp) / len(points)
+    u, _, vt = np.linalg.svd(covariance)
+    sign = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rotation = u @ sign @ vt
+    return rotation, mr - rotation @ mp
+
+
+def planned_base(run: SimRun, schedule: Trajectory) -> np.ndarray:
+    """Where the plan puts the base (n, 2) at each of the run's (true) times: where the projector's pattern asks it
+    to be."""
+    return np.column_stack([np.interp(run.t, schedule.t, schedule.x), np.interp(run.t, schedule.t, schedule.y)])
+
+
+def trajectory_error(run: SimRun, schedule: Trajectory) -> dict:
+    """The base's absolute trajectory error against the plan at the same times (mm): unaligned, after the SE(2)
+    alignment that best lays the whole run onto the plan, and how far ahead of the plan along its heading the base
+    runs (negative: the lag behind the pattern)."""
+    truth = np.column_stack([run.x, run.y])
+    plan = planned_base(run, schedule)
+    rotation, shift = se2_alignment(truth, plan)
+    aligned = truth @ rotation.T + shift
+    heading = np.interp(run.t, schedule.t, schedule.theta)
+    offset = truth - plan
+    along = offset[:, 0] * np.cos(heading) + offset[:, 1] * np.sin(heading)
+    return {"unaligned": stats(np.linalg.norm(truth - plan, axis=1)),
+            "aligned": stats(np.linalg.norm(aligned - plan, axis=1)),
+            "ahead": {"mean": float(along.mean()), "median": float(np.median(along))} if len(along) else
+            {"mean": 0.0, "median": 0.0},
+            "alignment": {"angle": float(math.atan2(rotation[1, 0], rotation[0, 0])), "shift": shift.tolist()}}
+
+
+def nozzle_deviation(run: SimRun, schedule: Trajectory, walls: Sequence[LayerWalls]) -> np.ndarray:
+    """The simulated nozzle's distance (mm) from the designed wall while extruding: from the wall loop the plan's
+    nozzle is printing at the same moment of the robot's clock, at every row of the run that extrudes (NaN
+    elsewhere). A robot running late still lays its wall where the design has it; the next loop in, a bead away,
+    is not mistaken for it."""
+    deviation = np.full(len(run.t), np.nan)
+    clock = run.t + run.clock_offset
+    planned = np.column_stack([np.interp(clock, schedule.t, schedule.nozzle_x),
+                               np.interp(clock, schedule.t, schedule.nozzle_y)])
+    here = shapely.points(np.column_stack([run.nozzle_x, run.nozzle_y]))
+    for lw in walls:
+        rows = np.flatnonzero((run.extruding == 1) & (run.layer == lw.layer.index))
+        if len(rows) == 0 or not lw.loops:
+            continue
+        rings = np.array([shapely.LinearRing(loop.points) for loop in lw.loops])
+        loop = shapely.STRtree(rings).query_nearest(shapely.points(planned[rows]), all_matches=False)[1]
+        deviation[rows] = shapely.distance(here[rows], rings[loop])
+    return deviation
+
+
+def worst_stretches(run: SimRun, deviation: np.ndarray, count: int = 3) -> list[dict]:
+    """The ``count`` largest deviations at least WORST_APART apart: time, layer, place and size."""
+    order = np.argsort(-np.nan_to_num(deviation, nan=-1.0), kind="stable")
+    picked: list[int] = []
+    for k in order:
+        if not np.isfinite(deviation[k]) or len(picked) == count:
+            break
+        if all(abs(run.t[k] - run.t[p]) >= WORST_APART for p in picked):
+            picked.append(int(k))
+    return [{"t": round(float(run.t[k]), 3), "layer": int(run.layer[k]), "x": round(float(run.nozzle_x[k]), 3),
+             "y": round(float(run.nozzle_y[k]), 3), "deviation": round(float(deviation[k]), 4)} for k in picked]
+
+
+def speed_ratio(run: SimRun, schedule: Trajectory) -> float:
+    """The commanded base speed over the planned one, median over the rows where the plan drives at least
+    DRIVING: 1 when the wheels do what the robot believes, off by a wrong wheel radius or steady slip (which the
+    feedback makes up for)."""
+    planned = np.interp(run.t + run.clock_offset, schedule.t, schedule.v)
+    driving = np.abs(planned) >= DRIVING
+    return float(np.median(run.v[driving] / planned[driving])) if driving.any() else 1.0
+
+
+def tracking_losses(run: SimRun, settle: float) -> tuple[list[dict], int]:
+    """Every stretch of at least LOST_FOR in which the controller had lost its pattern, after the first ``settle``
+    s (before the first frame arrives it has seen nothing yet): start, length and the base's place; and how many
+    shorter ones there were."""
+    lost = (run.state == LOST) & (run.t >= settle)
+    edges = np.diff(np.concatenate([[0], lost.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    period = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 0.0
+    long = (stops - starts) * period >= LOST_FOR - 1e-9
+    return ([{"t": round(float(run.t[a]), 3), "duration": round(float((b - a) * period), 3),
+              "x": round(float(run.x[a]), 3), "y": round(float(run.y[a]), 3), "layer": int(run.layer[a])}
+             for a, b in zip(starts[long], stops[long])], int((~long).sum()))

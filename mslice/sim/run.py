@@ -1,0 +1,143 @@
+"""One robot's print, simulated: the controller in the loop with the world, tick by tick of its motor loop.
+
+The robot starts on its schedule's first pose. Its clock is synced to the
+projector's by the start marker, which the camera sees in the first frame
+exposed after it appears: the clock is off by up to half a camera frame. At
+each motor update the controller takes the newest frame that has arrived
+(exposed ``camera.latency`` earlier) and commands the wheels; the world
+drives them for one period. The arm, the lead screw and the extruder follow
+the schedule at the robot's clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera.model import camera_for, dots_in_view
+from ..motion.timing import Trajectory
+from ..profile import Profile
+from ..progress import Progress, quiet
+from ..projector.pattern import Track, pattern_params, robot_colour
+from ..robot.kinematics import kinematics_for
+from .control import Controller, Interaction, Tracker, control_settings, flow_table
+from .world import View, drive, passes_filter, projected, wheels_for
+
+BLOCK = 4096
+"""Camera frames (and motor updates) whose random draws are made together."""
+
+
+@dataclass(frozen=True, eq=False)
+class SimRun:
+    """One robot's simulated print, a row per motor update; every field an (n,) array.
+
+    t (s, true time); x, y (mm), theta (rad): the true base pose; nozzle_x, nozzle_y (mm): the true nozzle; v (mm/s),
+    omega (rad/s): the commanded base speeds; dots: dots tracked in the newest frame; error (px): their RMS error;
+    state: TRACKING or LOST; extruding, layer, feed (mm/s of filament): what the schedule had the extruder do.
+    """
+
+    robot: int
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    nozzle_x: np.ndarray
+    nozzle_y: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    dots: np.ndarray
+    error: np.ndarray
+    state: np.ndarray
+    extruding: np.ndarray
+    layer: np.ndarray
+    feed: np.ndarray
+    clock_offset: float
+
+
+def _at(schedule: Trajectory, t: np.ndarray, name: str) -> np.ndarray:
+    return np.interp(t, schedule.t, getattr(schedule, name))
+
+
+def _held(schedule: Trajectory, t: np.ndarray, name: str) -> np.ndarray:
+    """A column that changes in steps (extruding, layer), held from the sample at or before each time."""
+    index = np.clip(np.searchsorted(schedule.t, t, side="right") - 1, 0, len(schedule.t) - 1)
+    return getattr(schedule, name)[index]
+
+
+def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
+                   interaction: Interaction | None = None, mode: str | None = None, seed: int = 0,
+                   progress: Progress = quiet) -> SimRun:
+    """Simulate robot ``robot`` (from 1) of a plan: ``schedules`` and pattern ``tracks`` of every robot, in order
+    (the others' patterns matter only where its colour filter lets them through)."""
+    rng = np.random.default_rng([seed, robot])
+    schedule, track = schedules[robot - 1], tracks[robot - 1]
+    pattern = pattern_params(profile)
+    count = len(tracks)
+    colours = [robot_colour(r, count, profile.projector.pattern_colours) for r in range(1, count + 1)]
+    others = [tracks[k] for k in range(count) if k != robot - 1
+              and passes_filter(colours[robot - 1], colours[k], profile.sim.hue_window)]
+    shown = projected(track, others, pattern.layout, pattern.homography, pattern.dot_rendering, pattern.frame_rate)
+    camera = camera_for(profile.camera)
+    view = View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots)
+    desired = dots_in_view(camera, pattern.dots)
+    controller = Controller(control_settings(profile, mode), desired, flow_table(camera, interaction))
+    tracker = Tracker(desired, profile.sim.track_gate)
+    wheels = wheels_for(profile)
+
+    frame_period = 1.0 / profile.camera.frame_rate
+    latency = profile.camera.latency
+    phase = float(rng.uniform(0.0, frame_period))
+    offset = float(rng.uniform(-0.5, 0.5)) * frame_period
+    period = wheels.period
+    ticks = int(math.floor(schedule.duration / period)) + 1
+    t = np.arange(ticks) * period
+    clock = t + offset
+    planned = np.column_stack([_at(schedule, clock, "v"), _at(schedule, clock, "omega")]).tolist()
+
+    xs, ys, ths, commands = [], [], [], []
+    dots, errors, states = [], [], []
+    pose = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0]))
+    rims = (0.0, 0.0)
+    count = shown.dots.shape[1]
+    noise = lost = slips = None
+    frame = tracked = 0
+    for k in range(ticks):
+        xs.append(pose[0])
+        ys.append(pose[1])
+        ths.append(pose[2])
+        now = k * period
+        seen = None
+        while phase + frame * frame_period + latency <= now + 1e-9:
+            row = frame % BLOCK
+            if row == 0:
+                noise = (rng.standard_normal((BLOCK, count, 2)) * profile.camera.pixel_noise).tolist()
+                lost = (rng.uniform(size=(BLOCK, count)) < profile.camera.dropout).tolist()
+            exposed = phase + frame * frame_period
+            at = exposed / period
+            i = int(at)
+            f = at - i
+            j = min(i + 1, k)
+            past = (xs[i] + f * (xs[j] - xs[i]), ys[i] + f * (ys[j] - ys[i]), ths[i] + f * (ths[j] - ths[i]))
+            seen = tracker.assign(view.blobs(past, shown.at(exposed), noise[row], lost[row]), exposed + offset)
+            tracked = len(seen)
+            frame += 1
+        left, right = controller.command(seen, planned[k])
+        commands.append(controller.last)
+        dots.append(tracked)
+        errors.append(controller.error)
+        states.append(controller.state)
+        if k % BLOCK == 0:
+            slips = (wheels.slip + rng.standard_normal((BLOCK, 2)) * wheels.slip_noise).tolist()
+            progress(f"simulating robot {robot}", k, ticks)
+        pose, rims = drive(pose, rims, (wheels.quantised(left), wheels.quantised(right)), wheels, slips[k % BLOCK])
+    progress(f"simulating robot {robot}", ticks, ticks)
+    xs, ys, ths, commands = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 2)
+    nozzle = kinematics_for(profile.robot).nozzle(xs, ys, ths, _at(schedule, clock, "phi"))
+    return SimRun(robot=robot, t=t, x=xs, y=ys, theta=ths, nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1],
+                  v=commands[:, 0], omega=commands[:, 1], dots=np.array(dots, dtype=np.int64), error=np.array(errors),
+                  state=np.array(states, dtype=np.int8), extruding=_held(schedule, clock, "extruding"),
+                  layer=_held(schedule, clock, "layer"), feed=_at(schedule, clock, "feed"), clock_offset=offset)
+
+

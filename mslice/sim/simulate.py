@@ -1,0 +1,113 @@
+"""A plan's print simulated robot by robot, and what it predicts: trajectory error, nozzle deviation, the walls laid.
+
+Reads nothing but what a job directory holds (schedules, pattern tracks,
+walls, profile, junctions), as the robots would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..motion.timing import Trajectory
+from ..pool import map_in_order
+from ..profile import Profile
+from ..progress import Progress, quiet
+from ..projector.pattern import Track
+from ..slicing.walls import LayerWalls
+from . import deposit, metrics
+from .control import Interaction
+from .run import SimRun, simulate_robot
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """Every robot's simulated run with its nozzle deviation (mm, NaN where not extruding), and the report that
+    ``sim.json`` holds."""
+
+    runs: tuple[SimRun, ...]
+    deviations: tuple[np.ndarray, ...]
+    report: dict
+
+
+_SHARED: dict = {}
+"""What every robot's simulation reads: set before the workers are forked."""
+
+
+def _one(robot: int) -> tuple[SimRun, np.ndarray]:
+    s = _SHARED
+    run = simulate_robot(robot, s["schedules"], s["tracks"], s["profile"], interaction=s["interaction"],
+                         mode=s["mode"], seed=s["seed"], progress=s["progress"])
+    return run, metrics.nozzle_deviation(run, s["schedules"][robot - 1], s["walls"])
+
+
+def _rounded(value):
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return round(value, 4) if isinstance(value, float) else value
+
+
+def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], walls: Sequence[LayerWalls],
+                  junctions: Sequence[dict], profile: Profile, *, mode: str | None = None, seed: int = 0,
+                  interaction: Interaction | None = None, jobs: int = 1, progress: Progress = quiet) -> Simulation:
+    """Simulate every robot (on up to ``jobs`` processes; the same result whatever their number) and measure the
+    print against the plan: ``junctions`` as job.json's ``plan.junctions`` gives them."""
+    mode = mode or profile.sim.control_mode
+    robots = list(range(1, len(schedules) + 1))
+    workers = min(jobs, len(robots))
+    _SHARED.update(schedules=list(schedules), tracks=list(tracks), walls=list(walls), profile=profile,
+                   interaction=interaction,
+                   mode=mode, seed=seed, progress=progress if workers <= 1 else quiet)
+    if workers > 1:
+        progress(f"simulating {len(robots)} robots on {workers} processes", 0, 1)
+    try:
+        results = map_in_order(_one, robots, workers)
+    finally:
+        _SHARED.clear()
+    runs = tuple(r for r, _ in results)
+    deviations = tuple(d for _, d in results)
+    progress("measuring the walls", 0, 1)
+    p = profile.print
+    heights = deposit.layer_heights(walls)
+
+    def beads(robot, t, x, y, feed, extruding, layer):
+        return deposit.lay_beads(robot, t, x, y, feed, extruding, layer, heights, p.filament_diameter, p.bead_width,
+                                 p.nozzle_diameter)
+
+    planned = deposit.join([beads(k + 1, s.t, s.nozzle_x, s.nozzle_y, s.feed, s.extruding, s.layer)
+                            for k, s in enumerate(schedules)])
+    laid = deposit.join([beads(r.robot, r.t, r.nozzle_x, r.nozzle_y, r.feed, r.extruding, r.layer) for r in runs])
+    settle = profile.camera.latency + 2.0 / profile.camera.frame_rate
+    per_robot = []
+    for run, schedule, deviation in zip(runs, schedules, deviations):
+        losses, dropouts = metrics.tracking_losses(run, settle)
+        printing = deviation[np.isfinite(deviation)]
+        per_robot.append({
+            "robot": run.robot, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
+            "trajectory_error": metrics.trajectory_error(run, schedule),
+            "speed_ratio": metrics.speed_ratio(run, schedule),
+            "nozzle_deviation": {**_percentiles(printing), "worst": metrics.worst_stretches(run, deviation)},
+            "tracking": {"losses": len(losses), "lost_time": round(sum(x["duration"] for x in losses), 3),
+                         "longest": max((x["duration"] for x in losses), default=0.0), "list": losses[:100],
+                         "short_dropouts": dropouts},
+        })
+    every = np.concatenate([d[np.isfinite(d)] for d in deviations]) if deviations else np.zeros(0)
+    report = {
+        "mode": mode, "seed": seed, "robots": per_robot,
+        "nozzle_deviation": _percentiles(every),
+        "walls": deposit.wall_report(walls, planned, laid, p.bead_width, p.walls),
+        "junctions": deposit.junction_report(junctions, walls, planned, laid, p.bead_width),
+        "tracking_losses": sum(r["tracking"]["losses"] for r in per_robot),
+    }
+    return Simulation(runs, deviations, _rounded(report))
+
+
+def _percentiles(values: np.ndarray) -> dict:
+    """Median, 95th percentile and largest of the nozzle's deviation while extruding (mm)."""
+    if len(values) == 0:
+        return {"median": 0.0, "p95": 0.0, "max": 0.0}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)), "max": float(values.max())}

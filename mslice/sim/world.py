@@ -1,0 +1,192 @@
+"""The world a simulated robot prints in: its wheels, the projector's dots and what its camera makes of them.
+
+Every figure comes from the profile (``[sim]``, ``[camera]``, ``[projector]``,
+``[robot]``); docs/simulate.md gives their sources. The world knows the true
+pose; the controller (:mod:`mslice.sim.control`) sees only what the camera
+delivers.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from array import array
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera.model import Camera, sees
+from ..profile import Profile
+from ..projector.homography import Homography
+from ..projector.pattern import Track, dots_on_floor, drawn
+
+RPM = 2 * math.pi / 60
+"""rad/s per rpm."""
+
+
+@dataclass(frozen=True)
+class Wheels:
+    """The drive as it really is: wheel speed quantum and top speed, acceleration, true radius and separation, slip.
+
+    Speeds are of the wheel's rim over the floor (mm/s) as the robot believes them; ``scale`` is the true rim speed
+    per believed one (the radius error), ``half_track`` the true half wheel separation.
+    """
+
+    step: float
+    top: float
+    accel: float
+    scale: float
+    believed_half_track: float
+    half_track: float
+    slip: float
+    slip_noise: float
+    period: float
+
+    def quantised(self, rim: float) -> float:
+        """The rim speed (mm/s, believed) a commanded one becomes on the servo: a whole number of speed steps, within
+        the top speed."""
+        rim = max(-self.top, min(self.top, rim))
+        return round(rim / self.step) * self.step if self.step > 0 else rim
+
+
+def wheels_for(profile: Profile) -> Wheels:
+    """The true drive of the profile's robot."""
+    s, r = profile.sim, profile.robot
+    return Wheels(step=s.speed_step * RPM * s.wheel_radius, top=s.top_wheel_speed, accel=s.wheel_accel,
+                  scale=1.0 + s.wheel_radius_error, believed_half_track=0.5 * r.wheel_separation,
+                  half_track=0.5 * r.wheel_separation * (1.0 + s.track_error), slip=s.slip, slip_noise=s.slip_noise,
+                  period=1.0 / s.motor_rate)
+
+
+def drive(pose: tuple[float, float, float], now: tuple[float, float], target: tuple[float, float], wheels: Wheels,
+          slips: tuple[float, float]) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """One motor period: the wheels' rim speeds (believed mm/s) ramp from ``now`` to ``target`` at the acceleration
+    limit, then hold; the floor moves under them at their true speed less ``slips``. Returns the pose at the
+    period's end and the rim speeds reached. Each piece is integrated as an exact arc at its mean speeds."""
+    x, y, theta = pose
+    period, accel = wheels.period, wheels.accel
+    reached, pieces = [], []
+    ramp = 0.0
+    for n, t in zip(now, target):
+        change = t - n
+        limit = accel * period
+        end = t if abs(change) <= limit else n + math.copysign(limit, change)
+        reached.append(end)
+        ramp = max(ramp, abs(end - n) / accel)
+    means = [(n + e) / 2 if ramp > 0 else e for n, e in zip(now, reached)]
+    pieces = ((ramp, means), (period - ramp, reached))
+    for span, (left, right) in pieces:
+        if span <= 0:
+            continue
+        left *= wheels.scale * (1.0 - slips[0])
+        right *= wheels.scale * (1.0 - slips[1])
+        v = 0.5 * (left + right)
+        omega = (right - left) / (2 * wheels.half_track)
+        turn = omega * span
+        if abs(turn) < 1e-9:
+            x += v * span * math.cos(theta + 0.5 * turn)
+            y += v * span * math.sin(theta + 0.5 * turn)
+        else:
+            radius = v / omega
+            x += radius * (math.sin(theta + turn) - math.sin(theta))
+            y -= radius * (math.cos(theta + turn) - math.cos(theta))
+        theta += turn
+    return (x, y, theta), (reached[0], reached[1])
+
+
+def hue(colour) -> float:
+    """The hue (0 to 1, round the colour wheel) of an 8-bit RGB colour."""
+    return colorsys.rgb_to_hsv(*(c / 255 for c in colour))[0]
+
+
+def passes_filter(own, other, window: float) -> bool:
+    """Whether a camera filtering for the colour ``own`` also passes dots of ``other``: their hues within ``window``
+    of each other round the wheel."""
+    gap = abs(hue(own) - hue(other)) % 1.0
+    return min(gap, 1.0 - gap) <= window
+
+
+@dataclass(frozen=True, eq=False)
+class Projected:
+    """Dots as the projector puts them on the floor, per projector frame (frames, n, 2): a robot's own first, then
+    those of other patterns its colour filter lets through."""
+
+    frame_rate: float
+    dots: np.ndarray
+    own: int
+
+    def at(self, t: float) -> list[list[float]]:
+        """The dots on the floor while the projector shows time ``t`` (s, its clock)."""
+        frame = min(max(int(math.floor(t * self.frame_rate + 1e-9)), 0), len(self.dots) - 1)
+        return self.dots[frame].tolist()
+
+
+def projected(track: Track, others: list[Track], layout: np.ndarray, homography: Homography, rendering: str,
+              frame_rate: float) -> Projected:
+    """Where the projector puts a robot's dots (and the ``others`` its filter passes) in every frame: the track's
+    dots mapped to pixels, placed as ``rendering`` draws them, and back onto the floor. A pattern whose plan ends
+    first stays where it ended."""
+    frames = max([len(track.t)] + [len(o.t) for o in others])
+    parts = []
+    for tr in [track] + others:
+        floor = dots_on_floor(tr, layout)
+        floor = homography.to_floor(drawn(homography.to_pixels(floor.reshape(-1, 2)), rendering)).reshape(floor.shape)
+        parts.append(np.concatenate([floor, np.repeat(floor[-1:], frames - len(floor), axis=0)]))
+    return Projected(frame_rate, np.concatenate(parts, axis=1), len(layout))
+
+
+VIEW_SPACING = 1.0
+"""mm. Spacing of the grid of floor points (in the robot frame) whose pixels the camera's view table holds; read back
+bilinearly, within 0.01 px of the lens model on the prototype's camera."""
+
+VIEW_MARGIN = 250.0
+"""mm. How far beyond the pattern's dots the view table reaches; dots farther out are projected one by one."""
+
+
+class View:
+    """What the camera sees of the floor around its pattern: the pixel of each floor point in the robot frame, NaN
+    where it is outside the image or behind the robot's body, tabulated so that a frame's dots cost plain floats."""
+
+    def __init__(self, camera: Camera, body: tuple[float, float], dots: np.ndarray):
+        low = np.floor(np.asarray(dots).min(axis=0) - VIEW_MARGIN)
+        high = np.ceil(np.asarray(dots).max(axis=0) + VIEW_MARGIN)
+        self.camera, self.body = camera, body
+        self.origin = (float(low[0]), float(low[1]))
+        self.columns, self.rows = (int((high - low)[0] / VIEW_SPACING) + 1, int((high - low)[1] / VIEW_SPACING) + 1)
+        xs = low[0] + VIEW_SPACING * np.arange(self.columns)
+        ys = low[1] + VIEW_SPACING * np.arange(self.rows)
+        grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+        pixels, seen = sees(camera, grid, *body)
+        pixels[~seen] = np.nan
+        self.u, self.v = array("d", pixels[:, 0]), array("d", pixels[:, 1])
+
+    def pixel(self, x: float, y: float) -> tuple[float, float] | None:
+        """The pixel where the floor point (x, y) of the robot frame appears, or None if the camera does not see it."""
+        cx, cy = (x - self.origin[0]) / VIEW_SPACING, (y - self.origin[1]) / VIEW_SPACING
+        i, j = int(cx), int(cy)
+        if not (0 <= cx and 0 <= cy and i < self.columns - 1 and j < self.rows - 1):
+            pixels, seen = sees(self.camera, np.array([[x, y]]), *self.body)
+            return (float(pixels[0, 0]), float(pixels[0, 1])) if seen[0] else None
+        fx, fy = cx - i, cy - j
+        k = j * self.columns + i
+        w00, w01, w10, w11 = (1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy
+        below = k + self.columns
+        u, v = self.u, self.v
+        pu = u[k] * w00 + u[k + 1] * w01 + u[below] * w10 + u[below + 1] * w11
+        pv = v[k] * w00 + v[k + 1] * w01 + v[below] * w10 + v[below + 1] * w11
+        return None if pu != pu else (pu, pv)
+
+    def blobs(self, pose: tuple[float, float, float], dots, noise, lost) -> list[tuple[float, float]]:
+        """The image positions of the floor ``dots`` [(x, y), ...] the camera sees from ``pose``, each off by its
+        ``noise`` (du, dv) px, leaving out those ``lost`` (dropped by the tracker this frame)."""
+        x, y, theta = pose
+        c, s = math.cos(theta), math.sin(theta)
+        out = []
+        for (dx, dy), (nu, nv), gone in zip(dots, noise, lost):
+            if gone:
+                continue
+            ax, ay = dx - x, dy - y
+            seen = self.pixel(c * ax + s * ay, -s * ax + c * ay)
+            if seen is not None:
+                out.append((seen[0] + nu, seen[1] + nv))
+        return out

@@ -1,0 +1,268 @@
+"""`mslice simulate`: the controller, the world, the walls it predicts, and planted faults the figures must show."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings, strategies as st
+from shapely.geometry import box
+
+from mslice.camera.model import camera_for, dots_in_view, on_floor
+from mslice.cli import main
+from mslice.io.readback import read_plan
+from mslice.profile import load_profile, profile_from_dict
+from mslice.projector.pattern import Track, pattern_params
+from mslice.sim import Controller, control_settings, flow_table, simulate_plan, simulate_robot
+from mslice.sim import deposit, metrics
+from mslice.sim.world import drive, wheels_for
+
+from conftest import extrude, write_mesh
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def box_job(tmp_path_factory):
+    """A 300 mm x 150 mm box, two layers of two walls, one robot, the prototype's profile at its own rates."""
+    base = tmp_path_factory.mktemp("sim")
+    mesh = write_mesh(base / "box.stl", extrude(box(-150, -75, 150, 75), 0.8))
+    job = base / "box.job"
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    result = run("split", job, "-q", "--no-previews")
+    assert result.exit_code == 0, result.output
+    return job
+
+
+@pytest.fixture(scope="module")
+def stored(box_job):
+    return read_plan(box_job)
+
+
+def simulated(stored, overrides=None, **options):
+    profile = profile_from_dict(stored.job["profile"], "job", overrides or {})
+    return simulate_plan(stored.trajectories, stored.tracks, stored.walls, stored.job["plan"]["junctions"], profile,
+                         **options)
+
+
+@pytest.fixture(scope="module")
+def clean(stored):
+    return simulated(stored)
+
+
+def test_feedforward_lays_the_designed_wall(clean):
+    r = clean.report
+    robot = r["robots"][0]
+    # The nozzle stays on the wall: well under a bead's tenth 95 % of the time, under a third of a bead at worst.
+    assert r["nozzle_deviation"]["p95"] < 0.1
+    assert r["nozzle_deviation"]["max"] < 0.4
+    # The base follows the pattern within a millimetre or so (the projector holds each frame 1/30 s: a lag of a
+    # few tenths at 20 mm/s).
+    assert robot["trajectory_error"]["unaligned"]["median"] < 0.6
+    assert robot["trajectory_error"]["unaligned"]["max"] < 2.0
+    assert -0.5 < robot["trajectory_error"]["ahead"]["mean"] < 0.0
+    assert robot["tracking"]["losses"] == 0
+    assert abs(robot["speed_ratio"] - 1.0) < 0.005
+    # The walls: 2 mm as designed, within 2 % on average, at hundreds of stations along the box's straight sides.
+    walls = r["walls"]
+    assert walls["design"] == 2.0 and walls["stations"] > 300
+    assert abs(walls["simulated"]["mean"] - 2.0) < 0.04 and walls["simulated"]["std"] < 0.1
+    assert walls["plan"]["std"] < 0.01 and walls["no_wall"] == 0
+
+
+def test_the_papers_law_lags_the_pattern(stored, clean):
+    paper = simulated(stored, mode="paper").report
+    lag = paper["robots"][0]["trajectory_error"]
+    # Pure feedback trails a moving pattern by about speed / gain: millimetres where feed-forward has tenths.
+    assert lag["ahead"]["mean"] < -3.0
+    assert lag["unaligned"]["median"] > 5 * clean.report["robots"][0]["trajectory_error"]["unaligned"]["median"]
+    assert paper["nozzle_deviation"]["p95"] > 5 * clean.report["nozzle_deviation"]["p95"]
+
+
+@pytest.mark.parametrize("fault, shows", [
+    ({"camera.latency": 0.5}, lambda r, c: r["nozzle_deviation"]["max"] > 1.5 * c["nozzle_deviation"]["max"]),
+    ({"sim.wheel_radius_error": 0.03}, lambda r, c: abs(r["robots"][0]["speed_ratio"] - 1 / 1.03) < 0.003),
+    ({"projector.dot_rendering": "whole-pixel"},
+     lambda r, c: r["nozzle_deviation"]["p95"] > 5 * c["nozzle_deviation"]["p95"]
+     and r["walls"]["simulated"]["std"] > 3 * c["walls"]["simulated"]["std"]),
+])
+def test_planted_faults_show_in_the_figures(stored, clean, fault, shows):
+    assert shows(simulated(stored, fault).report, clean.report)
+
+
+def test_a_pattern_in_the_same_colour_misleads_the_tracker(stored):
+    """Another robot's pattern a few millimetres off this one's: ignored in another colour, followed in the same."""
+    track = stored.tracks[0]
+    decoy = Track(track.frame, track.t, track.x + 6.0, track.y, track.theta, track.u, track.v, track.angle)
+    schedule = stored.trajectories[0]
+    errors = {}
+    for name, colours in (("own", [[255, 0, 0], [0, 255, 255]]), ("shared", [[255, 0, 0], [255, 0, 0]])):
+        profile = profile_from_dict(stored.job["profile"], "job", {"projector.pattern_colours": colours})
+        result = simulate_robot(1, [schedule, schedule], [track, decoy], profile)
+        errors[name] = metrics.trajectory_error(result, schedule)["unaligned"]["median"]
+    assert errors["own"] < 0.6
+    assert errors["shared"] > 3.0
+
+
+def test_two_robots_meet_at_their_junctions(tmp_path):
+    mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.8))
+    job = tmp_path / "long.job"
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    assert run("split", job, "-q", "--no-previews", "--robots", "2").exit_code == 0
+    result = run("simulate", job, "-q", "--jobs", "2")
+    assert result.exit_code == 0, result.output
+    report = json.loads((job / "sim.json").read_text())
+    assert [r["robot"] for r in report["robots"]] == [1, 2]
+    # Two junctions on each of the two loops of each of the two layers; each robot's arc runs on 1 mm past each,
+    # so 2 mm of bead is printed by both (measured in 0.5 mm steps, the beads' ends square).
+    assert len(report["junctions"]) == 8
+    for junction in report["junctions"]:
+        assert junction["design_overlap"] == 2.0
+        assert 2.0 <= junction["plan"]["overlap"] <= 3.0 and junction["plan"]["gap"] == 0.0
+        assert 1.5 <= junction["simulated"]["overlap"] <= 3.5 and junction["simulated"]["gap"] == 0.0
+    assert report["nozzle_deviation"]["p95"] < 0.1 and report["tracking_losses"] == 0
+
+
+def test_same_seed_same_run_whatever_the_workers(stored, clean):
+    again = simulated(stored, jobs=2)
+    assert json.dumps(again.report, sort_keys=True) == json.dumps(clean.report, sort_keys=True)
+    other = simulated(stored, seed=1)
+    assert other.report["nozzle_deviation"] != clean.report["nozzle_deviation"]
+
+
+def test_the_controller_reads_a_planted_pose_error_from_the_dots():
+    profile = load_profile("prototype")
+    camera = camera_for(profile.camera)
+    dots = pattern_params(profile).dots
+    desired = dots_in_view(camera, dots)
+    controller = Controller(control_settings(profile), desired, flow_table(camera))
+    for dx, dy, dtheta in ((2.0, 0.0, 0.0), (0.0, 1.5, 0.0), (0.0, 0.0, 0.004), (1.0, -0.8, -0.003)):
+        # The robot stands off its plan by (dx, dy, dtheta) in its own frame: the dots, fixed on the floor where the
+        # plan puts them, appear shifted as if the base had moved that much.
+        c, s = math.cos(dtheta), math.sin(dtheta)
+        shifted = (dots - [dx, dy]) @ np.array([[c, -s], [s, c]])
+        pixels = camera.project(on_floor(shifted))[0]
+        error = controller.pose_error([(i, float(u), float(v)) for i, (u, v) in enumerate(pixels)])
+        assert error == pytest.approx((dx, dy, dtheta), abs=0.05 * max(abs(dx), abs(dy), 1.0) + 1e-4)
+
+
+def test_wheels_quantise_slip_and_turn_as_told():
+    profile = load_profile("prototype", {"sim.wheel_radius_error": 0.03, "sim.slip": 0.0, "sim.slip_noise": 0.0})
+    wheels = wheels_for(profile)
+    # One servo step is 0.229 rpm of a 33 mm wheel: 0.79 mm/s.
+    assert wheels.step == pytest.approx(0.229 * 2 * math.pi / 60 * 33.0)
+    assert wheels.quantised(10.0) == pytest.approx(round(10.0 / wheels.step) * wheels.step)
+    assert wheels.quantised(1e4) == pytest.approx(round(220.0 / wheels.step) * wheels.step)
+    pose, rims = (0.0, 0.0, 0.0), (0.0, 0.0)
+    for _ in range(300):
+        pose, rims = drive(pose, rims, (20.0, 20.0), wheels, (0.0, 0.0))
+    # 10 s at 20 mm/s on wheels 3 % larger than believed, the 1000 mm/s^2 ramp costing 0.2 mm.
+    assert pose[0] == pytest.approx(20.0 * 1.03 * (10.0 - 0.01), abs=1e-6)
+    assert pose[1] == pytest.approx(0.0) and pose[2] == pytest.approx(0.0)
+    pose, rims = (0.0, 0.0, 0.0), (0.0, 0.0)
+    for _ in range(30):
+        pose, rims = drive(pose, rims, (-4.0, 4.0), wheels, (0.0, 0.0))
+    # Turning in place: rims 4 mm/s apart on an 80 mm half track (3 % faster): 0.0515 rad/s.
+    assert pose[2] == pytest.approx(4.0 * 1.03 / 80.0 * (1.0 - 0.002), rel=1e-3)
+    assert math.hypot(pose[0], pose[1]) < 1e-9
+
+
+def test_beads_widen_where_the_nozzle_slows():
+    t = np.linspace(0.0, 10.0, 501)
+    x = 20.0 * t
+    # Feed for a 1 mm x 0.4 mm bead at 20 mm/s: area (1 - 0.4) 0.4 + pi 0.16 / 4 = 0.3657 mm^2.
+    area = (1.0 - 0.4) * 0.4 + math.pi * 0.16 / 4
+    feed = np.full_like(t, 20.0 * area / (math.pi * 1.75**2 / 4))
+    beads = deposit.lay_beads(1, t, x, np.zeros_like(t), feed, np.ones(len(t), np.int8), np.zeros(len(t), np.int64),
+                              {0: 0.4}, 1.75, 1.0, 0.8)
+    assert np.allclose(beads.width[5:-5], 1.0, atol=1e-9)
+    slow = deposit.lay_beads(1, t, 10.0 * t, np.zeros_like(t), feed, np.ones(len(t), np.int8),
+                             np.zeros(len(t), np.int64), {0: 0.4}, 1.75, 1.0, 0.8)
+    # Half the speed, twice the area: (2 area - pi h^2 / 4) / h + h.
+    assert np.allclose(slow.width[5:-5], (2 * area - math.pi * 0.04) / 0.4 + 0.4, atol=1e-9)
+
+
+def test_thickness_is_taken_across_the_beads(stored):
+    lw = stored.walls[1]
+    st = deposit.stations(lw, 1.0, deposit.STATION_SPACING, 2)
+    loops = [loop for loop in lw.loops]
+
+    def beads_of(offset: float, width: float) -> deposit.Beads:
+        starts, ends = [], []
+        for loop in loops:
+            # The loop's centre line moved outwards by ``offset`` (to the right of its direction).
+            points = loop.points
+            nxt = np.roll(points, -1, axis=0)
+            d = nxt - points
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            right = np.column_stack([d[:, 1], -d[:, 0]])
+            starts.append(points + offset * right)
+            ends.append(nxt + offset * right)
+        start, end = np.concatenate(starts), np.concatenate(ends)
+        n = len(start)
+        return deposit.Beads(start, end, np.full(n, width), np.full(n, lw.layer.index), np.ones(n, np.int64))
+
+    exact, gaps = deposit.thickness(st, beads_of(0.0, 1.0))
+    straight = np.abs(exact - 2.0) < 0.1
+    assert straight.mean() > 0.9 and not gaps[straight].any()
+    wide, _ = deposit.thickness(st, beads_of(0.0, 1.4))
+    assert np.allclose(wide[straight], 2.4, atol=0.02)
+    apart, gaps = deposit.thickness(st, beads_of(0.0, 0.6))
+    assert np.allclose(apart[straight], 1.6, atol=0.02) and gaps[straight].all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-500, 500), st.floats(-500, 500), st.integers(0, 2**31))
+def test_se2_alignment_undoes_a_rigid_motion(angle, sx, sy, seed):
+    points = np.random.default_rng(seed).uniform(-300, 300, size=(50, 2))
+    rotation = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    moved = points @ rotation.T + [sx, sy]
+    found, shift = metrics.se2_alignment(points, moved)
+    assert np.allclose(points @ found.T + shift, moved, atol=1e-6)
+
+
+def test_the_cli_writes_the_simulation_into_the_job(box_job, tmp_path):
+    result = run("simulate", box_job, "-q", "--seed", "3")
+    assert result.exit_code == 0, result.output
+    job = json.loads((box_job / "job.json").read_text())
+    assert job["simulation"]["runs"] == ["robot1.sim.csv"] and job["simulation"]["seed"] == 3
+    for name in ["sim.json", "robot1.sim.csv", *job["simulation"]["pictures"]]:
+        assert (box_job / name).is_file() and name in job["files"]
+    first = (box_job / "robot1.sim.csv").read_bytes()
+    header = first.split(b"\n", 1)[0].decode()
+    assert header == "t,x,y,theta,nozzle_x,nozzle_y,v,omega,error,deviation,dots,state,extruding,layer"
+    assert run("simulate", box_job, "-q", "--seed", "3").exit_code == 0
+    assert (box_job / "robot1.sim.csv").read_bytes() == first
+    report = json.loads((box_job / "sim.json").read_text())
+    assert report["format"] == "mslice.sim" and report["settings"]["camera"]["latency"] == 0.1
+    # The plan's own checks still pass; a new split drops the simulation, which no longer belongs to the plan.
+    assert run("check", box_job, "-q").exit_code == 0
+    assert run("split", box_job, "-q", "--no-previews").exit_code == 0
+    assert "simulation" not in json.loads((box_job / "job.json").read_text())
+    assert not (box_job / "sim.json").exists() and not (box_job / "robot1.sim.csv").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "robot.max_speed=10"], "robot.max_speed is part of the plan"),
+    (["--set", "sim.gain=-1"], "[sim] gain: -1 1/s must be more than 0"),
+    (["--set", "projector.pattern_colours=[[300, 0, 0]]"], "pattern_colours must be [r, g, b] values from 0 to 255"),
+])
+def test_bad_settings_are_refused_in_one_line(box_job, args, message):
+    result = CliRunner().invoke(main, ["simulate", str(box_job), "-q", *args])
+    assert result.exit_code == 1
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.output
+
+
+def test_a_job_without_a_plan_is_refused(tmp_path):
+    mesh = write_mesh(tmp_path / "b.stl", extrude(box(0, 0, 40, 40), 0.4))
+    job = tmp_path / "b.job"
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    result = run("simulate", job, "-q")
+    assert result.exit_code == 1 and "holds no plan yet" in result.output
+    assert not (job / "sim.json").exists()
