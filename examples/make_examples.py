@@ -1,4 +1,4 @@
-"""Make the bundled example models: the reference prototype's two test parts.
+"""Make the bundled example models: the reference prototype's test parts.
 
     python examples/make_examples.py
 
@@ -7,8 +7,11 @@
   top and bottom as the prototype printed walls only.
 - ``sword.stl``: the 800 mm x 300 mm sword outline of the two-robot experiment
   with its corners (tip, cross-guard, grip), as a 2 mm wall 20 mm tall.
+- ``rectangle.stl``: a 400 mm x 300 mm rectangle, a 2 mm wall one layer
+  (0.4 mm) tall: the rectangular trajectory of the paper's trajectory and
+  control accuracy experiment, for ``trajectory_experiment.py``.
 
-Both are written as binary STL; the script is deterministic.
+All are written as binary STL; the script is deterministic.
 """
 
 from pathlib import Path
@@ -43,6 +46,7 @@ def sword_outline() -> Polygon:
 def main() -> None:
     shell(box(-50, -30, 50, 30), 30.0).export(HERE / "cuboid.stl")
     shell(sword_outline(), 20.0).export(HERE / "sword.stl")
+    shell(box(-200, -150, 200, 150), 0.4).export(HERE / "rectangle.stl")
 
 
 if __name__ == "__main__":

@@ -195,6 +195,8 @@ class SimSettings:
                              "update (assumed for rubber tyres on paper; not measured).", min=0.0, max=0.5)
     hue_window: float = _key(0.04, "fraction", "Hue either side of a robot's own pattern colour its colour filter "
                              "passes, as a share of the colour wheel (about 15 deg).", min=0.0, max=0.5)
+    give_up: float = _key(100.0, "mm", "How far a base may stray from where its plan puts it before the print counts as "
+                          "failed there and the robot is stopped (as its operator would).", above=0.0, max=100000.0)
     track_gate: float = _key(15.0, "px", "Farthest a tracked dot may be from where the tracker looks for it.",
                              above=0.0, max=10000.0)
 

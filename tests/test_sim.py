@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -20,7 +22,7 @@ from mslice.sim import Controller, control_settings, flow_table, simulate_plan, 
 from mslice.sim import deposit, metrics
 from mslice.sim.world import drive, wheels_for
 
-from conftest import extrude, write_mesh
+from conftest import EXAMPLES, extrude, write_mesh
 
 
 def run(*args):
@@ -126,6 +128,34 @@ def test_two_robots_meet_at_their_junctions(tmp_path):
         assert 2.0 <= junction["plan"]["overlap"] <= 3.0 and junction["plan"]["gap"] == 0.0
         assert 1.5 <= junction["simulated"]["overlap"] <= 3.5 and junction["simulated"]["gap"] == 0.0
     assert report["nozzle_deviation"]["p95"] < 0.1 and report["tracking_losses"] == 0
+
+
+def test_a_robot_that_strays_stops_and_says_where(box_job):
+    # Wheels 30 % larger than believed and a feedback too weak to make up for them: the base runs ahead of its
+    # pattern at about 6 mm/s, and passes sim.give_up (100 mm) well before the print's end.
+    result = run("simulate", box_job, "--set", "sim.wheel_radius_error=0.3", "--set", "sim.gain=0.01")
+    assert result.exit_code == 0, result.output
+    assert re.search(r"robot 1 strayed 100 mm from its plan at t = [0-9.]+ s, \(-?\d+, -?\d+\): the print fails "
+                     r"there", result.output)
+    report = json.loads((box_job / "sim.json").read_text())
+    stopped = report["robots"][0]["stopped"]
+    assert stopped is not None and stopped["t"] < 0.5 * report["robots"][0]["print_time"]
+    assert report["robots"][0]["trajectory_error"]["unaligned"]["max"] == pytest.approx(100.0, abs=1.0)
+
+
+def test_the_papers_trajectory_experiment(tmp_path):
+    """The bundled rectangle (examples/trajectory_experiment.py): the paper's law strays without its constraints,
+    holds with them, and feed-forward holds to a fraction of a millimetre."""
+    spec = importlib.util.spec_from_file_location("experiment", EXAMPLES / "trajectory_experiment.py")
+    experiment = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(experiment)
+    rows = {r["controller"]: r for r in experiment.experiment(tmp_path)}
+    free, constrained, fed = (rows[name] for name in ("LBVS without constraints", "LBVS with constraints",
+                                                      "feed-forward"))
+    assert free["ate"]["max"] > 3 * constrained["ate"]["max"] or free["stopped"] is not None
+    assert free["ate"]["rms"] > 2 * constrained["ate"]["rms"]
+    assert constrained["stopped"] is None and constrained["ate"]["rms"] < 20.0
+    assert fed["stopped"] is None and fed["ate"]["rms"] < 1.0 and fed["nozzle"]["p95"] < 0.1
 
 
 def test_same_seed_same_run_whatever_the_workers(stored, clean):
@@ -235,7 +265,7 @@ def test_the_cli_writes_the_simulation_into_the_job(box_job, tmp_path):
         assert (box_job / name).is_file() and name in job["files"]
     first = (box_job / "robot1.sim.csv").read_bytes()
     header = first.split(b"\n", 1)[0].decode()
-    assert header == "t,x,y,theta,nozzle_x,nozzle_y,v,omega,error,deviation,dots,state,extruding,layer"
+    assert header == "t,x,y,theta,nozzle_x,nozzle_y,v,omega,error,deviation,dots,in_view,state,extruding,layer"
     assert run("simulate", box_job, "-q", "--seed", "3").exit_code == 0
     assert (box_job / "robot1.sim.csv").read_bytes() == first
     report = json.loads((box_job / "sim.json").read_text())

@@ -70,6 +70,12 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
                           model.name if model else None, colours)
     write_job_dir(jobdir, files, replaced=earlier.get("runs", []) + earlier.get("pictures", []))
     r = sim.report
+    for robot in r["robots"]:
+        if robot["stopped"]:
+            stop = robot["stopped"]
+            progress.message(f"robot {robot['robot']} strayed {profile.sim.give_up:g} mm from its plan at "
+                             f"t = {stop['t']:.1f} s, ({stop['x']:.0f}, {stop['y']:.0f}): the print fails there, and "
+                             "its simulation stopped")
     walls = r["walls"]
     thickness = (f", walls {walls['simulated']['mean']:.2f} mm thick on average (design {walls['design']:.2f})"
                  if walls.get("stations") else "")

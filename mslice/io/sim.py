@@ -23,7 +23,7 @@ SIM_COLUMNS = (("t", 6), ("x", 4), ("y", 4), ("theta", 6), ("nozzle_x", 4), ("no
                ("omega", 6), ("error", 3), ("deviation", 4))
 """Numeric columns of ``robotN.sim.csv`` and the decimals each is written with."""
 
-SIM_NAMES = tuple(name for name, _ in SIM_COLUMNS) + ("dots", "state", "extruding", "layer")
+SIM_NAMES = tuple(name for name, _ in SIM_COLUMNS) + ("dots", "in_view", "state", "extruding", "layer")
 """The columns of ``robotN.sim.csv`` in order, as its header names them."""
 
 STATES = ("tracking", "lost")
@@ -41,7 +41,7 @@ def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
             for name, digits in SIM_COLUMNS:
                 values = deviation[rows] if name == "deviation" else getattr(run, name)[rows]
                 columns.append([f"{v:.{digits}f}" if v == v else "" for v in (np.round(values, digits) + 0.0).tolist()])
-            columns += [run.dots[rows].tolist(), [STATES[s] for s in run.state[rows].tolist()],
+            columns += [run.dots[rows].tolist(), run.in_view[rows].tolist(), [STATES[s] for s in run.state[rows].tolist()],
                         run.extruding[rows].tolist(), run.layer[rows].tolist()]
             out.write(("\n".join(",".join(map(str, row)) for row in zip(*columns)) + "\n").encode("ascii"))
 

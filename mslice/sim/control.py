@@ -209,7 +209,7 @@ class Controller:
         correction holds) and the schedule's [v, omega] now."""
         s = self.settings
         if tracked is not None:
-            needed = s.min_dots if (s.constraints or s.mode == "feedforward") else len(self.desired)
+            needed = s.min_dots if (s.constraints or s.mode == "feedforward") else 1
             self.state = TRACKING if len(tracked) >= max(needed, 1) else LOST
             if self.state == TRACKING:
                 self.error = math.sqrt(sum((u - self.desired[i][0]) ** 2 + (v - self.desired[i][1]) ** 2

@@ -23,7 +23,7 @@ from ..progress import Progress, quiet
 from ..projector.pattern import Track, pattern_params, robot_colour
 from ..robot.kinematics import kinematics_for
 from .control import Controller, Interaction, Tracker, control_settings, flow_table
-from .world import View, drive, passes_filter, projected, wheels_for
+from .world import Projected, View, Wheels, drive, passes_filter, projected, wheels_for
 
 BLOCK = 4096
 """Camera frames (and motor updates) whose random draws are made together."""
@@ -34,7 +34,8 @@ class SimRun:
     """One robot's simulated print, a row per motor update; every field an (n,) array.
 
     t (s, true time); x, y (mm), theta (rad): the true base pose; nozzle_x, nozzle_y (mm): the true nozzle; v (mm/s),
-    omega (rad/s): the commanded base speeds; dots: dots tracked in the newest frame; error (px): their RMS error;
+    omega (rad/s): the commanded base speeds; dots: dots tracked in the newest frame; in_view: dots of its pattern in
+    that frame's view, tracked or dropped; error (px): their RMS error;
     state: TRACKING or LOST; extruding, layer, feed (mm/s of filament): what the schedule had the extruder do.
     """
 
@@ -48,12 +49,15 @@ class SimRun:
     v: np.ndarray
     omega: np.ndarray
     dots: np.ndarray
+    in_view: np.ndarray
     error: np.ndarray
     state: np.ndarray
     extruding: np.ndarray
     layer: np.ndarray
     feed: np.ndarray
     clock_offset: float
+    stopped: bool = False
+    """Whether the robot strayed ``sim.give_up`` from its plan and the run stopped there."""
 
 
 def _at(schedule: Trajectory, t: np.ndarray, name: str) -> np.ndarray:
@@ -66,78 +70,94 @@ def _held(schedule: Trajectory, t: np.ndarray, name: str) -> np.ndarray:
     return getattr(schedule, name)[index]
 
 
-def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
-                   interaction: Interaction | None = None, mode: str | None = None, seed: int = 0,
-                   progress: Progress = quiet) -> SimRun:
-    """Simulate robot ``robot`` (from 1) of a plan: ``schedules`` and pattern ``tracks`` of every robot, in order
-    (the others' patterns matter only where its colour filter lets them through)."""
-    rng = np.random.default_rng([seed, robot])
-    schedule, track = schedules[robot - 1], tracks[robot - 1]
+@dataclass(frozen=True, eq=False)
+class _Robot:
+    """One robot's side of the loop and what its world shows it."""
+
+    shown: Projected
+    view: View
+    controller: Controller
+    tracker: Tracker
+    wheels: Wheels
+
+
+def _robot(robot: int, tracks: list[Track], profile: Profile, interaction: Interaction | None,
+           mode: str | None) -> _Robot:
     pattern = pattern_params(profile)
     count = len(tracks)
     colours = [robot_colour(r, count, profile.projector.pattern_colours) for r in range(1, count + 1)]
     others = [tracks[k] for k in range(count) if k != robot - 1
               and passes_filter(colours[robot - 1], colours[k], profile.sim.hue_window)]
-    shown = projected(track, others, pattern.layout, pattern.homography, pattern.dot_rendering, pattern.frame_rate)
     camera = camera_for(profile.camera)
-    view = View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots)
     desired = dots_in_view(camera, pattern.dots)
-    controller = Controller(control_settings(profile, mode), desired, flow_table(camera, interaction))
-    tracker = Tracker(desired, profile.sim.track_gate)
-    wheels = wheels_for(profile)
+    return _Robot(
+        projected(tracks[robot - 1], others, pattern.layout, pattern.homography, pattern.dot_rendering,
+                  pattern.frame_rate),
+        View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots),
+        Controller(control_settings(profile, mode), desired, flow_table(camera, interaction)),
+        Tracker(desired, profile.sim.track_gate), wheels_for(profile))
 
-    frame_period = 1.0 / profile.camera.frame_rate
-    latency = profile.camera.latency
+
+def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
+                   interaction: Interaction | None = None, mode: str | None = None, seed: int = 0,
+                   progress: Progress = quiet) -> SimRun:
+    """Simulate robot ``robot`` (from 1) of a plan: ``schedules`` and pattern ``tracks`` of every robot, in order
+    (the others' patterns matter only where its colour filter lets them through). A robot that strays
+    ``sim.give_up`` from its plan has failed the print there: its run stops."""
+    rng = np.random.default_rng([seed, robot])
+    schedule = schedules[robot - 1]
+    r = _robot(robot, tracks, profile, interaction, mode)
+    frame_period, latency = 1.0 / profile.camera.frame_rate, profile.camera.latency
     phase = float(rng.uniform(0.0, frame_period))
     offset = float(rng.uniform(-0.5, 0.5)) * frame_period
-    period = wheels.period
+    period = r.wheels.period
     ticks = int(math.floor(schedule.duration / period)) + 1
-    t = np.arange(ticks) * period
-    clock = t + offset
+    clock = np.arange(ticks) * period + offset
     planned = np.column_stack([_at(schedule, clock, "v"), _at(schedule, clock, "omega")]).tolist()
-
-    xs, ys, ths, commands = [], [], [], []
-    dots, errors, states = [], [], []
-    pose = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0]))
-    rims = (0.0, 0.0)
-    count = shown.dots.shape[1]
-    noise = lost = slips = None
-    frame = tracked = 0
+    where = np.column_stack([_at(schedule, clock - offset, "x"), _at(schedule, clock - offset, "y")]).tolist()
+    give_up = profile.sim.give_up ** 2
+    xs, ys, ths, commands, dots, views, errors, states = [], [], [], [], [], [], [], []
+    pose, rims = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0])), (0.0, 0.0)
+    count = r.shown.dots.shape[1]
+    frame = tracked = in_view = 0
     for k in range(ticks):
+        if (pose[0] - where[k][0]) ** 2 + (pose[1] - where[k][1]) ** 2 > give_up:
+            break
         xs.append(pose[0])
         ys.append(pose[1])
         ths.append(pose[2])
-        now = k * period
         seen = None
-        while phase + frame * frame_period + latency <= now + 1e-9:
+        while phase + frame * frame_period + latency <= k * period + 1e-9:
             row = frame % BLOCK
             if row == 0:
                 noise = (rng.standard_normal((BLOCK, count, 2)) * profile.camera.pixel_noise).tolist()
                 lost = (rng.uniform(size=(BLOCK, count)) < profile.camera.dropout).tolist()
             exposed = phase + frame * frame_period
-            at = exposed / period
-            i = int(at)
-            f = at - i
-            j = min(i + 1, k)
+            i = int(exposed / period)
+            f, j = exposed / period - i, min(i + 1, k)
             past = (xs[i] + f * (xs[j] - xs[i]), ys[i] + f * (ys[j] - ys[i]), ths[i] + f * (ths[j] - ths[i]))
-            seen = tracker.assign(view.blobs(past, shown.at(exposed), noise[row], lost[row]), exposed + offset)
+            blobs, in_view = r.view.blobs(past, r.shown.at(exposed), noise[row], lost[row], r.shown.own)
+            seen = r.tracker.assign(blobs, exposed + offset)
             tracked = len(seen)
             frame += 1
-        left, right = controller.command(seen, planned[k])
-        commands.append(controller.last)
+        left, right = r.controller.command(seen, planned[k])
+        commands.append(r.controller.last)
         dots.append(tracked)
-        errors.append(controller.error)
-        states.append(controller.state)
+        views.append(in_view)
+        errors.append(r.controller.error)
+        states.append(r.controller.state)
         if k % BLOCK == 0:
-            slips = (wheels.slip + rng.standard_normal((BLOCK, 2)) * wheels.slip_noise).tolist()
+            slips = (r.wheels.slip + rng.standard_normal((BLOCK, 2)) * r.wheels.slip_noise).tolist()
             progress(f"simulating robot {robot}", k, ticks)
-        pose, rims = drive(pose, rims, (wheels.quantised(left), wheels.quantised(right)), wheels, slips[k % BLOCK])
+        pose, rims = drive(pose, rims, (r.wheels.quantised(left), r.wheels.quantised(right)), r.wheels,
+                           slips[k % BLOCK])
     progress(f"simulating robot {robot}", ticks, ticks)
-    xs, ys, ths, commands = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 2)
+    n = len(xs)
+    xs, ys, ths, commands, clock = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 2), clock[:n]
     nozzle = kinematics_for(profile.robot).nozzle(xs, ys, ths, _at(schedule, clock, "phi"))
-    return SimRun(robot=robot, t=t, x=xs, y=ys, theta=ths, nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1],
-                  v=commands[:, 0], omega=commands[:, 1], dots=np.array(dots, dtype=np.int64), error=np.array(errors),
+    return SimRun(robot=robot, t=clock - offset, x=xs, y=ys, theta=ths, nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1],
+                  v=commands[:, 0], omega=commands[:, 1], dots=np.array(dots, dtype=np.int64),
+                  in_view=np.array(views, dtype=np.int64), error=np.array(errors),
                   state=np.array(states, dtype=np.int8), extruding=_held(schedule, clock, "extruding"),
-                  layer=_held(schedule, clock, "layer"), feed=_at(schedule, clock, "feed"), clock_offset=offset)
-
-
+                  layer=_held(schedule, clock, "layer"), feed=_at(schedule, clock, "feed"), clock_offset=offset,
+                  stopped=n < ticks)

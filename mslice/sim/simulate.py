@@ -15,7 +15,7 @@ from ..motion.timing import Trajectory
 from ..pool import map_in_order
 from ..profile import Profile
 from ..progress import Progress, quiet
-from ..projector.pattern import Track
+from ..projector.pattern import Track, pattern_params
 from ..slicing.walls import LayerWalls
 from . import deposit, metrics
 from .control import Interaction
@@ -88,12 +88,16 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
         printing = deviation[np.isfinite(deviation)]
         per_robot.append({
             "robot": run.robot, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
+            "stopped": ({"t": float(run.t[-1]), "x": float(run.x[-1]), "y": float(run.y[-1])}
+                        if run.stopped and len(run.t) else None),
             "trajectory_error": metrics.trajectory_error(run, schedule),
             "speed_ratio": metrics.speed_ratio(run, schedule),
             "nozzle_deviation": {**_percentiles(printing), "worst": metrics.worst_stretches(run, deviation)},
             "tracking": {"losses": len(losses), "lost_time": round(sum(x["duration"] for x in losses), 3),
                          "longest": max((x["duration"] for x in losses), default=0.0), "list": losses[:100],
-                         "short_dropouts": dropouts},
+                         "short_dropouts": dropouts,
+                         "out_of_view_time": round(float(((run.in_view < len(pattern_params(profile).dots))
+                                                          & (run.t >= settle)).sum()) / profile.sim.motor_rate, 3)},
         })
     every = np.concatenate([d[np.isfinite(d)] for d in deviations]) if deviations else np.zeros(0)
     report = {

@@ -176,17 +176,20 @@ class View:
         pv = v[k] * w00 + v[k + 1] * w01 + v[below] * w10 + v[below + 1] * w11
         return None if pu != pu else (pu, pv)
 
-    def blobs(self, pose: tuple[float, float, float], dots, noise, lost) -> list[tuple[float, float]]:
+    def blobs(self, pose: tuple[float, float, float], dots, noise, lost, own: int
+              ) -> tuple[list[tuple[float, float]], int]:
         """The image positions of the floor ``dots`` [(x, y), ...] the camera sees from ``pose``, each off by its
-        ``noise`` (du, dv) px, leaving out those ``lost`` (dropped by the tracker this frame)."""
+        ``noise`` (du, dv) px, leaving out those ``lost`` (dropped by the tracker this frame); and how many of the
+        first ``own`` (the robot's own pattern) are in view, dropped or not."""
         x, y, theta = pose
         c, s = math.cos(theta), math.sin(theta)
         out = []
-        for (dx, dy), (nu, nv), gone in zip(dots, noise, lost):
-            if gone:
-                continue
+        in_view = 0
+        for k, ((dx, dy), (nu, nv), gone) in enumerate(zip(dots, noise, lost)):
             ax, ay = dx - x, dy - y
             seen = self.pixel(c * ax + s * ay, -s * ax + c * ay)
             if seen is not None:
-                out.append((seen[0] + nu, seen[1] + nv))
-        return out
+                in_view += k < own
+                if not gone:
+                    out.append((seen[0] + nu, seen[1] + nv))
+        return out, in_view
