@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import html
+import json
 import math
+import os
 import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -103,3 +108,20 @@ def tiny_plan(tmp_path_factory):
     return job
 
 
+def chromium():
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found is None:
+        if os.environ.get("MSLICE_REQUIRE_BROWSER"):
+            pytest.fail("Chromium is not installed (apt-get install chromium)")
+        pytest.skip("Chromium is not installed (apt-get install chromium)")
+    return found
+
+
+def probe_page(page, query: str) -> dict:
+    """Open ``page`` in headless Chromium with ``query`` and read what the page says it drew."""
+    result = subprocess.run([chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
+                             "--virtual-time-budget=20000", f"file://{page}?{query}"],
+                            capture_output=True, text=True, timeout=120)
+    found = re.search(r'<pre id="probe">(.*?)</pre>', result.stdout, re.S)
+    assert found, result.stderr[-2000:]
+    return json.loads(html.unescape(found.group(1)))

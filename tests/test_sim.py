@@ -16,13 +16,14 @@ from shapely.geometry import box
 from mslice.camera.model import camera_for, dots_in_view, on_floor
 from mslice.cli import main
 from mslice.io.readback import read_plan
+from mslice.io.sim import SIM_NAMES, read_sim_run
 from mslice.profile import load_profile, profile_from_dict
 from mslice.projector.pattern import Track, pattern_params
 from mslice.sim import Controller, control_settings, flow_table, simulate_plan, simulate_robot
 from mslice.sim import deposit, metrics
 from mslice.sim.world import drive, wheels_for
 
-from conftest import EXAMPLES, extrude, write_mesh
+from conftest import EXAMPLES, extrude, probe_page, write_mesh
 
 
 def run(*args):
@@ -275,6 +276,42 @@ def test_the_cli_writes_the_simulation_into_the_job(box_job, tmp_path):
     assert run("split", box_job, "-q", "--no-previews").exit_code == 0
     assert "simulation" not in json.loads((box_job / "job.json").read_text())
     assert not (box_job / "sim.json").exists() and not (box_job / "robot1.sim.csv").exists()
+
+
+def test_the_replay_shows_the_simulated_robots_over_the_plan(box_job, tmp_path):
+    assert run("simulate", box_job, "-q").exit_code == 0
+    page = tmp_path / "replay.html"
+    result = run("view", box_job, "-o", page, "-q")
+    assert result.exit_code == 0, result.output
+    columns = read_sim_run(box_job / "robot1.sim.csv", 30.0)
+    times = [5.0, 0.4 * columns["t"][-1], 0.9 * columns["t"][-1]]
+    probe = probe_page(page, "probe=" + ",".join(f"{t:.3f}" for t in times))
+    assert probe["errors"] == []
+    for seen, t in zip(probe["times"], times):
+        sim = seen["drawn"][0]["sim"]
+        for name, value in (("x", sim["x"]), ("y", sim["y"]), ("nozzle_x", sim["nozzle"][0]),
+                            ("nozzle_y", sim["nozzle"][1])):
+            # Thinned for display within 0.5 mm of the run.
+            assert value == pytest.approx(np.interp(t, columns["t"], columns[name]), abs=0.55), (t, name)
+        assert sim["off"] < 2.0
+
+
+def test_a_simulated_run_on_disk_is_checked_before_it_is_shown(box_job, tmp_path):
+    assert run("simulate", box_job, "-q").exit_code == 0
+    path = box_job / "robot1.sim.csv"
+    kept = path.read_bytes()
+    try:
+        lines = kept.decode().splitlines()
+        fields = lines[100].split(",")
+        fields[SIM_NAMES.index("state")] = "dreaming"
+        lines[100] = ",".join(fields)
+        path.write_text("\n".join(lines) + "\n")
+        result = run("view", box_job, "-o", tmp_path / "page.html", "-q")
+        assert result.exit_code == 1
+        assert "robot1.sim.csv: line 101: state 'dreaming' is none of tracking, lost" in result.output
+        assert not (tmp_path / "page.html").exists()
+    finally:
+        path.write_bytes(kept)
 
 
 @pytest.mark.parametrize("args, message", [

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import html
 import json
-import os
 import re
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -19,7 +16,7 @@ from mslice.io.readback import read_plan
 from mslice.view import kept_rows, motion_runs, replay
 from mslice.view.replay import binned_least
 
-from conftest import FAST, extrude, write_mesh
+from conftest import FAST, extrude, probe_page, write_mesh
 
 
 def run(*args):
@@ -100,32 +97,13 @@ def test_view_of_a_job_without_a_plan_is_refused_in_one_line_and_writes_nothing(
     assert sorted(p.name for p in job.iterdir()) == before
 
 
-def _chromium():
-    found = shutil.which("chromium") or shutil.which("chromium-browser")
-    if found is None:
-        if os.environ.get("MSLICE_REQUIRE_BROWSER"):
-            pytest.fail("Chromium is not installed (apt-get install chromium)")
-        pytest.skip("Chromium is not installed (apt-get install chromium)")
-    return found
-
-
-def _probe(page, query: str) -> dict:
-    """Open ``page`` in headless Chromium with ``query`` and read what the page says it drew."""
-    result = subprocess.run([_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
-                             "--virtual-time-budget=20000", f"file://{page}?{query}"],
-                            capture_output=True, text=True, timeout=120)
-    found = re.search(r'<pre id="probe">(.*?)</pre>', result.stdout, re.S)
-    assert found, result.stderr[-2000:]
-    return json.loads(html.unescape(found.group(1)))
-
-
 def test_the_page_draws_the_robots_where_the_schedules_put_them(two_robot_job, tmp_path):
     page = tmp_path / "replay.html"
     assert run("view", two_robot_job, "-o", page, "-q").exit_code == 0
     stored = read_plan(two_robot_job, tracks=False)
     makespan = max(t.t[-1] for t in stored.trajectories)
     times = [0.0, 37.3, 0.31 * makespan, 0.77 * makespan, makespan]
-    probe = _probe(page, "probe=" + ",".join(f"{t:.3f}" for t in times) + "&layers=0,1,2")
+    probe = probe_page(page, "probe=" + ",".join(f"{t:.3f}" for t in times) + "&layers=0,1,2")
     assert probe["errors"] == []
     assert probe["layer_count"] == 3
     for seen, t in zip(probe["times"], times):
@@ -163,5 +141,5 @@ def test_view_with_the_checker_places_its_findings(two_robot_job, tmp_path):
     assert found and all(f["robot"] == 1 for f in found)
     assert min(abs(f["t"] - (row - 1) / 10.0) for f in found) < 0.2
     # The page draws them without an error, at their time.
-    probe = _probe(page, f"probe={found[0]['t']:.3f}")
+    probe = probe_page(page, f"probe={found[0]['t']:.3f}")
     assert probe["errors"] == [] and probe["times"][0]["t"] == pytest.approx(found[0]["t"], abs=1e-3)

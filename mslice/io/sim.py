@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
 from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
@@ -14,6 +16,7 @@ from ..sim.run import SimRun
 from ..sim.simulate import Simulation
 from ..slicing.walls import LayerWalls
 from .files import Content, dumps_json
+from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
 from .preview import _draw_outline, _figure, _floor_axes, _hex, png
 
 SIM_FORMAT = "mslice.sim"
@@ -46,6 +49,56 @@ def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
             out.write(("\n".join(",".join(map(str, row)) for row in zip(*columns)) + "\n").encode("ascii"))
 
     return write
+
+
+def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
+    """Read ``robotN.sim.csv`` back, refusing what ``mslice simulate`` would not have written: the documented
+    header, every value a finite number (``deviation`` one or empty), whole non-negative dot counts, a known
+    state, ``extruding`` 0 or 1, ``layer`` from -1 up, rows on the motor clock. The columns by name, ``state`` as
+    its code; ``deviation`` NaN where empty."""
+    rows = csv_rows(path, SIM_NAMES, "simulated run")
+    where = SIM_NAMES.index("deviation")
+    numeric = [k for k in range(len(SIM_NAMES)) if SIM_NAMES[k] not in ("deviation", "state")]
+    try:
+        numbers = np.loadtxt(rows, delimiter=",", usecols=numeric, comments=None, ndmin=2)
+    except ValueError:
+        csv_numbers(path, [",".join(r.split(",")[k] for k in numeric) for r in rows], [SIM_NAMES[k] for k in numeric],
+                    len(numeric))
+        raise
+    names = [SIM_NAMES[k] for k in numeric]
+    csv_finite(path, numbers, names)
+    columns = {name: numbers[:, k] for k, name in enumerate(names)}
+    fields = [row.split(",") for row in rows]
+    text = [f[where] for f in fields]
+    first_bad(path, np.array([not _number(v) for v in text]), lambda i: f"deviation is '{text[i]}', not a number")
+    columns["deviation"] = np.array([float(v) if v else np.nan for v in text])
+    states = [f[where + 3] for f in fields]
+    first_bad(path, np.array([s not in STATES for s in states]), lambda i: f"state '{states[i]}' is none of "
+              f"{', '.join(STATES)}")
+    columns["state"] = np.array([STATES.index(s) for s in states], dtype=np.int8)
+    for name in ("dots", "in_view"):
+        first_bad(path, (columns[name] != np.round(columns[name])) | (columns[name] < 0),
+                  lambda i: f"{name} is {columns[name][i]:g}, not a whole number from 0 up")
+    first_bad(path, (columns["extruding"] != 0) & (columns["extruding"] != 1),
+              lambda i: f"extruding is {columns['extruding'][i]:g}, not 0 or 1")
+    first_bad(path, (columns["layer"] != np.round(columns["layer"])) | (columns["layer"] < -1),
+              lambda i: f"layer is {columns['layer'][i]:g}, not a whole number from -1 up")
+    ticks = np.arange(len(rows)) / motor_rate
+    first_bad(path, np.abs(columns["t"] - ticks) > TICK_SLACK,
+              lambda i: f"t = {columns['t'][i]:.6f} s where the {motor_rate:g} Hz motor update is at {ticks[i]:.6f} s")
+    for name in ("dots", "in_view", "layer"):
+        columns[name] = columns[name].astype(np.int64)
+    columns["extruding"] = columns["extruding"].astype(np.int8)
+    return columns
+
+
+def _number(text: str) -> bool:
+    if not text:
+        return True
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
 
 
 def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],

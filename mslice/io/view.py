@@ -11,10 +11,11 @@ from __future__ import annotations
 import base64
 import json
 from importlib import resources
+from typing import Sequence
 
 import numpy as np
 
-from ..view import Replay
+from ..view import Replay, SimulatedReplay
 from .schedules import LABELS
 
 
@@ -28,13 +29,24 @@ ROBOT_ARRAYS = (("t", "f8"), ("x", "f4"), ("y", "f4"), ("theta", "f4"), ("phi", 
 """Each robot's arrays and the typed array each is packed as (f8: Float64Array, f4: Float32Array, ...)."""
 
 
-def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict) -> dict:
-    """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary."""
+SIM_ARRAYS = (("t", "f8"), ("x", "f4"), ("y", "f4"), ("theta", "f4"), ("nozzle_x", "f4"), ("nozzle_y", "f4"),
+              ("deviation", "f4"), ("extruding", "u1"), ("layer", "i4"))
+"""A simulated run's arrays, as ROBOT_ARRAYS."""
+
+
+def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict,
+              simulated: Sequence[SimulatedReplay] = (), simulation: dict | None = None) -> dict:
+    """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary; and,
+    where the job was simulated, each robot's simulated run and the simulation's summary."""
     robots = []
-    for robot, colour in zip(replay.robots, colours):
+    for k, (robot, colour) in enumerate(zip(replay.robots, colours)):
         packed = {name: {"type": dtype, "data": _packed(getattr(robot, name), dtype)} for name, dtype in ROBOT_ARRAYS}
         packed["runs"] = {"type": "f8", "data": _packed(robot.runs.ravel(), "f8")}
-        robots.append({"robot": robot.robot, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed})
+        entry = {"robot": robot.robot, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed}
+        if k < len(simulated):
+            entry["sim"] = {name: {"type": dtype, "data": _packed(getattr(simulated[k], name), dtype)}
+                            for name, dtype in SIM_ARRAYS}
+        robots.append(entry)
     return {
         "format": "mslice.view", "version": 1, "title": title, "makespan": replay.makespan,
         "motions": list(LABELS), "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
@@ -43,7 +55,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},
         "gaps": [{"pair": list(pair), "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
                  for pair, gap in replay.gaps.items()],
-        "robots": robots, "waits": waits, "junctions": junctions, "check": check,
+        "robots": robots, "waits": waits, "junctions": junctions, "check": check, "simulation": simulation,
     }
 
 

@@ -24,7 +24,14 @@ const robots = D.robots.map((r) => {
   for (const [name, packed] of Object.entries(r.arrays)) a[name] = unpack(packed);
   const runs = [];
   for (let k = 0; k < a.runs.length; k += 3) runs.push([a.runs[k], a.runs[k + 1], a.runs[k + 2]]);
-  return { robot: r.robot, colour: r.colour, a, runs, strokes: strokesOf(a) };
+  const robot = { robot: r.robot, colour: r.colour, a, runs, strokes: strokesOf(a) };
+  if (r.sim) {
+    // The simulated run (mslice simulate): the true base and nozzle, drawn over the plan.
+    const s = {};
+    for (const [name, packed] of Object.entries(r.sim)) s[name] = unpack(packed);
+    robot.sim = { a: s, strokes: strokesOf(s) };
+  }
+  return robot;
 });
 const gapT = unpack(D.gap_t);
 const gaps = D.gaps.map((g) => ({ pair: g.pair, values: unpack(g.data) }));
@@ -105,6 +112,18 @@ function stateAt(r, t) {
   };
 }
 
+function simulatedAt(sim, t) {
+  // The simulated base and nozzle at t, and the worst deviation of the stretch it is in (null where none).
+  const a = sim.a, i = rowAt(a, t), j = Math.min(i + 1, a.t.length - 1);
+  if (t > a.t[a.t.length - 1]) return null;
+  const span = a.t[j] - a.t[i];
+  const f = span > 0 ? Math.min(1, Math.max(0, (t - a.t[i]) / span)) : 0;
+  const mix = (v) => v[i] + (v[j] - v[i]) * f;
+  const deviation = Number.isNaN(a.deviation[i]) ? null : a.deviation[i];
+  return { t, x: mix(a.x), y: mix(a.y), theta: mix(a.theta), nozzle_x: mix(a.nozzle_x), nozzle_y: mix(a.nozzle_y),
+           deviation, row: i };
+}
+
 function currentLayer(t) {
   let layer = 0;
   for (let k = 0; k < layerCount; k++) if (layerStart[k] <= t) layer = k;
@@ -160,6 +179,14 @@ function drawFloor() {
       strokePath(ctx, r.a, s, tip);
     }
   }
+  ctx.setLineDash([4, 3]); ctx.strokeStyle = "#222"; ctx.lineWidth = 1;
+  for (const r of robots) {
+    if (!r.sim) continue;
+    const now = simulatedAt(r.sim, T);
+    const tip = now ? { row: now.row, x: now.nozzle_x, y: now.nozzle_y } : { row: r.sim.a.t.length - 1 };
+    for (const s of r.sim.strokes) if (s.t0 <= T && s.layer === layer) strokePath(ctx, r.sim.a, s, tip);
+  }
+  ctx.setLineDash([]);
   ctx.strokeStyle = "#000"; ctx.lineWidth = 1.5;
   for (const j of D.junctions) {
     if (j.layer !== layer) continue;
@@ -191,8 +218,20 @@ function drawRobot(ctx, r, s) {
     ctx.beginPath(); ctx.arc(px(x), py(y), Math.max(2, 0.5 * D.dot_size * scale), 0, 2 * Math.PI); ctx.fill();
   }
   ctx.fillStyle = "#000"; ctx.fillText(String(r.robot), px(s.x) - 3, py(s.y) + 4);
+  let sim = null;
+  const now = r.sim ? simulatedAt(r.sim, s.t) : null;
+  if (now) {
+    // The simulated robot: its base outline dashed, its nozzle a cross.
+    ctx.setLineDash([5, 4]); ctx.strokeStyle = "#222"; ctx.lineWidth = 1;
+    ctx.beginPath(); ctx.arc(px(now.x), py(now.y), D.base_radius * scale, 0, 2 * Math.PI); ctx.stroke();
+    ctx.setLineDash([]);
+    const u = px(now.nozzle_x), v = py(now.nozzle_y);
+    ctx.beginPath(); ctx.moveTo(u - 4, v); ctx.lineTo(u + 4, v); ctx.moveTo(u, v - 4); ctx.lineTo(u, v + 4); ctx.stroke();
+    sim = { x: now.x, y: now.y, theta: now.theta, nozzle: [now.nozzle_x, now.nozzle_y], deviation: now.deviation,
+            off: Math.hypot(now.x - s.x, now.y - s.y) };
+  }
   return { robot: r.robot, t: s.t, x: s.x, y: s.y, theta: s.theta, phi: s.phi, nozzle: [s.nozzle_x, s.nozzle_y],
-           layer: s.layer, motion: s.motion, dots };
+           layer: s.layer, motion: s.motion, dots, sim };
 }
 
 function drawFindings(ctx) {
@@ -307,9 +346,11 @@ function drawSpeeds() {
 const timeInput = document.getElementById("time"), layerInput = document.getElementById("layer");
 timeInput.max = String(D.makespan); layerInput.max = String(Math.max(0, layerCount - 1));
 document.getElementById("title").textContent = D.title;
-document.getElementById("check").textContent = D.check.ok
+document.getElementById("check").textContent = (D.check.ok
   ? "checker: all invariants hold on " + D.check.samples + " samples"
-  : "checker: " + (D.check.first || []).join("\n");
+  : "checker: " + (D.check.first || []).join("\n")) + (D.simulation
+  ? "\nsimulated (" + D.simulation.mode + ", dashed): nozzle within " + D.simulation.nozzle_deviation.p95.toFixed(2) +
+    " mm of the wall 95 % of the time, " + D.simulation.nozzle_deviation.max.toFixed(2) + " mm at worst" : "");
 
 function hms(t) {
   const h = Math.floor(t / 3600), m = Math.floor((t % 3600) / 60), s = t % 60;
@@ -323,8 +364,10 @@ function draw() {
   document.getElementById("layerlabel").textContent = shownLayer + " / " + Math.max(0, layerCount - 1);
   document.getElementById("info").textContent = drawn.map((d) => {
     const wait = D.waits.find((w) => w.robot === d.robot && w.t <= T && T <= w.t + w.duration);
+    const sim = d.sim ? "; simulated: base " + d.sim.off.toFixed(2) + " mm off the plan" +
+      (d.sim.deviation === null ? "" : ", nozzle " + d.sim.deviation.toFixed(2) + " mm off the wall") : "";
     return "robot " + d.robot + ": (" + d.x.toFixed(1) + ", " + d.y.toFixed(1) + ") mm, heading " + d.theta.toFixed(3) +
-      " rad, layer " + d.layer + ", " + d.motion + (wait ? " " + wait.duration.toFixed(1) + " s: " + wait.reason : "");
+      " rad, layer " + d.layer + ", " + d.motion + (wait ? " " + wait.duration.toFixed(1) + " s: " + wait.reason : "") + sim;
   }).join("\n");
   if (firstFrameMs === null) firstFrameMs = performance.now();
 }

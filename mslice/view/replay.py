@@ -79,16 +79,24 @@ def kept_rows(traj: Trajectory, step: float = STEP, tolerance: float = TOLERANCE
     """Indices of the rows of ``traj`` a display keeps: one every ``step`` s, the first and last, both rows on
     either side of every change of motion, layer or extrusion, and more where the base or the nozzle, joined
     straight between kept rows, would stray more than ``tolerance`` mm from the schedule."""
-    n = len(traj.t)
+    return thinned_rows(traj.t, (traj.x, traj.y, traj.nozzle_x, traj.nozzle_y),
+                        (traj.motion, traj.layer, traj.extruding), step, tolerance)
+
+
+def thinned_rows(t: np.ndarray, columns: Sequence[np.ndarray], changes: Sequence[np.ndarray], step: float = STEP,
+                 tolerance: float = TOLERANCE) -> np.ndarray:
+    """Indices of the rows at times ``t`` a display keeps: one every ``step`` s, the first and last, both rows on
+    either side of every change of any of ``changes``, and more where any of ``columns`` (mm), joined straight
+    between kept rows, would stray more than ``tolerance`` from its value."""
+    n = len(t)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    change = np.flatnonzero((np.diff(traj.motion) != 0) | (np.diff(traj.layer) != 0) | (np.diff(traj.extruding) != 0))
-    rate = (n - 1) / traj.t[-1] if n > 1 and traj.t[-1] > 0 else 1.0
+    change = np.flatnonzero(np.any([np.diff(c) != 0 for c in changes], axis=0)) if n > 1 else np.zeros(0, np.int64)
+    rate = (n - 1) / t[-1] if n > 1 and t[-1] > 0 else 1.0
     every = max(1, int(round(step * rate)))
     keep = np.unique(np.concatenate([np.arange(0, n, every), [n - 1], change, change + 1]))
-    columns = (traj.x, traj.y, traj.nozzle_x, traj.nozzle_y)
     while True:
-        error = np.max([np.abs(np.interp(traj.t, traj.t[keep], c[keep]) - c) for c in columns], axis=0)
+        error = np.max([np.abs(np.interp(t, t[keep], c[keep]) - c) for c in columns], axis=0)
         bad = np.flatnonzero(error > tolerance)
         if len(bad) == 0:
             return keep
@@ -97,6 +105,33 @@ def kept_rows(traj: Trajectory, step: float = STEP, tolerance: float = TOLERANCE
         order = np.lexsort((error[bad], stretch))
         last = np.flatnonzero(np.diff(stretch[order], append=-1) != 0)
         keep = np.union1d(keep, bad[order][last])
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedReplay:
+    """A robot's simulated run (``mslice simulate``) thinned for display: true base pose and nozzle, the nozzle's
+    deviation from the wall (mm, NaN where not extruding), and the schedule's extrusion and layer."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    nozzle_x: np.ndarray
+    nozzle_y: np.ndarray
+    deviation: np.ndarray
+    extruding: np.ndarray
+    layer: np.ndarray
+
+
+def simulated_replay(run: dict[str, np.ndarray], step: float = STEP) -> SimulatedReplay:
+    """A simulated run's columns (as ``robotN.sim.csv`` holds them) thinned as a schedule is, the worst deviation of
+    every stretch between kept rows kept with it."""
+    rows = thinned_rows(run["t"], (run["x"], run["y"], run["nozzle_x"], run["nozzle_y"]),
+                        (run["layer"], run["extruding"], run["state"]), step)
+    deviation = np.nan_to_num(run["deviation"], nan=-1.0)
+    worst = np.maximum.reduceat(deviation, rows) if len(rows) else deviation[:0]
+    return SimulatedReplay(*(run[name][rows] for name in ("t", "x", "y", "theta", "nozzle_x", "nozzle_y")),
+                           np.where(worst >= 0, worst, np.nan), run["extruding"][rows], run["layer"][rows])
 
 
 def motion_runs(traj: Trajectory) -> np.ndarray:
