@@ -272,3 +272,23 @@ def test_the_untouched_plan_still_checks_clean(work):
     code, stdout, stderr = outcome(work)
     assert code == 0 and "all invariants hold" in stdout
     assert np.isfinite(np.loadtxt(work / "robot1.schedule.csv", delimiter=",", skiprows=1, usecols=range(11))).all()
+
+
+def test_the_checker_reports_the_same_on_any_number_of_workers(tiny_plan):
+    """A plan broken in several invariants at once: the same violations, in the same order, on one worker or two."""
+    from mslice.check.checker import check_plan
+    from mslice.io.readback import read_plan
+    from mslice.projector.pattern import pattern_params
+
+    stored = read_plan(tiny_plan)
+    traj = stored.trajectories[0]
+    printing = np.flatnonzero(traj.extruding == 1)
+    middle = int(printing[len(printing) // 2])
+    traj.v[middle:middle + 5] = 99.0
+    traj.nozzle_x[middle + 40] += 5.0
+    stored.tracks[0].x[len(stored.tracks[0].x) // 3] += 50.0
+    reports = [check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks,
+                          pattern_params(stored.profile), jobs) for jobs in (1, 2)]
+    assert not reports[0].ok and len({v.invariant for v in reports[0].violations}) >= 3
+    assert [str(v) for v in reports[0].violations] == [str(v) for v in reports[1].violations]
+    assert reports[0].counts == reports[1].counts and list(reports[0].counts) == sorted(reports[0].counts)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from ..motion.timing import Trajectory
+from ..pool import map_in_order
 from ..projector.pattern import PatternParams, Track
 from ..slicing.walls import LayerWalls
 from .feed import check_feed, check_total
@@ -26,30 +27,58 @@ from .separation import check_separation
 from .visibility import check_visibility
 
 
-def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
-               tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None) -> CheckReport:
-    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
-    tracks."""
+PARTS = ("robots", "separation", "material", "visibility")
+"""The checker's independent parts, each run whole in one process: every invariant is checked in exactly one part,
+so the report is the same however they are spread."""
+
+_SHARED: dict = {}
+"""What every part reads: set before the workers are forked."""
+
+
+def _part(name: str) -> Collector:
+    s = _SHARED
+    trajectories, walls, params, tracks, pattern = s["trajectories"], s["walls"], s["params"], s["tracks"], s["pattern"]
     out = Collector()
-    if tracks is not None and pattern is not None:
-        check_patterns(out, trajectories, tracks, params, pattern)
-    for robot, traj in enumerate(trajectories, start=1):
-        check_path(out, robot, traj, walls, params)
-        check_limits(out, robot, traj, params)
-        check_sideways(out, robot, traj)
-        check_feed(out, robot, traj, walls, params)
-    for first in range(len(trajectories)):
-        for second in range(first + 1, len(trajectories)):
-            check_separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params)
-    material = printed_material(trajectories)
-    for robot, traj in enumerate(trajectories, start=1):
-        check_clearance(out, robot, traj, material, params)
-        check_through(out, robot, traj, material, params)
-    if tracks is not None and pattern is not None and params.sight is not None:
-        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, material)
-    check_total(out, trajectories, walls, params)
-    out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
-    return CheckReport(tuple(out.violations), dict(out.counts), sum(len(t.t) for t in trajectories))
+    if name == "robots":
+        if tracks is not None and pattern is not None:
+            check_patterns(out, trajectories, tracks, params, pattern)
+        for robot, traj in enumerate(trajectories, start=1):
+            check_path(out, robot, traj, walls, params)
+            check_limits(out, robot, traj, params)
+            check_sideways(out, robot, traj)
+            check_feed(out, robot, traj, walls, params)
+        check_total(out, trajectories, walls, params)
+    elif name == "separation":
+        for first in range(len(trajectories)):
+            for second in range(first + 1, len(trajectories)):
+                check_separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params)
+    elif name == "material":
+        for robot, traj in enumerate(trajectories, start=1):
+            check_clearance(out, robot, traj, s["material"], params)
+            check_through(out, robot, traj, s["material"], params)
+    elif tracks is not None and pattern is not None and params.sight is not None:
+        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, s["material"])
+    return out
+
+
+def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
+               tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None,
+               jobs: int = 1) -> CheckReport:
+    """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
+    tracks; on up to ``jobs`` processes, with the same report whatever their number."""
+    _SHARED.update(trajectories=list(trajectories), walls=list(walls), params=params, tracks=tracks, pattern=pattern,
+                   material=printed_material(trajectories))
+    try:
+        parts = map_in_order(_part, list(PARTS), jobs)
+    finally:
+        _SHARED.clear()
+    violations, counts = [], {}
+    for part in parts:
+        violations += part.violations
+        for invariant, count in part.counts.items():
+            counts[invariant] = counts.get(invariant, 0) + count
+    violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
+    return CheckReport(tuple(violations), dict(sorted(counts.items())), sum(len(t.t) for t in trajectories))
 
 
 def check_calibration_run(trajectory: Trajectory, params: CheckParams) -> CheckReport:

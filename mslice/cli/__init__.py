@@ -233,9 +233,10 @@ def _parse_homes(text: str | None):
 @click.option("--preview-layer", type=int, help="Layer drawn in the robot previews [default: the middle one].")
 @click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
 @click.option("--video", is_flag=True, help="Also render the projector video and contact sheet (as mslice pattern does).")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @reports_errors
-def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, video, quiet):
+def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, video, jobs, quiet):
     """Compile the sliced walls of JOBDIR into robot motion: schedules, G-code, checked.
 
     \b
@@ -247,6 +248,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     from ..io.readback import read_job
     from ..io.schedules import SCHEDULE_RESOLUTION, quantize
     from ..plan.compile import compile_plan
+    from ..pool import cores
     from ..profile import profile_from_dict
     from ..slicing.job import WALL_SHAPING
 
@@ -258,7 +260,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     job, walls, bead, slice_files = read_job(jobdir)
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}", overrides)
     plan = compile_plan(walls, bead, profile, robots=robots, homes=_parse_homes(homes), quantize=quantize,
-                        resolution=SCHEDULE_RESOLUTION, progress=progress)
+                        resolution=SCHEDULE_RESOLUTION, progress=progress, jobs=jobs or cores())
     for note in plan.notes:
         progress.message(f"warning: {note}")
     if plan.notes:
@@ -277,14 +279,15 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h{fleet}, "
                      f"checker clean on {plan.report.samples} samples")
     if video:
-        _make_patterns(jobdir, video=True, progress=progress)
+        _make_patterns(jobdir, video=True, progress=progress, jobs=jobs or cores())
 
 
 @main.command("check")
 @click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="Print only violations.")
 @reports_errors
-def check_command(jobdir, quiet):
+def check_command(jobdir, jobs, quiet):
     """Verify every invariant (docs/architecture.md) on the plan stored in JOBDIR; exit 1 if any fails.
 
     \b
@@ -292,10 +295,12 @@ def check_command(jobdir, quiet):
     """
     from ..check.checker import check_plan
     from ..io.readback import read_plan
+    from ..pool import cores
     from ..projector.pattern import pattern_params
 
     stored = read_plan(jobdir)
-    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile))
+    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile),
+                        jobs or cores())
     for violation in report.violations:
         click.echo(str(violation))
     if not report.ok:
@@ -307,9 +312,10 @@ def check_command(jobdir, quiet):
 @main.command("pattern")
 @click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--no-video", is_flag=True, help="Write the pattern tracks and contact sheet only.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @reports_errors
-def pattern_command(jobdir, no_video, quiet):
+def pattern_command(jobdir, no_video, jobs, quiet):
     """Make the projector's pattern tracks, video and contact sheet for the plan in JOBDIR.
 
     Recomputes every robot's pattern track from its schedule, checks them
@@ -320,10 +326,12 @@ def pattern_command(jobdir, no_video, quiet):
     \b
     $ mslice pattern examples/sword.job
     """
-    _make_patterns(jobdir, video=not no_video, progress=Progress(quiet))
+    from ..pool import cores
+
+    _make_patterns(jobdir, video=not no_video, progress=Progress(quiet), jobs=jobs or cores())
 
 
-def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
+def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) -> None:
     """Recompute, check and write the pattern tracks, the video and the contact sheet of the plan in ``jobdir``."""
     from ..io.files import write_job_dir
     from ..io.jobdir import pattern_job_files
@@ -334,7 +342,7 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress) -> None:
     stored = read_plan(jobdir, tracks=False)
     progress("checking the patterns", 0, 1)
     patterns = plan_patterns(stored.trajectories, [entry["robot"] for entry in stored.job["robots"]], stored.walls,
-                             stored.profile, stored.params())
+                             stored.profile, stored.params(), jobs)
     if not patterns.report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
                           f"{patterns.report.violations[0]}")

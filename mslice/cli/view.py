@@ -27,6 +27,7 @@ def view_command(jobdir, output, run_check, quiet):
     from ..io.files import write_file
     from ..io.readback import load_json, read_plan
     from ..io.sim import read_sim_run
+    from ..pool import cores
     from ..io.view import view_data, view_page
     from ..projector import pattern_params, robot_colour
     from ..view import replay, simulated_replay
@@ -39,7 +40,7 @@ def view_command(jobdir, output, run_check, quiet):
     check = dict(plan["check"])
     if run_check:
         progress("checking invariants", 0, 1)
-        report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern)
+        report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern, cores())
         check = report.summary()
         check["findings"] = [{"invariant": v.invariant, "robot": v.robot, "t": v.t, "x": v.x, "y": v.y,
                               "text": str(v)} for v in report.violations]

@@ -102,11 +102,12 @@ class _Setup:
 def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, *, robots: int = 1,
                  homes: Sequence[tuple[float, float, float]] | None = None,
                  quantize: Callable[[Trajectory], Trajectory] | None = None, resolution: dict | None = None,
-                 progress: Progress | None = None) -> Plan:
+                 progress: Progress | None = None, jobs: int = 1) -> Plan:
     """Partition, plan, schedule, time, sample and check the print of ``walls`` by ``robots`` robots.
 
     ``quantize`` (if given) rounds each sampled trajectory to the precision it
     will be written with, so that the checker verifies exactly what is written.
+    ``jobs``: processes the checker may use (the plan is the same whatever their number).
     """
     report = progress or quiet
     setup = _setup(walls, bead_width, profile, robots, homes)
@@ -122,7 +123,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                                         profile.projector.frame_rate, makespan)) for r in plans]
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
-    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern)
+    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
     single = (single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1
               else makespan)
     return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how)

@@ -35,13 +35,13 @@ class Patterns:
 
 
 def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], walls: Sequence[LayerWalls],
-                  profile: Profile, params: CheckParams) -> Patterns:
+                  profile: Profile, params: CheckParams, jobs: int = 1) -> Patterns:
     """The pattern tracks of robots ``robots`` (numbers, from 1) with schedules ``trajectories``, from t = 0 to the
     plan's end at the projector's frame rate, and the check of the plan with them."""
     pattern = pattern_params(profile)
     makespan = max(t.duration for t in trajectories)
     rate = pattern.frame_rate
     tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
-    report = check_plan(trajectories, walls, params, tracks, pattern)
+    report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
     colours = tuple(robot_colour(robot, len(robots), profile.projector.pattern_colours) for robot in robots)
     return Patterns(pattern, tracks, colours, rate, report)

@@ -59,7 +59,6 @@ class ControlSettings:
     max_speed: float
     max_turn: float
     half_track: float
-    gate: float
     smoothing: float
     """Share of a new frame's pose error taken into the feedforward mode's filtered one (from ``error_filter``)."""
 
@@ -69,7 +68,7 @@ def control_settings(profile: Profile, mode: str | None = None) -> ControlSettin
     s, r = profile.sim, profile.robot
     smoothing = 1.0 - math.exp(-1.0 / (profile.camera.frame_rate * s.error_filter)) if s.error_filter > 0 else 1.0
     return ControlSettings(mode or s.control_mode, s.gain, s.gain_near, s.near_error, bool(s.constraints), s.min_dots,
-                           r.max_speed, r.max_angular_speed, 0.5 * r.wheel_separation, s.track_gate, smoothing)
+                           r.max_speed, r.max_angular_speed, 0.5 * r.wheel_separation, smoothing)
 
 
 class FlowTable:

@@ -36,7 +36,6 @@ class Wheels:
     top: float
     accel: float
     scale: float
-    believed_half_track: float
     half_track: float
     slip: float
     slip_noise: float
@@ -53,8 +52,7 @@ def wheels_for(profile: Profile) -> Wheels:
     """The true drive of the profile's robot."""
     s, r = profile.sim, profile.robot
     return Wheels(step=s.speed_step * RPM * s.wheel_radius, top=s.top_wheel_speed, accel=s.wheel_accel,
-                  scale=1.0 + s.wheel_radius_error, believed_half_track=0.5 * r.wheel_separation,
-                  half_track=0.5 * r.wheel_separation * (1.0 + s.track_error), slip=s.slip, slip_noise=s.slip_noise,
+                  scale=1.0 + s.wheel_radius_error, half_track=0.5 * r.wheel_separation * (1.0 + s.track_error), slip=s.slip, slip_noise=s.slip_noise,
                   period=1.0 / s.motor_rate)
 
 
@@ -65,7 +63,7 @@ def drive(pose: tuple[float, float, float], now: tuple[float, float], target: tu
     period's end and the rim speeds reached. Each piece is integrated as an exact arc at its mean speeds."""
     x, y, theta = pose
     period, accel = wheels.period, wheels.accel
-    reached, pieces = [], []
+    reached = []
     ramp = 0.0
     for n, t in zip(now, target):
         change = t - n
