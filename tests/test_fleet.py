@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -10,9 +11,11 @@ import pytest
 import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from click.testing import CliRunner
 from shapely.geometry import MultiPolygon, box
 
 from mslice.check import pair_gaps
+from mslice.cli import main
 from mslice.errors import MsliceError
 from mslice.robot import kinematics_for
 from mslice.fleet import Block
@@ -26,7 +29,7 @@ from mslice.slicing import Layer
 from mslice.motion import Limits, sample, time_moves
 from mslice.slicing import plan_walls
 
-from conftest import BACK_CAMERA, star_parts
+from conftest import BACK_CAMERA, extrude, star_parts, write_mesh
 
 PROTOTYPE = load_profile("prototype")
 FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
@@ -395,3 +398,28 @@ def test_no_robot_unwinds_its_arm_a_whole_turn_past_its_camera():
     for robot in plan.robots:
         turns = [abs(m.turn) for m in robot.timed.moves if isinstance(m, ArmTurn)]
         assert max(turns, default=0.0) < math.pi
+
+
+def test_a_second_split_reuses_the_single_robot_time(tmp_path, monkeypatch):
+    """The one-robot plan behind the speedup is planned once: a later split of the same walls, robot and home
+    reuses it from job.json, and writes the same bytes."""
+    import mslice.plan.compile as compile_module
+
+    mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.4))
+    job = tmp_path / "long.job"
+    assert CliRunner().invoke(main, ["slice", str(mesh), "-o", str(job), "-q", "--no-previews"]).exit_code == 0
+    assert CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2"]).exit_code == 0
+    first = (job / "job.json").read_bytes()
+    entry = json.loads(first)["plan"]
+    assert entry["single_robot"]["time"] == pytest.approx(entry["single_robot_time"], abs=1e-3)
+
+    def planned_again(*args):
+        raise AssertionError("the single-robot time was planned again")
+
+    monkeypatch.setattr(compile_module, "single_robot_time", planned_again)
+    assert CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2"]).exit_code == 0
+    assert (job / "job.json").read_bytes() == first
+    # Another home for robot 1 is another single-robot plan.
+    result = CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2", "--homes",
+                                       "-700,-400,180;700,450,0"])
+    assert result.exit_code == 70 and "planned again" in result.output

@@ -333,3 +333,4 @@ def test_a_job_without_a_plan_is_refused(tmp_path):
     result = run("simulate", job, "-q")
     assert result.exit_code == 1 and "holds no plan yet" in result.output
     assert not (job / "sim.json").exists()
+

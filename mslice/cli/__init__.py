@@ -259,8 +259,10 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
             raise MsliceError(f"command line: {key} shaped the walls; slice again to change it")
     job, walls, bead, slice_files = read_job(jobdir)
     profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}", overrides)
+    known = job.get("plan", {}).get("single_robot")
     plan = compile_plan(walls, bead, profile, robots=robots, homes=_parse_homes(homes), quantize=quantize,
-                        resolution=SCHEDULE_RESOLUTION, progress=progress, jobs=jobs or cores())
+                        resolution=SCHEDULE_RESOLUTION, progress=progress, jobs=jobs or cores(),
+                        known_single=(known["key"], known["time"]) if known else None)
     for note in plan.notes:
         progress.message(f"warning: {note}")
     if plan.notes:

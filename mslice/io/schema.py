@@ -167,6 +167,11 @@ def _validate_plan(job: _Field, files: set[str], layer_count: int) -> None:
                                         j["overlap"].number(0.0),
                                         [r.whole(1, len(robots)) for r in j["robots"].items(2)]))
     _each(plan["edge_pass_gaps"], lambda g: (g["layer"].whole(0, layer_count - 1), g["left_out"].number(0.0)))
+    if "single_robot" in plan.table():
+        key = plan["single_robot"]["key"].text()
+        if len(key) != 64 or any(c not in "0123456789abcdef" for c in key):
+            plan["single_robot"]["key"].refuse("must be 64 hexadecimal digits")
+        plan["single_robot"]["time"].number(0.0)
 
 
 def _each(field: _Field, check: Callable[[_Field], Any]) -> None:

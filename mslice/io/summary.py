@@ -92,6 +92,7 @@ def fleet_summary(plan: Plan) -> dict:
     junctions = plan.partition.junctions if plan.partition else ()
     return {
         "single_robot_time": round(single, 3),
+        **({"single_robot": {"key": plan.single_robot_key, "time": single}} if plan.single_robot_key else {}),
         "speedup": round(single / plan.makespan, 4) if plan.makespan > 0 else 0.0,
         "lower_bound": round(bound, 3),
         "over_lower_bound": round(plan.makespan / bound - 1.0, 4) if bound > 0 else 0.0,

@@ -35,7 +35,7 @@ from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, home_pose, part_outline
-from .times import loop_times, single_robot_time
+from .times import loop_times, single_robot_key, single_robot_time
 
 IMAGE_MARGIN = 1.0
 """Distance (mm) travel keeps pattern dots inside the image's edge, beyond their radius."""
@@ -77,6 +77,8 @@ class Plan:
     """Wall (mm) left out at the joints of edge passes, per layer index: declared missing material."""
     scheduled_as: str = ""
     """How the schedule that worked was made: robots an island at most, and the try (e.g. in step)."""
+    single_robot_key: str = ""
+    """The digest ``single_robot_time`` was planned under (several robots only), for reuse by a later split."""
 
     @property
     def makespan(self) -> float:
@@ -102,12 +104,14 @@ class _Setup:
 def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, *, robots: int = 1,
                  homes: Sequence[tuple[float, float, float]] | None = None,
                  quantize: Callable[[Trajectory], Trajectory] | None = None, resolution: dict | None = None,
-                 progress: Progress | None = None, jobs: int = 1) -> Plan:
+                 progress: Progress | None = None, jobs: int = 1,
+                 known_single: tuple[str, float] | None = None) -> Plan:
     """Partition, plan, schedule, time, sample and check the print of ``walls`` by ``robots`` robots.
 
     ``quantize`` (if given) rounds each sampled trajectory to the precision it
     will be written with, so that the checker verifies exactly what is written.
-    ``jobs``: processes the checker may use (the plan is the same whatever their number).
+    ``jobs``: processes the checker may use (the plan is the same whatever their number). ``known_single``:
+    a single-robot time planned before, with its :func:`single_robot_key`, reused if the key still holds.
     """
     report = progress or quiet
     setup = _setup(walls, bead_width, profile, robots, homes)
@@ -124,9 +128,15 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
-    single = (single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1
-              else makespan)
-    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how)
+    single, key = makespan, ""
+    if robots > 1:
+        key = single_robot_key(walls, setup.kin, setup.settings, setup.limits, setup.poses[0])
+        if known_single is not None and known_single[0] == key:
+            single = known_single[1]
+        else:
+            report("planning one robot alone, for the speedup", 0, 1)
+            single = single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0])
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how, key)
 
 
 def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,

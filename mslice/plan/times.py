@@ -3,11 +3,14 @@ partition's equal-time cuts), and how long one robot alone would take (the refer
 
 from __future__ import annotations
 
+import hashlib
 import math
+import pickle
 from typing import Sequence
 
 import numpy as np
 
+from .. import __version__
 from ..fleet.blocks import plan_moves
 from ..fleet.islands import TimeProfile
 from ..fleet.partition import partition
@@ -53,6 +56,20 @@ def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
     ends = np.array([timed.starts[k] + timed.profiles[k].duration for k in range(first, len(moves))])
     t = np.concatenate([[0.0], ends - timed.starts[first]])
     return s * (loop.length / s[-1]), t
+
+
+def single_robot_key(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion,
+                     limits: Limits, home: Pose) -> str:
+    """A digest of everything :func:`single_robot_time` depends on (and of the mslice that plans it), so that a
+    stored time is reused only for the same walls, robot, settings, limits and home."""
+    digest = hashlib.sha256(__version__.encode())
+    for lw in walls:
+        digest.update(np.array([lw.layer.index, lw.layer.z, lw.layer.height]).tobytes())
+        for loop in lw.loops:
+            digest.update(np.array([loop.island, loop.wall, loop.hole]).tobytes())
+            digest.update(np.ascontiguousarray(loop.points, dtype=np.float64).tobytes())
+    digest.update(pickle.dumps((kin, settings, limits, home), protocol=4))
+    return digest.hexdigest()
 
 
 def single_robot_time(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
