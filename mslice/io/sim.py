@@ -36,17 +36,19 @@ STATES = ("tracking", "lost")
 def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
     """``robotN.sim.csv``: a header, then a row per motor update; ``deviation`` empty where the schedule does not
     extrude. Formatted in blocks, never whole in memory."""
+    fmt = ",".join(f"%.{digits}f" for _, digits in SIM_COLUMNS) + ",%d,%d,%s,%d,%d"
+
     def write(out: BinaryIO, block: int = 65536) -> None:
         out.write((",".join(SIM_NAMES) + "\n").encode("ascii"))
         for start in range(0, len(run.t), block):
             rows = slice(start, start + block)
-            columns = []
-            for name, digits in SIM_COLUMNS:
-                values = deviation[rows] if name == "deviation" else getattr(run, name)[rows]
-                columns.append([f"{v:.{digits}f}" if v == v else "" for v in (np.round(values, digits) + 0.0).tolist()])
+            columns = [(np.round(deviation[rows] if name == "deviation" else getattr(run, name)[rows], digits)
+                        + 0.0).tolist() for name, digits in SIM_COLUMNS]
             columns += [run.dots[rows].tolist(), run.in_view[rows].tolist(), [STATES[s] for s in run.state[rows].tolist()],
                         run.extruding[rows].tolist(), run.layer[rows].tolist()]
-            out.write(("\n".join(",".join(map(str, row)) for row in zip(*columns)) + "\n").encode("ascii"))
+            # Only the deviation column is ever NaN (no extrusion there): it is written empty.
+            text = "\n".join(fmt % row for row in zip(*columns)).replace(",nan,", ",,")
+            out.write((text + "\n").encode("ascii"))
 
     return write
 

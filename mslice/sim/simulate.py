@@ -60,8 +60,7 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
     robots = list(range(1, len(schedules) + 1))
     workers = min(jobs, len(robots))
     _SHARED.update(schedules=list(schedules), tracks=list(tracks), walls=list(walls), profile=profile,
-                   interaction=interaction,
-                   mode=mode, seed=seed, progress=progress if workers <= 1 else quiet)
+                   interaction=interaction, mode=mode, seed=seed, progress=progress if workers <= 1 else quiet)
     if workers > 1:
         progress(f"simulating {len(robots)} robots on {workers} processes", 0, 1)
     try:
@@ -82,23 +81,9 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
                             for k, s in enumerate(schedules)])
     laid = deposit.join([beads(r.robot, r.t, r.nozzle_x, r.nozzle_y, r.feed, r.extruding, r.layer) for r in runs])
     settle = profile.camera.latency + 2.0 / profile.camera.frame_rate
-    per_robot = []
-    for run, schedule, deviation in zip(runs, schedules, deviations):
-        losses, dropouts = metrics.tracking_losses(run, settle)
-        printing = deviation[np.isfinite(deviation)]
-        per_robot.append({
-            "robot": run.robot, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
-            "stopped": ({"t": float(run.t[-1]), "x": float(run.x[-1]), "y": float(run.y[-1])}
-                        if run.stopped and len(run.t) else None),
-            "trajectory_error": metrics.trajectory_error(run, schedule),
-            "speed_ratio": metrics.speed_ratio(run, schedule),
-            "nozzle_deviation": {**_percentiles(printing), "worst": metrics.worst_stretches(run, deviation)},
-            "tracking": {"losses": len(losses), "lost_time": round(sum(x["duration"] for x in losses), 3),
-                         "longest": max((x["duration"] for x in losses), default=0.0), "list": losses[:100],
-                         "short_dropouts": dropouts,
-                         "out_of_view_time": round(float(((run.in_view < len(pattern_params(profile).dots))
-                                                          & (run.t >= settle)).sum()) / profile.sim.motor_rate, 3)},
-        })
+    dots = len(pattern_params(profile).dots)
+    per_robot = [_robot_report(run, schedule, deviation, settle, dots, profile.sim.motor_rate)
+                 for run, schedule, deviation in zip(runs, schedules, deviations)]
     every = np.concatenate([d[np.isfinite(d)] for d in deviations]) if deviations else np.zeros(0)
     report = {
         "mode": mode, "seed": seed, "robots": per_robot,
@@ -108,6 +93,26 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
         "tracking_losses": sum(r["tracking"]["losses"] for r in per_robot),
     }
     return Simulation(runs, deviations, _rounded(report))
+
+
+def _robot_report(run: SimRun, schedule: Trajectory, deviation: np.ndarray, settle: float, dots: int,
+                  motor_rate: float) -> dict:
+    """One robot's entry of the report: where it stopped, its trajectory error, speed ratio, nozzle deviation and
+    tracking (losses after the first ``settle`` s; time with fewer than its ``dots`` in view)."""
+    losses, dropouts = metrics.tracking_losses(run, settle)
+    out_of_view = ((run.in_view < dots) & (run.t >= settle)).sum() / motor_rate
+    return {
+        "robot": run.robot, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
+        "stopped": ({"t": float(run.t[-1]), "x": float(run.x[-1]), "y": float(run.y[-1])}
+                    if run.stopped and len(run.t) else None),
+        "trajectory_error": metrics.trajectory_error(run, schedule),
+        "speed_ratio": metrics.speed_ratio(run, schedule),
+        "nozzle_deviation": {**_percentiles(deviation[np.isfinite(deviation)]),
+                             "worst": metrics.worst_stretches(run, deviation)},
+        "tracking": {"losses": len(losses), "lost_time": round(sum(x["duration"] for x in losses), 3),
+                     "longest": max((x["duration"] for x in losses), default=0.0), "list": losses[:100],
+                     "short_dropouts": dropouts, "out_of_view_time": round(float(out_of_view), 3)},
+    }
 
 
 def _percentiles(values: np.ndarray) -> dict:
