@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from mslice.profile import load_profile  # noqa: E402
-from mslice.projector import Track, pattern_params, robot_colour, write_video  # noqa: E402
+from mslice.projector import Track, pattern_params, robot_colours, write_video  # noqa: E402
 
 TARGET = 10.0
 
@@ -47,7 +47,7 @@ def main() -> int:
     pattern = pattern_params(profile)
     rate = profile.projector.frame_rate
     tracks = [circling(k, args.seconds, rate, pattern.homography) for k in (1, 2)]
-    colours = [robot_colour(k, 2) for k in (1, 2)]
+    colours = robot_colours(2)
     radius = pattern.dot_radius_px
     with tempfile.TemporaryDirectory() as work:
         start = time.perf_counter()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import warnings
 from typing import Callable, Sequence, TypeVar
 
 T = TypeVar("T")
@@ -32,5 +33,10 @@ def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[
     if jobs <= 1 or len(items) <= 1:
         return [work(item) for item in items]
     context = multiprocessing.get_context("fork")
-    with context.Pool(min(jobs, len(items)), initializer=_worker_signals) as pool:
-        return pool.map(work, items, chunksize=1)
+    with warnings.catch_warnings():
+        # Python 3.12 and later warn at a fork while native threads (BLAS's) run; the workers only compute, and
+        # numpy's BLAS re-initialises after a fork.
+        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        with context.Pool(min(jobs, len(items)), initializer=_worker_signals) as pool:
+            return pool.map(work, items, chunksize=1)

@@ -72,6 +72,15 @@ def write_mesh(path: Path, mesh: trimesh.Trimesh) -> Path:
     return path
 
 
+def invoke(*args):
+    """Run the command line in this process, every argument as text."""
+    from click.testing import CliRunner
+
+    from mslice.cli import main
+
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
 @pytest.fixture
 def prototype():
     return load_profile("prototype")
@@ -92,13 +101,6 @@ def tiny_plan(tmp_path_factory):
     """A 60 mm x 40 mm box, two layers of one wall, planned for one robot: a job directory checked in a tenth of a
     second."""
     base = tmp_path_factory.mktemp("tiny")
-    from click.testing import CliRunner
-
-    from mslice.cli import main
-
-    def invoke(*args):
-        return CliRunner().invoke(main, [str(a) for a in args])
-
     mesh = write_mesh(base / "tiny.stl", extrude(box(-30, -20, 30, 20), 0.8))
     job = base / "tiny.job"
     assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0

@@ -15,15 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from mslice.cli import main
 
-from conftest import EXAMPLES, FAST, PROGRESS
-
-def invoke(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
+from conftest import EXAMPLES, FAST, PROGRESS, invoke
 
 def contents(folder: Path) -> dict[str, bytes]:
     """Every file below ``folder`` (hidden ones too), by relative name, with its bytes."""

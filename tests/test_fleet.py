@@ -11,11 +11,9 @@ import pytest
 import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from click.testing import CliRunner
 from shapely.geometry import MultiPolygon, box
 
 from mslice.check import pair_gaps
-from mslice.cli import main
 from mslice.errors import MsliceError
 from mslice.robot import kinematics_for
 from mslice.fleet import Block
@@ -29,7 +27,7 @@ from mslice.slicing import Layer
 from mslice.motion import Limits, sample, time_moves
 from mslice.slicing import plan_walls
 
-from conftest import BACK_CAMERA, extrude, star_parts, write_mesh
+from conftest import BACK_CAMERA, extrude, invoke, star_parts, write_mesh
 
 PROTOTYPE = load_profile("prototype")
 FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
@@ -407,8 +405,8 @@ def test_a_second_split_reuses_the_single_robot_time(tmp_path, monkeypatch):
 
     mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.4))
     job = tmp_path / "long.job"
-    assert CliRunner().invoke(main, ["slice", str(mesh), "-o", str(job), "-q", "--no-previews"]).exit_code == 0
-    assert CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2"]).exit_code == 0
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    assert invoke("split", job, "-q", "--no-previews", "--robots", "2").exit_code == 0
     first = (job / "job.json").read_bytes()
     entry = json.loads(first)["plan"]
     assert entry["single_robot"]["time"] == pytest.approx(entry["single_robot_time"], abs=1e-3)
@@ -417,9 +415,8 @@ def test_a_second_split_reuses_the_single_robot_time(tmp_path, monkeypatch):
         raise AssertionError("the single-robot time was planned again")
 
     monkeypatch.setattr(compile_module, "single_robot_time", planned_again)
-    assert CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2"]).exit_code == 0
+    assert invoke("split", job, "-q", "--no-previews", "--robots", "2").exit_code == 0
     assert (job / "job.json").read_bytes() == first
     # Another home for robot 1 is another single-robot plan.
-    result = CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews", "--robots", "2", "--homes",
-                                       "-700,-400,180;700,450,0"])
+    result = invoke("split", job, "-q", "--no-previews", "--robots", "2", "--homes", "-700,-400,180;700,450,0")
     assert result.exit_code == 70 and "planned again" in result.output

@@ -10,10 +10,8 @@ import zipfile
 import numpy as np
 import pytest
 import shapely
-from click.testing import CliRunner
 
 from mslice.camera import camera_for, sees
-from mslice.cli import main
 from mslice.geometry import floor_to_frame
 from mslice.io.lbvs import read_model, read_recording, read_run, recording_bytes
 from mslice.lbvs import poses_at
@@ -21,9 +19,7 @@ from mslice.lbvs.run import view_points
 from mslice.projector.homography import homography_for
 from mslice.robot.kinematics import kinematics_for
 
-
-def invoke(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from conftest import invoke
 
 
 @pytest.fixture(scope="module")

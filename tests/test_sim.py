@@ -23,11 +23,7 @@ from mslice.sim import Controller, control_settings, flow_table, simulate_plan, 
 from mslice.sim import deposit, metrics
 from mslice.sim.world import drive, wheels_for
 
-from conftest import EXAMPLES, extrude, probe_page, write_mesh
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from conftest import EXAMPLES, extrude, invoke, probe_page, write_mesh
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +32,8 @@ def box_job(tmp_path_factory):
     base = tmp_path_factory.mktemp("sim")
     mesh = write_mesh(base / "box.stl", extrude(box(-150, -75, 150, 75), 0.8))
     job = base / "box.job"
-    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
-    result = run("split", job, "-q", "--no-previews")
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews")
     assert result.exit_code == 0, result.output
     return job
 
@@ -115,9 +111,9 @@ def test_a_pattern_in_the_same_colour_misleads_the_tracker(stored):
 def test_two_robots_meet_at_their_junctions(tmp_path):
     mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.8))
     job = tmp_path / "long.job"
-    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
-    assert run("split", job, "-q", "--no-previews", "--robots", "2").exit_code == 0
-    result = run("simulate", job, "-q", "--jobs", "2")
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    assert invoke("split", job, "-q", "--no-previews", "--robots", "2").exit_code == 0
+    result = invoke("simulate", job, "-q", "--jobs", "2")
     assert result.exit_code == 0, result.output
     report = json.loads((job / "sim.json").read_text())
     assert [r["robot"] for r in report["robots"]] == [1, 2]
@@ -134,7 +130,7 @@ def test_two_robots_meet_at_their_junctions(tmp_path):
 def test_a_robot_that_strays_stops_and_says_where(box_job):
     # Wheels 30 % larger than believed and a feedback too weak to make up for them: the base runs ahead of its
     # pattern at about 6 mm/s, and passes sim.give_up (100 mm) well before the print's end.
-    result = run("simulate", box_job, "--set", "sim.wheel_radius_error=0.3", "--set", "sim.gain=0.01")
+    result = invoke("simulate", box_job, "--set", "sim.wheel_radius_error=0.3", "--set", "sim.gain=0.01")
     assert result.exit_code == 0, result.output
     assert re.search(r"robot 1 strayed 100 mm from its plan at t = [0-9.]+ s, \(-?\d+, -?\d+\): the print fails "
                      r"there", result.output)
@@ -258,7 +254,7 @@ def test_se2_alignment_undoes_a_rigid_motion(angle, sx, sy, seed):
 
 
 def test_the_cli_writes_the_simulation_into_the_job(box_job, tmp_path):
-    result = run("simulate", box_job, "-q", "--seed", "3")
+    result = invoke("simulate", box_job, "-q", "--seed", "3")
     assert result.exit_code == 0, result.output
     job = json.loads((box_job / "job.json").read_text())
     assert job["simulation"]["runs"] == ["robot1.sim.csv"] and job["simulation"]["seed"] == 3
@@ -267,21 +263,21 @@ def test_the_cli_writes_the_simulation_into_the_job(box_job, tmp_path):
     first = (box_job / "robot1.sim.csv").read_bytes()
     header = first.split(b"\n", 1)[0].decode()
     assert header == "t,x,y,theta,nozzle_x,nozzle_y,v,omega,error,deviation,dots,in_view,state,extruding,layer"
-    assert run("simulate", box_job, "-q", "--seed", "3").exit_code == 0
+    assert invoke("simulate", box_job, "-q", "--seed", "3").exit_code == 0
     assert (box_job / "robot1.sim.csv").read_bytes() == first
     report = json.loads((box_job / "sim.json").read_text())
     assert report["format"] == "mslice.sim" and report["settings"]["camera"]["latency"] == 0.1
     # The plan's own checks still pass; a new split drops the simulation, which no longer belongs to the plan.
-    assert run("check", box_job, "-q").exit_code == 0
-    assert run("split", box_job, "-q", "--no-previews").exit_code == 0
+    assert invoke("check", box_job, "-q").exit_code == 0
+    assert invoke("split", box_job, "-q", "--no-previews").exit_code == 0
     assert "simulation" not in json.loads((box_job / "job.json").read_text())
     assert not (box_job / "sim.json").exists() and not (box_job / "robot1.sim.csv").exists()
 
 
 def test_the_replay_shows_the_simulated_robots_over_the_plan(box_job, tmp_path):
-    assert run("simulate", box_job, "-q").exit_code == 0
+    assert invoke("simulate", box_job, "-q").exit_code == 0
     page = tmp_path / "replay.html"
-    result = run("view", box_job, "-o", page, "-q")
+    result = invoke("view", box_job, "-o", page, "-q")
     assert result.exit_code == 0, result.output
     columns = read_sim_run(box_job / "robot1.sim.csv", 30.0)
     times = [5.0, 0.4 * columns["t"][-1], 0.9 * columns["t"][-1]]
@@ -297,7 +293,7 @@ def test_the_replay_shows_the_simulated_robots_over_the_plan(box_job, tmp_path):
 
 
 def test_a_simulated_run_on_disk_is_checked_before_it_is_shown(box_job, tmp_path):
-    assert run("simulate", box_job, "-q").exit_code == 0
+    assert invoke("simulate", box_job, "-q").exit_code == 0
     path = box_job / "robot1.sim.csv"
     kept = path.read_bytes()
     try:
@@ -306,7 +302,7 @@ def test_a_simulated_run_on_disk_is_checked_before_it_is_shown(box_job, tmp_path
         fields[SIM_NAMES.index("state")] = "dreaming"
         lines[100] = ",".join(fields)
         path.write_text("\n".join(lines) + "\n")
-        result = run("view", box_job, "-o", tmp_path / "page.html", "-q")
+        result = invoke("view", box_job, "-o", tmp_path / "page.html", "-q")
         assert result.exit_code == 1
         assert "robot1.sim.csv: line 101: state 'dreaming' is none of tracking, lost" in result.output
         assert not (tmp_path / "page.html").exists()
@@ -326,11 +322,48 @@ def test_bad_settings_are_refused_in_one_line(box_job, args, message):
     assert len(lines) == 1 and message in lines[0], result.output
 
 
+def test_a_model_that_is_not_one_is_refused(box_job, tmp_path):
+    before = {p.name: p.read_bytes() for p in box_job.iterdir()}
+    missing = invoke("simulate", box_job, "-q", "--model", tmp_path / "none.npz")
+    assert missing.exit_code == 1 and missing.output.strip() == f"mslice: error: {tmp_path / 'none.npz'}: no such file"
+    walls = invoke("simulate", box_job, "-q", "--model", box_job / "walls.json")
+    assert walls.exit_code == 1 and "not an mslice LBVS model" in walls.output
+    assert len(walls.output.strip().splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in box_job.iterdir()} == before
+
+
+def test_a_damaged_simulation_entry_is_refused_before_anything_is_drawn(box_job, tmp_path):
+    assert invoke("simulate", box_job, "-q").exit_code == 0
+    path = box_job / "job.json"
+    kept = path.read_bytes()
+    try:
+        job = json.loads(kept)
+        job["simulation"]["runs"] = job["simulation"]["runs"] * 2
+        path.write_text(json.dumps(job))
+        result = invoke("view", box_job, "-o", tmp_path / "page.html", "-q")
+        assert result.exit_code == 1 and not (tmp_path / "page.html").exists()
+        assert result.output.strip() == f"mslice: error: {path}: simulation.runs lists 2 runs for 1 robots"
+    finally:
+        path.write_bytes(kept)
+
+
+def test_fewer_pattern_colours_than_robots_are_refused_before_planning(tmp_path):
+    mesh = write_mesh(tmp_path / "b.stl", extrude(box(-300, -75, 300, 75), 0.4))
+    job = tmp_path / "b.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    before = sorted(p.name for p in job.iterdir())
+    result = invoke("split", job, "-q", "--robots", "2", "--set", "projector.pattern_colours=[[255, 0, 0]]")
+    assert result.exit_code == 1
+    assert result.output.strip() == ("mslice: error: [projector] pattern_colours gives 1 colour(s) for 2 robots: give "
+                                     "one per robot, or none")
+    assert sorted(p.name for p in job.iterdir()) == before
+
+
 def test_a_job_without_a_plan_is_refused(tmp_path):
     mesh = write_mesh(tmp_path / "b.stl", extrude(box(0, 0, 40, 40), 0.4))
     job = tmp_path / "b.job"
-    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
-    result = run("simulate", job, "-q")
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    result = invoke("simulate", job, "-q")
     assert result.exit_code == 1 and "holds no plan yet" in result.output
     assert not (job / "sim.json").exists()
 

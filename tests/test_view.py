@@ -8,19 +8,13 @@ import shutil
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from shapely.geometry import box
 
-from mslice.cli import main
 from mslice.io.readback import read_plan
 from mslice.view import kept_rows, motion_runs, replay
 from mslice.view.replay import binned_least
 
-from conftest import FAST, extrude, probe_page, write_mesh
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from conftest import FAST, extrude, invoke, probe_page, write_mesh
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +23,8 @@ def two_robot_job(tmp_path_factory):
     base = tmp_path_factory.mktemp("view")
     mesh = write_mesh(base / "block.stl", extrude(box(-350, -200, 350, 200), 1.2))
     job = base / "block.job"
-    assert run("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
-    result = run("split", job, "--robots", "2", "-q", "--no-previews", *FAST)
+    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
+    result = invoke("split", job, "--robots", "2", "-q", "--no-previews", *FAST)
     assert result.exit_code == 0, result.output
     return job
 
@@ -69,7 +63,7 @@ def test_the_gaps_keep_the_least_between_samples():
 
 def test_view_writes_one_self_contained_page(two_robot_job, tmp_path):
     page = tmp_path / "replay.html"
-    result = run("view", two_robot_job, "-o", page, "-q")
+    result = invoke("view", two_robot_job, "-o", page, "-q")
     assert result.exit_code == 0, result.output
     text = page.read_text()
     # No network: nothing loaded from elsewhere.
@@ -81,17 +75,17 @@ def test_view_writes_one_self_contained_page(two_robot_job, tmp_path):
     assert len(data["waits"]) == job["plan"]["waits"]["count"] and data["check"]["ok"]
     # Same plan, same page.
     again = tmp_path / "again.html"
-    assert run("view", two_robot_job, "-o", again, "-q").exit_code == 0
+    assert invoke("view", two_robot_job, "-o", again, "-q").exit_code == 0
     assert again.read_bytes() == page.read_bytes()
-    assert run("view", tmp_path / "missing.job", "-q").exit_code == 1
+    assert invoke("view", tmp_path / "missing.job", "-q").exit_code == 1
 
 
 def test_view_of_a_job_without_a_plan_is_refused_in_one_line_and_writes_nothing(tmp_path):
     mesh = write_mesh(tmp_path / "small.stl", extrude(box(-30, -20, 30, 20), 0.8))
     job = tmp_path / "small.job"
-    assert run("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
+    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews").exit_code == 0
     before = sorted(p.name for p in job.iterdir())
-    result = run("view", job, "-q")
+    result = invoke("view", job, "-q")
     assert result.exit_code == 1
     assert result.stderr.strip().splitlines() == [f"mslice: error: {job}: holds no plan yet; make one with mslice split"]
     assert sorted(p.name for p in job.iterdir()) == before
@@ -99,7 +93,7 @@ def test_view_of_a_job_without_a_plan_is_refused_in_one_line_and_writes_nothing(
 
 def test_the_page_draws_the_robots_where_the_schedules_put_them(two_robot_job, tmp_path):
     page = tmp_path / "replay.html"
-    assert run("view", two_robot_job, "-o", page, "-q").exit_code == 0
+    assert invoke("view", two_robot_job, "-o", page, "-q").exit_code == 0
     stored = read_plan(two_robot_job, tracks=False)
     makespan = max(t.t[-1] for t in stored.trajectories)
     times = [0.0, 37.3, 0.31 * makespan, 0.77 * makespan, makespan]
@@ -131,7 +125,7 @@ def test_view_with_the_checker_places_its_findings(two_robot_job, tmp_path):
     lines[row] = ",".join(fields)
     path.write_text("\n".join(lines) + "\n")
     page = tmp_path / "replay.html"
-    result = run("view", tampered, "-o", page, "-q", "--check")
+    result = invoke("view", tampered, "-o", page, "-q", "--check")
     assert result.exit_code == 0, result.output
     text = page.read_text()
     data = json.loads(re.search(r'<script id="data" type="application/json">(.*?)</script>', text, re.S).group(1))

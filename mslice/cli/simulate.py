@@ -38,7 +38,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     from ..io.sim import sim_job_files
     from ..pool import cores
     from ..profile import profile_from_dict
-    from ..projector import robot_colour
+    from ..projector import robot_colours
     from ..sim import simulate_plan
 
     progress = Progress(quiet)
@@ -58,13 +58,13 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
                               f"{list(profile.camera.resolution)} px")
         interaction = learned.matrices
     count = len(stored.trajectories)
-    colours = [robot_colour(r, count, profile.projector.pattern_colours) for r in range(1, count + 1)]
+    colours = robot_colours(count, profile.projector.pattern_colours)
     sim = simulate_plan(stored.trajectories, stored.tracks, stored.walls, stored.job["plan"].get("junctions", []),
                         profile, mode=mode, seed=seed, interaction=interaction, jobs=jobs or cores(), progress=progress)
     progress("writing files", 0, 1)
-    world = {name: profile.as_dict()[name] for name in ("sim", "camera")}
-    world["projector"] = {key.partition(".")[2]: profile.as_dict()["projector"][key.partition(".")[2]]
-                          for key in WORLD_KEYS}
+    resolved = profile.as_dict()
+    world = {name: resolved[name] for name in ("sim", "camera")}
+    world["projector"] = {key.partition(".")[2]: resolved["projector"][key.partition(".")[2]] for key in WORLD_KEYS}
     earlier = stored.job.get("simulation", {})
     files = sim_job_files(stored.job, sim, stored.trajectories, stored.walls, world,
                           model.name if model else None, colours)

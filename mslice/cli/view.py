@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 
 from . import Progress, reports_errors
-from ..errors import MsliceError
 
 
 @click.command("view")
@@ -25,11 +24,11 @@ def view_command(jobdir, output, run_check, quiet):
     """
     from ..check.checker import check_plan
     from ..io.files import write_file
-    from ..io.readback import load_json, read_plan
-    from ..io.sim import read_sim_run
+    from ..io.readback import read_plan
+    from ..io.sim import read_simulation
     from ..pool import cores
     from ..io.view import view_data, view_page
-    from ..projector import pattern_params, robot_colour
+    from ..projector import pattern_params, robot_colours
     from ..view import replay, simulated_replay
 
     progress = Progress(quiet)
@@ -51,21 +50,10 @@ def view_command(jobdir, output, run_check, quiet):
     simulated, summary = (), None
     if "simulation" in stored.job:
         progress("reading the simulation", 0, 1)
-        simulation = stored.job["simulation"]
-        if len(simulation["runs"]) != count:
-            raise MsliceError(f"{jobdir / 'job.json'}: simulation.runs lists {len(simulation['runs'])} runs for "
-                              f"{count} robots; run mslice simulate again")
-        simulated = [simulated_replay(read_sim_run(jobdir / name, stored.profile.sim.motor_rate))
-                     for name in simulation["runs"]]
-        path = jobdir / simulation["report"]
-        document = load_json(path, "simulation report", f"{path}: no such file; run mslice simulate again")
-        deviation = document.get("nozzle_deviation") if isinstance(document, dict) else None
-        if not isinstance(deviation, dict) or not all(isinstance(deviation.get(k), (int, float))
-                                                      for k in ("median", "p95", "max")):
-            raise MsliceError(f"{path}: nozzle_deviation must give median, p95 and max; run mslice simulate again")
-        summary = {"mode": simulation["mode"], "nozzle_deviation": deviation}
+        runs, summary = read_simulation(jobdir, stored.job, stored.profile.sim.motor_rate)
+        simulated = [simulated_replay(run) for run in runs]
     data = view_data(shown, f"{stored.job['source']['file']}: {count} robot(s), {shown.makespan / 3600:.2f} h",
-                     [robot_colour(r, count, stored.profile.projector.pattern_colours) for r in range(1, count + 1)],
+                     robot_colours(count, stored.profile.projector.pattern_colours),
                      plan["waits"]["list"], plan["junctions"], check, simulated, summary)
     target = output or jobdir / "view.html"
     progress("writing the page", 0, 1)

@@ -30,7 +30,7 @@ from ..plan.patterns import Patterns
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
-from ..projector.pattern import robot_colour
+from ..projector.pattern import robot_colours
 from ..projector.video import contact_sheet, video_writer
 from ..slicing.job import SliceJob
 from ..slicing.walls import LayerWalls
@@ -110,11 +110,12 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
     files = {name: data for name, data in slice_files.items() if name != "job.json"}
     index = _preview_index(walls, preview_layer)
     title = job["source"]["file"]
-    robots = [_robot_files(files, robot, len(plan.robots), walls[index] if previews else None, profile, title)
-              for robot in plan.robots]
+    colours = robot_colours(len(plan.robots), profile.projector.pattern_colours)
+    robots = [_robot_files(files, robot, colour, walls[index] if previews else None, profile, title)
+              for robot, colour in zip(plan.robots, colours)]
     fleet = fleet_summary(plan)
     if previews:
-        _fleet_previews(files, plan, walls[index], title, profile.projector.pattern_colours)
+        _fleet_previews(files, plan, walls[index], title, colours)
     fleet["previews"] = sorted(name for name in ("fleet_layer.png", "fleet_timeline.png", "separation.png") if name in files)
     updated = dict(job)
     updated.pop("simulation", None)
@@ -134,12 +135,12 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
     return files
 
 
-def _robot_files(files: dict, robot: RobotPlan, robots: int, lw: LayerWalls | None, profile: Profile, title: str) -> dict:
+def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, profile: Profile, title: str) -> dict:
     """Add one robot's schedule, pattern track, G-code and (given the layer ``lw`` to draw) previews to ``files``;
     its entry in job.json."""
     name = f"robot{robot.robot}"
     entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
-             "pattern": f"{name}.pattern.csv", "pattern_colour": list(robot_colour(robot.robot, robots, profile.projector.pattern_colours)),
+             "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
     files[entry["schedule"]] = schedule_csv(robot.trajectory)
     files[entry["pattern"]] = track_csv(robot.track)
@@ -151,10 +152,9 @@ def _robot_files(files: dict, robot: RobotPlan, robots: int, lw: LayerWalls | No
     return entry
 
 
-def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, chosen) -> None:
+def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, colours) -> None:
     """Add the layer by robot, the timeline and (several robots) the separation pictures to ``files``."""
     trajectories = [r.trajectory for r in plan.robots]
-    colours = [robot_colour(r.robot, len(plan.robots), chosen) for r in plan.robots]
     files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, lw, plan.partition.junctions, colours, title)
     files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
     if len(plan.robots) > 1:

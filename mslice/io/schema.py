@@ -138,6 +138,8 @@ def validate_job(data: Any, path: Path) -> None:
         for name in ("runs", "pictures"):
             for entry in simulation[name].items():
                 entry.file(files)
+        if "robots" in data and len(simulation["runs"].value) != len(data["robots"]):
+            simulation["runs"].refuse(f"lists {len(simulation['runs'].value)} runs for {len(data['robots'])} robots")
 
 
 def _validate_plan(job: _Field, files: set[str], layer_count: int) -> None:

@@ -15,7 +15,9 @@ from ..sim.metrics import planned_base
 from ..sim.run import SimRun
 from ..sim.simulate import Simulation
 from ..slicing.walls import LayerWalls
+from ..errors import MsliceError
 from .files import Content, dumps_json
+from .readback import load_json
 from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
 from .preview import _draw_outline, _figure, _floor_axes, _hex, png
 
@@ -59,25 +61,27 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
     state, ``extruding`` 0 or 1, ``layer`` from -1 up, rows on the motor clock. The columns by name, ``state`` as
     its code; ``deviation`` NaN where empty."""
     rows = csv_rows(path, SIM_NAMES, "simulated run")
-    where = SIM_NAMES.index("deviation")
-    numeric = [k for k in range(len(SIM_NAMES)) if SIM_NAMES[k] not in ("deviation", "state")]
+    numeric = [k for k, name in enumerate(SIM_NAMES) if name not in ("deviation", "state")]
+    names = [SIM_NAMES[k] for k in numeric]
     try:
         numbers = np.loadtxt(rows, delimiter=",", usecols=numeric, comments=None, ndmin=2)
     except ValueError:
-        csv_numbers(path, [",".join(r.split(",")[k] for k in numeric) for r in rows], [SIM_NAMES[k] for k in numeric],
-                    len(numeric))
+        csv_numbers(path, [",".join(r.split(",")[k] for k in numeric) for r in rows], names, len(numeric))
         raise
-    names = [SIM_NAMES[k] for k in numeric]
     csv_finite(path, numbers, names)
     columns = {name: numbers[:, k] for k, name in enumerate(names)}
-    fields = [row.split(",") for row in rows]
-    text = [f[where] for f in fields]
-    first_bad(path, np.array([not _number(v) for v in text]), lambda i: f"deviation is '{text[i]}', not a number")
-    columns["deviation"] = np.array([float(v) if v else np.nan for v in text])
-    states = [f[where + 3] for f in fields]
-    first_bad(path, np.array([s not in STATES for s in states]), lambda i: f"state '{states[i]}' is none of "
-              f"{', '.join(STATES)}")
-    columns["state"] = np.array([STATES.index(s) for s in states], dtype=np.int8)
+    words = np.loadtxt(rows, delimiter=",", usecols=[SIM_NAMES.index("deviation"), SIM_NAMES.index("state")],
+                       dtype=str, comments=None, ndmin=2)
+    try:
+        columns["deviation"] = np.where(words[:, 0] == "", "nan", words[:, 0]).astype(np.float64)
+    except ValueError:
+        columns["deviation"] = np.array([float(v) if _number(v) else np.inf for v in words[:, 0]])
+    first_bad(path, np.isinf(columns["deviation"]) | (np.isnan(columns["deviation"]) & (words[:, 0] != "")),
+              lambda i: f"deviation is '{words[i, 0]}', not a number")
+    labels, codes = np.unique(words[:, 1], return_inverse=True)
+    first_bad(path, ~np.isin(labels[codes.reshape(-1)], STATES),
+              lambda i: f"state '{words[i, 1]}' is none of {', '.join(STATES)}")
+    columns["state"] = np.array([STATES.index(label) for label in labels], dtype=np.int8)[codes.reshape(-1)]
     for name in ("dots", "in_view"):
         first_bad(path, (columns[name] != np.round(columns[name])) | (columns[name] < 0),
                   lambda i: f"{name} is {columns[name][i]:g}, not a whole number from 0 up")
@@ -95,12 +99,25 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
 
 
 def _number(text: str) -> bool:
-    if not text:
-        return True
+    """Whether a deviation as written is a finite number."""
     try:
         return math.isfinite(float(text))
     except ValueError:
         return False
+
+
+def read_simulation(jobdir: Path, job: dict, motor_rate: float) -> tuple[list[dict[str, np.ndarray]], dict]:
+    """The simulation of a job (job.json's ``simulation``, already checked): every robot's run as
+    :func:`read_sim_run` gives it, and the summary the replay shows (mode, the nozzle's deviation)."""
+    simulation = job["simulation"]
+    runs = [read_sim_run(jobdir / name, motor_rate) for name in simulation["runs"]]
+    path = jobdir / simulation["report"]
+    document = load_json(path, "simulation report", f"{path}: no such file; run mslice simulate again")
+    deviation = document.get("nozzle_deviation") if isinstance(document, dict) else None
+    if not isinstance(deviation, dict) or not all(isinstance(deviation.get(k), (int, float)) and not
+                                                  isinstance(deviation.get(k), bool) for k in ("median", "p95", "max")):
+        raise MsliceError(f"{path}: nozzle_deviation must give median, p95 and max in mm; run mslice simulate again")
+    return runs, {"mode": simulation["mode"], "nozzle_deviation": deviation}
 
 
 def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],

@@ -30,7 +30,7 @@ from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_moves
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
-from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track
+from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
 from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
@@ -114,6 +114,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     a single-robot time planned before, with its :func:`single_robot_key`, reused if the key still holds.
     """
     report = progress or quiet
+    robot_colours(robots, profile.projector.pattern_colours)  # refused now, not after the plan is made
     setup = _setup(walls, bead_width, profile, robots, homes)
     split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report)
     plans = []

@@ -15,7 +15,7 @@ from ..check.checker import check_plan
 from ..check.report import CheckParams, CheckReport
 from ..motion.timing import Trajectory
 from ..profile import Profile
-from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colour
+from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
 from ..slicing.walls import LayerWalls
 
 
@@ -43,5 +43,6 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], wal
     rate = pattern.frame_rate
     tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
-    colours = tuple(robot_colour(robot, len(robots), profile.projector.pattern_colours) for robot in robots)
+    every = robot_colours(max(robots), profile.projector.pattern_colours)
+    colours = tuple(every[robot - 1] for robot in robots)
     return Patterns(pattern, tracks, colours, rate, report)

@@ -4,9 +4,9 @@ calibration pattern, and the video the projector plays."""
 from .calibration import CalibrationPattern, calibration_pattern, render_dots
 from .homography import Homography, fit_homography, homography_for
 from .pattern import (PatternParams, Track, base_pose_at, dot_layout, dots_on_floor, pattern_params, pattern_pose,
-                      pattern_track, robot_colour)
+                      pattern_track, robot_colours)
 from .video import contact_sheet, video_writer, write_video
 
 __all__ = ["CalibrationPattern", "calibration_pattern", "render_dots", "Homography", "fit_homography",
            "homography_for", "PatternParams", "Track", "base_pose_at", "dot_layout", "dots_on_floor", "pattern_params",
-           "pattern_pose", "pattern_track", "robot_colour", "contact_sheet", "video_writer", "write_video"]
+           "pattern_pose", "pattern_track", "robot_colours", "contact_sheet", "video_writer", "write_video"]

@@ -37,14 +37,18 @@ def dot_layout(count: int, spacing: float) -> np.ndarray:
     return spacing * np.array(steps[:count], dtype=np.float64)
 
 
-def robot_colour(robot: int, robots: int, chosen: Sequence[Sequence[int]] = ()) -> tuple[int, int, int]:
-    """Robot ``robot``'s pattern colour (8-bit RGB): the ``chosen`` one (``projector.pattern_colours``) if any, else a
-    saturated colour with the robots' hues spread evenly round the wheel."""
+def robot_colours(robots: int, chosen: Sequence[Sequence[int]] = ()) -> list[tuple[int, int, int]]:
+    """The pattern colours (8-bit RGB) of robots 1 to ``robots``: the ``chosen`` ones (``projector.pattern_colours``)
+    if any, else saturated colours with their hues spread evenly round the wheel."""
     if chosen:
         if len(chosen) < robots:
             raise MsliceError(f"[projector] pattern_colours gives {len(chosen)} colour(s) for {robots} robots: give one "
                               "per robot, or none")
-        return tuple(int(c) for c in chosen[robot - 1])
+        return [tuple(int(c) for c in colour) for colour in chosen[:robots]]
+    return [_spread_colour(robot, robots) for robot in range(1, robots + 1)]
+
+
+def _spread_colour(robot: int, robots: int) -> tuple[int, int, int]:
     hue = ((robot - 1) / max(robots, 2)) % 1.0
     r, g, b = colorsys.hsv_to_rgb(hue, 1.0, 1.0)
     return round(255 * r), round(255 * g), round(255 * b)

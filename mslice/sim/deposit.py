@@ -99,7 +99,11 @@ def lay_beads(robot: int, t: np.ndarray, x: np.ndarray, y: np.ndarray, feed: np.
     span = high - low
     with np.errstate(divide="ignore", invalid="ignore"):
         area = np.where(span > 0, (np.interp(high, along, fed) - np.interp(low, along, fed)) / span, np.inf)
-    height = np.array([heights.get(int(k), 0.0) for k in layer[index]]) if len(index) else np.zeros(0)
+    # Each layer's height by index; a layer the walls do not hold takes the table's last entry, 0.
+    table = np.zeros(max(heights, default=-1) + 2)
+    table[list(heights)] = list(heights.values())
+    known = layer[index]
+    height = table[np.where(known < len(table) - 1, known, len(table) - 1)]
     width = np.minimum(np.nan_to_num(bead_width_for(area, np.maximum(height, 1e-9)), nan=0.0, posinf=np.inf),
                        WIDEST_BEAD * bead_width)
     return Beads(start, end, width, layer[index].astype(np.int64), np.full(len(index), robot, dtype=np.int64))

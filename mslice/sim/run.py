@@ -20,7 +20,7 @@ from ..camera.model import camera_for, dots_in_view
 from ..motion.timing import Trajectory
 from ..profile import Profile
 from ..progress import Progress, quiet
-from ..projector.pattern import Track, pattern_params, robot_colour
+from ..projector.pattern import Track, pattern_params, robot_colours
 from ..robot.kinematics import kinematics_for
 from .control import Controller, Interaction, Tracker, control_settings, flow_table
 from .world import Projected, View, Wheels, drive, passes_filter, projected, wheels_for
@@ -85,7 +85,7 @@ def _robot(robot: int, tracks: list[Track], profile: Profile, interaction: Inter
            mode: str | None) -> _Robot:
     pattern = pattern_params(profile)
     count = len(tracks)
-    colours = [robot_colour(r, count, profile.projector.pattern_colours) for r in range(1, count + 1)]
+    colours = robot_colours(count, profile.projector.pattern_colours)
     others = [tracks[k] for k in range(count) if k != robot - 1
               and passes_filter(colours[robot - 1], colours[k], profile.sim.hue_window)]
     camera = camera_for(profile.camera)
