@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -15,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
+from hypothesis import given, settings, strategies as st
 
 from conftest import EXAMPLES, FAST, PROGRESS, invoke
+from mslice.io.csvtext import csv_text, fixed, labelled
+
 
 def contents(folder: Path) -> dict[str, bytes]:
     """Every file below ``folder`` (hidden ones too), by relative name, with its bytes."""
@@ -368,3 +371,21 @@ def test_rows_of_a_checked_schedule_all_stand_on_the_tick(tiny_plan):
     assert np.allclose(rows[:-1], np.arange(len(rows) - 1) * 0.1, atol=1e-6)
     assert 0 < rows[-1] - rows[-2] <= 0.1 + 1e-6
     assert json.loads((tiny_plan / "job.json").read_text())["robots"][0]["samples"] == len(rows)
+
+
+@given(st.lists(st.floats(min_value=-1e7, max_value=1e7) | st.just(math.nan), min_size=1, max_size=60),
+       st.integers(min_value=0, max_value=7))
+@settings(max_examples=300, deadline=None)
+def test_numpy_formatted_cells_are_pythons_bytes(values, digits):
+    """The vectorised CSV cells are exactly what %-formatting of the rounded values writes (NaN empty)."""
+    values = np.array(values + [0.5, -0.5, 1e-9, -1e-9, 2.5e-7, -0.0, 9.9999999], dtype=float)
+    want = [b"" if v != v else (b"%d" % v if digits == 0 else b"%.*f" % (digits, v))
+            for v in (np.round(values, digits) + 0.0).tolist()]
+    got = csv_text([fixed(values, digits)]).split(b"\n")[:-1]
+    assert got == want
+
+
+def test_huge_values_are_formatted_by_python_the_same():
+    values = np.array([3.0e9, -1.25e11, 7.0])
+    assert csv_text([fixed(values, 7), labelled(np.array([1, 0, 1]), ["print", "travel"])]) == \
+        b"3000000000.0000000,travel\n-125000000000.0000000,print\n7.0000000,travel\n"

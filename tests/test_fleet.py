@@ -420,3 +420,23 @@ def test_a_second_split_reuses_the_single_robot_time(tmp_path, monkeypatch):
     # Another home for robot 1 is another single-robot plan.
     result = invoke("split", job, "-q", "--no-previews", "--robots", "2", "--homes", "-700,-400,180;700,450,0")
     assert result.exit_code == 70 and "planned again" in result.output
+
+
+def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
+    """Layers of a box repeat their moves but for the height: each shape is planned once, and two workers give
+    the profiles one gives, to the bit."""
+    from mslice.motion import profile_key, time_all
+
+    _, plan = shared_box
+    moves = [r.timed.moves for r in plan.robots]
+    limits = Limits.from_profile(FAST)
+    known: dict = {}
+    alone = time_all(moves, limits, 1, known)
+    shapes = {profile_key(m) for robot in moves for m in robot}
+    assert len(known) == len(shapes) < 0.6 * sum(map(len, moves))
+    for timed, robot in zip(alone, plan.robots):
+        assert timed.duration == pytest.approx(time_moves(robot.timed.moves, limits).duration, abs=1e-9)
+    shared = time_all(moves, limits, 2)
+    for one, two in zip(alone, shared):
+        assert np.array_equal(one.starts, two.starts)
+        assert all(np.array_equal(p.jerk, q.jerk) and p.duration == q.duration for p, q in zip(one.profiles, two.profiles))

@@ -30,6 +30,13 @@ class Material:
     top: np.ndarray
     tree: shapely.STRtree
     segments: dict
+    footprint: shapely.STRtree
+    footprint_slack: float
+
+
+FOOTPRINT_CELL = 0.25
+"""mm. Grid of the material's footprint: every printed point snapped to the centre of its cell, so that walls
+stacked layer on layer count once where only the distance in plan matters."""
 
 
 PIECE = 100
@@ -39,11 +46,16 @@ PIECE = 100
 def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     """Everything the robots extrude, as pieces of nozzle path with when they were printed and how high."""
     pieces, first, last, top, segments = [], [], [], [], {}
+    cells, step = [], 0.0
     for traj in trajectories:
         extruding = traj.extruding.astype(bool)
         both = np.flatnonzero(extruding[1:] & extruding[:-1])
         if len(both) == 0:
             continue
+        ends = np.zeros(len(traj.t), dtype=bool)
+        ends[both] = ends[both + 1] = True
+        cells.append(np.unique(_cell_keys(traj.nozzle_x[ends], traj.nozzle_y[ends])))
+        step = max(step, float(np.hypot(np.diff(traj.nozzle_x)[both], np.diff(traj.nozzle_y)[both]).max()))
         # Runs of consecutive printed intervals, cut into pieces of at most PIECE intervals.
         breaks = np.flatnonzero(np.diff(both) != 1) + 1
         for run in np.split(both, breaks):
@@ -57,7 +69,20 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
                 last.append(traj.t[rows[-1]])
                 top.append(float(traj.z[rows].max()))
     pieces_arr = np.array(pieces, dtype=object)
-    return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments)
+    keys = np.unique(np.concatenate(cells)) if cells else np.zeros(0, dtype=np.int64)
+    centres = (np.column_stack([keys >> 32, (keys & 0xFFFFFFFF) - 2**31]) + 0.5) * FOOTPRINT_CELL
+    # A printed point lies within half a cell's diagonal of its centre, and a segment's every point within half its
+    # length of an end.
+    slack = FOOTPRINT_CELL / math.sqrt(2.0) + 0.5 * step
+    return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments,
+                    shapely.STRtree(shapely.points(centres)), slack)
+
+
+def _cell_keys(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """One int64 per footprint cell: its column in the high half, its row (offset to be positive) in the low."""
+    column = np.floor(x / FOOTPRINT_CELL).astype(np.int64)
+    row = np.floor(y / FOOTPRINT_CELL).astype(np.int64) + 2**31
+    return (column << 32) + row
 
 
 def near_material(material: Material, x, y, t, distance):
@@ -101,8 +126,9 @@ STRIDE = 16
 
 
 def maybe_within(material: Material, x, y, distance) -> np.ndarray:
-    """Samples that may come within ``distance`` of material at some time: all but the windows of STRIDE samples
-    whose first lies farther than that, plus how far the window spreads, from everything ever printed."""
+    """Samples that may come within ``distance`` of material at some time, from the footprint of everything ever
+    printed: first windows of STRIDE samples (their first sample's distance, less how far the window spreads), then
+    the samples of the windows that may."""
     n = len(x)
     if len(material.pieces) == 0 or n == 0:
         return np.zeros(n, dtype=bool)
@@ -111,13 +137,21 @@ def maybe_within(material: Material, x, y, distance) -> np.ndarray:
     wx = np.concatenate([x, np.full(pad, x[-1])]).reshape(windows, STRIDE)
     wy = np.concatenate([y, np.full(pad, y[-1])]).reshape(windows, STRIDE)
     spread = np.hypot(wx - wx[:, :1], wy - wy[:, :1]).max(axis=1)
-    reach = distance + spread
-    points = shapely.points(wx[:, 0], wy[:, 0])
-    window, piece = material.tree.query(points, predicate="dwithin", distance=float(reach.max()))
-    near = np.zeros(windows, dtype=bool)
-    gap = shapely.distance(points[window], material.pieces[piece])
-    near[window[gap <= reach[window]]] = True
-    return np.repeat(near, STRIDE)[:n]
+    near = _footprint_gap(material, wx[:, 0], wy[:, 0]) <= distance + spread
+    rows = np.flatnonzero(np.repeat(near, STRIDE)[:n])
+    within = np.zeros(n, dtype=bool)
+    within[rows[_footprint_gap(material, x[rows], y[rows]) <= distance]] = True
+    return within
+
+
+def _footprint_gap(material: Material, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """At most the distance from each point to the nearest material ever printed (a lower bound, by the slack)."""
+    if len(x) == 0:
+        return np.zeros(0)
+    (point, _), gap = material.footprint.query_nearest(shapely.points(x, y), return_distance=True, all_matches=False)
+    nearest = np.full(len(x), math.inf)
+    nearest[point] = gap
+    return nearest - material.footprint_slack
 
 
 def check_through(out: Collector, robot: int, traj: Trajectory, material: Material, params: CheckParams) -> None:
@@ -153,5 +187,6 @@ def _subset(material: Material, pieces: np.ndarray) -> Material:
     """The material of the given pieces only."""
     geometry = material.pieces[pieces]
     return Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
-                     shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)})
+                     shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)},
+                     material.footprint, material.footprint_slack)
 

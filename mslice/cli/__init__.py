@@ -19,6 +19,11 @@ import tomllib
 import warnings
 from pathlib import Path
 
+# mslice spreads its work over processes itself (--jobs); BLAS threads in each of them would only contend for the
+# same cores (the checker on two workers ran 1.7 times slower with them). Set before numpy is first imported.
+for _threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_threads, "1")
+
 import click
 
 from .. import __version__

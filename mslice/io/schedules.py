@@ -13,6 +13,7 @@ from ..errors import MsliceError
 from ..motion.moves import MoveKind
 from ..motion.timing import Trajectory
 from ..projector.pattern import Track
+from .csvtext import csv_writer, fixed, labelled
 from .files import input_bytes
 
 LABELS = [kind.label for kind in MoveKind]
@@ -42,28 +43,19 @@ def quantize(traj: Trajectory) -> Trajectory:
     return traj
 
 
-def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
-    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock.
-
-    Returned as a writer that formats the rows in blocks, so that a schedule
-    of millions of rows never sits in memory as text.
-    """
-    names = [name for name, _ in SCHEDULE_COLUMNS] + ["extruding", "layer", "motion"]
-    fmt = ",".join(f"%.{digits}f" for _, digits in SCHEDULE_COLUMNS) + ",%d,%d,%s"
-
-    def write(out: BinaryIO, block: int = 65536) -> None:
-        out.write((",".join(names) + "\n").encode("ascii"))
-        for start in range(0, len(traj.t), block):
-            rows = slice(start, start + block)
-            columns = [(np.round(getattr(traj, name)[rows], digits) + 0.0).tolist() for name, digits in SCHEDULE_COLUMNS]
-            columns += [traj.extruding[rows].tolist(), traj.layer[rows].tolist(), [LABELS[m] for m in traj.motion[rows].tolist()]]
-            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
-
-    return write
-
-
 SCHEDULE_NAMES = tuple(name for name, _ in SCHEDULE_COLUMNS) + ("extruding", "layer", "motion")
 """The schedule's columns in order, as its header row names them."""
+
+
+def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
+    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock, formatted in blocks."""
+
+    def cells(rows: slice) -> list[np.ndarray]:
+        return [fixed(getattr(traj, name)[rows], digits) for name, digits in SCHEDULE_COLUMNS] + \
+            [fixed(traj.extruding[rows], 0), fixed(traj.layer[rows], 0), labelled(traj.motion[rows], LABELS)]
+
+    return csv_writer(SCHEDULE_NAMES, len(traj.t), cells)
+
 
 TICK_SLACK = 1e-6
 """s. How far a row's time may be from its tick: times are written to 1e-6 s."""
@@ -170,17 +162,8 @@ TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u",
 
 def track_csv(track: Track) -> Callable[[BinaryIO], None]:
     """``robotN.pattern.csv``: a header row, then one row per projector frame."""
-    fmt = ",".join("%d" if digits == 0 else f"%.{digits}f" for _, digits in TRACK_COLUMNS)
-
-    def write(out: BinaryIO, block: int = 65536) -> None:
-        out.write((",".join(name for name, _ in TRACK_COLUMNS) + "\n").encode("ascii"))
-        for start in range(0, len(track.t), block):
-            rows = slice(start, start + block)
-            columns = [(np.round(getattr(track, name)[rows], digits) + 0.0).tolist() if digits else
-                       getattr(track, name)[rows].tolist() for name, digits in TRACK_COLUMNS]
-            out.write(("\n".join(fmt % row for row in zip(*columns)) + "\n").encode("ascii"))
-
-    return write
+    return csv_writer([name for name, _ in TRACK_COLUMNS], len(track.t),
+                      lambda rows: [fixed(getattr(track, name)[rows], digits) for name, digits in TRACK_COLUMNS])
 
 
 def read_track(path: Path, frame_rate: float) -> Track:

@@ -16,6 +16,7 @@ from ..sim.run import SimRun
 from ..sim.simulate import Simulation
 from ..slicing.walls import LayerWalls
 from ..errors import MsliceError
+from .csvtext import csv_writer, fixed, labelled
 from .files import Content, dumps_json
 from .readback import load_json
 from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
@@ -38,21 +39,14 @@ STATES = ("tracking", "lost")
 def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
     """``robotN.sim.csv``: a header, then a row per motor update; ``deviation`` empty where the schedule does not
     extrude. Formatted in blocks, never whole in memory."""
-    fmt = ",".join(f"%.{digits}f" for _, digits in SIM_COLUMNS) + ",%d,%d,%s,%d,%d"
 
-    def write(out: BinaryIO, block: int = 65536) -> None:
-        out.write((",".join(SIM_NAMES) + "\n").encode("ascii"))
-        for start in range(0, len(run.t), block):
-            rows = slice(start, start + block)
-            columns = [(np.round(deviation[rows] if name == "deviation" else getattr(run, name)[rows], digits)
-                        + 0.0).tolist() for name, digits in SIM_COLUMNS]
-            columns += [run.dots[rows].tolist(), run.in_view[rows].tolist(), [STATES[s] for s in run.state[rows].tolist()],
-                        run.extruding[rows].tolist(), run.layer[rows].tolist()]
-            # Only the deviation column is ever NaN (no extrusion there): it is written empty.
-            text = "\n".join(fmt % row for row in zip(*columns)).replace(",nan,", ",,")
-            out.write((text + "\n").encode("ascii"))
+    def cells(rows: slice) -> list[np.ndarray]:
+        return [fixed(deviation[rows] if name == "deviation" else getattr(run, name)[rows], digits)
+                for name, digits in SIM_COLUMNS] + \
+            [fixed(run.dots[rows], 0), fixed(run.in_view[rows], 0), labelled(run.state[rows], STATES),
+             fixed(run.extruding[rows], 0), fixed(run.layer[rows], 0)]
 
-    return write
+    return csv_writer(SIM_NAMES, len(run.t), cells)
 
 
 def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:

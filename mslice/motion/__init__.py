@@ -12,11 +12,12 @@ from .loops import EXIT_TURN, loop_moves, reach_and_print
 from .moves import (ArcAround, ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose, PrintArc, PrintLine, Wait, entry_pose,
                     pose_after, pose_at)
 from .path import Path, PrintSettingsForMotion, whole
-from .timing import Limits, TimedMoves, Trajectory, plan_profile, rest_to_rest, sample, state_at, time_moves
+from .timing import (Limits, TimedMoves, Trajectory, plan_profile, profile_key, rest_to_rest, sample, state_at, time_all,
+                     time_moves)
 from .travel import free_path, park_moves, travel_moves
 
 __all__ = ["PassLayer", "edge_pass_moves", "pass_groups", "Footprint", "material_outline", "EXIT_TURN", "loop_moves",
            "reach_and_print", "ArcAround", "ArmTurn", "Drive", "Lift", "Move", "MoveKind", "Pivot", "Pose", "PrintArc",
            "PrintLine", "Wait", "entry_pose", "pose_after", "pose_at", "Path", "PrintSettingsForMotion", "whole",
-           "Limits", "TimedMoves", "Trajectory", "plan_profile", "rest_to_rest", "sample", "state_at", "time_moves",
+           "Limits", "TimedMoves", "Trajectory", "plan_profile", "profile_key", "rest_to_rest", "sample", "state_at", "time_all", "time_moves",
            "free_path", "park_moves", "travel_moves"]

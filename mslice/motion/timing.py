@@ -20,6 +20,8 @@ profile's ``robot.sample_rate``), plus the final instant.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -30,6 +32,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as Ru
 from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROFILE_CHECK_STEP, RATE_FLOOR, RATE_GRID,
                          SEGMENT_GRID, SLOWDOWN, SLOWDOWN_TRIES)
 from ..errors import MsliceError
+from ..pool import map_in_order
 from ..profile import Profile
 from .moves import Move, PrintLine, Wait
 
@@ -305,12 +308,57 @@ class TimedMoves:
         return float(self.starts[-1] + self.profiles[-1].duration) if self.moves else 0.0
 
 
-def time_moves(moves: Sequence[Move], limits: Limits) -> TimedMoves:
-    """Give each move its profile and start time, one after another."""
-    profiles = tuple(plan_profile(m, limits) for m in moves)
+def time_moves(moves: Sequence[Move], limits: Limits, known: dict | None = None) -> TimedMoves:
+    """Give each move its profile and start time, one after another. ``known``: profiles planned before with
+    these limits, by :func:`profile_key` (reused, and the new ones added)."""
+    known = {} if known is None else known
+    profiles = []
+    for move in moves:
+        key = profile_key(move)
+        if key not in known:
+            known[key] = plan_profile(move, limits)
+        profiles.append(known[key])
+    return _one_after_another(moves, profiles)
+
+
+def time_all(move_lists: Sequence[Sequence[Move]], limits: Limits, jobs: int = 1,
+             known: dict | None = None) -> list[TimedMoves]:
+    """:func:`time_moves` of every list, the profiles not ``known`` planned once each, on up to ``jobs``
+    processes (the same profiles whatever their number)."""
+    known = {} if known is None else known
+    new: dict[tuple, Move] = {}
+    for moves in move_lists:
+        for move in moves:
+            key = profile_key(move)
+            if key not in known:
+                new.setdefault(key, move)
+    todo = list(new.values())
+    chunks = [todo[k::max(jobs, 1)] for k in range(max(jobs, 1))]
+    planned = map_in_order(functools.partial(_plan_profiles, limits=limits), chunks, jobs)
+    for chunk, profiles in zip(chunks, planned):
+        known.update(zip(map(profile_key, chunk), profiles))
+    return [time_moves(moves, limits, known) for moves in move_lists]
+
+
+def _plan_profiles(moves: Sequence[Move], limits: Limits) -> list[Profile1D]:
+    return [plan_profile(move, limits) for move in moves]
+
+
+def profile_key(move: Move) -> tuple:
+    """What a move's profile depends on: its kind and every field but its layer and height (no rate depends on
+    them), and whether it is on the first layer (whose print speed has its own cap)."""
+    values = [type(move).__name__, move.layer == 0]
+    for f in dataclasses.fields(move):
+        if f.name not in ("layer", "z") and not f.name.startswith("_"):
+            value = getattr(move, f.name)
+            values.append(value.tobytes() if isinstance(value, np.ndarray) else value)
+    return tuple(values)
+
+
+def _one_after_another(moves: Sequence[Move], profiles: Sequence[Profile1D]) -> TimedMoves:
     durations = np.array([p.duration for p in profiles])
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]]) if len(durations) else np.zeros(0)
-    return TimedMoves(tuple(moves), starts, profiles)
+    return TimedMoves(tuple(moves), starts, tuple(profiles))
 
 
 def sample(timed: TimedMoves, dt: float, pressure_advance: float = 0.0) -> Trajectory:

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
+import numpy as np
 import shapely
 
 from ..check.checker import check_plan
@@ -27,7 +28,7 @@ from ..fleet.schedule import AddedWait, Schedule, schedule
 from ..fleet.separation import Shapes
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
-from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_moves
+from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
@@ -116,7 +117,9 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     report = progress or quiet
     robot_colours(robots, profile.projector.pattern_colours)  # refused now, not after the plan is made
     setup = _setup(walls, bead_width, profile, robots, homes)
-    split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report)
+    known: dict = {}  # every move's profile planned so far, by profile_key: tries and the single robot reuse them
+    split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report, jobs,
+                                                    known)
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
@@ -136,7 +139,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             single = known_single[1]
         else:
             report("planning one robot alone, for the speedup", 0, 1)
-            single = single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0])
+            single = single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0], jobs, known)
     return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how, key)
 
 
@@ -202,8 +205,8 @@ robots into a spot neither can leave: where robots in step find no way, they go 
 sidesteps."""
 
 
-def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: float,
-               report: Progress) -> tuple[Partition, Schedule, dict[int, float], list[str], str]:
+def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: float, report: Progress, jobs: int,
+               known: dict) -> tuple[Partition, Schedule, dict[int, float], list[str], str]:
     """The partition, the schedule, the wall edge passes leave out, the notes of what failed on the way, and how
     the schedule that worked was made.
 
@@ -211,7 +214,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     one robot an island; each share level goes through TRIES (one, for one
     robot). Raises :class:`MsliceError` listing every failure where none works.
     """
-    times = loop_times(setup.kin, setup.settings, setup.limits)
+    times = loop_times(setup.kin, setup.settings, setup.limits, known)
     starts = [setup.kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in setup.poses]
     plain = dataclasses.replace(setup.settings, drive_speed=math.inf, turn_speed=math.inf)
     notes: list[str] = []
@@ -230,8 +233,9 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
                 blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if attempt.rated else plain,
                                               setup.poses)
                 report("timing moves", 0, 1)
-                planned[attempt.rated] = (blocks, left_out, [[time_moves(b.moves, setup.limits) for b in robot_blocks]
-                                                             for robot_blocks in blocks])
+                timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
+                counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
+                planned[attempt.rated] = (blocks, left_out, [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
             blocks, left_out, timed = planned[attempt.rated]
             report("scheduling", 0, 1)
             try:

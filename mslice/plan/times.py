@@ -18,13 +18,15 @@ from ..motion.corners import sweep_left_out
 from ..motion.loops import loop_moves
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
-from ..motion.timing import Limits, TimedMoves, time_moves
+from ..motion.timing import Limits, TimedMoves, time_all, time_moves
 from ..robot.kinematics import DiffDriveArm
 from ..slicing.walls import LayerWalls, Loop
 
 
-def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits) -> TimeProfile:
-    """Time profiles of loops for the partition: planned and timed as one robot prints them whole.
+def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
+               known: dict | None = None) -> TimeProfile:
+    """Time profiles of loops for the partition: planned and timed as one robot prints them whole (``known``: the
+    moves' profiles planned before, see :func:`~mslice.motion.timing.time_moves`).
 
     Layers of a prism repeat the same loops, so profiles are kept by loop shape.
     """
@@ -34,7 +36,7 @@ def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limi
         key = (loop.layer == 0, loop.hole, loop.points.tobytes())
         if key not in cache:
             moves = loop_moves(loop, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
-            cache[key] = _along(loop, time_moves(moves, limits))
+            cache[key] = _along(loop, time_moves(moves, limits, known))
         return cache[key]
 
     return times
@@ -73,9 +75,10 @@ def single_robot_key(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: P
 
 
 def single_robot_time(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
-                      home: Pose) -> float:
-    """How long one robot alone would take: the reference for the speedup."""
+                      home: Pose, jobs: int = 1, known: dict | None = None) -> float:
+    """How long one robot alone would take: the reference for the speedup (its moves timed on up to ``jobs``
+    processes, reusing the profiles ``known``)."""
     alone = partition(walls, 1, lambda loop: (np.zeros(1), np.zeros(1)), None, [home.base])
     blocks = plan_moves(walls, alone.work, kin, settings, [home])[0][0]
-    return float(sum(time_moves(b.moves, limits).duration for b in blocks))
+    return float(sum(timed.duration for timed in time_all([b.moves for b in blocks], limits, jobs, known)))
 
