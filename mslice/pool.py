@@ -6,7 +6,7 @@ import multiprocessing
 import os
 import signal
 import warnings
-from typing import Callable, Sequence, TypeVar
+from typing import Callable, Iterator, Sequence, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -30,13 +30,21 @@ def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[
     """``work`` applied to every item, results in the items' order, on up to ``jobs`` worker processes (1: in this
     one). Workers are forked, so ``work`` may use whatever the caller set up before; the items and results travel
     pickled. Any failure, or the parent being stopped, ends every worker."""
+    return list(stream_in_order(work, items, jobs))
+
+
+def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterator[R]:
+    """:func:`map_in_order`, each result handed on as soon as it and those before it are done (so that a
+    consumer writing them out need not hold them all)."""
     if jobs <= 1 or len(items) <= 1:
-        return [work(item) for item in items]
+        yield from (work(item) for item in items)
+        return
     context = multiprocessing.get_context("fork")
     with warnings.catch_warnings():
         # Python 3.12 and later warn at a fork while native threads (BLAS's) run; the workers only compute, and
         # numpy's BLAS re-initialises after a fork.
         warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
                                 category=DeprecationWarning)
-        with context.Pool(min(jobs, len(items)), initializer=_worker_signals) as pool:
-            return pool.map(work, items, chunksize=1)
+        pool = context.Pool(min(jobs, len(items)), initializer=_worker_signals)
+    with pool:
+        yield from pool.imap(work, items, chunksize=1)

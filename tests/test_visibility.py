@@ -12,6 +12,7 @@ import shutil
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import assume, given, settings, strategies as st
 
 from mslice.check.checker import check_plan
 from mslice.check.material import printed_material
@@ -118,3 +119,27 @@ def test_the_own_arm_swung_to_the_camera_side_hides_the_pattern():
     # line of sight from the camera 205 mm up at y = -100 to the dot at (0, -270) passes under 65 mm there (60 mm at
     # y = -220); those to the dots 310 mm out pass over it (88 mm and more).
     assert _dots(v.detail for v in hidden) == {3}
+
+
+@given(st.tuples(st.floats(-150, 150), st.floats(-150, 150)),
+       st.lists(st.tuples(st.floats(-400, 400), st.floats(-400, 400)), min_size=1, max_size=6),
+       st.floats(5.0, 60.0))
+@settings(max_examples=40, deadline=None)
+def test_the_arms_hiding_angles_are_looked_up_as_the_strip_test_says(camera_at, dots, width):
+    """arm_in_sight looks the arm angles up in arcs worked out once per geometry: the count is the plain test's,
+    whether the strip from the joint comes within half its width of each line of sight, at every angle."""
+    from mslice.geometry import segment_segment
+    from mslice.motion.travel import arm_in_sight
+
+    kin = dataclasses.replace(kinematics_for(load_profile("prototype").robot), arm_width=width)
+    phi = np.random.default_rng(7).uniform(-7.0, 7.0, 3000)
+    dots = np.array(dots)
+    n, k = len(phi), len(dots)
+    joint = np.tile(np.asarray(kin.pivot, dtype=float), (n * k, 1))
+    tip = joint + kin.reach * np.repeat(np.column_stack([np.cos(phi), np.sin(phi)]), k, axis=0)
+    gap = segment_segment(joint, tip, np.tile(np.array(camera_at), (n * k, 1)), np.tile(dots, (n, 1)))
+    near_edge = np.abs(gap - 0.5 * width) < 1e-6
+    plain = (gap < 0.5 * width).reshape(n, k)
+    assume(not near_edge.any())
+    assert arm_in_sight(kin, phi, camera_at, dots) == int(plain.sum())
+    assert [arm_in_sight(kin, phi[i:i + 1], camera_at, dots) for i in range(50)] == plain[:50].sum(axis=1).tolist()

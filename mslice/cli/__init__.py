@@ -277,7 +277,8 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
         raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "
                           f"({count} failing samples in all)")
     progress("writing files", 0, 1)
-    files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer)
+    files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer,
+                           jobs=jobs or cores())
     write_job_dir(jobdir, files, replaced=job["files"])
     fleet = ""
     if len(plan.robots) > 1:
@@ -353,7 +354,7 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) 
     if not patterns.report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
                           f"{patterns.report.violations[0]}")
-    write_job_dir(jobdir, pattern_job_files(stored.job, patterns, video=video, progress=progress))
+    write_job_dir(jobdir, pattern_job_files(stored.job, patterns, video=video, progress=progress, jobs=jobs))
     progress.message(f"wrote patterns for {len(patterns.tracks)} robot(s) to {jobdir}: {patterns.frames} frames at "
                      f"{patterns.frame_rate:g} Hz")
 

@@ -67,7 +67,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     world["projector"] = {key.partition(".")[2]: resolved["projector"][key.partition(".")[2]] for key in WORLD_KEYS}
     earlier = stored.job.get("simulation", {})
     files = sim_job_files(stored.job, sim, stored.trajectories, stored.walls, world,
-                          model.name if model else None, colours)
+                          model.name if model else None, colours, jobs or cores())
     write_job_dir(jobdir, files, replaced=earlier.get("runs", []) + earlier.get("pictures", []))
     r = sim.report
     for robot in r["robots"]:

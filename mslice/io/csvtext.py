@@ -7,14 +7,21 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
+from ..pool import stream_in_order
+
 EXACT = 2.0**52
 """Scaled values below this are whole numbers exactly in a double; a column with larger ones is formatted by
 Python instead."""
 
-POWERS = 10 ** np.arange(19, dtype=np.int64)
+QUADS = np.array([b"%04d" % k for k in range(10_000)]).view(np.uint32).ravel()
+"""The four digits of every number below 10,000, as the uint32 their bytes make: text is made four digits at a
+time."""
 
-QUADS = np.array([b"%04d" % k for k in range(10_000)]).view(np.uint8).reshape(10_000, 4)
-"""The four digits of every number below 10,000: the text of a number is looked up four digits at a time."""
+QUAD_DIGITS = np.array([len(str(k)) for k in range(10_000)])
+"""How many digits each number below 10,000 has."""
+
+KEEP = np.array([int.from_bytes(bytes(4 - c) + b"\xff" * c, "little") for c in range(5)], dtype=np.uint32)
+"""Masks keeping the last c bytes of a four-digit group (the others become padding)."""
 
 
 def fixed(values: np.ndarray, digits: int) -> np.ndarray:
@@ -26,21 +33,39 @@ def fixed(values: np.ndarray, digits: int) -> np.ndarray:
     if np.any(np.abs(scaled) >= EXACT):
         return _by_python(rounded, digits)
     whole = np.rint(scaled).astype(np.int64)
-    size = np.abs(whole)
-    # Digits each row shows: all of its number, and at least one before the point.
-    shown = np.maximum(np.searchsorted(POWERS, size, side="right"), digits + 1)
-    quads = -(-(int(shown.max(initial=1)) + 1) // 4)
-    width = 4 * quads
-    text = np.concatenate([QUADS[(size // POWERS[4 * q]) % 10_000] for q in range(quads - 1, -1, -1)], axis=1)
-    text[np.arange(width)[None, :] < (width - shown)[:, None]] = 0
+    integer, fraction = np.divmod(np.abs(whole), 10**digits)
+    n = len(whole)
+    quads = 1
+    while np.any(integer >= 10 ** (4 * quads)):
+        quads += 1
+    # The whole part, four digits at a time from the right, leading zeros made padding (but one digit always).
+    values, rest = [], integer
+    for _ in range(quads):
+        rest, group = np.divmod(rest, 10_000)
+        values.insert(0, group)
+    groups = np.empty((n, quads), dtype=np.uint32)
+    shown, seen = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
+    for q, value in enumerate(values):
+        count = np.where(seen, 4, QUAD_DIGITS[value] if q == quads - 1 else np.where(value > 0, QUAD_DIGITS[value], 0))
+        groups[:, q] = QUADS[value] & KEEP[count]
+        shown += count
+        seen |= value > 0
+    width = 1 + 4 * quads
+    text = np.zeros((n, width + (digits + 1 if digits else 0)), dtype=np.uint8)
+    text[:, 1:width] = groups.view(np.uint8)
     negative = np.flatnonzero(whole < 0)
     text[negative, width - 1 - shown[negative]] = ord("-")
+    if digits:
+        text[:, width] = ord(".")
+        tail = -(-digits // 4)
+        rest = fraction
+        part = np.empty((n, tail), dtype=np.uint32)
+        for q in range(tail):
+            rest, group = np.divmod(rest, 10_000)
+            part[:, tail - 1 - q] = QUADS[group]
+        text[:, width + 1:] = part.view(np.uint8)[:, 4 * tail - digits:]
     text[blank] = 0
-    if not digits:
-        return text
-    point = np.full((len(text), 1), ord("."), dtype=np.uint8)
-    point[blank] = 0
-    return np.concatenate([text[:, :width - digits], point, text[:, width - digits:]], axis=1)
+    return text
 
 
 def labelled(codes: np.ndarray, labels: Sequence[str]) -> np.ndarray:
@@ -67,13 +92,29 @@ def csv_text(cells: Sequence[np.ndarray]) -> bytes:
 
 
 def csv_writer(header: Sequence[str], rows: int, block_cells: Callable[[slice], Sequence[np.ndarray]],
-               block: int = 65536) -> Callable[[BinaryIO], None]:
-    """A writer of a header row and ``rows`` rows, formatted ``block`` at a time by ``block_cells(rows)`` so that
-    the text of millions of rows never sits in memory at once."""
+               jobs: int = 1, block: int = 65536) -> Callable[[BinaryIO], None]:
+    """A writer of a header row and ``rows`` rows, formatted ``block`` at a time by ``block_cells(rows)`` on up to
+    ``jobs`` processes, written in order as they come: the text of millions of rows never sits in memory at once,
+    and is the same on any number of processes."""
 
     def write(out: BinaryIO) -> None:
         out.write((",".join(header) + "\n").encode("ascii"))
-        for start in range(0, rows, block):
-            out.write(csv_text(block_cells(slice(start, min(start + block, rows)))))
+        key = len(_WRITING)
+        _WRITING[key] = block_cells
+        try:
+            for text in stream_in_order(_block_text, [(key, start, min(start + block, rows))
+                                                      for start in range(0, rows, block)], jobs):
+                out.write(text)
+        finally:
+            del _WRITING[key]
 
     return write
+
+
+_WRITING: dict[int, Callable[[slice], Sequence[np.ndarray]]] = {}
+"""The cell makers of the files being written, for the forked workers that format their blocks."""
+
+
+def _block_text(item: tuple[int, int, int]) -> bytes:
+    key, start, stop = item
+    return csv_text(_WRITING[key](slice(start, stop)))

@@ -105,13 +105,14 @@ def _preview_index(walls, preview_layer: int | None) -> int:
 
 
 def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: dict[str, bytes], *,
-                   previews: bool = True, preview_layer: int | None = None) -> dict[str, Content]:
-    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated."""
+                   previews: bool = True, preview_layer: int | None = None, jobs: int = 1) -> dict[str, Content]:
+    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated (the
+    CSV files formatted on up to ``jobs`` processes as they are written)."""
     files = {name: data for name, data in slice_files.items() if name != "job.json"}
     index = _preview_index(walls, preview_layer)
     title = job["source"]["file"]
     colours = robot_colours(len(plan.robots), profile.projector.pattern_colours)
-    robots = [_robot_files(files, robot, colour, walls[index] if previews else None, profile, title)
+    robots = [_robot_files(files, robot, colour, walls[index] if previews else None, profile, title, jobs)
               for robot, colour in zip(plan.robots, colours)]
     fleet = fleet_summary(plan)
     if previews:
@@ -135,15 +136,16 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
     return files
 
 
-def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, profile: Profile, title: str) -> dict:
+def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, profile: Profile, title: str,
+                 jobs: int) -> dict:
     """Add one robot's schedule, pattern track, G-code and (given the layer ``lw`` to draw) previews to ``files``;
     its entry in job.json."""
     name = f"robot{robot.robot}"
     entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
              "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
-    files[entry["schedule"]] = schedule_csv(robot.trajectory)
-    files[entry["pattern"]] = track_csv(robot.track)
+    files[entry["schedule"]] = schedule_csv(robot.trajectory, jobs)
+    files[entry["pattern"]] = track_csv(robot.track, jobs)
     files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
     if lw is not None:
         entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
@@ -163,13 +165,14 @@ def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, colours
         files["separation.png"] = preview.separation_view(pairs, plan.params.safety_distance, title)
 
 
-def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: Progress = quiet) -> dict[str, Content]:
+def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: Progress = quiet,
+                      jobs: int = 1) -> dict[str, Content]:
     """The files ``mslice pattern`` writes into a planned job: every robot's pattern track, the contact sheet, the
     video if asked for, and job.json updated (``job`` is changed to match)."""
     pattern = patterns.pattern
     files: dict[str, Content] = {}
     for entry, track, colour in zip(job["robots"], patterns.tracks, patterns.colours):
-        files[entry["pattern"]] = track_csv(track)
+        files[entry["pattern"]] = track_csv(track, jobs)
         entry["pattern_colour"] = list(colour)
     radius = pattern.dot_radius_px
     files["pattern_contact.png"] = contact_sheet(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,

@@ -47,14 +47,15 @@ SCHEDULE_NAMES = tuple(name for name, _ in SCHEDULE_COLUMNS) + ("extruding", "la
 """The schedule's columns in order, as its header row names them."""
 
 
-def schedule_csv(traj: Trajectory) -> Callable[[BinaryIO], None]:
-    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock, formatted in blocks."""
+def schedule_csv(traj: Trajectory, jobs: int = 1) -> Callable[[BinaryIO], None]:
+    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock, formatted in blocks on up
+    to ``jobs`` processes."""
 
     def cells(rows: slice) -> list[np.ndarray]:
         return [fixed(getattr(traj, name)[rows], digits) for name, digits in SCHEDULE_COLUMNS] + \
             [fixed(traj.extruding[rows], 0), fixed(traj.layer[rows], 0), labelled(traj.motion[rows], LABELS)]
 
-    return csv_writer(SCHEDULE_NAMES, len(traj.t), cells)
+    return csv_writer(SCHEDULE_NAMES, len(traj.t), cells, jobs)
 
 
 TICK_SLACK = 1e-6
@@ -160,10 +161,11 @@ TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u",
 """Pattern track columns and their decimals."""
 
 
-def track_csv(track: Track) -> Callable[[BinaryIO], None]:
-    """``robotN.pattern.csv``: a header row, then one row per projector frame."""
+def track_csv(track: Track, jobs: int = 1) -> Callable[[BinaryIO], None]:
+    """``robotN.pattern.csv``: a header row, then one row per projector frame (formatted on up to ``jobs``
+    processes)."""
     return csv_writer([name for name, _ in TRACK_COLUMNS], len(track.t),
-                      lambda rows: [fixed(getattr(track, name)[rows], digits) for name, digits in TRACK_COLUMNS])
+                      lambda rows: [fixed(getattr(track, name)[rows], digits) for name, digits in TRACK_COLUMNS], jobs)
 
 
 def read_track(path: Path, frame_rate: float) -> Track:

@@ -36,9 +36,9 @@ STATES = ("tracking", "lost")
 """The ``state`` column's words, by the controller's state code."""
 
 
-def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
+def sim_csv(run: SimRun, deviation: np.ndarray, jobs: int = 1) -> Callable[[BinaryIO], None]:
     """``robotN.sim.csv``: a header, then a row per motor update; ``deviation`` empty where the schedule does not
-    extrude. Formatted in blocks, never whole in memory."""
+    extrude. Formatted in blocks on up to ``jobs`` processes, never whole in memory."""
 
     def cells(rows: slice) -> list[np.ndarray]:
         return [fixed(deviation[rows] if name == "deviation" else getattr(run, name)[rows], digits)
@@ -46,7 +46,7 @@ def sim_csv(run: SimRun, deviation: np.ndarray) -> Callable[[BinaryIO], None]:
             [fixed(run.dots[rows], 0), fixed(run.in_view[rows], 0), labelled(run.state[rows], STATES),
              fixed(run.extruding[rows], 0), fixed(run.layer[rows], 0)]
 
-    return csv_writer(SIM_NAMES, len(run.t), cells)
+    return csv_writer(SIM_NAMES, len(run.t), cells, jobs)
 
 
 def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
@@ -115,14 +115,15 @@ def read_simulation(jobdir: Path, job: dict, motor_rate: float) -> tuple[list[di
 
 
 def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],
-                  settings: dict, model: str | None, colours) -> dict[str, Content]:
+                  settings: dict, model: str | None, colours, jobs: int = 1) -> dict[str, Content]:
     """The files ``mslice simulate`` writes into a planned job, and job.json updated (``job`` is changed to
-    match). ``settings``: the profile sections the world ran with; ``model``: the interaction model's file."""
+    match). ``settings``: the profile sections the world ran with; ``model``: the interaction model's file;
+    ``jobs``: processes that format the runs' CSV files."""
     files: dict[str, Content] = {}
     names = []
     for entry, run, deviation in zip(job["robots"], sim.runs, sim.deviations):
         name = f"robot{entry['robot']}.sim.csv"
-        files[name] = sim_csv(run, deviation)
+        files[name] = sim_csv(run, deviation, jobs)
         names.append(name)
     title = job["source"]["file"]
     files["sim_error.png"] = error_picture(sim, schedules, title, colours)

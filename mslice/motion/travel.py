@@ -11,6 +11,7 @@ the robot's pattern dots in the projected image.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 
@@ -256,14 +257,61 @@ def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) ->
 def arm_in_sight(kin: DiffDriveArm, phi: np.ndarray, camera_at, dots) -> int:
     """How many (arm angle, dot) pairs have the arm's strip across the line from the camera (``camera_at``, robot
     frame) to the dot, in plan view: conservatively, the arm hides the dot."""
-    phi = np.atleast_1d(np.asarray(phi, dtype=np.float64))
-    dots = np.asarray(dots, dtype=np.float64)
-    n = len(phi)
-    joint = np.tile(np.asarray(kin.pivot, dtype=np.float64), (n * len(dots), 1))
-    tip = joint + kin.reach * np.repeat(np.column_stack([np.cos(phi), np.sin(phi)]), len(dots), axis=0)
-    sight = segment_segment(joint, tip, np.tile(np.asarray(camera_at, dtype=np.float64), (n * len(dots), 1)),
-                            np.tile(dots, (n, 1)))
-    return int((sight < 0.5 * kin.arm_width).sum())
+    arcs = _hiding_arcs(tuple(map(float, kin.pivot)), float(kin.reach), float(kin.arm_width),
+                        tuple(map(float, camera_at)), tuple(tuple(map(float, d)) for d in np.asarray(dots)))
+    if len(arcs) == 0:
+        return 0
+    turn = np.mod(np.atleast_1d(np.asarray(phi, dtype=np.float64)), 2 * math.pi)[:, None]
+    inside = ((turn >= arcs[:, 0]) & (turn < arcs[:, 1])) | ((turn + 2 * math.pi >= arcs[:, 0]) & (turn + 2 * math.pi < arcs[:, 1]))
+    return int(inside.sum())
+
+
+ARC_GRID = 1 << 14
+"""Arm angles round the turn at which whether the arm hides each dot is first tested (then refined)."""
+
+
+@functools.lru_cache(maxsize=32)
+def _hiding_arcs(pivot: tuple, reach: float, width: float, camera_at: tuple, dots: tuple) -> np.ndarray:
+    """The arm angles that hide each dot, as arcs (start in [0, 2 pi), end up to 4 pi), one row each: the strip
+    from the joint hides a dot where it comes within half its width of the line from the camera to the dot.
+
+    Tested round the turn on ARC_GRID angles, each change refined by bisection to 1e-12 rad: the arm and the line
+    are fixed in the robot frame, so a planner asking about thousands of arm angles looks them up.
+    """
+    joint, camera = np.array(pivot), np.array(camera_at)
+
+    def hides(angles: np.ndarray, dot: np.ndarray) -> np.ndarray:
+        n = len(angles)
+        tip = joint + reach * np.column_stack([np.cos(angles), np.sin(angles)])
+        return segment_segment(np.tile(joint, (n, 1)), tip, np.tile(camera, (n, 1)), np.tile(dot, (n, 1))) < 0.5 * width
+
+    grid = np.linspace(0.0, 2 * math.pi, ARC_GRID, endpoint=False)
+    arcs = []
+    for dot in np.array(dots, dtype=np.float64).reshape(-1, 2):
+        hidden = hides(grid, dot)
+        if hidden.all():
+            arcs.append((0.0, 4 * math.pi))
+            continue
+        # Start at an angle that does not hide: every arc then begins and ends within one turn after it.
+        first = int(np.argmin(hidden))
+        order = np.roll(np.arange(ARC_GRID), -first)
+        changes = np.flatnonzero(np.diff(hidden[np.append(order, first)].astype(np.int8)))
+        edges = []
+        for k in changes:
+            lo = grid[order[k]] + (2 * math.pi if order[k] < first else 0.0)
+            hi = lo + 2 * math.pi / ARC_GRID
+            inside = bool(hidden[order[k]])
+            while hi - lo > 1e-12:
+                mid = 0.5 * (lo + hi)
+                if bool(hides(np.array([mid]), dot)[0]) == inside:
+                    lo = mid
+                else:
+                    hi = mid
+            edges.append(hi)
+        for start, end in zip(edges[0::2], edges[1::2]):
+            offset = math.floor(start / (2 * math.pi)) * 2 * math.pi
+            arcs.append((start - offset, end - offset))
+    return np.array(arcs, dtype=np.float64).reshape(-1, 2)
 
 
 def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
