@@ -32,6 +32,34 @@ class Material:
     segments: dict
     footprint: shapely.STRtree
     footprint_slack: float
+    field: "Field"
+
+
+@dataclass(frozen=True, eq=False)
+class Field:
+    """A lower bound of the distance to the footprint on a grid: at each node, its distance to the nearest cell
+    centre less the footprint's slack. A point is at least its node's value, less how far it is from the node."""
+
+    origin: np.ndarray
+    step: float
+    gap: np.ndarray
+
+    def lower_bound(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """At most the distance from each point to the material ever printed."""
+        rows, cols = self.gap.shape
+        i = np.clip(np.rint((x - self.origin[0]) / self.step), 0, cols - 1).astype(np.int64)
+        j = np.clip(np.rint((y - self.origin[1]) / self.step), 0, rows - 1).astype(np.int64)
+        return self.gap[j, i] - np.hypot(x - (self.origin[0] + i * self.step), y - (self.origin[1] + j * self.step))
+
+
+FIELD_NODES = 250_000
+"""Most nodes of the distance field (its step grows for large prints)."""
+
+FIELD_STEP = 5.0
+"""mm. Finest step of the distance field."""
+
+FIELD_MARGIN = 300.0
+"""mm. How far the field reaches round the footprint (beyond, points fall back on its edge nodes)."""
 
 
 FOOTPRINT_CELL = 0.25
@@ -74,8 +102,21 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     # A printed point lies within half a cell's diagonal of its centre, and a segment's every point within half its
     # length of an end.
     slack = FOOTPRINT_CELL / math.sqrt(2.0) + 0.5 * step
+    footprint = shapely.STRtree(shapely.points(centres))
     return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments,
-                    shapely.STRtree(shapely.points(centres)), slack)
+                    footprint, slack, _field(footprint, centres, slack))
+
+
+def _field(footprint: shapely.STRtree, centres: np.ndarray, slack: float) -> Field:
+    if len(centres) == 0:
+        return Field(np.zeros(2), 1.0, np.full((1, 1), math.inf))
+    low, high = centres.min(axis=0) - FIELD_MARGIN, centres.max(axis=0) + FIELD_MARGIN
+    size = high - low
+    step = max(FIELD_STEP, math.sqrt(size[0] * size[1] / FIELD_NODES))
+    cols, rows = (int(math.ceil(extent / step)) + 1 for extent in size)
+    gx, gy = np.meshgrid(low[0] + step * np.arange(cols), low[1] + step * np.arange(rows))
+    _, gap = footprint.query_nearest(shapely.points(gx.ravel(), gy.ravel()), return_distance=True, all_matches=False)
+    return Field(low, step, gap.reshape(rows, cols) - slack)
 
 
 def _cell_keys(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -121,24 +162,14 @@ def check_clearance(out: Collector, robot: int, traj: Trajectory, material: Mate
     out.add(2, robot, traj, mask, excess, "mm", "base (with clearance) closer to printed walls than allowed")
 
 
-STRIDE = 16
-"""Samples per window of the coarse clearance pass."""
-
-
 def maybe_within(material: Material, x, y, distance) -> np.ndarray:
     """Samples that may come within ``distance`` of material at some time, from the footprint of everything ever
-    printed: first windows of STRIDE samples (their first sample's distance, less how far the window spreads), then
-    the samples of the windows that may."""
+    printed: the field's bound first, then the nearest cell of the points it leaves in doubt."""
     n = len(x)
     if len(material.pieces) == 0 or n == 0:
         return np.zeros(n, dtype=bool)
-    windows = -(-n // STRIDE)
-    pad = windows * STRIDE - n
-    wx = np.concatenate([x, np.full(pad, x[-1])]).reshape(windows, STRIDE)
-    wy = np.concatenate([y, np.full(pad, y[-1])]).reshape(windows, STRIDE)
-    spread = np.hypot(wx - wx[:, :1], wy - wy[:, :1]).max(axis=1)
-    near = _footprint_gap(material, wx[:, 0], wy[:, 0]) <= distance + spread
-    rows = np.flatnonzero(np.repeat(near, STRIDE)[:n])
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    rows = np.flatnonzero(material.field.lower_bound(x, y) <= distance)
     within = np.zeros(n, dtype=bool)
     within[rows[_footprint_gap(material, x[rows], y[rows]) <= distance]] = True
     return within
@@ -188,5 +219,5 @@ def _subset(material: Material, pieces: np.ndarray) -> Material:
     geometry = material.pieces[pieces]
     return Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
                      shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)},
-                     material.footprint, material.footprint_slack)
+                     material.footprint, material.footprint_slack, material.field)
 

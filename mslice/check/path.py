@@ -32,18 +32,25 @@ def check_path(out: Collector, robot: int, traj: Trajectory, walls: Sequence[Lay
     out.add(1, robot, traj, gap > NOZZLE_AGREEMENT, gap, "mm", "nozzle columns disagree with base pose and arm angle")
     by_layer = {lw.layer.index: lw for lw in walls}
     extruding = traj.extruding.astype(bool)
+    # Distance from the wall path, where it may be over the tolerance (0 where it is surely within).
     distance = np.zeros(len(traj.t))
+    near_path: dict[bytes, object] = {}
     for layer in np.unique(traj.layer[extruding]):
         rows = np.flatnonzero(extruding & (traj.layer == layer))
         lw = by_layer.get(int(layer))
         if lw is None or not lw.loops:
             distance[rows] = math.inf
             continue
-        segments = _loop_segments(lw)
-        tree = shapely.STRtree(segments)
-        points = shapely.points(traj.nozzle_x[rows], traj.nozzle_y[rows])
-        _, d = tree.query_nearest(points, return_distance=True, all_matches=False)
-        distance[rows] = d
+        # Layers of a prism repeat their loops: the band within the tolerance is made once per shape.
+        key = b"".join(loop.points.tobytes() for loop in lw.loops)
+        if key not in near_path:
+            near_path[key] = _within(lw, params.path_tolerance)
+        x, y = traj.nozzle_x[rows], traj.nozzle_y[rows]
+        doubt = np.flatnonzero(~shapely.contains_xy(near_path[key], x, y))
+        if len(doubt):
+            tree = shapely.STRtree(_loop_segments(lw))
+            _, d = tree.query_nearest(shapely.points(x[doubt], y[doubt]), return_distance=True, all_matches=False)
+            distance[rows[doubt]] = d
         wrong_z = np.abs(traj.z[rows] - lw.layer.z) > CHECK_SLACK
         out.add(1, robot, traj, mask(len(traj.t), rows[wrong_z]), np.abs(traj.z - lw.layer.z), "mm",
                 f"extruding at a height other than layer {int(layer)}'s")
@@ -85,6 +92,15 @@ def left_out_filament(traj: Trajectory, walls: Sequence[LayerWalls], bead_width:
         along = np.abs(np.diff(shapely.line_locate_point(ring, ends)))[0]
         total += min(along, ring.length - along) * filament_per_mm(bead_width, lw.layer.height, filament_diameter)
     return total
+
+
+def _within(lw: LayerWalls, tolerance: float):
+    """The floor within ``tolerance`` of the layer's loops, from inside (the buffer's corners lie on its true
+    curve, so a point in it is within the tolerance), prepared for point tests."""
+    band = shapely.buffer(shapely.MultiLineString([closed(loop.points) for loop in lw.loops]),
+                          tolerance * (1.0 - 1e-9))
+    shapely.prepare(band)
+    return band
 
 
 def _loop_segments(lw: LayerWalls) -> np.ndarray:

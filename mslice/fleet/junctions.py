@@ -65,7 +65,8 @@ def cyclic_gap(a: np.ndarray, b: np.ndarray, length: float) -> np.ndarray:
     return np.abs(np.mod(a - b + 0.5 * length, length) - 0.5 * length)
 
 
-def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray | None) -> np.ndarray:
+def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray | None,
+                memo: dict | None = None) -> np.ndarray:
     """k junctions on the island's reference loop, in order round it, splitting its print time evenly.
 
     Of the equal-time sets (one per phase), each junction moved to the nearest
@@ -74,7 +75,8 @@ def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray |
     mid-pass (see :func:`apart`). Of those within BALANCE_SLACK of the least
     cost, the one nearest ``targets`` (reference distances the junctions
     should be near) is taken, or the cheapest; the targets themselves, where
-    they cost no more than that, so that the stagger is the configured one.
+    they cost no more than that, so that the stagger is the configured one. ``memo``: costs of cut sets worked out
+    before with this fleet, kept by the island's shape and time profile (the layers of a prism repeat them).
     """
     ok = island.admissible(fleet.corner_distance)
     positions = island.grid[:-1][ok]
@@ -87,7 +89,11 @@ def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray |
     cuts = np.interp(wanted, island.cumulative, island.grid)
     snapped = snap(cuts.reshape(-1), positions, island.length).reshape(cuts.shape)
     snapped = np.sort(snapped, axis=1)
-    cost = _costs(island, snapped, share, fleet)
+    key = (island.reference.points.tobytes(), island.reference.hole, island.cumulative.tobytes(), snapped.tobytes())
+    memo = {} if memo is None else memo
+    if key not in memo:
+        memo[key] = _costs(island, snapped, share, fleet)
+    cost = memo[key]
     allowed = np.flatnonzero(cost <= cost.min() + BALANCE_SLACK)
     if targets is None or len(targets) != k:
         return snapped[allowed[int(np.argmin(cost[allowed]))]]

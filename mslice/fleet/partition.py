@@ -83,6 +83,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
     work, junctions = [], []
     longest, crossing = 0.0, 0
     anchors: list[tuple[np.ndarray, int]] = []
+    costs: dict = {}
     for position, lw in enumerate(walls):
         islands = islands_of(lw, times)
         layer_work: list[list[Path]] = [[] for _ in range(robots)]
@@ -97,7 +98,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
             found = targets_below(island, anchors, k, fleet.stagger if position % 2 else 0.0, fleet.spacing,
                              fleet.corner_distance)
             targets, moved = found if found is not None else (None, np.zeros(k))
-            cuts = choose_cuts(island, k, fleet, targets)
+            cuts = choose_cuts(island, k, fleet, targets, costs)
             if k >= 3 and not apart(island, cuts[None, :], fleet)[0]:
                 crossing += 1
             new_anchors.append((point_at(island.reference.points, cuts - matching(cuts, targets, moved, island.length)), k))

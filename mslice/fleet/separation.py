@@ -140,12 +140,20 @@ def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     kin = shapes.kinematics
     lever = kin.reach + 0.5 * kin.arm_width
     moved = _displacement(pa, lever) + _displacement(pb, lever)
-    gap = kin.gap(pa, pb)
-    worst = shapes.safety - np.minimum(gap[:-1], gap[1:]) + BETWEEN * moved
+    centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
+    # Every point of a robot lies within its body's radius of its centre: where the centres alone show the shapes
+    # clear, that bound stands for the gap; elsewhere the shapes are measured.
+    body = max(kin.base_radius, math.hypot(*kin.pivot) + lever)
+    worst = shapes.safety - (np.minimum(centres[:-1], centres[1:]) - 2.0 * body) + BETWEEN * moved
+    doubt = np.flatnonzero(worst > CHECK_SLACK)
+    if len(doubt):
+        rows = np.unique(np.concatenate([doubt, doubt + 1]))
+        gap = np.full(len(centres), math.inf)
+        gap[rows] = kin.gap(tuple(v[rows] for v in pa), tuple(v[rows] for v in pb))
+        worst[doubt] = shapes.safety - np.minimum(gap[doubt], gap[doubt + 1]) + BETWEEN * moved[doubt]
     if shapes.dots is None or not len(shapes.dots):
         return worst
     spread = float(np.linalg.norm(shapes.dots, axis=1).max()) + shapes.dot_radius
-    centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
     near = np.flatnonzero(centres < spread + lever + DOTS_MARGIN)
     near = near[near < len(worst)]
     if len(near) == 0:

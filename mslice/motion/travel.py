@@ -234,23 +234,25 @@ def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) ->
     """How many of the pattern dots' positions, at poses every SHADE_STEP along ``moves``, the camera cannot see
     well: off the projected image, on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip
     crosses the line from the camera to the dot)."""
-    if not settings.pattern_dots:
+    if not settings.pattern_dots or not moves:
         return 0
     dots = np.asarray(settings.pattern_dots, dtype=np.float64)
     shaded = shade is not None and not shade.is_empty
-    hits = 0
+    states = []
     for move in moves:
         step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
-        state = move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1)))
-        if shaded or settings.image is not None:
-            floor = frame_to_floor(state.x, state.y, state.theta, dots)
-            x, y = floor[..., 0].ravel(), floor[..., 1].ravel()
-            if shaded:
-                hits += int(shapely.intersects_xy(shade, x, y).sum())
-            if settings.image is not None:
-                hits += int(len(x) - shapely.contains_xy(settings.image, x, y).sum())
-        if settings.camera_at:
-            hits += arm_in_sight(kin, state.phi, settings.camera_at, dots)
+        states.append(move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1))))
+    hits = 0
+    if shaded or settings.image is not None:
+        x, y, theta = (np.concatenate([getattr(state, name) for state in states]) for name in ("x", "y", "theta"))
+        floor = frame_to_floor(x, y, theta, dots)
+        x, y = floor[..., 0].ravel(), floor[..., 1].ravel()
+        if shaded:
+            hits += int(shapely.intersects_xy(shade, x, y).sum())
+        if settings.image is not None:
+            hits += int(len(x) - shapely.contains_xy(settings.image, x, y).sum())
+    if settings.camera_at:
+        hits += arm_in_sight(kin, np.concatenate([state.phi for state in states]), settings.camera_at, dots)
     return hits
 
 
