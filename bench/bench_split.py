@@ -48,7 +48,8 @@ def run(checkout: Path, work: Path, robots: int, jobs: int | None) -> dict:
     split = mslice + ["split", str(job), "--robots", str(robots), "-q", "--no-previews"]
     if jobs is not None:
         split += ["--jobs", str(jobs)]
-    seconds, memory = measure(split, work / f"sword-{robots}.log", env)
+    # From the work folder: ``python -m`` puts the current folder first on the path, before PYTHONPATH.
+    seconds, memory = measure(split, work / f"sword-{robots}.log", env, cwd=work)
     plan = json.loads((job / "job.json").read_text())["plan"]
     return {"seconds": seconds, "memory": memory, "makespan": plan["makespan"],
             "single": plan.get("single_robot_time", plan["makespan"])}

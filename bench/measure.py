@@ -9,15 +9,16 @@ from pathlib import Path
 from typing import Iterable
 
 
-def measure(command: list[str], log: Path, env: dict | None = None) -> tuple[float, float]:
-    """Run a command (in ``env``, default this one's); return its wall time (s) and peak resident memory (MB).
+def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | None = None) -> tuple[float, float]:
+    """Run a command (in ``env`` and ``cwd``, default this one's); return its wall time (s) and peak resident memory
+    (MB).
 
     The peak comes from wait4's rusage, which also counts what the forking
     process held, so the calling script keeps itself small until all runs are done.
     """
     with log.open("wb") as out:
         start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env)
+        process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
         _, status, usage = os.wait4(process.pid, 0)
         elapsed = time.perf_counter() - start
     code = os.waitstatus_to_exitcode(status)

@@ -95,11 +95,19 @@ def floor_to_frame(x, y, theta, points) -> np.ndarray:
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
+def lengths(v: np.ndarray) -> np.ndarray:
+    """Length of each row of ``v`` (n, 2): ``np.linalg.norm(v, axis=1)`` to the bit, without its overhead."""
+    return np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
+
+
 def point_segment(p, a, b) -> np.ndarray:
     """Distance from points p to segments ab, row by row."""
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), DIVISOR_FLOOR), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+    ax, ay = a[:, 0], a[:, 1]
+    abx, aby = b[:, 0] - ax, b[:, 1] - ay
+    t = np.clip(((p[:, 0] - ax) * abx + (p[:, 1] - ay) * aby) / np.maximum(abx * abx + aby * aby, DIVISOR_FLOOR),
+                0.0, 1.0)
+    dx, dy = p[:, 0] - (ax + t * abx), p[:, 1] - (ay + t * aby)
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def segment_segment(a, b, c, d) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -48,3 +49,32 @@ def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> It
         pool = context.Pool(min(jobs, len(items)), initializer=_worker_signals)
     with pool:
         yield from pool.imap(work, items, chunksize=1)
+
+
+@contextlib.contextmanager
+def meanwhile(work: Callable[[], R], jobs: int) -> Iterator[Callable[[], R]]:
+    """``work`` started on a worker process while the caller goes on; yields the function that waits for its
+    result (with ``jobs`` 1, that function does the work itself). The worker is forked with ``work`` in hand, so
+    nothing of it is pickled but its result. Leaving the block ends the worker."""
+    if jobs <= 1:
+        yield work
+        return
+    key = len(_BACKGROUND)
+    _BACKGROUND[key] = work
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                    category=DeprecationWarning)
+            pool = multiprocessing.get_context("fork").Pool(1, initializer=_worker_signals)
+    finally:
+        del _BACKGROUND[key]
+    with pool:
+        yield pool.apply_async(_background, (key,)).get
+
+
+_BACKGROUND: dict[int, Callable] = {}
+"""Work handed to a worker about to be forked."""
+
+
+def _background(key: int):
+    return _BACKGROUND[key]()

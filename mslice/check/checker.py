@@ -27,9 +27,13 @@ from .separation import check_separation
 from .visibility import check_visibility
 
 
-PARTS = ("robots", "separation", "material", "visibility")
-"""The checker's independent parts, each run whole in one process: every invariant is checked in exactly one part,
-so the report is the same however they are spread."""
+def parts(robots: int) -> list[str]:
+    """The checker's independent parts, each run whole in one process: the patterns, each robot's path, limits
+    and feed, the total material, separation, material and visibility. Every invariant is checked in exactly one
+    part for each robot, so the report is the same however they are spread."""
+    return ["patterns"] + [f"robot {r}" for r in range(1, robots + 1)] + ["total", "separation", "material",
+                                                                           "visibility"]
+
 
 _SHARED: dict = {}
 """What every part reads: set before the workers are forked."""
@@ -39,15 +43,18 @@ def _part(name: str) -> Collector:
     s = _SHARED
     trajectories, walls, params, tracks, pattern = s["trajectories"], s["walls"], s["params"], s["tracks"], s["pattern"]
     out = Collector()
-    if name == "robots":
+    if name == "patterns":
         if tracks is not None and pattern is not None:
             check_patterns(out, trajectories, tracks, params, pattern)
-        for robot, traj in enumerate(trajectories, start=1):
-            check_path(out, robot, traj, walls, params)
-            check_limits(out, robot, traj, params)
-            check_sideways(out, robot, traj)
-            check_feed(out, robot, traj, walls, params)
+    elif name == "total":
         check_total(out, trajectories, walls, params)
+    elif name.startswith("robot "):
+        robot = int(name.split()[1])
+        traj = trajectories[robot - 1]
+        check_path(out, robot, traj, walls, params)
+        check_limits(out, robot, traj, params)
+        check_sideways(out, robot, traj)
+        check_feed(out, robot, traj, walls, params)
     elif name == "separation":
         for first in range(len(trajectories)):
             for second in range(first + 1, len(trajectories)):
@@ -69,11 +76,11 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
     _SHARED.update(trajectories=list(trajectories), walls=list(walls), params=params, tracks=tracks, pattern=pattern,
                    material=printed_material(trajectories))
     try:
-        parts = map_in_order(_part, list(PARTS), jobs)
+        found = map_in_order(_part, parts(len(trajectories)), jobs)
     finally:
         _SHARED.clear()
     violations, counts = [], {}
-    for part in parts:
+    for part in found:
         violations += part.violations
         for invariant, count in part.counts.items():
             counts[invariant] = counts.get(invariant, 0) + count

@@ -8,6 +8,7 @@ wait for another.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -17,6 +18,7 @@ from ..motion.loops import reach_and_print
 from ..motion.moves import Move, MoveKind, Pose, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
+from ..pool import map_in_order
 from ..robot.kinematics import DiffDriveArm
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls
@@ -42,7 +44,8 @@ class Block:
 
 
 def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
-               settings: PrintSettingsForMotion, homes: Sequence[Pose]) -> tuple[list[list[Block]], dict[int, float]]:
+               settings: PrintSettingsForMotion, homes: Sequence[Pose],
+               jobs: int = 1) -> tuple[list[list[Block]], dict[int, float]]:
     """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home; and the
     wall (mm) that edge passes leave out, per layer index.
 
@@ -53,11 +56,22 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
     of the same. With ``settings.edge_passes`` above 1, each run of that many
     layers with the same loops is printed loop by loop and edge by edge
     (:mod:`mslice.motion.edgepass`); the paths of its first layer stand for all.
+    Robots are planned apart (none waits for another here), on up to ``jobs`` processes.
     """
-    robots = len(homes)
-    here = list(homes)
-    blocks: list[list[Block]] = [[] for _ in range(robots)]
-    printed = [False] * robots
+    planned = map_in_order(functools.partial(_robot_moves, walls, work, kin, settings, homes),
+                           list(range(len(homes))), jobs)
+    left_out: dict[int, float] = {}
+    for _, gaps in planned:
+        for index, length in gaps.items():
+            left_out[index] = left_out.get(index, 0.0) + length
+    return [blocks for blocks, _ in planned], left_out
+
+
+def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
+                 settings: PrintSettingsForMotion, homes: Sequence[Pose], r: int) -> tuple[list[Block], dict[int, float]]:
+    """Robot r's blocks, and the wall its edge passes leave out per layer index (see :func:`plan_moves`)."""
+    here, printed = homes[r], False
+    blocks: list[Block] = []
     left_out: dict[int, float] = {}
     footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN, settings.dot_radius)
     for group in pass_groups(walls, settings.edge_passes):
@@ -67,28 +81,26 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
         position, lw = group[0], walls[group[0]]
         layers = [PassLayer(walls[q].layer.index, walls[q].layer.z,
                             bead_area(settings.bead_width, walls[q].layer.height) / settings.filament_area) for q in group]
-        for r in range(robots):
-            paths = work[position][r]
-            if not paths:
-                trip = park_moves(lw.layer.index, here[r], homes[r], blocked, kin, settings, shade)
-                if trip:
-                    blocks[r].append(Block(position, tuple(trip), opens_layer=True))
-                    here[r] = pose_after(trip[-1])
-            for n, path in enumerate(paths):
-                travel, body = reach_and_print(path, lw, here[r], blocked, kin, settings, printed[r], shade)
-                if len(layers) > 1:
-                    body, gaps = edge_pass_moves(body, layers, settings.bead_width)
-                    for index, length in gaps.items():
-                        left_out[index] = left_out.get(index, 0.0) + length
-                shared = None if path.closed else (position, next(i for i, l in enumerate(lw.loops) if l is path.loop))
-                for k, part in enumerate(_at_corners(travel + body)):
-                    blocks[r].append(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
-                here[r] = pose_after(body[-1])
-                printed[r] = True
-    for r in range(robots):
-        park = park_moves(-1, here[r], homes[r], footprint.blocked, kin, settings, footprint.shade)
-        if park:
-            blocks[r].append(Block(-1, tuple(park)))
+        paths = work[position][r]
+        if not paths:
+            trip = park_moves(lw.layer.index, here, homes[r], blocked, kin, settings, shade)
+            if trip:
+                blocks.append(Block(position, tuple(trip), opens_layer=True))
+                here = pose_after(trip[-1])
+        for n, path in enumerate(paths):
+            travel, body = reach_and_print(path, lw, here, blocked, kin, settings, printed, shade)
+            if len(layers) > 1:
+                body, gaps = edge_pass_moves(body, layers, settings.bead_width)
+                for index, length in gaps.items():
+                    left_out[index] = left_out.get(index, 0.0) + length
+            shared = None if path.closed else (position, next(i for i, l in enumerate(lw.loops) if l is path.loop))
+            for k, part in enumerate(_at_corners(travel + body)):
+                blocks.append(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
+            here = pose_after(body[-1])
+            printed = True
+    park = park_moves(-1, here, homes[r], footprint.blocked, kin, settings, footprint.shade)
+    if park:
+        blocks.append(Block(-1, tuple(park)))
     return blocks, left_out
 
 

@@ -96,17 +96,20 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
     lead = aligned - base
     top = min(shifts, limit - lead)
     low = int(math.ceil(least / step))
-    for coarse in range(low + COARSE, top + COARSE, COARSE):
-        m = min(coarse, top)
-        if m <= 0:
-            continue
-        blocker = _in_the_way(own, lead + m, others, shapes)
-        if blocker is not None:
-            met = blocker
-            continue
-        m = next((fine for fine in range(max(m - COARSE + 1, low, 1), m)
-                  if _in_the_way(own, lead + fine, others, shapes) is None), m)
-        return float(t[lead + m] - earliest), first
+    coarse = [m for m in (min(c, top) for c in range(low + COARSE, top + COARSE, COARSE)) if m > 0]
+    done, batch = 0, 1
+    while done < len(coarse):
+        tried = coarse[done:done + batch]
+        for m, blocker in zip(tried, _in_the_way_at(own, [lead + m for m in tried], others, shapes)):
+            if blocker is not None:
+                met = blocker
+                continue
+            fine = list(range(max(m - COARSE + 1, low, 1), m))
+            clear = _in_the_way_at(own, [lead + f for f in fine], others, shapes)
+            m = next((f for f, b in zip(fine, clear) if b is None), m)
+            return float(t[lead + m] - earliest), first
+        done += len(tried)
+        batch = min(4 * batch, BATCH)
     kin = shapes.kinematics
     x, y = mine.pose[:2]
     first = met if met != r else first
@@ -125,6 +128,37 @@ def _in_the_way(own, offset: int, others, shapes: Shapes) -> int | None:
         if (shortfalls(own, window, shapes) > CHECK_SLACK).any():
             return q
     return None
+
+
+BATCH = 16
+"""Most waits looked at together: the first few one by one (most blocks need none), then in growing batches, each
+in one pass over all its windows (the answer is the same as one by one: the first wait that clears)."""
+
+
+def _in_the_way_at(own, offsets: Sequence[int], others, shapes: Shapes) -> list[int | None]:
+    """:func:`_in_the_way` for each of ``offsets``, all in one pass: the windows stacked end to end, the intervals
+    across their joins left out."""
+    n = len(own[0])
+    blockers: list[int | None] = [None] * len(offsets)
+    for q, theirs in others:
+        todo = [k for k, b in enumerate(blockers) if b is None]
+        if not todo:
+            break
+        window = tuple(np.concatenate([a[offsets[k]: offsets[k] + n] for k in todo]) for a in theirs)
+        short = shortfalls(tuple(np.tile(a, len(todo)) for a in own), window, shapes) > CHECK_SLACK
+        bad = np.append(short, False).reshape(len(todo), n)[:, :n - 1].any(axis=1)
+        for k, hit in zip(todo, bad):
+            if hit:
+                blockers[k] = q
+    return blockers
+
+
+def _with_next(intervals: np.ndarray, samples: int) -> np.ndarray:
+    """The samples at either end of the given scan intervals, in order, each once."""
+    ends = np.zeros(samples, dtype=bool)
+    ends[intervals] = True
+    ends[intervals + 1] = True
+    return np.flatnonzero(ends)
 
 
 def _displacement(poses, lever: float, arm: bool = True) -> np.ndarray:
@@ -147,7 +181,7 @@ def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     worst = shapes.safety - (np.minimum(centres[:-1], centres[1:]) - 2.0 * body) + BETWEEN * moved
     doubt = np.flatnonzero(worst > CHECK_SLACK)
     if len(doubt):
-        rows = np.unique(np.concatenate([doubt, doubt + 1]))
+        rows = _with_next(doubt, len(centres))
         gap = np.full(len(centres), math.inf)
         gap[rows] = kin.gap(tuple(v[rows] for v in pa), tuple(v[rows] for v in pb))
         worst[doubt] = shapes.safety - np.minimum(gap[doubt], gap[doubt + 1]) + BETWEEN * moved[doubt]
@@ -158,7 +192,7 @@ def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     near = near[near < len(worst)]
     if len(near) == 0:
         return worst
-    rows = np.unique(np.concatenate([near, near + 1]))
+    rows = _with_next(near, len(centres))
     for one, other in ((pa, pb), (pb, pa)):
         a = tuple(v[rows] for v in one)
         b = tuple(v[rows] for v in other)

@@ -11,6 +11,7 @@ refuses to write it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -29,6 +30,7 @@ from ..fleet.separation import Shapes
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
+from ..pool import meanwhile
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
@@ -111,35 +113,40 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
 
     ``quantize`` (if given) rounds each sampled trajectory to the precision it
     will be written with, so that the checker verifies exactly what is written.
-    ``jobs``: processes the checker may use (the plan is the same whatever their number). ``known_single``:
+    ``jobs``: processes the stages may use (the plan is the same whatever their number). ``known_single``:
     a single-robot time planned before, with its :func:`single_robot_key`, reused if the key still holds.
     """
     report = progress or quiet
     robot_colours(robots, profile.projector.pattern_colours)  # refused now, not after the plan is made
     setup = _setup(walls, bead_width, profile, robots, homes)
+    key = single_robot_key(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1 else ""
+    fresh = robots > 1 and (known_single is None or known_single[0] != key)
     known: dict = {}  # every move's profile planned so far, by profile_key: tries and the single robot reuse them
-    split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report, jobs,
-                                                    known)
-    plans = []
-    for robot, robot_timed in enumerate(sched.timed, start=1):
-        report(f"robot {robot}: sampling", 0, 1)
-        trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance)
-        plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
-    makespan = max(r.trajectory.duration for r in plans)
-    pattern = setup.pattern
-    plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
-                                                        profile.projector.frame_rate, makespan)) for r in plans]
-    report("checking invariants", 0, 1)
-    params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
-    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
-    single, key = makespan, ""
-    if robots > 1:
-        key = single_robot_key(walls, setup.kin, setup.settings, setup.limits, setup.poses[0])
-        if known_single is not None and known_single[0] == key:
-            single = known_single[1]
-        else:
+    # One robot alone, for the speedup, is planned on a worker while the fleet is (it needs nothing of the fleet's).
+    background = fresh and jobs > 1
+    alone = functools.partial(single_robot_time, walls, setup.kin, setup.settings, setup.limits, setup.poses[0], 1,
+                              None if background else known)
+    with meanwhile(alone, 2 if background else 1) as single_robot:
+        split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report,
+                                                        jobs, known)
+        plans = []
+        for robot, robot_timed in enumerate(sched.timed, start=1):
+            report(f"robot {robot}: sampling", 0, 1)
+            trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance)
+            plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
+        makespan = max(r.trajectory.duration for r in plans)
+        pattern = setup.pattern
+        plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
+                                                            profile.projector.frame_rate, makespan)) for r in plans]
+        report("checking invariants", 0, 1)
+        params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
+        verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
+        single = makespan
+        if fresh:
             report("planning one robot alone, for the speedup", 0, 1)
-            single = single_robot_time(walls, setup.kin, setup.settings, setup.limits, setup.poses[0], jobs, known)
+            single = single_robot()
+        elif robots > 1:
+            single = known_single[1]
     return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how, key)
 
 
@@ -231,7 +238,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             if attempt.rated not in planned:
                 report(f"planning moves for {robots} robot(s)", 0, 1)
                 blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if attempt.rated else plain,
-                                              setup.poses)
+                                              setup.poses, jobs)
                 report("timing moves", 0, 1)
                 timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
                 counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..constants import SAME_POINT
 from ..errors import MsliceError
-from ..geometry import frame_to_floor, point_segment, segment_segment
+from ..geometry import frame_to_floor, lengths, point_segment, segment_segment
 from ..profile import RobotSettings
 
 
@@ -46,7 +46,8 @@ class DiffDriveArm:
     def nozzle(self, x, y, theta, phi) -> np.ndarray:
         """Nozzle positions (n, 2) for base poses and arm angles (arrays of n)."""
         alpha = np.asarray(theta, dtype=np.float64).reshape(-1) + np.asarray(phi, dtype=np.float64).reshape(-1)
-        return self.joint(x, y, theta) + self.reach * np.column_stack([np.cos(alpha), np.sin(alpha)])
+        joint = self.joint(x, y, theta)
+        return np.column_stack([joint[:, 0] + self.reach * np.cos(alpha), joint[:, 1] + self.reach * np.sin(alpha)])
 
     def base_for(self, nozzle, alpha) -> np.ndarray:
         """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm pointing along ``alpha`` (world, rad).
@@ -85,7 +86,7 @@ class DiffDriveArm:
         jb, nb = self.arm_segments(*other)
         base, arm = self.base_radius, 0.5 * self.arm_width
         return np.minimum.reduce([
-            np.linalg.norm(ca - cb, axis=1) - 2 * base,
+            lengths(ca - cb) - 2 * base,
             point_segment(ca, jb, nb) - base - arm,
             point_segment(cb, ja, na) - base - arm,
             segment_segment(ja, na, jb, nb) - 2 * arm,
@@ -95,7 +96,7 @@ class DiffDriveArm:
         """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi); inside: negative."""
         joint, nozzle = self.arm_segments(*pose)
         centre = np.column_stack(pose[:2])
-        return np.minimum(np.linalg.norm(points - centre, axis=1) - self.base_radius,
+        return np.minimum(lengths(points - centre) - self.base_radius,
                           point_segment(points, joint, nozzle) - 0.5 * self.arm_width)
 
     def dots_gap(self, one, other, dots: np.ndarray, dot_radius: float) -> np.ndarray:
