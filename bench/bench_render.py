@@ -1,12 +1,13 @@
 """Rendering speed of the projector video: frames per second of rendering and encoding.
 
-    python bench/bench_render.py [--seconds 300]
+    python bench/bench_render.py [--seconds 600] [--jobs N]
 
 Two robots' patterns (the prototype profile's: 800 x 600 pixels, 30 fps)
 drive circles over the floor for ``--seconds`` of print; the video is rendered
-and encoded to MP4 exactly as `mslice pattern` does. Target: at least 10x
-real time (300 frames per second at 30 fps), so that an hour's print renders
-in under six minutes.
+and encoded to MP4 exactly as `mslice pattern` does, on one worker and on
+every core (segments of `SEGMENT` frames, joined without re-encoding).
+Target: at least 50x real time (1,500 frames per second at 30 fps) on every
+core, so that an hour's print renders in under 72 s.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from mslice.pool import cores  # noqa: E402
 from mslice.profile import load_profile  # noqa: E402
 from mslice.projector import Track, pattern_params, robot_colours, write_video  # noqa: E402
 
-TARGET = 10.0
+TARGET = 50.0
 
 
 def circling(robot: int, seconds: float, rate: float, homography) -> Track:
@@ -41,7 +43,8 @@ def circling(robot: int, seconds: float, rate: float, homography) -> Track:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=300.0, help="seconds of print to render")
+    parser.add_argument("--seconds", type=float, default=600.0, help="seconds of print to render")
+    parser.add_argument("--jobs", type=int, help="workers of the second run [default: every core]")
     args = parser.parse_args()
     profile = load_profile("prototype")
     pattern = pattern_params(profile)
@@ -49,19 +52,24 @@ def main() -> int:
     tracks = [circling(k, args.seconds, rate, pattern.homography) for k in (1, 2)]
     colours = robot_colours(2)
     radius = pattern.dot_radius_px
+    rows = []
     with tempfile.TemporaryDirectory() as work:
-        start = time.perf_counter()
-        frames = write_video(str(Path(work) / "bench.mp4"), tracks, pattern.layout, pattern.homography, colours,
-                             pattern.resolution, rate, radius)
-        elapsed = time.perf_counter() - start
-        size = (Path(work) / "bench.mp4").stat().st_size
-    fps = frames / elapsed
-    print("\n| robots | resolution | frame rate | frames | seconds | frames/s | x real time | MB |")
-    print("|---|---|---|---|---|---|---|---|")
+        for jobs in sorted({1, args.jobs or cores()}):
+            start = time.perf_counter()
+            frames = write_video(str(Path(work) / f"bench{jobs}.mp4"), tracks, pattern.layout, pattern.homography,
+                                 colours, pattern.resolution, rate, radius, jobs=jobs)
+            elapsed = time.perf_counter() - start
+            rows.append((jobs, frames, elapsed, (Path(work) / f"bench{jobs}.mp4").stat().st_size))
+    print("\n| robots | resolution | frame rate | workers | frames | seconds | frames/s | x real time | MB |")
+    print("|---|---|---|---|---|---|---|---|---|")
     w, h = pattern.resolution
-    print(f"| 2 | {w}x{h} | {rate:g} | {frames} | {elapsed:.1f} | {fps:.0f} | {fps / rate:.1f} | {size / 1e6:.1f} |")
-    print(f"\n{'PASS' if fps / rate >= TARGET else 'MISS'}  {fps / rate:.1f}x real time (target {TARGET:g}x): "
-          f"an hour's print renders in {3600 * rate / fps / 60:.1f} minutes")
+    for jobs, frames, elapsed, size in rows:
+        print(f"| 2 | {w}x{h} | {rate:g} | {jobs} | {frames} | {elapsed:.1f} | {frames / elapsed:.0f} | "
+              f"{frames / elapsed / rate:.1f} | {size / 1e6:.1f} |")
+    jobs, frames, elapsed, _ = rows[-1]
+    fps = frames / elapsed
+    print(f"\n{'PASS' if fps / rate >= TARGET else 'MISS'}  {fps / rate:.1f}x real time on {jobs} worker(s) "
+          f"(target {TARGET:g}x): an hour's print renders in {3600 * rate / fps / 60:.1f} minutes")
     return 0
 
 

@@ -171,3 +171,39 @@ def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
     a = render([np.array([[[50.3, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
     b = render([np.array([[[50.55, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
     assert (a != b).any()
+
+
+def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(tmp_path, monkeypatch):
+    """Segments encode apart and join without re-encoding: every frame there once, in order, where the dots are,
+    and the file the same byte for byte on one worker or two."""
+    import imageio_ffmpeg
+
+    import mslice.projector.video as video
+    from mslice.projector import Track, pattern_params, robot_colours, write_video
+
+    monkeypatch.setattr(video, "SEGMENT", 25)
+    pattern = pattern_params(load_profile("prototype"))
+    rate, count = 30.0, 70
+    t = np.arange(count) / rate
+    tracks = []
+    for robot in (1, 2):
+        angle = 0.05 * t + math.pi * (robot - 1)
+        x, y = 500 * np.cos(angle), 350 * np.sin(angle)
+        pixels = pattern.homography.to_pixels(np.column_stack([x, y]))
+        tracks.append(Track(np.arange(count), t, x, y, angle + math.pi / 2, pixels[:, 0], pixels[:, 1], np.zeros(count)))
+    files = {}
+    for jobs in (1, 2):
+        files[jobs] = tmp_path / f"{jobs}.mp4"
+        assert write_video(str(files[jobs]), tracks, pattern.layout, pattern.homography, robot_colours(2),
+                           pattern.resolution, rate, pattern.dot_radius_px, jobs=jobs) == count
+    assert files[1].read_bytes() == files[2].read_bytes()
+    reader = imageio_ffmpeg.read_frames(str(files[1]))
+    meta = reader.__next__()
+    assert meta["fps"] == pytest.approx(rate) and meta["duration"] == pytest.approx(count / rate, abs=0.05)
+    decoded = [np.frombuffer(f, dtype=np.uint8).reshape(600, 800, 3) for f in reader]
+    assert len(decoded) == count
+    assert decoded[0].mean() > 200 and decoded[25].mean() < 10
+    # Frames after a join show the dots where the track puts them (one frame's motion is under a pixel here).
+    for k in (24, 25, 26, 50):
+        u, v = tracks[0].u[k], tracks[0].v[k]
+        assert decoded[k][int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3].max() > 100

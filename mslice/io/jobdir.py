@@ -180,7 +180,7 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
     if video:
         files["pattern.mp4"] = video_writer(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
                                             pattern.resolution, patterns.frame_rate, radius, progress,
-                                            pattern.dot_rendering)
+                                            pattern.dot_rendering, jobs)
     job["files"] = sorted(set(job.get("files", [])) | set(files))
     job["pattern"] = {"frames": patterns.frames, "frame_rate": patterns.frame_rate,
                       "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,

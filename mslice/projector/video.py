@@ -9,10 +9,14 @@ the imageio-ffmpeg wheel ships.
 from __future__ import annotations
 
 import io
+import os
+import subprocess
+import tempfile
 from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
+from ..pool import stream_in_order
 from ..progress import Progress
 from .homography import Homography
 from .pattern import Track, dots_on_floor, drawn
@@ -67,33 +71,173 @@ def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int
     return image
 
 
+SEGMENT = 9000
+"""Frames per separately encoded segment (five minutes at 30 fps). Segments encode on worker processes, each
+from a key frame, and are joined without re-encoding; their bounds follow from the frame count alone, so the
+file is the same whatever the number of workers."""
+
+ENCODING = ["-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1"]
+"""ffmpeg's options for a file that is the same byte for byte on every run."""
+
+
 def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
                 colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], frame_rate: float,
                 dot_radius_px: float, progress: Progress | None = None, block: int = 2000,
-                rendering: str = "anti-aliased") -> int:
-    """Encode every frame into an MP4 at ``path``; returns the number of frames."""
-    import imageio_ffmpeg
-
+                rendering: str = "anti-aliased", jobs: int = 1) -> int:
+    """Encode every frame into an MP4 at ``path``, in segments of SEGMENT frames on up to ``jobs`` processes;
+    returns the number of frames."""
     frames = max(len(t.t) for t in tracks)
-    stamp = _stamp(dot_radius_px)
-    writer = imageio_ffmpeg.write_frames(
-        path, resolution, fps=frame_rate, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-        quality=None, bitrate=None, macro_block_size=2,
-        output_params=["-preset", "ultrafast", "-crf", "18", "-threads", "1", "-fflags", "+bitexact",
-                       "-flags:v", "+bitexact", "-map_metadata", "-1"],
-    )
-    writer.send(None)
+    bounds = list(range(0, frames, SEGMENT)) + [frames]
+    spans = list(zip(bounds[:-1], bounds[1:]))
+    job = (tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering)
+    if len(spans) <= 1:
+        _encode(path, job, 0, frames, progress)
+        return frames
+    folder = os.path.dirname(os.path.abspath(path))
+    parts = []
+    key = len(_VIDEOS)
+    _VIDEOS[key] = job
     try:
-        for start in range(0, frames, block):
-            stop = min(start + block, frames)
-            pixels = frame_pixels(tracks, layout, homography, start, stop, rendering)
-            for k in range(stop - start):
-                writer.send(render(pixels, k, colours, resolution, stamp, start + k == 0, dot_radius_px))
+        for _ in spans:
+            handle, part = tempfile.mkstemp(prefix=".pattern.", suffix=".mslice-tmp.mp4", dir=folder)
+            os.close(handle)
+            parts.append(part)
+        work = [(key, part, start, stop) for part, (start, stop) in zip(parts, spans)]
+        for (_, _, _, stop), _ in zip(work, stream_in_order(_encode_segment, work, jobs)):
             if progress is not None:
                 progress("rendering video", stop, frames)
+        _join(parts, path, folder)
+    finally:
+        del _VIDEOS[key]
+        for part in parts:
+            os.unlink(part)
+    return frames
+
+
+_VIDEOS: dict[int, tuple] = {}
+"""The videos being encoded, for the forked workers that encode their segments."""
+
+
+def _encode_segment(item: tuple[int, str, int, int]) -> None:
+    key, part, start, stop = item
+    _encode(part, _VIDEOS[key], start, stop, None)
+
+
+def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | None) -> None:
+    """Frames ``start`` to ``stop`` of the video encoded into an MP4 at ``path`` (from a key frame)."""
+    import imageio_ffmpeg
+
+    tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering = job
+    stamp = _stamp(dot_radius_px)
+    planar = resolution[0] % 2 == 0 and resolution[1] % 2 == 0
+    writer = imageio_ffmpeg.write_frames(
+        path, resolution, fps=frame_rate, codec="libx264", pix_fmt_in="yuv420p" if planar else "rgb24",
+        pix_fmt_out="yuv420p", quality=None, bitrate=None, macro_block_size=2,
+        output_params=["-preset", "ultrafast", "-crf", "18", "-threads", "1"] + ENCODING,
+    )
+    writer.send(None)
+    canvas = _Canvas(resolution) if planar else None
+    try:
+        for first in range(start, stop, block):
+            last = min(first + block, stop)
+            pixels = frame_pixels(tracks, layout, homography, first, last, rendering)
+            for k in range(last - first):
+                if canvas is None:
+                    writer.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
+                else:
+                    writer.send(canvas.frame(pixels, k, colours, stamp, first + k == 0, dot_radius_px))
+            if progress is not None:
+                progress("rendering video", last, stop)
     finally:
         writer.close()
-    return frames
+
+
+# BT.601 studio-range RGB to YCbCr, as H.264 players expect it by default.
+TO_YUV = np.array([[65.481, 128.553, 24.966], [-37.797, -74.203, 112.0], [112.0, -93.786, -18.214]]) / 255.0
+YUV_OFFSET = np.array([16.0, 128.0, 128.0])
+
+
+def to_yuv(rgb: np.ndarray) -> np.ndarray:
+    """YCbCr (..., 3) uint8 of RGB (..., 3) values."""
+    return np.clip(np.round(rgb @ TO_YUV.T + YUV_OFFSET), 0, 255).astype(np.uint8)
+
+
+class _Canvas:
+    """The frame as the encoder takes it (YUV 4:2:0 planes), kept between frames and redrawn only where dots were
+    or are: the frame :func:`render` draws, converted, at a small part of the cost."""
+
+    def __init__(self, resolution: tuple[int, int]):
+        width, height = resolution
+        self.width = width
+        self.rgb = np.zeros((height, width, 3), dtype=np.uint8)
+        self.planes = np.zeros(width * height * 3 // 2, dtype=np.uint8)
+        self.luma = self.planes[:width * height].reshape(height, width)
+        self.blue = self.planes[width * height:width * height * 5 // 4].reshape(height // 2, width // 2)
+        self.red = self.planes[width * height * 5 // 4:].reshape(height // 2, width // 2)
+        self.drawn = np.zeros(0, dtype=np.int64)
+        self.whole = True
+
+    def frame(self, pixels, index: int, colours, stamp: np.ndarray, first: bool, radius: float) -> np.ndarray:
+        """The planes of frame ``index`` of ``pixels`` (see :func:`render`)."""
+        if first or self.whole:
+            self.rgb[...] = render(pixels, index, colours, (self.width, self.rgb.shape[0]), stamp, first, radius)
+            self.drawn = np.flatnonzero(self.rgb.reshape(-1, 3).any(axis=1)) if not first else np.zeros(0, np.int64)
+            self._convert(None)
+            self.whole = first
+            return self.planes
+        flat = self.rgb.reshape(-1, 3)
+        flat[self.drawn] = 0
+        height, width = self.rgb.shape[:2]
+        now = []
+        for dots, colour in zip(pixels, colours):
+            cells, share = coverage(dots[index], stamp, radius)
+            keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
+            where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
+            alpha = np.zeros(len(where))
+            np.maximum.at(alpha, inverse.reshape(-1), share[keep])
+            below = flat[where].astype(np.float64)
+            flat[where] = np.round(below + (np.asarray(colour, dtype=np.float64) - below) * alpha[:, None]).astype(np.uint8)
+            now.append(where)
+        changed = np.union1d(self.drawn, np.concatenate(now)) if now else self.drawn
+        self.drawn = np.concatenate(now) if now else np.zeros(0, np.int64)
+        self._convert(changed)
+        return self.planes
+
+    def _convert(self, changed: np.ndarray | None) -> None:
+        """The planes from the RGB frame: everywhere, or at the ``changed`` pixels (flat indices) and their 2 x 2
+        chroma blocks."""
+        height, width = self.rgb.shape[:2]
+        if changed is None:
+            yuv = to_yuv(self.rgb.astype(np.float64))
+            self.luma[...] = yuv[..., 0]
+            blocks = self.rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3))
+            chroma = to_yuv(blocks)
+            self.blue[...], self.red[...] = chroma[..., 1], chroma[..., 2]
+            return
+        rows, cols = np.divmod(changed, width)
+        self.luma[rows, cols] = to_yuv(self.rgb[rows, cols].astype(np.float64))[:, 0]
+        block = np.unique((rows // 2) * (width // 2) + cols // 2)
+        by, bx = np.divmod(block, width // 2)
+        corners = [self.rgb[2 * by + dy, 2 * bx + dx].astype(np.float64) for dy in (0, 1) for dx in (0, 1)]
+        chroma = to_yuv(sum(corners) / 4.0)
+        self.blue[by, bx], self.red[by, bx] = chroma[:, 1], chroma[:, 2]
+
+
+def _join(parts: Sequence[str], path: str, folder: str) -> None:
+    """The segments one after another in one MP4, as encoded (no frame is decoded again)."""
+    import imageio_ffmpeg
+
+    handle, listing = tempfile.mkstemp(prefix=".pattern.", suffix=".mslice-tmp.txt", dir=folder)
+    try:
+        with os.fdopen(handle, "w") as out:
+            out.writelines(f"file '{part}'\n" for part in parts)
+        done = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "concat", "-safe", "0",
+                               "-i", listing, "-c", "copy"] + ENCODING + ["-f", "mp4", path],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise OSError(f"ffmpeg could not join the video's segments: {done.stderr.strip()}")
+    finally:
+        os.unlink(listing)
 
 
 def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
@@ -125,11 +269,10 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
 
 
 def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
-                 progress: Progress | None = None, rendering: str = "anti-aliased") -> Callable[[BinaryIO], None]:
+                 progress: Progress | None = None, rendering: str = "anti-aliased",
+                 jobs: int = 1) -> Callable[[BinaryIO], None]:
     """The video as a file writer for :func:`mslice.io.files.write_files`: ffmpeg writes to a path, so it goes via
     a hidden temporary beside the file being written, removed whatever happens."""
-    import os
-    import tempfile
 
     def write(out: BinaryIO) -> None:
         name = getattr(out, "name", None)
@@ -138,7 +281,7 @@ def video_writer(tracks, layout, homography, colours, resolution, frame_rate, do
         os.close(handle)
         try:
             write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress,
-                        rendering=rendering)
+                        rendering=rendering, jobs=jobs)
             with open(temporary, "rb") as source:
                 while chunk := source.read(1 << 20):
                     out.write(chunk)
