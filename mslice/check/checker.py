@@ -28,11 +28,12 @@ from .visibility import check_visibility
 
 
 def parts(robots: int) -> list[str]:
-    """The checker's independent parts, each run whole in one process: the patterns, each robot's path, limits
-    and feed, the total material, separation, material and visibility. Every invariant is checked in exactly one
-    part for each robot, so the report is the same however they are spread."""
-    return ["patterns"] + [f"robot {r}" for r in range(1, robots + 1)] + ["total", "separation", "material",
-                                                                           "visibility"]
+    """The checker's independent parts, each run whole in one process: visibility (the longest, so first),
+    the patterns, each robot's path, limits and feed, the total material, separation and material. Every
+    invariant is checked in exactly one part for each robot, so the report is the same however they are
+    spread."""
+    return ["visibility", "patterns"] + [f"robot {r}" for r in range(1, robots + 1)] + ["total", "separation",
+                                                                                         "material"]
 
 
 _SHARED: dict = {}

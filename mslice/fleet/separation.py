@@ -77,6 +77,8 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
     shifts = min(int(math.ceil((max(settle - earliest, least)) / step)) + 1, int(MAX_WAIT / step))
     t = (base + np.arange(aligned - base + shifts + span + 1)) * step
     others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
+    if not others and least <= 0:
+        return 0.0, -1
     # As early as allowed: standing from where the robot stopped, then the block.
     now = t[: aligned - base + span]
     first = _in_the_way(poses_at(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0, others, shapes)
