@@ -10,6 +10,7 @@ import re
 import shutil
 
 import numpy as np
+import shapely
 import pytest
 from click.testing import CliRunner
 from hypothesis import assume, given, settings, strategies as st
@@ -143,3 +144,32 @@ def test_the_arms_hiding_angles_are_looked_up_as_the_strip_test_says(camera_at, 
     assume(not near_edge.any())
     assert arm_in_sight(kin, phi, camera_at, dots) == int(plain.sum())
     assert [arm_in_sight(kin, phi[i:i + 1], camera_at, dots) for i in range(50)] == plain[:50].sum(axis=1).tolist()
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(0.5, 150.0))
+@settings(max_examples=40, deadline=None)
+def test_the_footprint_never_clears_a_point_that_printed_material_is_near(seed, distance):
+    """The clearance checks first rule out points by the footprint in plan and its distance field: no point within
+    ``distance`` of any printed piece may be ruled out, however the walls wind and stack."""
+    from mslice.check.material import maybe_within
+
+    rng = np.random.default_rng(seed)
+    n = 400
+    angle = np.cumsum(rng.normal(0.0, 0.3, n))
+    step = rng.uniform(0.05, 3.0)
+    nozzle = np.cumsum(step * np.column_stack([np.cos(angle), np.sin(angle)]), axis=0) + rng.uniform(-500, 500, 2)
+    extruding = (rng.random(n) < 0.8).astype(np.int8)
+    zeros = np.zeros(n)
+    traj = Trajectory(t=np.arange(n) * 0.1, x=zeros, y=zeros, theta=zeros, v=zeros, omega=zeros, phi=zeros,
+                      z=np.repeat(np.arange(4) * 0.4, n // 4), nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1], feed=zeros,
+                      extruding=extruding, layer=np.zeros(n, dtype=np.int64), motion=np.zeros(n, dtype=np.int8),
+                      move=np.zeros(n, dtype=np.int64))
+    material = printed_material([traj])
+    assume(len(material.pieces))
+    points = nozzle[rng.integers(0, n, 300)] + rng.normal(0.0, distance, (300, 2))
+    exact = np.array([float(shapely.distance(shapely.Point(p), shapely.MultiLineString(
+        [g.coords for g in material.pieces if g.geom_type == "LineString"]))) for p in points])
+    kept = maybe_within(material, points[:, 0], points[:, 1], distance)
+    assert kept[exact <= distance].all()
+    # And it rules out points far from everything.
+    assert not kept[exact > distance + 2 * material.footprint_slack + 1e-9].any()
