@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import functools
+import itertools
 import multiprocessing
 import os
 import signal
@@ -29,8 +31,9 @@ def _worker_signals() -> None:
 
 def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[R]:
     """``work`` applied to every item, results in the items' order, on up to ``jobs`` worker processes (1: in this
-    one). Workers are forked, so ``work`` may use whatever the caller set up before; the items and results travel
-    pickled. Any failure, or the parent being stopped, ends every worker."""
+    one). Workers are forked with ``work`` in hand, so it may be any function (a closure too) and use whatever the
+    caller set up before; only the items and results travel pickled. Any failure, or the parent being stopped,
+    ends every worker."""
     return list(stream_in_order(work, items, jobs))
 
 
@@ -40,41 +43,43 @@ def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> It
     if jobs <= 1 or len(items) <= 1:
         yield from (work(item) for item in items)
         return
-    context = multiprocessing.get_context("fork")
-    with warnings.catch_warnings():
-        # Python 3.12 and later warn at a fork while native threads (BLAS's) run; the workers only compute, and
-        # numpy's BLAS re-initialises after a fork.
-        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
-                                category=DeprecationWarning)
-        pool = context.Pool(min(jobs, len(items)), initializer=_worker_signals)
+    key, pool = _forked(work, min(jobs, len(items)))
     with pool:
-        yield from pool.imap(work, items, chunksize=1)
+        yield from pool.imap(functools.partial(_call, key), items, chunksize=1)
 
 
 @contextlib.contextmanager
 def meanwhile(work: Callable[[], R], jobs: int) -> Iterator[Callable[[], R]]:
     """``work`` started on a worker process while the caller goes on; yields the function that waits for its
-    result (with ``jobs`` 1, that function does the work itself). The worker is forked with ``work`` in hand, so
-    nothing of it is pickled but its result. Leaving the block ends the worker."""
+    result (with ``jobs`` 1, that function does the work itself). Leaving the block ends the worker."""
     if jobs <= 1:
         yield work
         return
-    key = len(_BACKGROUND)
-    _BACKGROUND[key] = work
+    key, pool = _forked(lambda _: work(), 1)
+    with pool:
+        yield pool.apply_async(_call, (key, None)).get
+
+
+_HANDED: dict[int, Callable] = {}
+"""The work of pools being forked, by key: each worker finds it in its copy of this process."""
+
+_KEYS = itertools.count()
+
+
+def _forked(work: Callable, workers: int):
+    """A pool of forked workers that hold ``work`` under the returned key."""
+    key = next(_KEYS)
+    _HANDED[key] = work
     try:
         with warnings.catch_warnings():
+            # Python 3.12 and later warn at a fork while native threads (BLAS's) run; the workers only compute,
+            # and numpy's BLAS re-initialises after a fork.
             warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
                                     category=DeprecationWarning)
-            pool = multiprocessing.get_context("fork").Pool(1, initializer=_worker_signals)
+            return key, multiprocessing.get_context("fork").Pool(workers, initializer=_worker_signals)
     finally:
-        del _BACKGROUND[key]
-    with pool:
-        yield pool.apply_async(_background, (key,)).get
+        del _HANDED[key]
 
 
-_BACKGROUND: dict[int, Callable] = {}
-"""Work handed to a worker about to be forked."""
-
-
-def _background(key: int):
-    return _BACKGROUND[key]()
+def _call(key: int, item):
+    return _HANDED[key](item)

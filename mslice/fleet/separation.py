@@ -81,7 +81,8 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
         return 0.0, -1
     # As early as allowed: standing from where the robot stopped, then the block.
     now = t[: aligned - base + span]
-    first = _in_the_way(poses_at(block.moves, block.profiles, earliest + block.starts, now, mine.pose), 0, others, shapes)
+    first = _in_the_way_at(poses_at(block.moves, block.profiles, earliest + block.starts, now, mine.pose), [0], others,
+                           shapes)[0]
     if first is None and least <= 0:
         return 0.0, -1
     met = r if first is None else first
@@ -122,24 +123,15 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
     )
 
 
-def _in_the_way(own, offset: int, others, shapes: Shapes) -> int | None:
-    """The first other robot (index) that poses ``own``, started ``offset`` scan steps into the others' poses, would
-    come too near; None where they stay clear."""
-    for q, theirs in others:
-        window = tuple(a[offset: offset + len(own[0])] for a in theirs)
-        if (shortfalls(own, window, shapes) > CHECK_SLACK).any():
-            return q
-    return None
-
-
 BATCH = 16
 """Most waits looked at together: the first few one by one (most blocks need none), then in growing batches, each
 in one pass over all its windows (the answer is the same as one by one: the first wait that clears)."""
 
 
 def _in_the_way_at(own, offsets: Sequence[int], others, shapes: Shapes) -> list[int | None]:
-    """:func:`_in_the_way` for each of ``offsets``, all in one pass: the windows stacked end to end, the intervals
-    across their joins left out."""
+    """For each of ``offsets``, the first other robot (index) that poses ``own``, started that many scan steps
+    into the others' poses, would come too near (None where they stay clear); all in one pass, the windows
+    stacked end to end, the intervals across their joins left out."""
     n = len(own[0])
     blockers: list[int | None] = [None] * len(offsets)
     for q, theirs in others:

@@ -39,10 +39,7 @@ def fixed(values: np.ndarray, digits: int) -> np.ndarray:
     while np.any(integer >= 10 ** (4 * quads)):
         quads += 1
     # The whole part, four digits at a time from the right, leading zeros made padding (but one digit always).
-    values, rest = [], integer
-    for _ in range(quads):
-        rest, group = np.divmod(rest, 10_000)
-        values.insert(0, group)
+    values = _groups_of_four(integer, quads)
     groups = np.empty((n, quads), dtype=np.uint32)
     shown, seen = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
     for q, value in enumerate(values):
@@ -58,14 +55,19 @@ def fixed(values: np.ndarray, digits: int) -> np.ndarray:
     if digits:
         text[:, width] = ord(".")
         tail = -(-digits // 4)
-        rest = fraction
-        part = np.empty((n, tail), dtype=np.uint32)
-        for q in range(tail):
-            rest, group = np.divmod(rest, 10_000)
-            part[:, tail - 1 - q] = QUADS[group]
+        part = np.column_stack([QUADS[group] for group in _groups_of_four(fraction, tail)])
         text[:, width + 1:] = part.view(np.uint8)[:, 4 * tail - digits:]
     text[blank] = 0
     return text
+
+
+def _groups_of_four(numbers: np.ndarray, count: int) -> list[np.ndarray]:
+    """The ``count`` lowest groups of four decimal digits of each number, the most significant first."""
+    groups = []
+    for _ in range(count):
+        numbers, group = np.divmod(numbers, 10_000)
+        groups.insert(0, group)
+    return groups
 
 
 def labelled(codes: np.ndarray, labels: Sequence[str]) -> np.ndarray:
@@ -99,22 +101,8 @@ def csv_writer(header: Sequence[str], rows: int, block_cells: Callable[[slice], 
 
     def write(out: BinaryIO) -> None:
         out.write((",".join(header) + "\n").encode("ascii"))
-        key = len(_WRITING)
-        _WRITING[key] = block_cells
-        try:
-            for text in stream_in_order(_block_text, [(key, start, min(start + block, rows))
-                                                      for start in range(0, rows, block)], jobs):
-                out.write(text)
-        finally:
-            del _WRITING[key]
+        blocks = [slice(start, min(start + block, rows)) for start in range(0, rows, block)]
+        for text in stream_in_order(lambda part: csv_text(block_cells(part)), blocks, jobs):
+            out.write(text)
 
     return write
-
-
-_WRITING: dict[int, Callable[[slice], Sequence[np.ndarray]]] = {}
-"""The cell makers of the files being written, for the forked workers that format their blocks."""
-
-
-def _block_text(item: tuple[int, int, int]) -> bytes:
-    key, start, stop = item
-    return csv_text(_WRITING[key](slice(start, stop)))

@@ -126,7 +126,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     background = fresh and jobs > 1
     alone = functools.partial(single_robot_time, walls, setup.kin, setup.settings, setup.limits, setup.poses[0], 1,
                               None if background else known)
-    with meanwhile(alone, 2 if background else 1) as single_robot:
+    with meanwhile(alone, jobs if fresh else 1) as single_robot:
         split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report,
                                                         jobs, known)
         plans = []

@@ -60,15 +60,23 @@ def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int
     width, height = resolution
     image = np.full((height, width, 3), 255 if first else 0, dtype=np.uint8)
     for dots, colour in zip(pixels, colours):
-        cells, share = coverage(dots[index], stamp, radius)
-        keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
-        where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
-        alpha = np.zeros(len(where))
-        np.maximum.at(alpha, inverse.reshape(-1), share[keep])
-        rows, cols = np.divmod(where, width)
-        below = image[rows, cols].astype(np.float64)
-        image[rows, cols] = np.round(below + (np.asarray(colour, dtype=np.float64) - below) * alpha[:, None]).astype(np.uint8)
+        _blend(image, dots[index], colour, stamp, radius)
     return image
+
+
+def _blend(image: np.ndarray, centres: np.ndarray, colour, stamp: np.ndarray, radius: float) -> np.ndarray:
+    """One robot's anti-aliased dots at ``centres`` blended over ``image`` (height, width, 3) in place; the pixels
+    drawn, as flat indices."""
+    height, width = image.shape[:2]
+    flat = image.reshape(-1, 3)
+    cells, share = coverage(centres, stamp, radius)
+    keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
+    where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
+    alpha = np.zeros(len(where))
+    np.maximum.at(alpha, inverse.reshape(-1), share[keep])
+    below = flat[where].astype(np.float64)
+    flat[where] = np.round(below + (np.asarray(colour, dtype=np.float64) - below) * alpha[:, None]).astype(np.uint8)
+    return where
 
 
 SEGMENT = 9000
@@ -95,32 +103,20 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
         return frames
     folder = os.path.dirname(os.path.abspath(path))
     parts = []
-    key = len(_VIDEOS)
-    _VIDEOS[key] = job
     try:
         for _ in spans:
             handle, part = tempfile.mkstemp(prefix=".pattern.", suffix=".mslice-tmp.mp4", dir=folder)
             os.close(handle)
             parts.append(part)
-        work = [(key, part, start, stop) for part, (start, stop) in zip(parts, spans)]
-        for (_, _, _, stop), _ in zip(work, stream_in_order(_encode_segment, work, jobs)):
+        work = list(zip(parts, spans))
+        for (_, (_, stop)), _ in zip(work, stream_in_order(lambda w: _encode(w[0], job, *w[1], None), work, jobs)):
             if progress is not None:
                 progress("rendering video", stop, frames)
         _join(parts, path, folder)
     finally:
-        del _VIDEOS[key]
         for part in parts:
             os.unlink(part)
     return frames
-
-
-_VIDEOS: dict[int, tuple] = {}
-"""The videos being encoded, for the forked workers that encode their segments."""
-
-
-def _encode_segment(item: tuple[int, str, int, int]) -> None:
-    key, part, start, stop = item
-    _encode(part, _VIDEOS[key], start, stop, None)
 
 
 def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | None) -> None:
@@ -185,19 +181,8 @@ class _Canvas:
             self._convert(None)
             self.whole = first
             return self.planes
-        flat = self.rgb.reshape(-1, 3)
-        flat[self.drawn] = 0
-        height, width = self.rgb.shape[:2]
-        now = []
-        for dots, colour in zip(pixels, colours):
-            cells, share = coverage(dots[index], stamp, radius)
-            keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
-            where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
-            alpha = np.zeros(len(where))
-            np.maximum.at(alpha, inverse.reshape(-1), share[keep])
-            below = flat[where].astype(np.float64)
-            flat[where] = np.round(below + (np.asarray(colour, dtype=np.float64) - below) * alpha[:, None]).astype(np.uint8)
-            now.append(where)
+        self.rgb.reshape(-1, 3)[self.drawn] = 0
+        now = [_blend(self.rgb, dots[index], colour, stamp, radius) for dots, colour in zip(pixels, colours)]
         changed = np.union1d(self.drawn, np.concatenate(now)) if now else self.drawn
         self.drawn = np.concatenate(now) if now else np.zeros(0, np.int64)
         self._convert(changed)
