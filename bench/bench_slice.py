@@ -1,6 +1,6 @@
 """Slicing speed, memory and wall accuracy: mslice beside PrusaSlicer and CuraEngine.
 
-    python bench/bench_slice.py [--keep DIR] [--skip-peers]
+    python bench/bench_slice.py [--keep DIR] [--skip-peers] [--rounds 3]
 
 Makes a ~1M-triangle torus (280 mm across, 80 mm tall: 200 layers of 0.4 mm)
 and takes the bundled examples, then slices each with mslice and, in the same
@@ -9,7 +9,9 @@ all set to 0.4 mm layers, two walls of 0.9 mm beads, no infill, no top or
 bottom layers, no skirt (profile `peer-compare`). Installs
 the peers from Debian if they are missing (needs root).
 
-Prints per mesh: wall time and peak memory of each slicer, the ratio
+Each slicer runs ``--rounds`` times, the three in turn, so that a noisy
+machine's load falls on all of them alike. Prints per mesh: the median wall
+time and the largest peak memory of each slicer, the ratio
 mslice/peer, and the Hausdorff distance between mslice's wall loops and
 PrusaSlicer's perimeters per layer (median and worst over layers). Targets:
 on the 1M-triangle mesh mslice no slower than the faster peer; walls within
@@ -25,6 +27,7 @@ import json
 import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -178,6 +181,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="keep the meshes and outputs in this directory")
     parser.add_argument("--skip-peers", action="store_true", help="time mslice alone")
+    parser.add_argument("--rounds", type=int, default=3, help="runs of each slicer, alternating (the median counts)")
     args = parser.parse_args()
     if not args.skip_peers:
         ensure_peers()
@@ -187,19 +191,25 @@ def main() -> int:
     for name, mesh in make_meshes(work):
         stem = mesh.stem
         job = work / f"{stem}.job"
-        ours = measure(mslice_command(mesh, job), work / f"{stem}.mslice.log")
-        layers = json.loads((job / "job.json").read_text())["layer_count"]
-        row = {"mesh": name, "triangles": triangles(mesh), "layers": layers, "mslice": ours, "job": job}
+        commands = {"mslice": mslice_command(mesh, job)}
         if not args.skip_peers:
-            row["prusa"] = measure(prusa_command(mesh, work / f"{stem}.prusa.gcode"), work / f"{stem}.prusa.log")
-            row["cura"] = measure(cura_command(mesh, work / f"{stem}.cura.gcode"), work / f"{stem}.cura.log")
+            commands["prusa"] = prusa_command(mesh, work / f"{stem}.prusa.gcode")
+            commands["cura"] = cura_command(mesh, work / f"{stem}.cura.gcode")
+        runs: dict[str, list] = {slicer: [] for slicer in commands}
+        for _ in range(args.rounds):  # alternately, so that the machine's load falls on every slicer alike
+            for slicer, command in commands.items():
+                runs[slicer].append(measure(command, work / f"{stem}.{slicer}.log"))
+        layers = json.loads((job / "job.json").read_text())["layer_count"]
+        row = {"mesh": name, "triangles": triangles(mesh), "layers": layers, "job": job}
+        for slicer, measured in runs.items():
+            row[slicer] = (statistics.median(t for t, _ in measured), max(m for _, m in measured))
         rows.append(row)
     for row in rows:
         if "prusa" in row:
             h = sorted(hausdorff_by_layer(row["job"], work / f"{row['job'].stem}.prusa.gcode"))
             row["hausdorff"] = (h[len(h) // 2], h[-1], len(h)) if h else (float("nan"), float("nan"), 0)
 
-    print(f"\nmeasured on {os.cpu_count()} cores; wall time (s) and peak memory (MB) per slicer\n")
+    print(f"\nmeasured on {os.cpu_count()} cores; median wall time (s) of {args.rounds} alternating runs and peak memory (MB) per slicer\n")
     header = "| mesh | triangles | layers | mslice s | mslice MB | Prusa s | Prusa MB | Cura s | Cura MB | mslice/Prusa | mslice/Cura | Hausdorff median | Hausdorff max |"
     print(header)
     print("|" + "---|" * (header.count("|") - 1))

@@ -23,6 +23,14 @@ def cores() -> int:
         return max(os.cpu_count() or 1, 1)
 
 
+def pieces(count: int, jobs: int, per_worker: int = 4) -> list[range]:
+    """``range(count)`` cut into consecutive pieces, a few for each of ``jobs`` workers (so that one slow piece
+    does not hold the others up, and progress moves on), or one piece for one worker."""
+    parts = min(count, 1 if jobs <= 1 else jobs * per_worker) or 1
+    bounds = [count * k // parts for k in range(parts + 1)]
+    return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
 def _worker_signals() -> None:
     """Workers leave SIGINT and SIGTERM to the parent, which stops them all itself."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)

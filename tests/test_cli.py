@@ -107,6 +107,30 @@ def test_two_runs_give_identical_bytes(sword_job, tmp_path):
         assert (sword_job / name).read_bytes() == (again / name).read_bytes(), name
 
 
+def test_any_number_of_workers_gives_the_same_bytes(tmp_path):
+    """Layers sliced and walled on one worker or on two (in pieces of consecutive layers): the same files, for a
+    curved part of several islands and holes where every number counts, and the walls still within the part."""
+    rings = trimesh.creation.torus(major_radius=60, minor_radius=20, major_sections=90, minor_sections=40)
+    twin = rings.copy()
+    twin.apply_translation([200, 0, 0])
+    model = tmp_path / "rings.stl"
+    trimesh.util.concatenate([rings, twin]).export(model)
+    outputs = []
+    for jobs in (1, 2):
+        out = tmp_path / f"rings-{jobs}.job"
+        result = run("slice", model, "-o", out, "-q", "--no-previews", "--jobs", jobs, "--seam", "nearest")
+        assert result.exit_code == 0, result.output
+        outputs.append({name: (out / name).read_bytes() for name in os.listdir(out)})
+    assert outputs[0].keys() == outputs[1].keys() == {"job.json", "walls.json", "walls.gcode"}
+    for name in outputs[0]:
+        assert outputs[0][name] == outputs[1][name], name
+    walls, _ = read_walls(tmp_path / "rings-2.job" / "walls.json")
+    middle = walls[len(walls) // 2]
+    assert len(walls) == 100
+    assert len({loop.island for loop in middle.loops}) == 2
+    assert sum(loop.hole for loop in middle.loops) == 4  # two walls round each ring's hole
+
+
 def test_overrides_reach_the_walls(tmp_path):
     out = tmp_path / "c.job"
     result = run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--layer-height", "0.3", "--first-layer-height", "0.5",

@@ -41,6 +41,25 @@ def test_triangle_soup_is_welded():
     assert repaired.repairs == ()
 
 
+@pytest.mark.parametrize("hashing", ["high bits alike", "all alike"])
+def test_welding_survives_hash_collisions(monkeypatch, hashing):
+    """Vertices whose hashes collide (in the high bits the fast grouping sorts by, or wholly) still weld to the
+    same surface: the groups are checked and made again the slower way."""
+    from mslice.slicing import mesh
+
+    data = read_mesh(EXAMPLES / "sword.stl")
+    honest = repair(data.vertices, data.faces)
+    # Small distinct numbers: their high bits all alike. Or one number for every vertex.
+    planted = {"high bits alike": lambda keys: np.unique(keys, axis=0, return_inverse=True)[1].astype(np.uint64).ravel(),
+               "all alike": lambda keys: np.zeros(len(keys), dtype=np.uint64)}
+    monkeypatch.setattr(mesh, "_hash_rows", planted[hashing])
+    welded = repair(data.vertices, data.faces)
+    assert len(welded.vertices) == len(honest.vertices) == 52
+    assert np.array_equal(np.sort(welded.vertices[welded.faces].reshape(len(welded.faces), -1), axis=0),
+                          np.sort(honest.vertices[honest.faces].reshape(len(honest.faces), -1), axis=0))
+    assert welded.manifold.volume() == pytest.approx(honest.manifold.volume(), rel=1e-12)
+
+
 def test_inside_out_is_turned_and_reported():
     v, f = arrays(sphere())
     repaired = repair(v, f[:, ::-1])

@@ -163,10 +163,11 @@ def main():
 @click.option("--rotate", "rotate_text", default="0", show_default=True, metavar="Z|X,Y,Z", help="Rotation in degrees: about z, or about x, y, z in turn.")
 @click.option("--preview-layer", type=int, help="Layer drawn in preview_layer.png [default: the middle one].")
 @click.option("--no-previews", is_flag=True, help="Skip the preview pictures.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @reports_errors
 def slice_command(model, profile_name, output, layer_height, first_layer_height, walls, bead_width, seam, seam_seed, print_speed,
-                  settings, at_text, scale, rotate_text, preview_layer, no_previews, quiet):
+                  settings, at_text, scale, rotate_text, preview_layer, no_previews, jobs, quiet):
     """Slice MODEL (STL, OBJ, PLY or 3MF) into wall loops and write a job directory.
 
     \b
@@ -176,6 +177,7 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     from ..io.files import write_job_dir
     from ..io.jobdir import job_files, previous_files
     from ..io.meshfile import read_mesh
+    from ..pool import cores
     from ..profile import load_profile
     from ..slicing.job import slice_model
 
@@ -203,7 +205,8 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     except MsliceError as exc:
         raise MsliceError(f"{model}: {exc}") from None
     try:
-        job = slice_model(mesh, profile, source_name=model.name, scale=scale, rotation=rotation, at=at, progress=progress)
+        job = slice_model(mesh, profile, source_name=model.name, scale=scale, rotation=rotation, at=at, progress=progress,
+                          jobs=jobs or cores())
     except MsliceError as exc:
         raise MsliceError(f"{model}: {exc}") from None
     for repair in job.repairs:

@@ -1,5 +1,6 @@
-"""CSV rows formatted by numpy: the same bytes as ``"%.Nf" % round(value, N)`` and ``"%d"``, millions of rows a
-second, so that writing a long schedule does not cost more than planning it."""
+"""Text rows formatted by numpy (CSV rows, G-code lines, JSON numbers): the same bytes as
+``"%.Nf" % round(value, N)`` and ``"%d"``, millions of rows a second, so that writing a long schedule does not
+cost more than planning it."""
 
 from __future__ import annotations
 
@@ -61,6 +62,17 @@ def fixed(values: np.ndarray, digits: int) -> np.ndarray:
     return text
 
 
+def shortest(values: np.ndarray, digits: int) -> np.ndarray:
+    """Like :func:`fixed` with the fraction's trailing zeros dropped, one digit always kept: ``repr`` of the rounded
+    value for 1e-4 <= |value| < 1e16 (and for zero), as JSON writes it, and the same number everywhere."""
+    text = fixed(values, digits)
+    fraction = text[:, text.shape[1] - digits:]
+    trailing = np.cumprod(fraction[:, ::-1] == ord("0"), axis=1, dtype=bool)[:, ::-1]
+    trailing[:, 0] = False
+    fraction[trailing] = 0
+    return text
+
+
 def _groups_of_four(numbers: np.ndarray, count: int) -> list[np.ndarray]:
     """The ``count`` lowest groups of four decimal digits of each number, the most significant first."""
     groups = []
@@ -81,16 +93,36 @@ def _by_python(rounded: np.ndarray, digits: int) -> np.ndarray:
     return np.array(texts, dtype=bytes).view(np.uint8).reshape(len(texts), -1)
 
 
+def rows_text(parts: Sequence[np.ndarray | bytes]) -> bytes:
+    """Rows made of text cells (arrays, a row each) and the text between them (bytes, the same in every row), one
+    row after the other."""
+    return b"".join(row_groups(parts, [len(_table(parts))]))
+
+
+def row_groups(parts: Sequence[np.ndarray | bytes], sizes: Sequence[int]) -> list[bytes]:
+    """The text of :func:`rows_text` cut into groups of ``sizes`` rows each (their sum: every row): one numpy pass
+    for many short runs of rows, such as the points of every loop of a part."""
+    table = _table(parts)
+    widths = np.count_nonzero(table, axis=1)
+    text = table[table != 0].tobytes()
+    ends = np.concatenate([[0], np.cumsum(widths)])[np.cumsum(sizes, dtype=np.int64)].tolist()
+    return [text[a:b] for a, b in zip([0] + ends[:-1], ends)]
+
+
+def _table(parts: Sequence[np.ndarray | bytes]) -> np.ndarray:
+    rows = next(len(part) for part in parts if isinstance(part, np.ndarray))
+    columns = [part if isinstance(part, np.ndarray) else np.tile(np.frombuffer(part, dtype=np.uint8), (rows, 1))
+               for part in parts]
+    return np.concatenate(columns, axis=1)
+
+
 def csv_text(cells: Sequence[np.ndarray]) -> bytes:
     """Rows of the given text cells (one array per column), comma-separated, each ending in a newline."""
-    rows = len(cells[0])
-    comma = np.full((rows, 1), ord(","), dtype=np.uint8)
-    parts = []
+    parts: list[np.ndarray | bytes] = []
     for cell in cells:
-        parts += [cell, comma]
-    parts[-1] = np.full((rows, 1), ord("\n"), dtype=np.uint8)
-    table = np.concatenate(parts, axis=1).reshape(-1)
-    return table[table != 0].tobytes()
+        parts += [cell, b","]
+    parts[-1] = b"\n"
+    return rows_text(parts)
 
 
 def csv_writer(header: Sequence[str], rows: int, block_cells: Callable[[slice], Sequence[np.ndarray]],

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from matplotlib.image import imsave
+import shapely
 
 from ..check.separation import pair_gaps
 from ..errors import MsliceError
@@ -34,34 +34,43 @@ from ..projector.pattern import robot_colours
 from ..projector.video import contact_sheet, video_writer
 from ..slicing.job import SliceJob
 from ..slicing.walls import LayerWalls
-from . import preview
+from .csvtext import row_groups, shortest
 from .files import Content, dumps_json, plain_name
 from .gcode import robot_gcode, walls_gcode
 from .schedules import schedule_csv, track_csv
 from .summary import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
-    """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm."""
-    layers = []
-    for lw in walls:
-        layer = lw.layer
-        islands = [[_coords(p.exterior.coords[:-1])] + [_coords(h.coords[:-1]) for h in p.interiors] for p in layer.outline.geoms]
-        loops = [
-            {"island": l.island, "wall": l.wall, "hole": l.hole, "length": round(l.length, 6), "points": _coords(l.points)}
-            for l in lw.loops
-        ]
-        layers.append({"index": layer.index, "z": round(layer.z, 6), "height": round(layer.height, 6), "outline": islands, "loops": loops})
-    # One compact line per layer: readable enough, and json's C encoder only runs without indentation.
+    """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm, one compact line a layer (the
+    numbers formatted by numpy in one pass: a million-triangle part has millions of them)."""
+    islands = [[[shapely.get_coordinates(ring)[:-1] for ring in [p.exterior, *p.interiors]] for p in lw.layer.outline.geoms]
+               for lw in walls]
+    texts = iter(_points([points for lw, layer in zip(walls, islands)
+                          for points in [ring for island in layer for ring in island] + [l.points for l in lw.loops]]))
+    lines = []
+    for lw, layer_islands in zip(walls, islands):
+        outline = ",".join("[" + ",".join(next(texts) for _ in island) + "]" for island in layer_islands)
+        loops = ",".join(f'{{"hole":{json.dumps(l.hole)},"island":{l.island},"length":{_number(l.length)},'
+                         f'"points":{next(texts)},"wall":{l.wall}}}' for l in lw.loops)
+        lines.append(f'{{"height":{_number(lw.layer.height)},"index":{lw.layer.index},"loops":[{loops}],'
+                     f'"outline":[{outline}],"z":{_number(lw.layer.z)}}}')
     head = {"format": WALLS_FORMAT, "version": FORMAT_VERSION, "units": "mm", "bead_width": bead_width}
-    lines = [json.dumps(head, sort_keys=True)[:-1] + ', "layers": [']
-    lines.append(",\n".join(json.dumps(layer, sort_keys=True, separators=(",", ":"), allow_nan=False) for layer in layers))
-    lines.append("]}")
-    return ("\n".join(lines) + "\n").encode("utf-8")
+    text = json.dumps(head, sort_keys=True)[:-1] + ', "layers": [\n' + ",\n".join(lines) + "\n]}\n"
+    return text.encode("ascii")
 
 
-def _coords(points) -> list[list[float]]:
-    """Coordinates rounded to 1 nm, as lists for JSON."""
-    return np.round(np.asarray(points, dtype=np.float64), 6).tolist()
+def _number(value: float) -> str:
+    """A value rounded to 1 nm, as JSON writes it."""
+    return json.dumps(round(float(value), 6) + 0.0, allow_nan=False)
+
+
+def _points(rings: Sequence[np.ndarray]) -> list[str]:
+    """Each array of points as a JSON list of [x, y], rounded to 1 nm."""
+    points = np.concatenate([np.asarray(ring, dtype=np.float64).reshape(-1, 2) for ring in rings])
+    if not np.isfinite(points).all():
+        raise ValueError("a wall point is not a finite number")
+    texts = row_groups([b"[", shortest(points[:, 0], 6), b",", shortest(points[:, 1], 6), b"],"], [len(r) for r in rings])
+    return ["[" + text[:-1].decode("ascii") + "]" for text in texts]
 
 
 def previous_files(jobdir: Path) -> list[str]:
@@ -83,6 +92,8 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
     walls = walls_document(job.walls, p.bead_width)
     files = {"walls.json": walls, "walls.gcode": gcode.encode("ascii")}
     if previews and job.walls:
+        from . import preview  # matplotlib loads (0.4 s) only where pictures are drawn
+
         progress("drawing previews", 0, 3)
         title = job.source_name
         index = _preview_index(job.walls, preview_layer)
@@ -148,6 +159,8 @@ def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, p
     files[entry["pattern"]] = track_csv(robot.track, jobs)
     files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
     if lw is not None:
+        from . import preview
+
         entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
         files[entry["previews"][0]] = preview.robot_layer_view(robot.trajectory, lw, robot.robot, title)
         files[entry["previews"][1]] = preview.robot_timeline(robot.trajectory, lw.layer.index, robot.robot, title)
@@ -156,6 +169,8 @@ def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, p
 
 def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, colours) -> None:
     """Add the layer by robot, the timeline and (several robots) the separation pictures to ``files``."""
+    from . import preview
+
     trajectories = [r.trajectory for r in plan.robots]
     files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, lw, plan.partition.junctions, colours, title)
     files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
@@ -192,6 +207,8 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
 def calibration_files(pattern: CalibrationPattern, resolution: tuple[int, int]) -> tuple[bytes, bytes]:
     """The calibration pattern as ``PREFIX.csv`` (where every dot is, on the floor and in pixels, and its colour)
     and ``PREFIX.png`` (the image to project)."""
+    from matplotlib.image import imsave
+
     buffer = io.BytesIO()
     imsave(buffer, render_dots(pattern, resolution), format="png", metadata={"Software": "mslice"})
     lines = ["dot,floor_x,floor_y,pixel_x,pixel_y,red,green,blue"]

@@ -39,8 +39,9 @@ def slice_model(
     rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
     at: tuple[float, float] = (0.0, 0.0),
     progress: Progress = quiet,
+    jobs: int = 1,
 ) -> SliceJob:
-    """Repair, place, slice and wall a mesh with a resolved profile."""
+    """Repair, place, slice and wall a mesh with a resolved profile (layers on up to ``jobs`` processes)."""
     p = profile.print
     progress("repairing", 0, 1)
     repaired = repair(mesh.vertices, mesh.faces)
@@ -60,6 +61,7 @@ def slice_model(
         simplify_tolerance=p.simplify_tolerance,
         gap_closing=p.gap_closing,
         progress=lambda done, total: progress("slicing", done, total),
+        jobs=jobs,
     )
     walls, wall_warnings = plan_walls(
         layers,
@@ -69,6 +71,7 @@ def slice_model(
         seam_seed=p.seam_seed,
         seam_stagger=p.seam_stagger,
         progress=lambda done, total: progress("walls", done, total),
+        jobs=jobs,
     )
     return SliceJob(
         source_name=source_name,

@@ -19,6 +19,7 @@ from shapely.geometry import MultiPolygon, Polygon
 from ..constants import FLOOR_GUARD
 from ..errors import MsliceError
 from ..geometry import signed_area
+from ..pool import pieces, stream_in_order
 from .mesh import Solid
 from .sections import section
 
@@ -74,8 +75,10 @@ def slice_solid(
     simplify_tolerance: float,
     gap_closing: float = 0.5,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> tuple[tuple[Layer, ...], tuple[SliceWarning, ...]]:
-    """Cut ``solid`` into layers from the floor up; and what could not be sliced as modelled, where.
+    """Cut ``solid`` into layers from the floor up (on up to ``jobs`` processes, the same layers on any number);
+    and what could not be sliced as modelled, where.
 
     A surface that is not closed (``solid.manifold`` is None) is cut section
     by section, gaps up to ``gap_closing`` closed; layers at its top or bottom
@@ -83,21 +86,29 @@ def slice_solid(
     refuses the part (:class:`MsliceError` naming the layer and place).
     """
     tops = layer_tops(float(solid.bounds[1, 2]), layer_height, first_layer_height)
+    heights = [first_layer_height if index == 0 else layer_height for index in range(len(tops))]
+
+    def cut(piece: range) -> list[tuple[MultiPolygon, list[SliceWarning]]]:
+        found = []
+        for index in piece:
+            z = float(tops[index]) - 0.5 * heights[index]
+            if solid.manifold is not None:
+                found.append((_outline(solid.manifold.slice(z), simplify_tolerance), []))
+                continue
+            cross = section(solid.vertices, solid.faces, z, gap_closing)
+            found.append((_outline(cross.outline, simplify_tolerance),
+                          [SliceWarning(index, x, y, f"an open piece of the section, {length:.1f} mm long, left out: "
+                                        f"the mesh is open there by more than print.gap_closing ({gap_closing:g} mm)")
+                           for length, (x, y) in cross.open_pieces]))
+        return found
+
     layers, warnings = [], []
-    for index, z in enumerate(tops.tolist()):
-        height = first_layer_height if index == 0 else layer_height
-        cut = z - 0.5 * height
-        if solid.manifold is not None:
-            outline = _outline(solid.manifold.slice(cut), simplify_tolerance)
-        else:
-            found = section(solid.vertices, solid.faces, cut, gap_closing)
-            outline = _outline(found.outline, simplify_tolerance)
-            warnings += [SliceWarning(index, x, y, f"an open piece of the section, {length:.1f} mm long, left out: the "
-                                      f"mesh is open there by more than print.gap_closing ({gap_closing:g} mm)")
-                         for length, (x, y) in found.open_pieces]
-        layers.append(Layer(index=index, z=z, height=height, outline=outline))
+    for piece, found in zip(pieces(len(tops), jobs), stream_in_order(cut, pieces(len(tops), jobs), jobs)):
+        for index, (outline, piece_warnings) in zip(piece, found):
+            layers.append(Layer(index=index, z=float(tops[index]), height=heights[index], outline=outline))
+            warnings += piece_warnings
         if progress is not None:
-            progress(index + 1, len(tops))
+            progress(piece.stop, len(tops))
     if solid.manifold is None:
         layers, warnings = _trim_open(layers, warnings)
     return tuple(layers), tuple(warnings)

@@ -171,8 +171,12 @@ def _merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     """
     exact = np.ascontiguousarray(vertices + vertices.dtype.type(0))  # -0.0 and 0.0 are one position
     keys = exact.view(np.uint32 if exact.dtype == np.float32 else np.uint64).reshape(len(exact), -1)
-    first, group = _groups(_hash_rows(keys))
-    if not np.array_equal(keys[first][group], keys):
+    hashed = _hash_rows(keys)
+    for grouping in (_groups_packed, _groups):
+        first, group = grouping(hashed)
+        if np.array_equal(keys[first][group], keys):
+            break
+    else:
         _, first, group = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         group = group.reshape(-1)
     new_faces = group[faces]
@@ -195,6 +199,23 @@ def _hash_rows(keys: np.ndarray) -> np.ndarray:
             np.right_shift(hashed, np.uint64(31), out=shifted)
             np.bitwise_xor(hashed, shifted, out=hashed)
     return hashed
+
+
+def _groups_packed(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_groups` of the values' high bits, each value's index packed into its low bits so that a plain sort
+    (several times faster than an argsort) orders them. Distinct values whose high bits agree fall into one group:
+    the caller checks the groups."""
+    bits = np.uint64(max((len(values) - 1).bit_length(), 1))
+    ordered = np.sort(values >> bits << bits | np.arange(len(values), dtype=np.uint64))
+    order = (ordered & ((np.uint64(1) << bits) - np.uint64(1))).astype(np.int64)
+    ordered >>= bits
+    starts = np.empty(len(values), dtype=bool)
+    starts[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    del ordered
+    group = np.empty(len(values), dtype=np.int64)
+    group[order] = np.cumsum(starts, dtype=np.int64) - 1
+    return order[starts], group
 
 
 def _groups(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from ..constants import AREA_FLOOR, DIVISOR_FLOOR, SAME_POINT
-from ..geometry import cumulative, point_at, ring_length, signed_area, vertex_turns
+from ..geometry import closed, cumulative, point_at, ring_length, signed_area, vertex_turns
+from ..pool import pieces, stream_in_order
 from .layers import Layer, SliceWarning
 
 MITRE_LIMIT = 4.0
@@ -76,13 +77,23 @@ def plan_walls(
     seam_seed: int = 0,
     seam_stagger: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int = 1,
 ) -> tuple[tuple[LayerWalls, ...], tuple[SliceWarning, ...]]:
-    """Walls of every layer, seams placed, loops in print order; and the warnings."""
+    """Walls of every layer, seams placed, loops in print order; and the warnings. The layers' rings are made on up
+    to ``jobs`` processes (each layer's alone); the seams then follow one another up the part."""
     planned, warnings = [], []
     previous_seams: list[tuple[int, bool, np.ndarray]] = []
     position = np.zeros(2)
-    for count, layer in enumerate(layers, start=1):
-        rings, layer_warnings = wall_rings(layer, bead_width=bead_width, walls=walls)
+
+    def inset(piece: range) -> list:
+        return [wall_rings(layers[k], bead_width=bead_width, walls=walls) for k in piece]
+
+    every = []
+    for found in stream_in_order(inset, pieces(len(layers), jobs), jobs):
+        every += found
+        if progress is not None:
+            progress(len(every), len(layers))
+    for layer, (rings, layer_warnings) in zip(layers, every):
         warnings.extend(layer_warnings)
         if not rings and not layer.outline.is_empty:
             x, y = layer.outline.representative_point().coords[0]
@@ -96,8 +107,6 @@ def plan_walls(
             position = points[0]
         previous_seams = seams
         planned.append(LayerWalls(layer=layer, loops=tuple(loops)))
-        if progress is not None:
-            progress(count, len(layers))
     return tuple(planned), tuple(warnings)
 
 
@@ -222,25 +231,27 @@ def _best_corner(ring: np.ndarray, near: np.ndarray | None = None) -> np.ndarray
     return _rear(ring)
 
 
-def _project(ring: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
-    """Closest point of the closed ring to ``point``, and its arc length from the first vertex."""
+def _project(ring: np.ndarray, point: np.ndarray, along: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Closest point of the closed ring to ``point``, and its arc length from the first vertex (``along``: the
+    ring's :func:`cumulative` lengths, if known)."""
     a = ring
-    b = np.roll(ring, -1, axis=0)
-    ab = b - a
+    ab = np.concatenate([ring[1:], ring[:1]]) - a
     denom = np.maximum(np.einsum("ij,ij->i", ab, ab), DIVISOR_FLOOR)
     t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
     closest = a + t[:, None] * ab
     i = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
-    return closest[i], float(cumulative(ring)[i] + t[i] * np.sqrt(denom[i]))
+    along = cumulative(ring) if along is None else along
+    return closest[i], float(along[i] + t[i] * np.sqrt(denom[i]))
 
 
 def _start_at(ring: np.ndarray, base: np.ndarray, advance: float) -> np.ndarray:
     """The ring re-started at the point ``advance`` mm along it from ``base`` (inserted if between vertices)."""
     along = cumulative(ring)
-    s = (_project(ring, base)[1] + advance) % along[-1]
+    s = (_project(ring, base, along)[1] + advance) % along[-1]
     i = int(np.searchsorted(along, s, side="right") - 1)
     i = min(i, len(ring) - 1)
-    seam = point_at(ring, s)[0]
+    pts = closed(ring)
+    seam = np.array([np.interp(s, along, pts[:, 0]), np.interp(s, along, pts[:, 1])])
     if np.linalg.norm(seam - ring[i]) <= SAME_POINT:
         return np.roll(ring, -i, axis=0)
     nxt = (i + 1) % len(ring)
