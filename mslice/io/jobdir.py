@@ -66,6 +66,8 @@ def _number(value: float) -> str:
 
 def _points(rings: Sequence[np.ndarray]) -> list[str]:
     """Each array of points as a JSON list of [x, y], rounded to 1 nm."""
+    if not rings:
+        return []
     points = np.concatenate([np.asarray(ring, dtype=np.float64).reshape(-1, 2) for ring in rings])
     if not np.isfinite(points).all():
         raise ValueError("a wall point is not a finite number")
