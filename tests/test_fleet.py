@@ -440,3 +440,42 @@ def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
     for one, two in zip(alone, shared):
         assert np.array_equal(one.starts, two.starts)
         assert all(np.array_equal(p.jerk, q.jerk) and p.duration == q.duration for p, q in zip(one.profiles, two.profiles))
+
+
+def test_layers_that_repeat_repeat_their_moves_as_planned_afresh(monkeypatch):
+    """A prism's layers repeat the travel and printing of the layer below (planned once, on the new layer and
+    height); the moves are those planned layer by layer, field for field."""
+    from mslice.fleet import blocks
+    from mslice.plan.compile import motion_settings
+    from mslice.plan.homes import home_pose, part_outline
+    from mslice.projector.pattern import pattern_params
+
+    frame = box(-250, -150, 250, 150).difference(box(-230, -130, 230, 130))
+    walls = walls_of(frame, layers=6)
+    pattern = pattern_params(PROTOTYPE)
+    settings = motion_settings(PROTOTYPE, W, pattern)
+    home = home_pose(*PROTOTYPE.fleet.homes[0], part_outline(walls), KIN, PROTOTYPE.print.z_hop,
+                     PROTOTYPE.camera.mount[:2], pattern.dots)
+    alone = partition(walls, 1, lambda loop: (np.zeros(1), np.zeros(1)), None, [home.base])
+    planned = []
+    calls = []
+    real = blocks.reach_and_print
+    monkeypatch.setattr(blocks, "reach_and_print", lambda *a, **k: calls.append(1) or real(*a, **k))
+    for memo in (True, False):
+        if not memo:
+            monkeypatch.setattr(blocks, "_repeat_key", lambda *a: object())
+        calls.clear()
+        planned.append((blocks.plan_moves(walls, alone.work, KIN, settings, [home])[0][0], len(calls)))
+    (repeated, planned_once), (afresh, every) = planned
+    assert (planned_once, every) == (4, 12)  # two loops a layer: the first layer and the second planned, the rest repeated
+    moves = [m for b in repeated for m in b.moves]
+    fresh = [m for b in afresh for m in b.moves]
+    assert len(moves) == len(fresh) > 100
+    for a, b in zip(moves, fresh):
+        assert type(a) is type(b)
+        for f in dataclasses.fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if f.name.startswith("_"):
+                continue
+            assert np.allclose(x, y, rtol=0, atol=1e-9) if isinstance(x, (float, np.ndarray)) else x == y, f.name
+    assert {m.layer for m in moves} == set(range(6)) | {-1}

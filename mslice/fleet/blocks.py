@@ -15,7 +15,7 @@ from typing import Sequence
 from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
 from ..motion.footprint import TRAVEL_MARGIN, Footprint
 from ..motion.loops import reach_and_print
-from ..motion.moves import Move, MoveKind, Pose, pose_after
+from ..motion.moves import Move, MoveKind, Pose, on_layer, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
 from ..pool import map_in_order
@@ -74,9 +74,14 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
     blocks: list[Block] = []
     left_out: dict[int, float] = {}
     footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN, settings.dot_radius)
+    repeats: dict[tuple, tuple] = {}
+    """Each path's travel and printing by what they depend on but the layer (the layers of a prism repeat them)."""
+    blocked = generation = None
     for group in pass_groups(walls, settings.edge_passes):
         for position in group:
             footprint.add(walls[position].loops)
+        if footprint.blocked is not blocked:
+            generation = position
         blocked, shade = footprint.blocked, footprint.shade
         position, lw = group[0], walls[group[0]]
         layers = [PassLayer(walls[q].layer.index, walls[q].layer.z,
@@ -88,7 +93,14 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
                 blocks.append(Block(position, tuple(trip), opens_layer=True))
                 here = pose_after(trip[-1])
         for n, path in enumerate(paths):
-            travel, body = reach_and_print(path, lw, here, blocked, kin, settings, printed, shade)
+            layer = lw.layer
+            key = _repeat_key(path, layer, here, generation, printed)
+            if key in repeats:
+                z, travel, body = repeats[key]
+                travel, body = ([on_layer(m, layer.index, layer.z - z) for m in moves] for moves in (travel, body))
+            else:
+                travel, body = reach_and_print(path, lw, here, blocked, kin, settings, printed, shade)
+                repeats[key] = (layer.z, travel, body)
             if len(layers) > 1:
                 body, gaps = edge_pass_moves(body, layers, settings.bead_width)
                 for index, length in gaps.items():
@@ -102,6 +114,14 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
     if park:
         blocks.append(Block(-1, tuple(park)))
     return blocks, left_out
+
+
+def _repeat_key(path: Path, layer, here: Pose, generation: int, printed: bool) -> tuple:
+    """What travelling to ``path`` and printing it depend on but the layer's index and height: the path, the
+    robot's pose (its height from the layer's, to 1 nm), whether the layer is the first and how thick, the footprint
+    (``generation``: the layer that last changed it) and whether the robot retracts on the way."""
+    return (path.points.tobytes(), path.closed, path.side, path.overlap, layer.index == 0, layer.height,
+            here.x, here.y, here.theta, here.phi, round(here.z - layer.z, 9), generation, printed)
 
 
 def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:

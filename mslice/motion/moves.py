@@ -28,6 +28,8 @@ column says the robot is doing.
 
 from __future__ import annotations
 
+import copy
+
 import enum
 import math
 from dataclasses import dataclass, field
@@ -452,6 +454,17 @@ class Wait:
 
 
 Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn | Wait
+
+
+def on_layer(move: Move, layer: int, rise: float) -> Move:
+    """The same move on another layer, ``rise`` mm higher: a layer that repeats the one below in plan repeats its
+    moves. Nothing a move works out when made depends on its layer or height, so the copy keeps it."""
+    moved = copy.copy(move)
+    object.__setattr__(moved, "layer", layer)
+    for name in ("z", "z0", "z1"):
+        if hasattr(moved, name):
+            object.__setattr__(moved, name, getattr(move, name) + rise)
+    return moved
 
 
 def pose_at(move: Move, u: float) -> Pose:
