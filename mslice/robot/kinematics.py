@@ -92,10 +92,13 @@ class DiffDriveArm:
             segment_segment(ja, na, jb, nb) - 2 * arm,
         ])
 
-    def body_distance(self, points, pose) -> np.ndarray:
-        """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi); inside: negative."""
+    def body_distance(self, points, pose, each: int = 1) -> np.ndarray:
+        """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi), or with
+        ``each`` > 1 from each run of that many points to one pose; inside: negative."""
         joint, nozzle = self.arm_segments(*pose)
         centre = np.column_stack(pose[:2])
+        if each > 1:
+            joint, nozzle, centre = (np.repeat(a, each, axis=0) for a in (joint, nozzle, centre))
         return np.minimum(lengths(points - centre) - self.base_radius,
                           point_segment(points, joint, nozzle) - 0.5 * self.arm_width)
 
@@ -105,8 +108,7 @@ class DiffDriveArm:
         x, y, theta, _ = one
         count = len(dots)
         floor = frame_to_floor(x, y, theta, dots).reshape(-1, 2)
-        pose = tuple(np.repeat(a, count) for a in other)
-        return self.body_distance(floor, pose).reshape(-1, count).min(axis=1) - dot_radius
+        return self.body_distance(floor, other, count).reshape(-1, count).min(axis=1) - dot_radius
 
 
 def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
