@@ -60,12 +60,21 @@ def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> It
 def meanwhile(work: Callable[[], R], jobs: int) -> Iterator[Callable[[], R]]:
     """``work`` started on a worker process while the caller goes on; yields the function that waits for its
     result (with ``jobs`` 1, that function does the work itself). Leaving the block ends the worker."""
+    with side_by_side([work], jobs) as (result,):
+        yield result
+
+
+@contextlib.contextmanager
+def side_by_side(works: Sequence[Callable[[], R]], jobs: int) -> Iterator[list[Callable[[], R]]]:
+    """Each of ``works`` started on up to ``jobs`` worker processes while the caller goes on; yields, for each,
+    the function that waits for its result (with ``jobs`` 1, that function does the work itself, when called).
+    Leaving the block ends the workers, and with them any work whose result nobody asked for."""
     if jobs <= 1:
-        yield work
+        yield list(works)
         return
-    key, pool = _forked(lambda _: work(), 1)
+    key, pool = _forked(lambda k: works[k](), min(jobs, len(works)))
     with pool:
-        yield pool.apply_async(_call, (key, None)).get
+        yield [pool.apply_async(_call, (key, k)).get for k in range(len(works))]
 
 
 _HANDED: dict[int, Callable] = {}

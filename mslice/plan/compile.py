@@ -30,7 +30,7 @@ from ..fleet.separation import Shapes
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
-from ..pool import meanwhile
+from ..pool import meanwhile, side_by_side
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
@@ -233,27 +233,28 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
         except MsliceError as exc:
             notes.append(f"with up to {share} robots on an island: {exc}")
             continue
-        planned: dict[bool, tuple] = {}
-        for attempt in TRIES[:len(TRIES) if robots > 1 else 1]:
-            if attempt.rated not in planned:
-                report(f"planning moves for {robots} robot(s)", 0, 1)
-                blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if attempt.rated else plain,
-                                              setup.poses, jobs)
-                report("timing moves", 0, 1)
-                timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
-                counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
-                planned[attempt.rated] = (blocks, left_out, [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
-            blocks, left_out, timed = planned[attempt.rated]
+        # The other tries help where the greedy search went astray, not where robots must cross.
+        tries = TRIES[:1] if robots == 1 or split.crossing else TRIES
+        for rated in dict.fromkeys(attempt.rated for attempt in tries):
+            group = [attempt for attempt in tries if attempt.rated == rated]
+            report(f"planning moves for {robots} robot(s)", 0, 1)
+            blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain,
+                                          setup.poses, jobs)
+            report("timing moves", 0, 1)
+            timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
+            counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
+            timed = [timed[a:b] for a, b in zip(counts[:-1], counts[1:])]
             report("scheduling", 0, 1)
-            try:
-                return split, schedule(blocks, timed, setup.poses, setup.shapes, setup.bead_width,
-                                       in_step=attempt.in_step), left_out, notes, \
-                    f"with up to {share} robots on an island, {attempt.how}"
-            except MsliceError as exc:
-                notes.append(f"with up to {share} robots on an island, {attempt.how}: {exc}")
-                if split.crossing:
-                    # The other tries help where the greedy search went astray, not where robots must cross.
-                    notes.append(f"with up to {share} robots on an island: on {split.crossing} island(s) three or more "
-                                 "robots would cross each other's way at the best junctions found; the other tries skipped")
-                    break
+            # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
+            works = [functools.partial(schedule, blocks, timed, setup.poses, setup.shapes, setup.bead_width,
+                                       in_step=attempt.in_step) for attempt in group]
+            with side_by_side(works, jobs) as results:
+                for attempt, result in zip(group, results):
+                    try:
+                        return split, result(), left_out, notes, f"with up to {share} robots on an island, {attempt.how}"
+                    except MsliceError as exc:
+                        notes.append(f"with up to {share} robots on an island, {attempt.how}: {exc}")
+        if split.crossing and robots > 1:
+            notes.append(f"with up to {share} robots on an island: on {split.crossing} island(s) three or more "
+                         "robots would cross each other's way at the best junctions found; the other tries skipped")
     raise MsliceError("; ".join(notes))

@@ -1,0 +1,61 @@
+"""Work on worker processes: the same results on any number, in order, failures passed on, unasked work ended."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from mslice.errors import MsliceError
+from mslice.pool import map_in_order, pieces, side_by_side
+
+
+def test_pieces_cover_every_index_once_in_order():
+    for count in (0, 1, 7, 100):
+        for jobs in (1, 2, 3):
+            cut = pieces(count, jobs)
+            assert [k for piece in cut for k in piece] == list(range(count))
+            assert len(cut) == (1 if jobs == 1 or count == 0 else min(count, 4 * jobs))
+
+
+def test_a_closure_maps_the_same_on_one_worker_or_two():
+    offset = 3
+    assert map_in_order(lambda k: k * k + offset, list(range(20)), 2) == map_in_order(
+        lambda k: k * k + offset, list(range(20)), 1) == [k * k + 3 for k in range(20)]
+
+
+def refuse():
+    raise MsliceError("robots 1 and 2 cannot be kept apart")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_side_by_side_results_come_in_order_with_failures_passed_on(jobs):
+    with side_by_side([refuse, lambda: 42], jobs) as (first, second):
+        with pytest.raises(MsliceError, match="cannot be kept apart"):
+            first()
+        assert second() == 42
+
+
+def test_work_nobody_waits_for_is_ended_with_the_block(tmp_path):
+    marker = tmp_path / "pid"
+
+    def long_work():
+        marker.write_text(str(os.getpid()))
+        time.sleep(60)
+
+    with side_by_side([lambda: 1, long_work], 2) as (quick, _):
+        assert quick() == 1
+        for _ in range(100):
+            if marker.exists() and marker.read_text():
+                break
+            time.sleep(0.05)
+    pid = int(marker.read_text())
+    for _ in range(100):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"worker {pid} still runs after the block")
