@@ -74,8 +74,7 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
     blocks: list[Block] = []
     left_out: dict[int, float] = {}
     footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN, settings.dot_radius)
-    repeats: dict[tuple, tuple] = {}
-    """Each path's travel and printing by what they depend on but the layer (the layers of a prism repeat them)."""
+    repeats: dict[tuple, tuple] = {}  # each path's travel and printing, by what they depend on but the layer
     blocked = generation = None
     for group in pass_groups(walls, settings.edge_passes):
         for position in group:

@@ -29,7 +29,6 @@ column says the robot is doing.
 from __future__ import annotations
 
 import copy
-
 import enum
 import math
 from dataclasses import dataclass, field

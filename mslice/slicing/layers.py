@@ -103,7 +103,8 @@ def slice_solid(
         return found
 
     layers, warnings = [], []
-    for piece, found in zip(pieces(len(tops), jobs), stream_in_order(cut, pieces(len(tops), jobs), jobs)):
+    cuts = pieces(len(tops), jobs)
+    for piece, found in zip(cuts, stream_in_order(cut, cuts, jobs)):
         for index, (outline, piece_warnings) in zip(piece, found):
             layers.append(Layer(index=index, z=float(tops[index]), height=heights[index], outline=outline))
             warnings += piece_warnings
