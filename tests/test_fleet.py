@@ -479,3 +479,15 @@ def test_layers_that_repeat_repeat_their_moves_as_planned_afresh(monkeypatch):
                 continue
             assert np.allclose(x, y, rtol=0, atol=1e-9) if isinstance(x, (float, np.ndarray)) else x == y, f.name
     assert {m.layer for m in moves} == set(range(6)) | {-1}
+
+
+def test_an_idle_robot_whose_pattern_falls_where_the_others_work_is_refused():
+    """Robot 2 stands clear of the working robot's reach, but its pattern (beside it, to its right) lies within
+    it, facing the part: refused, saying so, before any scheduling; turned the other way and further out, fine."""
+    walls = walls_of(box(-50, -30, 50, 30), layers=1)
+    near = [(-260.0, 0.0, math.pi), (630.0, 0.0, -0.5 * math.pi)]
+    with pytest.raises(MsliceError, match=r"robot 2 has nothing to do, and at its home \(630.0, 0.0\) mm its pattern "
+                                          r"falls where the working robots reach"):
+        compile_plan(walls, W, FAST, robots=2, homes=near)
+    plan = compile_plan(walls, W, FAST, robots=2, homes=[near[0], (800.0, 0.0, 0.5 * math.pi)])
+    assert plan.report.ok and plan.robots[1].trajectory.duration == 0.0

@@ -229,7 +229,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
         report("partitioning the layers", 0, 1)
         split = partition(walls, robots, times, setup.fleet, starts, share)
         try:
-            check_idle(split, setup.poses, setup.outline, setup.kin, safety)
+            check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots, setup.fleet.dot_radius)
         except MsliceError as exc:
             notes.append(f"with up to {share} robots on an island: {exc}")
             continue

@@ -74,22 +74,33 @@ def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Prof
                                   f"distance {profile.fleet.safety_distance:g} mm")
 
 
-def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: DiffDriveArm, safety: float) -> None:
-    """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach."""
+def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: DiffDriveArm, safety: float,
+               dots: np.ndarray | None = None, dot_radius: float = 0.0) -> None:
+    """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach, or whose
+    pattern (``dots`` in its frame) falls there."""
     idle = [r for r in range(split.robots) if not any(layer[r] for layer in split.work)]
     if not idle:
         return
     band = shapely.buffer(outline, kin.reach + kin.base_radius)
     for r in idle:
         home = homes[r]
+        where = f"[fleet] homes: robot {r + 1} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm"
         joint, nozzle = kin.arm_segments([home.x], [home.y], [home.theta], [home.phi])
         body = shapely.union(shapely.buffer(shapely.points(home.x, home.y), kin.base_radius),
                              shapely.buffer(shapely.linestrings([joint[0], nozzle[0]]), 0.5 * kin.arm_width))
         gap = float(shapely.distance(body, band))
         if gap < safety:
             raise MsliceError(
-                f"[fleet] homes: robot {r + 1} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm it stands "
-                f"{gap:.1f} mm from where the working robots reach (less than the safety distance {safety:g} mm): "
-                "move its home further out (--homes) or use fewer robots"
+                f"{where} it stands {gap:.1f} mm from where the working robots reach (less than the safety distance "
+                f"{safety:g} mm): move its home further out (--homes) or use fewer robots"
             )
-
+        if dots is not None and len(dots):
+            pattern = shapely.buffer(shapely.multipoints(frame_to_floor(home.x, home.y, home.theta, dots)[0]),
+                                     dot_radius)
+            inside = shapely.intersection(pattern, band)
+            if not inside.is_empty:
+                x, y = shapely.get_coordinates(inside.representative_point())[0]
+                raise MsliceError(
+                    f"{where} its pattern falls where the working robots reach (near ({x:.1f}, {y:.1f}) mm), where "
+                    "they would cover it: turn it away (--homes X,Y,DEG), move it further out, or use fewer robots"
+                )
