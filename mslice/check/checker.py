@@ -11,6 +11,7 @@ size. docs/architecture.md states the invariants; each has its module:
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 from ..motion.timing import Trajectory
@@ -19,7 +20,7 @@ from ..projector.pattern import PatternParams, Track
 from ..slicing.walls import LayerWalls
 from .feed import check_feed, check_total
 from .limits import check_limits, check_sideways
-from .material import check_clearance, check_through, printed_material
+from .material import Material, check_clearance, check_through, printed_material
 from .path import check_path
 from .patterns import check_patterns
 from .report import CheckParams, CheckReport, Collector
@@ -36,13 +37,8 @@ def parts(robots: int) -> list[str]:
                                                                                          "material"]
 
 
-_SHARED: dict = {}
-"""What every part reads: set before the workers are forked."""
-
-
-def _part(name: str) -> Collector:
-    s = _SHARED
-    trajectories, walls, params, tracks, pattern = s["trajectories"], s["walls"], s["params"], s["tracks"], s["pattern"]
+def _part(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
+          tracks: Sequence[Track] | None, pattern: PatternParams | None, material: Material, name: str) -> Collector:
     out = Collector()
     if name == "patterns":
         if tracks is not None and pattern is not None:
@@ -62,10 +58,10 @@ def _part(name: str) -> Collector:
                 check_separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params)
     elif name == "material":
         for robot, traj in enumerate(trajectories, start=1):
-            check_clearance(out, robot, traj, s["material"], params)
-            check_through(out, robot, traj, s["material"], params)
+            check_clearance(out, robot, traj, material, params)
+            check_through(out, robot, traj, material, params)
     elif tracks is not None and pattern is not None and params.sight is not None:
-        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, s["material"])
+        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, material)
     return out
 
 
@@ -74,12 +70,9 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
                jobs: int = 1) -> CheckReport:
     """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
     tracks; on up to ``jobs`` processes, with the same report whatever their number."""
-    _SHARED.update(trajectories=list(trajectories), walls=list(walls), params=params, tracks=tracks, pattern=pattern,
-                   material=printed_material(trajectories))
-    try:
-        found = map_in_order(_part, parts(len(trajectories)), jobs)
-    finally:
-        _SHARED.clear()
+    part = functools.partial(_part, list(trajectories), list(walls), params, tracks, pattern,
+                             printed_material(trajectories))
+    found = map_in_order(part, parts(len(trajectories)), jobs)
     violations, counts = [], {}
     for part in found:
         violations += part.violations

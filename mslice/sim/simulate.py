@@ -32,17 +32,6 @@ class Simulation:
     report: dict
 
 
-_SHARED: dict = {}
-"""What every robot's simulation reads: set before the workers are forked."""
-
-
-def _one(robot: int) -> tuple[SimRun, np.ndarray]:
-    s = _SHARED
-    run = simulate_robot(robot, s["schedules"], s["tracks"], s["profile"], interaction=s["interaction"],
-                         mode=s["mode"], seed=s["seed"], progress=s["progress"])
-    return run, metrics.nozzle_deviation(run, s["schedules"][robot - 1], s["walls"])
-
-
 def _rounded(value):
     if isinstance(value, dict):
         return {k: _rounded(v) for k, v in value.items()}
@@ -59,14 +48,16 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
     mode = mode or profile.sim.control_mode
     robots = list(range(1, len(schedules) + 1))
     workers = min(jobs, len(robots))
-    _SHARED.update(schedules=list(schedules), tracks=list(tracks), walls=list(walls), profile=profile,
-                   interaction=interaction, mode=mode, seed=seed, progress=progress if workers <= 1 else quiet)
+    told = progress if workers <= 1 else quiet
+
+    def one(robot: int) -> tuple[SimRun, np.ndarray]:
+        run = simulate_robot(robot, schedules, tracks, profile, interaction=interaction, mode=mode, seed=seed,
+                             progress=told)
+        return run, metrics.nozzle_deviation(run, schedules[robot - 1], walls)
+
     if workers > 1:
         progress(f"simulating {len(robots)} robots on {workers} processes", 0, 1)
-    try:
-        results = map_in_order(_one, robots, workers)
-    finally:
-        _SHARED.clear()
+    results = map_in_order(one, robots, workers)
     runs = tuple(r for r, _ in results)
     deviations = tuple(d for _, d in results)
     progress("measuring the walls", 0, 1)

@@ -209,24 +209,22 @@ def _groups_packed(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ordered = np.sort(values >> bits << bits | np.arange(len(values), dtype=np.uint64))
     order = (ordered & ((np.uint64(1) << bits) - np.uint64(1))).astype(np.int64)
     ordered >>= bits
-    starts = np.empty(len(values), dtype=bool)
-    starts[0] = True
-    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
-    del ordered
-    group = np.empty(len(values), dtype=np.int64)
-    group[order] = np.cumsum(starts, dtype=np.int64) - 1
-    return order[starts], group
+    return _runs(ordered, order)
 
 
 def _groups(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Like ``np.unique(values, return_index=True, return_inverse=True)[1:]`` with one unstable sort."""
     order = np.argsort(values)
-    ordered = values[order]
-    starts = np.empty(len(values), dtype=bool)
+    return _runs(values[order], order)
+
+
+def _runs(ordered: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For values sorted (``ordered``, from positions ``order``): the position of one member of each run of equal
+    values, and each position's run number."""
+    starts = np.empty(len(ordered), dtype=bool)
     starts[0] = True
     np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
-    del ordered
-    group = np.empty(len(values), dtype=np.int64)
+    group = np.empty(len(ordered), dtype=np.int64)
     group[order] = np.cumsum(starts, dtype=np.int64) - 1
     return order[starts], group
 
