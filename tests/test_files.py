@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from conftest import EXAMPLES, FAST, PROGRESS, invoke
-from mslice.io.csvtext import csv_text, fixed, labelled
+from mslice.io.csvtext import csv_text, fixed, labelled, shortest
 
 
 def contents(folder: Path) -> dict[str, bytes]:
@@ -383,6 +383,19 @@ def test_numpy_formatted_cells_are_pythons_bytes(values, digits):
             for v in (np.round(values, digits) + 0.0).tolist()]
     got = csv_text([fixed(values, digits)]).split(b"\n")[:-1]
     assert got == want
+
+
+@given(st.lists(st.floats(min_value=1e-4, max_value=1e7) | st.floats(min_value=-1e7, max_value=-1e-4) |
+                st.just(0.0), min_size=1, max_size=60))
+@settings(max_examples=300, deadline=None)
+def test_walls_json_numbers_are_the_ones_json_writes(values):
+    """walls.json's coordinates, formatted by numpy (trailing zeros dropped), are json's text of the rounded
+    values, and read back as those values."""
+    values = np.array(values + [0.5, -1.0, 12.25, 100.0, 1e-4, -0.0], dtype=float)
+    rounded = (np.round(values, 6) + 0.0).tolist()
+    got = csv_text([shortest(values, 6)]).decode().split("\n")[:-1]
+    assert got == [json.dumps(v) for v in rounded]
+    assert [json.loads(text) for text in got] == rounded
 
 
 def test_huge_values_are_formatted_by_python_the_same():

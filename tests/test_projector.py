@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -171,6 +172,39 @@ def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
     a = render([np.array([[[50.3, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
     b = render([np.array([[[50.55, 50.5]]])], 0, [(0, 255, 0)], (100, 100), stamp, False, radius)
     assert (a != b).any()
+
+
+def test_segments_that_ffmpeg_cannot_join_leave_nothing_written_and_say_why(tmp_path, monkeypatch):
+    """Where joining the segments fails, writing the video is refused in one line naming the file, and neither
+    the video, its segments nor any other file of the same write is left behind."""
+    import subprocess
+
+    import mslice.projector.video as video
+    from mslice.errors import MsliceError
+    from mslice.io import write_files
+    from mslice.projector import Track, pattern_params, robot_colours, video_writer
+
+    monkeypatch.setattr(video, "SEGMENT", 10)
+    real = subprocess.run
+
+    def broken_concat(command, *args, **kwargs):
+        if "concat" in command:
+            return subprocess.CompletedProcess(command, 1, "", "Impossible to open 'part.mp4'\n")
+        return real(command, *args, **kwargs)
+
+    monkeypatch.setattr(video.subprocess, "run", broken_concat)
+    pattern = pattern_params(load_profile("prototype"))
+    count = 25
+    t = np.arange(count) / 30.0
+    track = Track(np.arange(count), t, np.zeros(count), np.zeros(count), np.zeros(count),
+                  np.full(count, 400.0), np.full(count, 300.0), np.zeros(count))
+    writer = video_writer([track], pattern.layout, pattern.homography, robot_colours(1), pattern.resolution, 30.0,
+                          pattern.dot_radius_px, jobs=2)
+    with pytest.raises(MsliceError) as refused:
+        write_files({tmp_path / "pattern.mp4": writer, tmp_path / "job.json": b"{}"})
+    message = str(refused.value)
+    assert "\n" not in message and "pattern.mp4" in message and "could not join the video's segments" in message
+    assert os.listdir(tmp_path) == []
 
 
 def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(tmp_path, monkeypatch):
