@@ -491,3 +491,66 @@ def test_an_idle_robot_whose_pattern_falls_where_the_others_work_is_refused():
         compile_plan(walls, W, FAST, robots=2, homes=near)
     plan = compile_plan(walls, W, FAST, robots=2, homes=[near[0], (800.0, 0.0, 0.5 * math.pi)])
     assert plan.report.ok and plan.robots[1].trajectory.duration == 0.0
+
+
+def test_where_a_loop_seam_sits_among_its_corners_does_not_move_the_junctions():
+    """Robots sharing a loop print it in arcs, so its seam plays no part: a frame whose hole loops start at
+    another corner (as the aligned seams put them nearer or farther from the outer loop's) is cut the same."""
+    from mslice.motion import Limits
+    from mslice.plan.compile import motion_settings
+    from mslice.plan.times import loop_times
+    from mslice.projector.pattern import pattern_params
+    from mslice.slicing.walls import LayerWalls, start_at
+
+    frame = box(-350, -200, 350, 200).difference(box(-330, -180, 330, 180))
+    stack = [Layer(index=i, z=0.4 * (i + 1), height=0.4, outline=MultiPolygon([frame])) for i in range(3)]
+    walls, _ = plan_walls(stack, bead_width=W, walls=1, seam="aligned")
+    turned = []
+    for lw in walls:
+        loops = []
+        for loop in lw.loops:
+            if loop.hole:
+                far = loop.points[np.argmax(np.linalg.norm(loop.points - loop.points[0], axis=1))]
+                loop = dataclasses.replace(loop, points=start_at(loop.points, far, 0.0))
+            loops.append(loop)
+        turned.append(LayerWalls(lw.layer, tuple(loops)))
+    assert all(np.linalg.norm(a.seam - b.seam) > 700.0 for lw, tw in zip(walls, turned)
+               for a, b in zip(lw.loops, tw.loops) if a.hole)
+    settings = motion_settings(PROTOTYPE, W, pattern_params(PROTOTYPE))
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
+    homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:2]]
+    splits = [partition(w, 2, loop_times(KIN, settings, Limits.from_profile(PROTOTYPE)), fleet, homes)
+              for w in (walls, turned)]
+    junctions = [np.array([(j.layer, j.x, j.y) for j in split.junctions]) for split in splits]
+    assert len(junctions[0]) == 2 * 2 * 3
+    assert junctions[0] == pytest.approx(junctions[1], abs=1e-6)
+    lengths = [[sum(p.length for p in split.work[k][r]) for k in range(3) for r in range(2)] for split in splits]
+    assert lengths[0] == pytest.approx(lengths[1], abs=1e-6)
+
+
+def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monkeypatch):
+    """Two robots share the larger of two boxes; the checker (planted) refuses that plan once: the robots then take
+    a box each, the plan that passes is the one returned, and the notes say what was refused and why."""
+    from mslice.check.report import CheckReport, Violation
+    from mslice.plan import compile as stages
+
+    real = stages.check_plan
+    verdicts = []
+
+    def refuse_once(*args, **kwargs):
+        verdict = real(*args, **kwargs)
+        if not verdicts:
+            verdict = CheckReport((Violation(1, 2, 12.0, 10.0, 20.0, 3.5, "mm", "planted"),), {1: 1}, verdict.samples)
+        verdicts.append(verdict)
+        return verdict
+
+    monkeypatch.setattr(stages, "check_plan", refuse_once)
+    outline = MultiPolygon([box(-500, -150, 100, 150), box(400, -60, 520, 60)])
+    walls, _ = plan_walls([Layer(index=0, z=0.4, height=0.4, outline=outline)], bead_width=W, walls=1, seam="rear")
+    plan = compile_plan(walls, W, FAST, robots=2)
+    assert len(verdicts) == 2 and not verdicts[0].ok and verdicts[1].ok
+    assert plan.report.ok and plan.scheduled_as.startswith("with up to 1 robots on an island")
+    assert plan.notes[0].startswith("with up to 2 robots on an island, in step: the plan fails the checker "
+                                    "(invariant 1 (")
+    assert "fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm); fewer robots share islands" in plan.notes[0]
+    assert len(plan.partition.junctions) == 0 and all(r.print_length > 0 for r in plan.robots)

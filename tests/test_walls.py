@@ -213,3 +213,23 @@ def test_random_polygons_give_valid_walls(outline, w, walls):
     assert sorted(by_wall) == list(range(len(by_wall)))
     for warning in warnings:
         assert outline.buffer(1e-6).contains(shapely.Point(warning.x, warning.y))
+
+
+def test_aligned_seams_of_later_loops_sit_at_the_corner_nearest_the_last_loop_end():
+    """A hollow arrow (centred on the floor: tip at x = 130, notch at x = -110). The hole is printed first, its
+    seam at its sharpest corner, the tip. The outer loop's sharpest corner is its notch, 240 mm away, but its seam
+    goes to its corner nearest the hole's, the tip, so that the nozzle does not cross the part between the loops;
+    from layer to layer the seams stay put."""
+    outer = Polygon([(-100, -20), (100, -20), (160, 0), (100, 20), (-100, 20), (-80, 0)])
+    shell = outer.difference(outer.buffer(-3.0, join_style="mitre"))
+    walls, _ = plan_walls(layers_of(extrude(shell, 1.2)), bead_width=1.0, walls=1, seam="aligned", seam_stagger=0.0)
+    for lw in walls:
+        assert [loop.hole for loop in lw.loops] in ([True, False], [False, True])
+        assert np.linalg.norm(lw.loops[0].seam - lw.loops[1].seam) < 10.0
+        for loop in lw.loops:
+            step = np.roll(loop.points, -1, axis=0) - loop.points
+            heading = np.arctan2(step[:, 1], step[:, 0])
+            assert abs(math.remainder(heading[0] - heading[-1], 2 * math.pi)) > math.radians(30.0)
+    outer_seams = seams_by(walls)
+    assert outer_seams == pytest.approx(np.tile(outer_seams[0], (len(walls), 1)), abs=1e-9)
+    assert outer_seams[0][0] > 120.0

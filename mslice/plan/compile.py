@@ -14,7 +14,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 import shapely
@@ -127,27 +127,44 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     alone = functools.partial(single_robot_time, walls, setup.kin, setup.settings, setup.limits, setup.poses[0], 1,
                               None if background else known)
     with meanwhile(alone, jobs if fresh else 1) as single_robot:
-        split, sched, left_out, notes, how = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report,
-                                                        jobs, known)
-        plans = []
-        for robot, robot_timed in enumerate(sched.timed, start=1):
-            report(f"robot {robot}: sampling", 0, 1)
-            trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance)
-            plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
+        for split, sched, left_out, notes, how, share in _scheduled(walls, setup, robots, profile.fleet.safety_distance,
+                                                                    report, jobs, known):
+            plans, verdict, params = _checked(walls, split, sched, left_out, setup, profile, bead_width, resolution,
+                                              quantize, report, jobs)
+            if verdict.ok or share <= 1:
+                break
+            # A shared plan the checker refuses may pass with fewer robots to an island: the next share is tried.
+            notes.append(f"{how}: the plan fails the checker ({verdict.violations[0]}); fewer robots share islands")
         makespan = max(r.trajectory.duration for r in plans)
-        pattern = setup.pattern
-        plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
-                                                            profile.projector.frame_rate, makespan)) for r in plans]
-        report("checking invariants", 0, 1)
-        params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
-        verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
         single = makespan
         if fresh:
             report("planning one robot alone, for the speedup", 0, 1)
             single = single_robot()
         elif robots > 1:
             single = known_single[1]
-    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how, key)
+    return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
+                key)
+
+
+def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],
+             setup: _Setup, profile: Profile, bead_width: float, resolution: dict | None,
+             quantize: Callable[[Trajectory], Trajectory] | None, report: Progress,
+             jobs: int) -> tuple[list[RobotPlan], CheckReport, CheckParams]:
+    """Every robot's schedule sampled (and rounded by ``quantize``), with its pattern track; the checker's verdict on
+    them, and the parameters it checked with."""
+    plans = []
+    for robot, robot_timed in enumerate(sched.timed, start=1):
+        report(f"robot {robot}: sampling", 0, 1)
+        trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance)
+        plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
+    makespan = max(r.trajectory.duration for r in plans)
+    pattern = setup.pattern
+    plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
+                                                        profile.projector.frame_rate, makespan)) for r in plans]
+    report("checking invariants", 0, 1)
+    params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
+    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)
+    return plans, verdict, params
 
 
 def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,
@@ -213,13 +230,15 @@ sidesteps."""
 
 
 def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: float, report: Progress, jobs: int,
-               known: dict) -> tuple[Partition, Schedule, dict[int, float], list[str], str]:
-    """The partition, the schedule, the wall edge passes leave out, the notes of what failed on the way, and how
-    the schedule that worked was made.
+               known: dict) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str, int]]:
+    """The schedules that work, best share first: each as the partition, the schedule, the wall edge passes leave
+    out, the notes of what failed on the way (one list, added to as it goes), how the schedule was made and the
+    share (most robots on one island) it was made with.
 
     Robots that cannot be kept apart sharing islands share them less, down to
     one robot an island; each share level goes through TRIES (one, for one
-    robot). Raises :class:`MsliceError` listing every failure where none works.
+    robot), and yields the first that works. Raises :class:`MsliceError`
+    listing every failure where none works.
     """
     times = loop_times(setup.kin, setup.settings, setup.limits, known)
     starts = [setup.kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in setup.poses]
@@ -248,12 +267,18 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
             works = [functools.partial(schedule, blocks, timed, setup.poses, setup.shapes, setup.bead_width,
                                        in_step=attempt.in_step) for attempt in group]
+            found = None
             with side_by_side(works, jobs) as results:
                 for attempt, result in zip(group, results):
+                    how = f"with up to {share} robots on an island, {attempt.how}"
                     try:
-                        return split, result(), left_out, notes, f"with up to {share} robots on an island, {attempt.how}"
+                        found = split, result(), left_out, notes, how, share
+                        break
                     except MsliceError as exc:
-                        notes.append(f"with up to {share} robots on an island, {attempt.how}: {exc}")
+                        notes.append(f"{how}: {exc}")
+            if found is not None:
+                yield found
+                break
         if split.crossing and robots > 1:
             notes.append(f"with up to {share} robots on an island: on {split.crossing} island(s) three or more "
                          "robots would cross each other's way at the best junctions found; the other tries skipped")

@@ -3,30 +3,38 @@ partition's equal-time cuts), and how long one robot alone would take (the refer
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import pickle
 from typing import Sequence
 
 import numpy as np
+import shapely
 
 from .. import __version__
+from ..constants import SAME_POINT
 from ..fleet.blocks import plan_moves
 from ..fleet.islands import TimeProfile
 from ..fleet.partition import partition
+from ..geometry import closed, vertex_turns
 from ..motion.corners import sweep_left_out
 from ..motion.loops import loop_moves
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, time_all, time_moves
 from ..robot.kinematics import DiffDriveArm
-from ..slicing.walls import LayerWalls, Loop
+from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_at
 
 
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
                known: dict | None = None) -> TimeProfile:
     """Time profiles of loops for the partition: planned and timed as one robot prints them whole (``known``: the
     moves' profiles planned before, see :func:`~mslice.motion.timing.time_moves`).
+
+    A loop printed whole from a seam at a corner leaves that corner's turn out. Such a loop is timed from its best
+    corner (:func:`~mslice.slicing.walls.best_corner`), whichever corner its seam is at, so that the partition's
+    cuts do not move with the seams; robots sharing a loop print it in arcs, where the seam plays no part.
 
     Layers of a prism repeat the same loops, so profiles are kept by loop shape.
     """
@@ -35,11 +43,33 @@ def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limi
     def times(loop: Loop) -> tuple[np.ndarray, np.ndarray]:
         key = (loop.layer == 0, loop.hole, loop.points.tobytes())
         if key not in cache:
-            moves = loop_moves(loop, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
-            cache[key] = _along(loop, time_moves(moves, limits, known))
+            at_corner = abs(float(vertex_turns(loop.points)[0])) > CORNER_ANGLE
+            origin = best_corner(loop.points) if at_corner else loop.points[0]
+            turned = dataclasses.replace(loop, points=start_at(loop.points, origin, 0.0))
+            moves = loop_moves(turned, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
+            s, t = _along(turned, time_moves(moves, limits, known))
+            if np.linalg.norm(origin - loop.points[0]) > SAME_POINT:
+                s, t = _from_seam(s, t, float(shapely.line_locate_point(shapely.linearrings(closed(loop.points)),
+                                                                        shapely.points(origin))))
+            cache[key] = (s, t)
         return cache[key]
 
     return times
+
+
+def _from_seam(s: np.ndarray, t: np.ndarray, origin: float) -> tuple[np.ndarray, np.ndarray]:
+    """A loop's time profile measured from a point ``origin`` mm along it, re-measured from its seam: time runs on
+    round the loop past the point where the profile began."""
+    length, total = float(s[-1]), float(t[-1])
+    twice_s, twice_t = np.concatenate([s, s[1:] + length]), np.concatenate([t, t[1:] + total])
+    begin = length - origin
+    first = int(np.searchsorted(twice_s, begin, side="left"))
+    last = int(np.searchsorted(twice_s, begin + length, side="left"))
+    at = float(np.interp(begin, twice_s[first - 1:first + 1], twice_t[first - 1:first + 1])) \
+        if twice_s[first] > begin else float(twice_t[first])
+    inner = slice(first + (twice_s[first] <= begin), last)
+    return (np.concatenate([[0.0], twice_s[inner] - begin, [length]]),
+            np.concatenate([[0.0], twice_t[inner] - at, [total]]))
 
 
 def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:

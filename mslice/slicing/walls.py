@@ -101,7 +101,7 @@ def plan_walls(
         loops, seams = [], []
         for island, wall, hole, ring in _print_order(rings, position):
             base = _seam_base(seam, ring, wall, hole, layer.index, len(loops), seam_seed, previous_seams, position)
-            points = _start_at(ring, base, wall * seam_stagger)
+            points = start_at(ring, base, wall * seam_stagger)
             loops.append(Loop(layer=layer.index, island=island, wall=wall, hole=hole, points=points))
             seams.append((wall, hole, base))
             position = points[0]
@@ -205,7 +205,7 @@ def _seam_base(mode, ring, wall, hole, layer, serial, seed, previous, position) 
         if same:
             target = min(same, key=lambda p: float(np.min(np.linalg.norm(ring - p, axis=1))))
             return _project(ring, target)[0]
-        return _best_corner(ring, position if serial > 0 else None)
+        return best_corner(ring) if serial == 0 else _nearest_corner(ring, position)
     raise ValueError(f"unknown seam mode {mode!r}")
 
 
@@ -216,19 +216,24 @@ def _rear(ring: np.ndarray) -> np.ndarray:
     return _project(ring, behind)[0]
 
 
-def _best_corner(ring: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
-    """Sharpest concave corner (solid on the left, so a right turn), else sharpest convex, else rear.
-
-    Of equally sharp corners: the one nearest ``near`` (where the nozzle is), or else the rear-most.
-    """
+def best_corner(ring: np.ndarray) -> np.ndarray:
+    """Sharpest concave corner (solid on the left, so a right turn), else sharpest convex, else rear; of equally
+    sharp corners the rear-most. A point fixed by the ring's shape alone."""
     turn = np.round(vertex_turns(ring), 6)
     for score in (-turn, turn):
         if score.max() > CORNER_ANGLE:
             corners = ring[score == score.max()]
-            if near is not None:
-                return corners[int(np.argmin(np.round(np.linalg.norm(corners - near, axis=1), 6)))]
             return corners[int(np.argmax(corners[:, 1] - MIDDLE_WEIGHT * np.abs(corners[:, 0] - corners[:, 0].mean())))]
     return _rear(ring)
+
+
+def _nearest_corner(ring: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The corner of the ring nearest ``near`` (where the nozzle is), else the best corner: a later loop of a layer
+    starts where the last one ended, as near as a corner allows, so that the base travels little between them."""
+    corners = ring[np.abs(np.round(vertex_turns(ring), 6)) > CORNER_ANGLE]
+    if len(corners) == 0:
+        return best_corner(ring)
+    return corners[int(np.argmin(np.round(np.linalg.norm(corners - near, axis=1), 6)))]
 
 
 def _project(ring: np.ndarray, point: np.ndarray, along: np.ndarray | None = None) -> tuple[np.ndarray, float]:
@@ -244,7 +249,7 @@ def _project(ring: np.ndarray, point: np.ndarray, along: np.ndarray | None = Non
     return closest[i], float(along[i] + t[i] * np.sqrt(denom[i]))
 
 
-def _start_at(ring: np.ndarray, base: np.ndarray, advance: float) -> np.ndarray:
+def start_at(ring: np.ndarray, base: np.ndarray, advance: float) -> np.ndarray:
     """The ring re-started at the point ``advance`` mm along it from ``base`` (inserted if between vertices)."""
     along = cumulative(ring)
     s = (_project(ring, base, along)[1] + advance) % along[-1]
