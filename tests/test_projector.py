@@ -174,6 +174,33 @@ def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
     assert (a != b).any()
 
 
+def test_the_planes_the_video_encodes_are_the_drawn_frames_converted():
+    """The encoder is fed YUV planes redrawn only where dots were or are, a block of frames at a time: frame for
+    frame they are render()'s picture converted (BT.601 studio range, chroma the mean of each 2 x 2 block), with
+    dots of one robot overlapping each other and another robot's, dots off the image's edge, the white first
+    frame and the black frames after it."""
+    from mslice.projector.video import _Canvas, _stamp, render, to_yuv
+
+    rng = np.random.default_rng(11)
+    width, height, frames, radius = 64, 48, 120, 2.3
+    stamp = _stamp(radius)
+    pixels = [np.cumsum(rng.normal(0.0, 0.7, (frames, 4, 2)), axis=0) + rng.uniform([-3, -3], [67, 51], (1, 4, 2))
+              for _ in range(3)]
+    pixels[1][:, 0] = pixels[0][:, 0] + 1.5
+    colours = [(255, 0, 0), (0, 200, 60), (30, 60, 250)]
+    canvas = _Canvas((width, height))
+    overlaps = 0
+    for block in (slice(0, 50), slice(50, 120)):
+        part = [p[block] for p in pixels]
+        for k, planes in enumerate(canvas.frames(part, colours, stamp, block.start == 0, radius)):
+            rgb = render(part, k, colours, (width, height), stamp, block.start == 0 and k == 0, radius)
+            luma = to_yuv(rgb.astype(np.float64))[..., 0]
+            chroma = to_yuv(rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3)))
+            assert np.array_equal(planes, np.concatenate([luma.ravel(), chroma[..., 1].ravel(), chroma[..., 2].ravel()]))
+            overlaps += int(((rgb[..., 0] > 0) & (rgb[..., 1] > 0)).sum())
+    assert overlaps > 100
+
+
 def test_segments_that_ffmpeg_cannot_join_leave_nothing_written_and_say_why(tmp_path, monkeypatch):
     """Where joining the segments fails, writing the video is refused in one line naming the file, and neither
     the video, its segments nor any other file of the same write is left behind."""

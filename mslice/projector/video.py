@@ -12,7 +12,7 @@ import io
 import os
 import subprocess
 import tempfile
-from typing import BinaryIO, Callable, Sequence
+from typing import BinaryIO, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -35,11 +35,16 @@ def coverage(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.
     from its pixel centre's distance to the dot's: 1 inside radius - 1/2, 0 beyond radius + 1/2, linear between.
     Drawn at its sub-pixel centre, a dot's intensity-weighted centroid is that centre (within 0.05 px): a pattern
     moves smoothly, not in whole-pixel steps."""
-    cells = (np.floor(centres).astype(np.int64)[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
-    offset = (cells + 0.5) - np.repeat(centres, len(stamp), axis=0)
-    share = np.clip(radius + 0.5 - np.hypot(offset[:, 0], offset[:, 1]), 0.0, 1.0)
+    cells, share = _cover(centres, stamp, radius)
     keep = share > 0.0
     return cells[keep], share[keep]
+
+
+def _cover(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`coverage` with every pixel of each dot's window kept, ``len(stamp)`` a dot, the uncovered at 0."""
+    cells = (np.floor(centres).astype(np.int64)[:, None, :] + stamp[None, :, :]).reshape(-1, 2)
+    offset = (cells + 0.5) - np.repeat(centres, len(stamp), axis=0)
+    return cells, np.clip(radius + 0.5 - np.hypot(offset[:, 0], offset[:, 1]), 0.0, 1.0)
 
 
 def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int,
@@ -80,9 +85,10 @@ def _blend(image: np.ndarray, centres: np.ndarray, colour, stamp: np.ndarray, ra
 
 
 SEGMENT = 9000
-"""Frames per separately encoded segment (five minutes at 30 fps). Segments encode on worker processes, each
-from a key frame, and are joined without re-encoding; their bounds follow from the frame count alone, so the
-file is the same whatever the number of workers."""
+"""Frames per separately encoded segment, about (five minutes at 30 fps): the frames are split evenly into the
+nearest whole number of such segments, so that none is a short remainder encoded last, alone. Segments encode on
+worker processes, each from a key frame, and are joined without re-encoding; their bounds follow from the frame
+count alone, so the file is the same whatever the number of workers."""
 
 ENCODING = ["-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1"]
 """ffmpeg's options for a file that is the same byte for byte on every run."""
@@ -95,7 +101,8 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
     """Encode every frame into an MP4 at ``path``, in segments of SEGMENT frames on up to ``jobs`` processes;
     returns the number of frames."""
     frames = max(len(t.t) for t in tracks)
-    bounds = list(range(0, frames, SEGMENT)) + [frames]
+    count = max(1, round(frames / SEGMENT))
+    bounds = [frames * k // count for k in range(count + 1)]
     spans = list(zip(bounds[:-1], bounds[1:]))
     job = (tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering)
     if len(spans) <= 1:
@@ -129,7 +136,8 @@ def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | N
     writer = imageio_ffmpeg.write_frames(
         path, resolution, fps=frame_rate, codec="libx264", pix_fmt_in="yuv420p" if planar else "rgb24",
         pix_fmt_out="yuv420p", quality=None, bitrate=None, macro_block_size=2,
-        output_params=["-preset", "ultrafast", "-crf", "18", "-threads", "1"] + ENCODING,
+        input_params=["-blocksize", str(resolution[0] * resolution[1] * 3 // (2 if planar else 1))],
+        output_params=["-preset", "ultrafast", "-qp", "18", "-threads", "1"] + ENCODING,
     )
     writer.send(None)
     canvas = _Canvas(resolution) if planar else None
@@ -137,11 +145,12 @@ def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | N
         for first in range(start, stop, block):
             last = min(first + block, stop)
             pixels = frame_pixels(tracks, layout, homography, first, last, rendering)
-            for k in range(last - first):
-                if canvas is None:
+            if canvas is None:
+                for k in range(last - first):
                     writer.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
-                else:
-                    writer.send(canvas.frame(pixels, k, colours, stamp, first + k == 0, dot_radius_px))
+            else:
+                for planes in canvas.frames(pixels, colours, stamp, first == 0, dot_radius_px):
+                    writer.send(planes)
             if progress is not None:
                 progress("rendering video", last, stop)
     finally:
@@ -160,52 +169,94 @@ def to_yuv(rgb: np.ndarray) -> np.ndarray:
 
 class _Canvas:
     """The frame as the encoder takes it (YUV 4:2:0 planes), kept between frames and redrawn only where dots were
-    or are: the frame :func:`render` draws, converted, at a small part of the cost."""
+    or are: the frame :func:`render` draws, converted, at a small part of the cost. The dots of a whole block of
+    frames are blended and converted at once; each frame then only puts its own into the planes."""
 
     def __init__(self, resolution: tuple[int, int]):
-        width, height = resolution
-        self.width = width
-        self.rgb = np.zeros((height, width, 3), dtype=np.uint8)
-        self.planes = np.zeros(width * height * 3 // 2, dtype=np.uint8)
-        self.luma = self.planes[:width * height].reshape(height, width)
-        self.blue = self.planes[width * height:width * height * 5 // 4].reshape(height // 2, width // 2)
-        self.red = self.planes[width * height * 5 // 4:].reshape(height // 2, width // 2)
+        self.width, self.height = resolution
+        self.planes = np.zeros(self.width * self.height * 3 // 2, dtype=np.uint8)
         self.drawn = np.zeros(0, dtype=np.int64)
+        """Where in the planes the last frame's dots are (flat indices): black again in the next frame."""
         self.whole = True
 
-    def frame(self, pixels, index: int, colours, stamp: np.ndarray, first: bool, radius: float) -> np.ndarray:
-        """The planes of frame ``index`` of ``pixels`` (see :func:`render`)."""
-        if first or self.whole:
-            self.rgb[...] = render(pixels, index, colours, (self.width, self.rgb.shape[0]), stamp, first, radius)
-            self.drawn = np.flatnonzero(self.rgb.reshape(-1, 3).any(axis=1)) if not first else np.zeros(0, np.int64)
-            self._convert(None)
-            self.whole = first
-            return self.planes
-        self.rgb.reshape(-1, 3)[self.drawn] = 0
-        now = [_blend(self.rgb, dots[index], colour, stamp, radius) for dots, colour in zip(pixels, colours)]
-        changed = np.union1d(self.drawn, np.concatenate(now)) if now else self.drawn
-        self.drawn = np.concatenate(now) if now else np.zeros(0, np.int64)
-        self._convert(changed)
-        return self.planes
+    def frames(self, pixels, colours, stamp: np.ndarray, first: bool, radius: float) -> Iterator[np.ndarray]:
+        """The planes of every frame of ``pixels`` (see :func:`render`) in turn, the first lit white if ``first``."""
+        count = len(pixels[0]) if pixels else 0
+        where, values = _dots_of_block(pixels, colours, stamp, radius, self.width, self.height)
+        black = _black_planes(self.width * self.height)
+        for k in range(count):
+            if (first and k == 0) or self.whole:
+                self._whole(render(pixels, k, colours, (self.width, self.height), stamp, first and k == 0, radius))
+                self.whole = first and k == 0
+            else:
+                self.planes[self.drawn] = black[self.drawn]
+                self.planes[where[k]] = values[k]
+                self.drawn = where[k]
+            yield self.planes
 
-    def _convert(self, changed: np.ndarray | None) -> None:
-        """The planes from the RGB frame: everywhere, or at the ``changed`` pixels (flat indices) and their 2 x 2
-        chroma blocks."""
-        height, width = self.rgb.shape[:2]
-        if changed is None:
-            yuv = to_yuv(self.rgb.astype(np.float64))
-            self.luma[...] = yuv[..., 0]
-            blocks = self.rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3))
-            chroma = to_yuv(blocks)
-            self.blue[...], self.red[...] = chroma[..., 1], chroma[..., 2]
-            return
-        rows, cols = np.divmod(changed, width)
-        self.luma[rows, cols] = to_yuv(self.rgb[rows, cols].astype(np.float64))[:, 0]
-        block = np.unique((rows // 2) * (width // 2) + cols // 2)
-        by, bx = np.divmod(block, width // 2)
-        corners = [self.rgb[2 * by + dy, 2 * bx + dx].astype(np.float64) for dy in (0, 1) for dx in (0, 1)]
-        chroma = to_yuv(sum(corners) / 4.0)
-        self.blue[by, bx], self.red[by, bx] = chroma[:, 1], chroma[:, 2]
+    def _whole(self, rgb: np.ndarray) -> None:
+        """The planes from a whole RGB frame; where they are not black noted as drawn."""
+        height, width = self.height, self.width
+        size = width * height
+        yuv = to_yuv(rgb.astype(np.float64))
+        chroma = to_yuv(rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3)))
+        self.planes[:size] = yuv[..., 0].reshape(-1)
+        self.planes[size:size * 5 // 4] = chroma[..., 1].reshape(-1)
+        self.planes[size * 5 // 4:] = chroma[..., 2].reshape(-1)
+        self.drawn = np.flatnonzero(self.planes != _black_planes(size))
+
+
+BLACK = (16, 128, 128)
+"""The background's Y, Cb and Cr (:func:`to_yuv` of black)."""
+
+
+def _black_planes(size: int) -> np.ndarray:
+    """The YUV 4:2:0 planes of a black frame of ``size`` pixels."""
+    return np.concatenate([np.full(size, BLACK[0], np.uint8), np.full(size // 4, BLACK[1], np.uint8),
+                           np.full(size // 4, BLACK[2], np.uint8)])
+
+
+def _dots_of_block(pixels, colours, stamp: np.ndarray, radius: float, width: int,
+                   height: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """For every frame of ``pixels``: where in the YUV 4:2:0 planes its dots make a difference (flat indices:
+    luma of the pixels they touch, then Cb and Cr of the chroma blocks), and the values there. They are
+    :func:`render`'s frame on black, robot over robot, converted as :func:`to_yuv` converts a frame."""
+    count = len(pixels[0]) if pixels else 0
+    size = width * height
+    keys, rgb = np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.float64)
+    for dots, colour in zip(pixels, colours):
+        frames, n = dots.shape[:2]
+        cells, share = _cover(dots.reshape(-1, 2), stamp, radius)
+        frame = np.repeat(np.arange(frames, dtype=np.int64), n * len(stamp))
+        keep = (share > 0.0) & (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
+        mine, inverse = np.unique(frame[keep] * size + cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
+        alpha = np.zeros(len(mine))
+        np.maximum.at(alpha, inverse.reshape(-1), share[keep])
+        union = np.sort(np.concatenate([keys, mine]))
+        # Not np.union1d: numpy 2's unique without an inverse hashes, ten times slower here than a sort.
+        union = union[np.concatenate([[True], union[1:] != union[:-1]])]
+        below = np.zeros((len(union), 3))
+        below[np.searchsorted(union, keys)] = rgb
+        at = np.searchsorted(union, mine)
+        under = below[at]
+        below[at] = np.round(under + (np.asarray(colour, dtype=np.float64) - under) * alpha[:, None])
+        keys, rgb = union, below
+    frame, where = np.divmod(keys, size)
+    rows, cols = np.divmod(where, width)
+    blocks, inverse = np.unique(frame * (size // 4) + (rows // 2) * (width // 2) + cols // 2, return_inverse=True)
+    sums = np.zeros((len(blocks), 3))
+    np.add.at(sums, inverse.reshape(-1), rgb)
+    chroma = to_yuv(sums / 4.0)
+    block_frame, block = np.divmod(blocks, size // 4)
+    cuts = np.searchsorted(frame, np.arange(count + 1))
+    block_cuts = np.searchsorted(block_frame, np.arange(count + 1))
+    luma = to_yuv(rgb)[:, 0]
+    index, value = [], []
+    for k in range(count):
+        a, b, c, d = cuts[k], cuts[k + 1], block_cuts[k], block_cuts[k + 1]
+        index.append(np.concatenate([where[a:b], size + block[c:d], size * 5 // 4 + block[c:d]]))
+        value.append(np.concatenate([luma[a:b], chroma[c:d, 1], chroma[c:d, 2]]))
+    return index, value
 
 
 def _join(parts: Sequence[str], path: str, folder: str) -> None:
