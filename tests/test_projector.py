@@ -268,3 +268,17 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
     for k in (24, 25, 26, 50):
         u, v = tracks[0].u[k], tracks[0].v[k]
         assert decoded[k][int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3].max() > 100
+    # Encoded, each dot's brightness-weighted centre is still where it is drawn: within 0.15 px of its track.
+    from mslice.projector.video import frame_pixels
+
+    drawn = frame_pixels(tracks, pattern.layout, pattern.homography, 0, count)
+    misses = []
+    for k in range(1, count):
+        for dots in drawn:
+            for u, v in dots[k]:
+                x0, y0 = int(u) - 4, int(v) - 4
+                window = decoded[k][y0:y0 + 9, x0:x0 + 9].astype(np.float64).sum(axis=2)
+                rows, cols = np.mgrid[y0:y0 + 9, x0:x0 + 9]
+                centre = np.array([(window * (cols + 0.5)).sum(), (window * (rows + 0.5)).sum()]) / window.sum()
+                misses.append(np.hypot(*(centre - (u, v))))
+    assert len(misses) == 2 * 5 * (count - 1) and max(misses) < 0.15
