@@ -103,8 +103,8 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
                 colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], frame_rate: float,
                 dot_radius_px: float, progress: Progress | None = None, block: int = 2000,
                 rendering: str = "anti-aliased", jobs: int = 1) -> int:
-    """Encode every frame into an MP4 at ``path``, in segments of SEGMENT frames on up to ``jobs`` processes;
-    returns the number of frames."""
+    """Encode every frame into an MP4 at ``path``, in segments of about SEGMENT frames on up to ``jobs``
+    processes; returns the number of frames."""
     frames = max(len(t.t) for t in tracks)
     count = max(1, round(frames / SEGMENT))
     bounds = [frames * k // count for k in range(count + 1)]
