@@ -379,8 +379,9 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     back = load_profile("prototype", BACK_CAMERA)
     plan = compile_plan(walls[:1], W, dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0)),
                         robots=3)
-    skipped = [n for n in plan.notes if n.startswith("with up to 3 robots on an island: on 1 island(s) three or more")]
-    assert len(skipped) == 1 and not any(n.startswith("with up to 3 robots on an island, not in step") for n in plan.notes)
+    three = [n for n in plan.notes if n.startswith("with up to 3 robots on an island")]
+    skipped = [n for n in three if ": on 1 island(s) three or more robots would cross each other's way" in n]
+    assert len(skipped) >= 1 and not any("not in step" in n for n in three)
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
     # Two robots, two junctions on each of the layer's two loops.
     assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4
@@ -552,5 +553,5 @@ def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monk
     assert plan.report.ok and plan.scheduled_as.startswith("with up to 1 robots on an island")
     assert plan.notes[0].startswith("with up to 2 robots on an island, in step: the plan fails the checker "
                                     "(invariant 1 (")
-    assert "fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm); fewer robots share islands" in plan.notes[0]
+    assert plan.notes[0].endswith("fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm)")
     assert len(plan.partition.junctions) == 0 and all(r.print_length > 0 for r in plan.robots)

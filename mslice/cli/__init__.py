@@ -273,7 +273,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
                         known_single=(known["key"], known["time"]) if known else None)
     for note in plan.notes:
         progress.message(f"warning: {note}")
-    if plan.notes:
+    if plan.notes and plan.report.ok:
         progress.message(f"recovered: scheduled {plan.scheduled_as}")
     if not plan.report.ok:
         count = sum(plan.report.counts.values())

@@ -20,6 +20,7 @@ import numpy as np
 import shapely
 
 from ..check.checker import check_plan
+from ..constants import SAME_POINT
 from ..check.report import CheckParams, CheckReport, check_params, declared_overlap
 from ..errors import MsliceError
 from ..fleet.blocks import plan_moves
@@ -38,7 +39,7 @@ from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, home_pose, part_outline
-from .times import loop_times, single_robot_key, single_robot_time
+from .times import corner_origin, loop_times, single_robot_key, single_robot_time
 
 IMAGE_MARGIN = 1.0
 """Distance (mm) travel keeps pattern dots inside the image's edge, beyond their radius."""
@@ -127,14 +128,28 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     alone = functools.partial(single_robot_time, walls, setup.kin, setup.settings, setup.limits, setup.poses[0], 1,
                               None if background else known)
     with meanwhile(alone, jobs if fresh else 1) as single_robot:
-        for split, sched, left_out, notes, how, share in _scheduled(walls, setup, robots, profile.fleet.safety_distance,
-                                                                    report, jobs, known):
+        refused = None
+        candidates = _scheduled(walls, setup, robots, profile.fleet.safety_distance, report, jobs, known)
+        while True:
+            try:
+                split, sched, left_out, notes, how = next(candidates)
+            except StopIteration:
+                break
+            except MsliceError:
+                if refused is None:
+                    raise
+                break
             plans, verdict, params = _checked(walls, split, sched, left_out, setup, profile, bead_width, resolution,
                                               quantize, report, jobs)
-            if verdict.ok or share <= 1:
+            if verdict.ok:
+                refused = None
                 break
-            # A shared plan the checker refuses may pass with fewer robots to an island: the next share is tried.
-            notes.append(f"{how}: the plan fails the checker ({verdict.violations[0]}); fewer robots share islands")
+            # A plan the checker refuses may pass partitioned otherwise: the next way is tried, and the first refused
+            # plan returned (with its report) where none passes.
+            notes.append(f"{how}: the plan fails the checker ({verdict.violations[0]})")
+            refused = refused or (split, sched, left_out, how, plans, verdict, params)
+        if refused is not None:
+            split, sched, left_out, how, plans, verdict, params = refused
         makespan = max(r.trajectory.duration for r in plans)
         single = makespan
         if fresh:
@@ -230,56 +245,75 @@ sidesteps."""
 
 
 def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: float, report: Progress, jobs: int,
-               known: dict) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str, int]]:
-    """The schedules that work, best share first: each as the partition, the schedule, the wall edge passes leave
-    out, the notes of what failed on the way (one list, added to as it goes), how the schedule was made and the
-    share (most robots on one island) it was made with.
+               known: dict) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
+    """The schedules that work, most robots on an island first: each as the partition, the schedule, the wall edge
+    passes leave out, the notes of what failed on the way (one list, added to as it goes) and how the schedule was
+    made.
 
     Robots that cannot be kept apart sharing islands share them less, down to
-    one robot an island; each share level goes through TRIES (one, for one
-    robot), and yields the first that works. Raises :class:`MsliceError`
-    listing every failure where none works.
+    one robot an island. At each share level the loops are timed for the
+    partition from a corner fixed by their shape, then (where that differs)
+    from their seams (see :func:`~mslice.plan.times.loop_times`): the greedy
+    schedule swings with the junctions, so another partition may work where
+    one does not. Each partition goes through TRIES (one, for one robot) and
+    yields the first that works. Raises :class:`MsliceError` listing every
+    failure where none works.
     """
-    times = loop_times(setup.kin, setup.settings, setup.limits, known)
+    timings = [loop_times(setup.kin, setup.settings, setup.limits, known)]
+    if robots > 1 and any(np.linalg.norm(corner_origin(loop) - loop.points[0]) > SAME_POINT
+                          for lw in walls for loop in lw.loops):
+        timings.append(loop_times(setup.kin, setup.settings, setup.limits, known, from_corner=False))
     starts = [setup.kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in setup.poses]
     plain = dataclasses.replace(setup.settings, drive_speed=math.inf, turn_speed=math.inf)
     notes: list[str] = []
     for share in range(robots, 0, -1):
-        report("partitioning the layers", 0, 1)
-        split = partition(walls, robots, times, setup.fleet, starts, share)
-        try:
-            check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots, setup.fleet.dot_radius)
-        except MsliceError as exc:
-            notes.append(f"with up to {share} robots on an island: {exc}")
-            continue
-        # The other tries help where the greedy search went astray, not where robots must cross.
-        tries = TRIES[:1] if robots == 1 or split.crossing else TRIES
-        for rated in dict.fromkeys(attempt.rated for attempt in tries):
-            group = [attempt for attempt in tries if attempt.rated == rated]
-            report(f"planning moves for {robots} robot(s)", 0, 1)
-            blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain,
-                                          setup.poses, jobs)
-            report("timing moves", 0, 1)
-            timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
-            counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
-            timed = [timed[a:b] for a, b in zip(counts[:-1], counts[1:])]
-            report("scheduling", 0, 1)
-            # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
-            works = [functools.partial(schedule, blocks, timed, setup.poses, setup.shapes, setup.bead_width,
-                                       in_step=attempt.in_step) for attempt in group]
-            found = None
-            with side_by_side(works, jobs) as results:
-                for attempt, result in zip(group, results):
-                    how = f"with up to {share} robots on an island, {attempt.how}"
-                    try:
-                        found = split, result(), left_out, notes, how, share
-                        break
-                    except MsliceError as exc:
-                        notes.append(f"{how}: {exc}")
-            if found is not None:
-                yield found
+        for timed_from, times in zip(("corners", "seams"), timings):
+            label = f"with up to {share} robots on an island" + ("" if len(timings) == 1 or share == 1 else
+                                                                  f", loops timed from their {timed_from}")
+            report("partitioning the layers", 0, 1)
+            split = partition(walls, robots, times, setup.fleet, starts, share)
+            try:
+                check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots,
+                           setup.fleet.dot_radius)
+            except MsliceError as exc:
+                notes.append(f"{label}: {exc}")
                 break
-        if split.crossing and robots > 1:
-            notes.append(f"with up to {share} robots on an island: on {split.crossing} island(s) three or more "
-                         "robots would cross each other's way at the best junctions found; the other tries skipped")
+            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes)
+            if share == 1:
+                break
     raise MsliceError("; ".join(notes))
+
+
+def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, label: str,
+           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict, notes: list[str]):
+    """The first of TRIES that schedules ``split`` (none where none does, each failure noted)."""
+    # The other tries help where the greedy search went astray, not where robots must cross.
+    tries = TRIES[:1] if robots == 1 or split.crossing else TRIES
+    for rated in dict.fromkeys(attempt.rated for attempt in tries):
+        group = [attempt for attempt in tries if attempt.rated == rated]
+        report(f"planning moves for {robots} robot(s)", 0, 1)
+        blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain,
+                                      setup.poses, jobs)
+        report("timing moves", 0, 1)
+        timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
+        counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
+        timed = [timed[a:b] for a, b in zip(counts[:-1], counts[1:])]
+        report("scheduling", 0, 1)
+        # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
+        works = [functools.partial(schedule, blocks, timed, setup.poses, setup.shapes, setup.bead_width,
+                                   in_step=attempt.in_step) for attempt in group]
+        found = None
+        with side_by_side(works, jobs) as results:
+            for attempt, result in zip(group, results):
+                how = f"{label}, {attempt.how}"
+                try:
+                    found = split, result(), left_out, notes, how
+                    break
+                except MsliceError as exc:
+                    notes.append(f"{how}: {exc}")
+        if found is not None:
+            yield found
+            return
+    if split.crossing and robots > 1:
+        notes.append(f"{label}: on {split.crossing} island(s) three or more robots would cross each other's way at "
+                     "the best junctions found; the other tries skipped")

@@ -28,13 +28,14 @@ from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_a
 
 
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
-               known: dict | None = None) -> TimeProfile:
+               known: dict | None = None, from_corner: bool = True) -> TimeProfile:
     """Time profiles of loops for the partition: planned and timed as one robot prints them whole (``known``: the
     moves' profiles planned before, see :func:`~mslice.motion.timing.time_moves`).
 
-    A loop printed whole from a seam at a corner leaves that corner's turn out. Such a loop is timed from its best
-    corner (:func:`~mslice.slicing.walls.best_corner`), whichever corner its seam is at, so that the partition's
-    cuts do not move with the seams; robots sharing a loop print it in arcs, where the seam plays no part.
+    A loop printed whole from a seam at a corner leaves that corner's turn out. With ``from_corner``, such a loop is
+    timed from its best corner (:func:`~mslice.slicing.walls.best_corner`), whichever corner its seam is at, so that
+    the partition's cuts do not move with the seams (robots sharing a loop print it in arcs, where the seam plays no
+    part); else from its seam.
 
     Layers of a prism repeat the same loops, so profiles are kept by loop shape.
     """
@@ -43,8 +44,7 @@ def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limi
     def times(loop: Loop) -> tuple[np.ndarray, np.ndarray]:
         key = (loop.layer == 0, loop.hole, loop.points.tobytes())
         if key not in cache:
-            at_corner = abs(float(vertex_turns(loop.points)[0])) > CORNER_ANGLE
-            origin = best_corner(loop.points) if at_corner else loop.points[0]
+            origin = corner_origin(loop) if from_corner else loop.points[0]
             turned = dataclasses.replace(loop, points=start_at(loop.points, origin, 0.0))
             moves = loop_moves(turned, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
             s, t = _along(turned, time_moves(moves, limits, known))
@@ -55,6 +55,12 @@ def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limi
         return cache[key]
 
     return times
+
+
+def corner_origin(loop: Loop) -> np.ndarray:
+    """Where :func:`loop_times` times a loop from: its best corner where its seam is at a corner, else its seam."""
+    at_corner = abs(float(vertex_turns(loop.points)[0])) > CORNER_ANGLE
+    return best_corner(loop.points) if at_corner else loop.points[0]
 
 
 def _from_seam(s: np.ndarray, t: np.ndarray, origin: float) -> tuple[np.ndarray, np.ndarray]:
