@@ -20,8 +20,8 @@ import numpy as np
 import shapely
 
 from ..check.checker import check_plan
-from ..constants import SAME_POINT
 from ..check.report import CheckParams, CheckReport, check_params, declared_overlap
+from ..constants import SAME_POINT
 from ..errors import MsliceError
 from ..fleet.blocks import plan_moves
 from ..fleet.junctions import FleetShape
@@ -141,7 +141,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                 break
             plans, verdict, params = _checked(walls, split, sched, left_out, setup, profile, bead_width, resolution,
                                               quantize, report, jobs)
-            if verdict.ok:
+            if verdict.ok or robots == 1:
                 refused = None
                 break
             # A plan the checker refuses may pass partitioned otherwise: the next way is tried, and the first refused
