@@ -380,8 +380,7 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     plan = compile_plan(walls[:1], W, dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0)),
                         robots=3)
     three = [n for n in plan.notes if n.startswith("with up to 3 robots on an island")]
-    skipped = [n for n in three if ": on 1 island(s) three or more robots would cross each other's way" in n]
-    assert len(skipped) >= 1 and not any("not in step" in n for n in three)
+    assert three and not any("not in step" in n or "timed from their seams" in n for n in three)
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
     # Two robots, two junctions on each of the layer's two loops.
     assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4

@@ -252,10 +252,10 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
 
     Robots that cannot be kept apart sharing islands share them less, down to
     one robot an island. At each share level the loops are timed for the
-    partition from a corner fixed by their shape, then (where that differs)
-    from their seams (see :func:`~mslice.plan.times.loop_times`): the greedy
-    schedule swings with the junctions, so another partition may work where
-    one does not. Each partition goes through TRIES (one, for one robot) and
+    partition from a corner fixed by their shape, then (where that differs,
+    and no robots must cross) from their seams (see
+    :func:`~mslice.plan.times.loop_times`): the greedy schedule swings with
+    the junctions, so another partition may work where one does not. Each partition goes through TRIES (one, for one robot) and
     yields the first that works. Raises :class:`MsliceError` listing every
     failure where none works.
     """
@@ -279,7 +279,8 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
                 notes.append(f"{label}: {exc}")
                 break
             yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes)
-            if share == 1:
+            # Where robots must cross (the partition's picture), other cuts are no likelier to part them.
+            if share == 1 or split.crossing:
                 break
     raise MsliceError("; ".join(notes))
 
