@@ -509,6 +509,41 @@ def test_split_with_two_robots_writes_both_and_checks_clean(box_job, tmp_path):
     assert run("check", first, "-q").exit_code == 0
 
 
+def test_split_refuses_a_plan_no_way_of_which_passes_the_checker_and_writes_nothing(box_job, tmp_path, monkeypatch):
+    """Every plan the checker sees fails (planted, at t = the call's number): the split tries the next way after
+    each, then refuses in one line with the first refused plan's violation, says nothing of recovering, exits 1
+    and leaves the job as it was."""
+    from mslice.check.report import CheckReport, Violation
+    from mslice.plan import compile as stages
+
+    calls = []
+
+    def refuse(*args, **kwargs):
+        calls.append(1)
+        return CheckReport((Violation(1, 1, float(len(calls)), 10.0, 20.0, 3.5, "mm", "planted"),), {1: 7}, 100)
+
+    monkeypatch.setattr(stages, "check_plan", refuse)
+    job = tmp_path / "box.job"
+    shutil.copytree(box_job, job)
+    before = {p.name: p.read_bytes() for p in job.iterdir()}
+    # Robot 2's home far out, so that one robot to the island is a way too.
+    result = CliRunner().invoke(main, ["split", str(job), "--robots", "2", "-j", "1", "--no-previews",
+                                       "--homes", "-700,-450,180;1100,800,0", "--set", "robot.sample_rate=10"])
+    assert result.exit_code == 1
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    lines = result.stderr.strip().splitlines()
+    messages = [line for line in lines if line.startswith(("mslice: warning: ", "mslice: error: ", "mslice: recovered"))]
+    assert not any(line.startswith("mslice: recovered") for line in messages)
+    assert sum(line.startswith("mslice: error: ") for line in messages) == 1
+    # Each refused plan is noted; the two-robot one first, the one robot to an island after it.
+    assert len(calls) == 2 and len([m for m in messages if "the plan fails the checker" in m]) == 2
+    assert messages[-1] == (f"mslice: error: {job}: refusing to write a plan that fails the checker: invariant 1 "
+                            "(nozzle on the wall path) fails for robot 1 at t = 1.00 s, (10.0, 20.0) mm: planted by "
+                            "3.5 mm (7 failing samples in all)")
+    assert messages[0].startswith("mslice: warning: with up to 2 robots on an island, in step: the plan fails the checker")
+    assert {p.name: p.read_bytes() for p in job.iterdir()} == before
+
+
 def test_split_refuses_bad_homes_and_leaves_the_job_alone(box_job, tmp_path):
     job = tmp_path / "box.job"
     shutil.copytree(box_job, job)
