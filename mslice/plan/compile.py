@@ -286,7 +286,8 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
 
 
 def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, label: str,
-           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict, notes: list[str]):
+           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict,
+           notes: list[str]) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
     """The first of TRIES that schedules ``split`` (none where none does, each failure noted)."""
     # The other tries help where the greedy search went astray, not where robots must cross.
     tries = TRIES[:1] if robots == 1 or split.crossing else TRIES

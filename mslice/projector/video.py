@@ -211,8 +211,8 @@ class _Canvas:
         self.drawn = np.flatnonzero(self.planes != _black_planes(size))
 
 
-BLACK = (16, 128, 128)
-"""The background's Y, Cb and Cr (:func:`to_yuv` of black)."""
+BLACK = tuple(int(v) for v in to_yuv(np.zeros(3)))
+"""The background's Y, Cb and Cr: :func:`to_yuv` of black (16, 128, 128)."""
 
 
 def _black_planes(size: int) -> np.ndarray:
