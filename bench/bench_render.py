@@ -19,10 +19,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+import mslice.cli  # noqa: E402,F401  (first: BLAS single-threaded, as `mslice pattern` runs)
+import numpy as np  # noqa: E402
 
 from mslice.pool import cores  # noqa: E402
 from mslice.profile import load_profile  # noqa: E402

@@ -174,11 +174,13 @@ def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
     assert (a != b).any()
 
 
-def test_the_planes_the_video_encodes_are_the_drawn_frames_converted():
+@pytest.mark.parametrize("buffers", [1, 3])
+def test_the_planes_the_video_encodes_are_the_drawn_frames_converted(buffers):
     """The encoder is fed YUV planes redrawn only where dots were or are, a block of frames at a time: frame for
     frame they are render()'s picture converted (BT.601 studio range, chroma the mean of each 2 x 2 block), with
     dots of one robot overlapping each other and another robot's, dots off the image's edge, the white first
-    frame and the black frames after it."""
+    frame and the black frames after it; drawn in turn on several sets of planes, each frame's stay as they were
+    drawn until its set comes round again."""
     from mslice.projector.video import _Canvas, _stamp, render, to_yuv
 
     rng = np.random.default_rng(11)
@@ -188,15 +190,20 @@ def test_the_planes_the_video_encodes_are_the_drawn_frames_converted():
               for _ in range(3)]
     pixels[1][:, 0] = pixels[0][:, 0] + 1.5
     colours = [(255, 0, 0), (0, 200, 60), (30, 60, 250)]
-    canvas = _Canvas((width, height))
-    overlaps = 0
+    canvas = _Canvas((width, height), buffers)
+    overlaps, sent = 0, []
     for block in (slice(0, 50), slice(50, 120)):
         part = [p[block] for p in pixels]
         for k, planes in enumerate(canvas.frames(part, colours, stamp, block.start == 0, radius)):
             rgb = render(part, k, colours, (width, height), stamp, block.start == 0 and k == 0, radius)
             luma = to_yuv(rgb.astype(np.float64))[..., 0]
             chroma = to_yuv(rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3)))
-            assert np.array_equal(planes, np.concatenate([luma.ravel(), chroma[..., 1].ravel(), chroma[..., 2].ravel()]))
+            expected = np.concatenate([luma.ravel(), chroma[..., 1].ravel(), chroma[..., 2].ravel()])
+            assert np.array_equal(planes, expected)
+            sent.append((planes, expected))
+            if len(sent) == buffers:
+                first, drawn = sent.pop(0)
+                assert np.array_equal(first, drawn)
             overlaps += int(((rgb[..., 0] > 0) & (rgb[..., 1] > 0)).sum())
     assert overlaps > 100
 
@@ -282,3 +289,75 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
                 centre = np.array([(window * (cols + 0.5)).sum(), (window * (rows + 0.5)).sum()]) / window.sum()
                 misses.append(np.hypot(*(centre - (u, v))))
     assert len(misses) == 2 * 5 * (count - 1) and max(misses) < 0.15
+
+
+def _circling_tracks(pattern, count: int, rate: float = 30.0):
+    """Two robots' tracks going round the part's floor, half a turn apart."""
+    from mslice.projector import Track
+
+    t = np.arange(count) / rate
+    tracks = []
+    for robot in (1, 2):
+        angle = 0.05 * t + math.pi * (robot - 1)
+        x, y = 500 * np.cos(angle), 350 * np.sin(angle)
+        pixels = pattern.homography.to_pixels(np.column_stack([x, y]))
+        tracks.append(Track(np.arange(count), t, x, y, angle + math.pi / 2, pixels[:, 0], pixels[:, 1], np.zeros(count)))
+    return tracks
+
+
+def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it(tmp_path, monkeypatch):
+    """On Linux the frames' pages go to ffmpeg's pipe uncopied (vmsplice) from a ring of planes; the video is the
+    same byte for byte as with every frame copied into the pipe from one set of planes."""
+    import sys
+
+    import mslice.projector.video as video
+    from mslice.projector import pattern_params, robot_colours, write_video
+
+    pattern = pattern_params(load_profile("prototype"))
+    tracks = _circling_tracks(pattern, 60)
+    args = (tracks, pattern.layout, pattern.homography, robot_colours(2), pattern.resolution, 30.0,
+            pattern.dot_radius_px)
+    with video._Encoder(str(tmp_path / "probe.mp4"), pattern.resolution, 30.0, True) as probe:
+        held = probe.held
+        probe.send(video._black_planes(pattern.resolution[0] * pattern.resolution[1]))
+    if sys.platform.startswith("linux"):
+        assert held >= 2
+    write_video(str(tmp_path / "spliced.mp4"), *args, block=25)
+    monkeypatch.setattr(video, "_splicer", lambda pipe, frame_bytes: None)
+    write_video(str(tmp_path / "copied.mp4"), *args, block=25)
+    assert (tmp_path / "spliced.mp4").read_bytes() == (tmp_path / "copied.mp4").read_bytes()
+
+
+def test_a_video_ffmpeg_cannot_write_is_refused_with_what_ffmpeg_said(tmp_path):
+    """ffmpeg failing (here: no folder to write into) is an OSError naming what ffmpeg said, not a broken pipe."""
+    from mslice.projector import pattern_params, robot_colours, write_video
+
+    pattern = pattern_params(load_profile("prototype"))
+    with pytest.raises(OSError) as refused:
+        write_video(str(tmp_path / "missing" / "v.mp4"), _circling_tracks(pattern, 90), pattern.layout,
+                    pattern.homography, robot_colours(2), pattern.resolution, 30.0, pattern.dot_radius_px)
+    assert "ffmpeg could not encode the video" in str(refused.value)
+    assert "No such file or directory" in str(refused.value)
+
+
+def test_an_image_of_odd_size_is_padded_with_black_its_dots_where_they_are_drawn(tmp_path):
+    """H.264 in YUV 4:2:0 needs even sides: an odd-sized image gets a black column and row, and the pixels keep
+    their places (no rescaling)."""
+    import imageio_ffmpeg
+
+    from mslice.projector import Track, robot_colours, write_video
+    from mslice.projector.homography import Homography
+
+    count, resolution = 10, (161, 121)
+    t = np.arange(count) / 30.0
+    u, v = np.full(count, 80.3), np.full(count, 60.6)
+    track = Track(np.arange(count), t, u, v, np.zeros(count), u, v, np.zeros(count))
+    write_video(str(tmp_path / "odd.mp4"), [track], np.zeros((1, 2)), Homography(np.eye(3)), robot_colours(1),
+                resolution, 30.0, 3.0)
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "odd.mp4"))
+    assert reader.__next__()["size"] == (162, 122)
+    frame = np.frombuffer(list(reader)[5], dtype=np.uint8).reshape(122, 162, 3).astype(np.float64).sum(axis=2)
+    rows, cols = np.mgrid[0:122, 0:162]
+    centre = np.array([(frame * (cols + 0.5)).sum(), (frame * (rows + 0.5)).sum()]) / frame.sum()
+    assert np.hypot(*(centre - (80.3, 60.6))) < 0.15
+    assert frame[:, 161].max() < 60 and frame[121].max() < 60

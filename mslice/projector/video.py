@@ -8,10 +8,14 @@ the imageio-ffmpeg wheel ships.
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import io
 import os
 import subprocess
+import sys
 import tempfile
+from fractions import Fraction
 from typing import BinaryIO, Callable, Iterator, Sequence
 
 import numpy as np
@@ -133,33 +137,118 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
 
 def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | None) -> None:
     """Frames ``start`` to ``stop`` of the video encoded into an MP4 at ``path`` (from a key frame)."""
-    import imageio_ffmpeg
-
     tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering = job
     stamp = _stamp(dot_radius_px)
     planar = resolution[0] % 2 == 0 and resolution[1] % 2 == 0
-    writer = imageio_ffmpeg.write_frames(
-        path, resolution, fps=frame_rate, codec="libx264", pix_fmt_in="yuv420p" if planar else "rgb24",
-        pix_fmt_out="yuv420p", quality=None, bitrate=None, macro_block_size=2,
-        input_params=["-blocksize", str(resolution[0] * resolution[1] * 3 // (2 if planar else 1))],
-        output_params=["-preset", "ultrafast", "-qp", str(QUANTISER), "-threads", "1"] + ENCODING,
-    )
-    writer.send(None)
-    canvas = _Canvas(resolution) if planar else None
-    try:
+    with _Encoder(path, resolution, frame_rate, planar) as encoder:
+        canvas = _Canvas(resolution, encoder.held + 1) if planar else None
         for first in range(start, stop, block):
             last = min(first + block, stop)
             pixels = frame_pixels(tracks, layout, homography, first, last, rendering)
             if canvas is None:
                 for k in range(last - first):
-                    writer.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
+                    encoder.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
             else:
                 for planes in canvas.frames(pixels, colours, stamp, first == 0, dot_radius_px):
-                    writer.send(planes)
+                    encoder.send(planes)
             if progress is not None:
                 progress("rendering video", last, stop)
-    finally:
-        writer.close()
+
+
+class _Encoder:
+    """ffmpeg encoding the raw frames it is sent (YUV 4:2:0 planes, or RGB where the image's sides are not both
+    even: then padded with black to even sides) into an MP4 at ``path``. Leaving the ``with`` waits for ffmpeg and
+    raises OSError, with what ffmpeg said, where it failed.
+
+    On Linux a frame's pages are handed to the pipe (vmsplice(2)) rather than copied into it: copying 700 kB a
+    frame in and out of the pipe was a tenth of the CPU time. Until ffmpeg has read it, a frame's memory must then
+    not change: up to ``held`` frames sent may still be in the pipe (0 where frames are copied)."""
+
+    def __init__(self, path: str, resolution: tuple[int, int], frame_rate: float, planar: bool):
+        import imageio_ffmpeg
+
+        width, height = resolution
+        self.frame_bytes = width * height * 3 // (2 if planar else 1)
+        command = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo",
+                   "-pix_fmt", "yuv420p" if planar else "rgb24", "-s", f"{width}x{height}",
+                   "-r", str(Fraction(frame_rate).limit_denominator()), "-blocksize", str(self.frame_bytes),
+                   "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p"]
+        if not planar:
+            command += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"]
+        command += ["-preset", "ultrafast", "-qp", str(QUANTISER), "-threads", "1"] + ENCODING + ["-f", "mp4", path]
+        self.said = tempfile.TemporaryFile()
+        # ffmpeg allocates every frame it reads afresh, with glibc's defaults each in a new mapping, page-faulted in:
+        # kept on the heap instead, that is a third of ffmpeg's system time saved. Ctrl-C goes to mslice, which
+        # stops ffmpeg.
+        heap = {"MALLOC_MMAP_THRESHOLD_": str(1 << 25), "MALLOC_TRIM_THRESHOLD_": str(1 << 27)}
+        self.process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self.said,
+                                        env=dict(os.environ, **heap), process_group=0)
+        self.splice = _splicer(self.process.stdin.fileno(), self.frame_bytes) if planar else None
+        self.held = 0 if self.splice is None else self.splice[1]
+
+    def send(self, frame: np.ndarray) -> None:
+        if self.splice is not None:
+            self.splice[0](frame)
+        else:
+            self.process.stdin.write(frame)
+
+    def __enter__(self) -> "_Encoder":
+        return self
+
+    def __exit__(self, kind, value, trace) -> None:
+        try:
+            if kind is not None and not isinstance(value, BrokenPipeError):
+                self.process.kill()  # stopped by an error or a signal here: the file is not kept
+            try:
+                self.process.stdin.close()
+            except BrokenPipeError:
+                pass
+            code = self.process.wait()
+            if code != 0 and (kind is None or isinstance(value, BrokenPipeError)):
+                self.said.seek(0)
+                said = self.said.read().decode(errors="replace").strip().splitlines()
+                raise OSError(f"ffmpeg could not encode the video: {said[-1] if said else f'exit status {code}'}")
+        finally:
+            self.said.close()
+
+
+class _IoVec(ctypes.Structure):
+    _fields_ = [("base", ctypes.c_void_p), ("length", ctypes.c_size_t)]
+
+
+def _splicer(pipe: int, frame_bytes: int) -> tuple[Callable[[np.ndarray], None], int] | None:
+    """On Linux, a writer of frames that hands their pages to ``pipe`` (vmsplice(2)), and how many frames sent may
+    still be in the pipe when it returns: every frame it holds whole, the one part read and the one just sent.
+    None elsewhere, or where the C library has no vmsplice."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        vmsplice = ctypes.CDLL(None, use_errno=True).vmsplice
+    except (OSError, AttributeError):
+        return None
+    vmsplice.argtypes = [ctypes.c_int, ctypes.POINTER(_IoVec), ctypes.c_size_t, ctypes.c_uint]
+    vmsplice.restype = ctypes.c_ssize_t
+    import fcntl
+
+    try:
+        fcntl.fcntl(pipe, fcntl.F_SETPIPE_SZ, frame_bytes)
+    except OSError:
+        pass  # a pipe of the default size: the frame goes in in parts
+    capacity = fcntl.fcntl(pipe, fcntl.F_GETPIPE_SZ)
+
+    def send(frame: np.ndarray) -> None:
+        address, size, done = frame.ctypes.data, frame.nbytes, 0
+        while done < size:
+            chunk = _IoVec(address + done, size - done)
+            count = vmsplice(pipe, ctypes.byref(chunk), 1, 0)
+            if count < 0:
+                code = ctypes.get_errno()
+                if code == errno.EINTR:
+                    continue
+                raise (BrokenPipeError if code == errno.EPIPE else OSError)(code, os.strerror(code))
+            done += count
+
+    return send, capacity // frame_bytes + 2
 
 
 # BT.601 studio-range RGB to YCbCr, as H.264 players expect it by default.
@@ -175,14 +264,17 @@ def to_yuv(rgb: np.ndarray) -> np.ndarray:
 class _Canvas:
     """The frame as the encoder takes it (YUV 4:2:0 planes), kept between frames and redrawn only where dots were
     or are: the frame :func:`render` draws, converted, at a small part of the cost. The dots of a whole block of
-    frames are blended and converted at once; each frame then only puts its own into the planes."""
+    frames are blended and converted at once; each frame then only puts its own into the planes. Frames are drawn
+    in turn on ``buffers`` sets of planes, so that a frame's stay as they are while ``buffers - 1`` more are drawn."""
 
-    def __init__(self, resolution: tuple[int, int]):
+    def __init__(self, resolution: tuple[int, int], buffers: int = 1):
         self.width, self.height = resolution
-        self.planes = np.zeros(self.width * self.height * 3 // 2, dtype=np.uint8)
-        self.drawn = np.zeros(0, dtype=np.int64)
-        """Where in the planes the last frame's dots are (flat indices): black again in the next frame."""
-        self.whole = True
+        black = _black_planes(self.width * self.height)
+        self.planes = [black.copy() for _ in range(buffers)]
+        self.drawn = [np.zeros(0, dtype=np.int64) for _ in range(buffers)]
+        """Where in each set of planes the dots of the frame last drawn there are (flat indices): black again in the
+        next frame drawn there."""
+        self.turn = 0
 
     def frames(self, pixels, colours, stamp: np.ndarray, first: bool, radius: float) -> Iterator[np.ndarray]:
         """The planes of every frame of ``pixels`` (see :func:`render`) in turn, the first lit white if ``first``."""
@@ -190,25 +282,28 @@ class _Canvas:
         where, values = _dots_of_block(pixels, colours, stamp, radius, self.width, self.height)
         black = _black_planes(self.width * self.height)
         for k in range(count):
-            if (first and k == 0) or self.whole:
-                self._whole(render(pixels, k, colours, (self.width, self.height), stamp, first and k == 0, radius))
-                self.whole = first and k == 0
+            turn = self.turn
+            self.turn = (turn + 1) % len(self.planes)
+            planes, drawn = self.planes[turn], self.drawn[turn]
+            if first and k == 0:
+                self.drawn[turn] = self._whole(planes, render(pixels, k, colours, (self.width, self.height), stamp,
+                                                              True, radius))
             else:
-                self.planes[self.drawn] = black[self.drawn]
-                self.planes[where[k]] = values[k]
-                self.drawn = where[k]
-            yield self.planes
+                planes[drawn] = black[drawn]
+                planes[where[k]] = values[k]
+                self.drawn[turn] = where[k]
+            yield planes
 
-    def _whole(self, rgb: np.ndarray) -> None:
-        """The planes from a whole RGB frame; where they are not black noted as drawn."""
+    def _whole(self, planes: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        """``planes`` set from a whole RGB frame; where they are not black."""
         height, width = self.height, self.width
         size = width * height
         yuv = to_yuv(rgb.astype(np.float64))
         chroma = to_yuv(rgb.reshape(height // 2, 2, width // 2, 2, 3).astype(np.float64).mean(axis=(1, 3)))
-        self.planes[:size] = yuv[..., 0].reshape(-1)
-        self.planes[size:size * 5 // 4] = chroma[..., 1].reshape(-1)
-        self.planes[size * 5 // 4:] = chroma[..., 2].reshape(-1)
-        self.drawn = np.flatnonzero(self.planes != _black_planes(size))
+        planes[:size] = yuv[..., 0].reshape(-1)
+        planes[size:size * 5 // 4] = chroma[..., 1].reshape(-1)
+        planes[size * 5 // 4:] = chroma[..., 2].reshape(-1)
+        return np.flatnonzero(planes != _black_planes(size))
 
 
 BLACK = tuple(int(v) for v in to_yuv(np.zeros(3)))
