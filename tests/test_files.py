@@ -66,6 +66,10 @@ SCHEDULE_EDITS = {
     "extruding is 2": (lambda rows: rows[:7] + [set_field(rows[7], 11, "2")] + rows[8:], "line 8: extruding is 2, not 0 or 1"),
     "a layer of 1.5": (lambda rows: rows[:7] + [set_field(rows[7], 12, "1.5")] + rows[8:], "line 8: layer is 1.5"),
     "an unknown motion": (lambda rows: rows[:7] + [set_field(rows[7], 13, "jump")] + rows[8:], "line 8: motion 'jump' is none of"),
+    "a motion in capitals": (lambda rows: rows[:7] + [set_field(rows[7], 13, "PRINT")] + rows[8:], "line 8: motion 'PRINT' is none of"),
+    "a motion cut short": (lambda rows: rows[:9] + [set_field(rows[9], 13, "prin")] + rows[10:], "line 10: motion 'prin' is none of"),
+    "a motion with a carriage return": (lambda rows: rows[:9] + [rows[9].rstrip("\n") + "\r\n"] + rows[10:], "line 10: motion 'travel\\r' is none of"),
+    "a column too many": (lambda rows: rows[:5] + [rows[5].rstrip("\n") + ",print\n"] + rows[6:], "line 6 has 15 columns, not 14"),
     "a column missing": (lambda rows: rows[:3] + [rows[3].rsplit(",", 1)[0] + "\n"] + rows[4:], "line 4 has 13 columns, not 14"),
     "a word for a number": (lambda rows: rows[:3] + [set_field(rows[3], 4, "fast")] + rows[4:], "line 4: v is 'fast', not a number"),
     "cut short": (lambda rows: rows[:-1] + [rows[-1][:10]], "the last line is cut short"),
@@ -78,6 +82,29 @@ def test_check_refuses_a_tampered_schedule(plan, edit):
     change, message = SCHEDULE_EDITS[edit]
     edit_lines(plan / "robot1.schedule.csv", change)
     one_error_line(invoke("check", plan), "robot1.schedule.csv", message)
+
+
+def test_a_plan_read_on_two_workers_is_the_one_read_on_one_and_refused_at_the_same_file(tmp_path):
+    """Every robot's schedule and track are read on their own workers: the same arrays as read in one process,
+    and of several tampered files the one first in order (schedules, then tracks) is the one refused."""
+    from conftest import extrude, write_mesh
+    from shapely.geometry import box
+
+    from mslice.io.readback import read_plan
+
+    mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.4))
+    job = tmp_path / "long.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    assert invoke("split", job, "-q", "--no-previews", "--robots", "2", *FAST).exit_code == 0
+    one, two = read_plan(job, jobs=1), read_plan(job, jobs=2)
+    assert len(two.trajectories) == len(two.tracks) == 2
+    for a, b in zip(one.trajectories + one.tracks, two.trajectories + two.tracks):
+        for name, value in vars(a).items():
+            assert np.array_equal(value, vars(b)[name]), name
+    edit_lines(job / "robot1.pattern.csv", lambda rows: rows[:4] + [set_field(rows[4], 5, "nan")] + rows[5:])
+    edit_lines(job / "robot2.schedule.csv", lambda rows: rows[:5] + [set_field(rows[5], 1, "nan")] + rows[6:])
+    for jobs in ("1", "2"):
+        one_error_line(invoke("check", job, "-j", jobs), "robot2.schedule.csv", "line 6: x is nan")
 
 
 TRACK_EDITS = {

@@ -309,7 +309,7 @@ def check_command(jobdir, jobs, quiet):
     from ..pool import cores
     from ..projector.pattern import pattern_params
 
-    stored = read_plan(jobdir)
+    stored = read_plan(jobdir, jobs=jobs or cores())
     report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile),
                         jobs or cores())
     for violation in report.violations:
@@ -350,7 +350,7 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) 
     from ..plan.patterns import plan_patterns
 
     progress("reading schedules", 0, 1)
-    stored = read_plan(jobdir, tracks=False)
+    stored = read_plan(jobdir, tracks=False, jobs=jobs)
     progress("checking the patterns", 0, 1)
     patterns = plan_patterns(stored.trajectories, [entry["robot"] for entry in stored.job["robots"]], stored.walls,
                              stored.profile, stored.params(), jobs)

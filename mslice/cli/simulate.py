@@ -48,7 +48,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
             raise MsliceError(f"command line: {key} is part of the plan, not of the world it runs in; split again with "
                               "it changed")
     progress("reading the plan", 0, 1)
-    stored = read_plan(jobdir)
+    stored = read_plan(jobdir, jobs=jobs or cores())
     profile = profile_from_dict(stored.job["profile"], f"{jobdir / 'job.json'}", overrides)
     interaction = None
     if model is not None:

@@ -33,7 +33,7 @@ def view_command(jobdir, output, run_check, quiet):
 
     progress = Progress(quiet)
     progress("reading the plan", 0, 1)
-    stored = read_plan(jobdir, tracks=run_check)
+    stored = read_plan(jobdir, tracks=run_check, jobs=cores())
     pattern = pattern_params(stored.profile)
     plan = stored.job["plan"]
     check = dict(plan["check"])

@@ -23,6 +23,7 @@ from ..check.report import CheckParams, check_params
 from ..constants import LARGEST_VALUE
 from ..errors import MsliceError
 from ..motion.timing import Trajectory
+from ..pool import map_in_order
 from ..profile import Profile, profile_from_dict
 from ..projector.pattern import Track
 from ..slicing.layers import Layer
@@ -192,9 +193,10 @@ class StoredPlan:
         return check_params(self.profile, self.bead_width, SCHEDULE_RESOLUTION, declared_overlap_of(self.job["plan"]))
 
 
-def read_plan(jobdir: Path, tracks: bool = True) -> StoredPlan:
+def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
     """The plan in ``jobdir``: job.json, walls, resolved profile, every robot's schedule and (``tracks``) pattern
-    track, each checked on its own and against what job.json says of it."""
+    track, each checked on its own and against what job.json says of it; the files read on up to ``jobs``
+    processes, the first refused in that order reported."""
     jobdir = Path(jobdir)
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
@@ -204,16 +206,21 @@ def read_plan(jobdir: Path, tracks: bool = True) -> StoredPlan:
     for key, value in (("sample_rate", profile.robot.sample_rate), ("frame_rate", profile.projector.frame_rate)):
         if plan[key] != value:
             raise MsliceError(f"{jobdir / 'job.json'}: plan.{key} is {plan[key]:g}, but the profile's is {value:g}")
-    schedules = []
-    for entry in job["robots"]:
+    robots = job["robots"]
+
+    def read(item: tuple[str, dict]):
+        kind, entry = item
+        if kind == "pattern":
+            return read_track(jobdir / entry["pattern"], profile.projector.frame_rate)
         path = jobdir / entry["schedule"]
         traj = read_schedule(path, profile.robot.sample_rate)
         if len(traj.t) != entry["samples"] or abs(traj.duration - entry["print_time"]) > TIME_SLACK:
             raise MsliceError(f"{path}: holds {len(traj.t)} rows ending at {traj.duration:.3f} s, but job.json gives robot "
                               f"{entry['robot']} {entry['samples']} rows and {entry['print_time']:.3f} s: the file was "
                               "changed or cut short")
-        schedules.append(traj)
-    read = None
-    if tracks:
-        read = tuple(read_track(jobdir / entry["pattern"], profile.projector.frame_rate) for entry in job["robots"])
-    return StoredPlan(jobdir, job, walls, bead, profile, tuple(schedules), read)
+        return traj
+
+    files = [("schedule", entry) for entry in robots] + [("pattern", entry) for entry in robots if tracks]
+    read_all = map_in_order(read, files, jobs)
+    schedules, patterns = read_all[:len(robots)], read_all[len(robots):]
+    return StoredPlan(jobdir, job, walls, bead, profile, tuple(schedules), tuple(patterns) if tracks else None)

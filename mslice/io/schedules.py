@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Callable, Sequence
 
@@ -72,7 +73,8 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     or repeated, the last at the schedule's end, at most a tick after the one
     before. A refusal names the file, the line and what is wrong.
     """
-    rows = csv_rows(path, SCHEDULE_NAMES, "schedule")
+    table = _table(path, SCHEDULE_NAMES, "schedule")
+    rows = table.rows
     count = len(SCHEDULE_COLUMNS)
     numbers = csv_numbers(path, rows, SCHEDULE_NAMES, count + 2)
     csv_finite(path, numbers, SCHEDULE_NAMES)
@@ -80,10 +82,9 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
     first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
                "from -1 up")
-    labels, codes = np.unique([row[row.rfind(",") + 1:] for row in rows], return_inverse=True)
-    unknown = [label for label in labels if label not in LABELS]
-    first_bad(path, np.isin(labels[codes.reshape(-1)], unknown),
-               lambda i: f"motion '{labels[codes.reshape(-1)[i]]}' is none of {', '.join(LABELS)}")
+    codes = _labels(table, LABELS)
+    first_bad(path, codes < 0, lambda i: f"motion {rows[i][rows[i].rfind(',') + 1:]!r} is none of "
+              f"{', '.join(LABELS)}")
     t = numbers[:, 0]
     dt = 1.0 / sample_rate
     ticks = np.arange(len(t)) * dt
@@ -94,7 +95,7 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     first_bad(path, off, lambda i: (f"t = {t[i]:.6f} s where the {1 / dt:g} Hz clock's tick is {ticks[i]:.6f} s: a row "
                                      "is missing or repeated before it" if i < len(t) - 1 else
                                      f"t = {t[i]:.6f} s does not end the schedule (the row before is at {t[i - 1]:.6f} s)"))
-    motion = np.array([MoveKind.from_label(label) for label in labels], dtype=np.int8)[codes.reshape(-1)]
+    motion = np.array([MoveKind.from_label(label) for label in LABELS], dtype=np.int8)[codes]
     columns = {name: numbers[:, i].copy() for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
     return Trajectory(extruding=extruding.astype(np.int8), layer=layer.astype(np.int64), motion=motion,
                       move=np.zeros(len(t), dtype=np.int64), **columns)
@@ -102,25 +103,57 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
 
 def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:
     """The data rows of one of our CSV files, its header checked, every row holding every column."""
+    return _table(path, names, what).rows
+
+
+@dataclass(frozen=True, eq=False)
+class _Table:
+    """A CSV file's data rows, and their text's bytes: where each row's last column starts and where it ends."""
+
+    rows: list[str]
+    text: np.ndarray
+    last: np.ndarray
+    ends: np.ndarray
+
+
+def _table(path: Path, names: Sequence[str], what: str) -> _Table:
+    """:func:`csv_rows`, with where each row's last column is in the rows' text."""
     try:
         text = input_bytes(path, what).decode("ascii")
     except UnicodeDecodeError as exc:
         raise MsliceError(f"{path}: not an mslice {what}: byte {exc.start} is not text") from None
     if not text.endswith("\n"):
         raise MsliceError(f"{path}: the last line is cut short (the file does not end with a newline)")
-    lines = text[:-1].split("\n")
-    if lines[0] != ",".join(names):
+    header, _, body = text.partition("\n")
+    if header != ",".join(names):
         raise MsliceError(f"{path}: not an mslice {what}: the header is not {','.join(names[:4])},...")
-    rows = lines[1:]
-    if not rows:
+    if not body:
         raise MsliceError(f"{path}: the {what} has no rows")
-    commas = np.fromiter((row.count(",") for row in rows), dtype=np.int64, count=len(rows))
-    wrong = np.flatnonzero(commas != len(names) - 1)
+    rows = body[:-1].split("\n")
+    raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
+    ends = np.flatnonzero(raw == ord("\n"))
+    commas = np.flatnonzero(raw == ord(","))
+    before = np.searchsorted(commas, ends)
+    counts = np.diff(before, prepend=0)
+    wrong = np.flatnonzero(counts != len(names) - 1)
     if len(wrong):
         i = int(wrong[0])
-        found = "is blank" if not rows[i].strip() else f"has {commas[i] + 1} columns, not {len(names)}"
+        found = "is blank" if not rows[i].strip() else f"has {counts[i] + 1} columns, not {len(names)}"
         raise MsliceError(f"{path}: line {i + 2} {found}")
-    return rows
+    return _Table(rows, raw, commas[before - 1] + 1, ends)
+
+
+def _labels(table: _Table, labels: Sequence[str]) -> np.ndarray:
+    """Which of ``labels`` each row's last column is (its index), -1 for none."""
+    length = table.ends - table.last
+    codes = np.full(len(length), -1, dtype=np.int64)
+    for code, label in enumerate(labels):
+        rows = np.flatnonzero(length == len(label))
+        same = np.ones(len(rows), dtype=bool)
+        for k, byte in enumerate(label.encode("ascii")):
+            same &= table.text[table.last[rows] + k] == byte
+        codes[rows[same]] = code
+    return codes
 
 
 def csv_numbers(path: Path, rows: list[str], names: Sequence[str], columns: int) -> np.ndarray:
@@ -134,7 +167,7 @@ def csv_numbers(path: Path, rows: list[str], names: Sequence[str], columns: int)
                 try:
                     float(value)
                 except ValueError:
-                    raise MsliceError(f"{path}: line {i + 2}: {name} is '{value}', not a number") from None
+                    raise MsliceError(f"{path}: line {i + 2}: {name} is {value!r}, not a number") from None
         raise
 
 
