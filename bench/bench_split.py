@@ -13,13 +13,15 @@ Targets, on this 2-core machine: one robot in at most 15 s (at least 4,000 s
 of print per second), two robots in at most 60 s, three in at most 120 s,
 every run under 2 GB, and the single-robot sword printing in at most 95 % of
 16.46 h (its print time before seams were chosen with the travel between
-loops in mind).
+loops in mind). A split that mslice refuses is a MISS, with its time and the
+refusal's first words.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -49,8 +51,13 @@ def run(checkout: Path, work: Path, robots: int, jobs: int | None) -> dict:
     if jobs is not None:
         split += ["--jobs", str(jobs)]
     # From the work folder: ``python -m`` puts the current folder first on the path, before PYTHONPATH.
-    seconds, memory = measure(split, work / f"sword-{robots}.log", env, cwd=work)
-    plan = json.loads((job / "job.json").read_text())["plan"]
+    log = work / f"sword-{robots}.log"
+    seconds, memory = measure(split, log, env, cwd=work, refusals=(1,))
+    plan = json.loads((job / "job.json").read_text()).get("plan")
+    if plan is None:
+        # Refused (the job was sliced afresh, so it holds no plan): the log's last line says why.
+        return {"seconds": seconds, "memory": memory, "makespan": math.nan, "single": math.nan,
+                "refused": log.read_text().strip().splitlines()[-1]}
     return {"seconds": seconds, "memory": memory, "makespan": plan["makespan"],
             "single": plan.get("single_robot_time", plan["makespan"])}
 
@@ -76,8 +83,9 @@ def main() -> int:
     print("| version | robots | split (s) | print (h) | print s per split s | peak MB |")
     print("|---|---|---|---|---|---|")
     for (name, robots), r in results.items():
-        print(f"| {name} | {robots} | {r['seconds']:.1f} | {r['makespan'] / 3600:.2f} | "
-              f"{r['makespan'] / r['seconds']:.0f} | {r['memory']:.0f} |")
+        printed = ("refused | - " if "refused" in r else
+                   f"{r['makespan'] / 3600:.2f} | {r['makespan'] / r['seconds']:.0f} ")
+        print(f"| {name} | {robots} | {r['seconds']:.1f} | {printed}| {r['memory']:.0f} |")
     if args.baseline:
         print("\n| robots | split time, this over baseline | print time, this over baseline |")
         print("|---|---|---|")
@@ -88,7 +96,10 @@ def main() -> int:
     for robots in args.robots:
         r = results["this", robots]
         target = TARGET_SECONDS.get(robots)
-        if target is not None:
+        if "refused" in r:
+            verdicts.append((f"{robots} robot(s) get a plan", False, f"refused in {r['seconds']:.1f} s: "
+                             f"{r['refused'][:300]}"))
+        elif target is not None:
             verdicts.append((f"{robots} robot(s) split in at most {target:g} s", r["seconds"] <= target,
                              f"{r['seconds']:.1f} s"))
         verdicts.append((f"{robots} robot(s) peak memory under {TARGET_MEMORY_MB:.0f} MB", r["memory"] < TARGET_MEMORY_MB,

@@ -9,9 +9,11 @@ from pathlib import Path
 from typing import Iterable
 
 
-def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | None = None) -> tuple[float, float]:
+def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | None = None,
+            refusals: tuple[int, ...] = ()) -> tuple[float, float]:
     """Run a command (in ``env`` and ``cwd``, default this one's); return its wall time (s) and peak resident memory
-    (MB).
+    (MB). An exit status other than 0 raises RuntimeError, but for those in ``refusals`` (the command said no:
+    the caller reads why in ``log``).
 
     The peak comes from wait4's rusage, which also counts what the forking
     process held, so the calling script keeps itself small until all runs are done.
@@ -22,7 +24,7 @@ def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | 
         _, status, usage = os.wait4(process.pid, 0)
         elapsed = time.perf_counter() - start
     code = os.waitstatus_to_exitcode(status)
-    if code != 0:
+    if code != 0 and code not in refusals:
         raise RuntimeError(f"{command[0]} failed ({code}); see {log}")
     return elapsed, usage.ru_maxrss / 1024.0
 
