@@ -207,7 +207,8 @@ class FleetSettings:
 
     safety_distance: float = _key(50.0, "mm", "Least gap between the shapes of any two robots.", min=0.0, max=10000.0)
     homes: tuple[tuple[float, float, float], ...] = _key(
-        ((-700.0, -450.0, math.pi), (700.0, 450.0, 0.0), (700.0, -450.0, 0.0), (-700.0, 450.0, math.pi)),
+        ((-700.0, -450.0, math.pi), (700.0, 450.0, 0.0), (1000.0, -700.0, -0.5 * math.pi),
+         (-1000.0, 700.0, 0.5 * math.pi)),
         "mm, mm, rad",
         "Start and park poses [x, y, theta] of the robots, in order.",
     )
