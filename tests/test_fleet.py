@@ -377,13 +377,19 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
         homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:robots]]
         assert partition(walls, robots, _corner_weighted, fleet, homes).crossing == crossing
     back = load_profile("prototype", BACK_CAMERA)
-    plan = compile_plan(walls[:1], W, dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0)),
-                        robots=3)
+    back = dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0))
+    plan = compile_plan(walls[:1], W, back, robots=3)
     three = [n for n in plan.notes if n.startswith("with up to 3 robots on an island")]
     assert three and not any("not in step" in n or "timed from their seams" in n for n in three)
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
     # Two robots, two junctions on each of the layer's two loops.
     assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4
+    # On two workers the two-robot tries run beside the three-robot one: the same plan, said the same way.
+    beside = compile_plan(walls[:1], W, back, robots=3, jobs=2)
+    assert beside.notes == plan.notes and beside.scheduled_as == plan.scheduled_as
+    assert beside.makespan == plan.makespan and beside.waits == plan.waits
+    for one, two in zip(plan.robots, beside.robots):
+        assert np.array_equal(one.trajectory.x, two.trajectory.x) and np.array_equal(one.trajectory.t, two.trajectory.t)
 
 
 def test_no_robot_unwinds_its_arm_a_whole_turn_past_its_camera():

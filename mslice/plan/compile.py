@@ -256,7 +256,10 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     and no robots must cross) from their seams (see
     :func:`~mslice.plan.times.loop_times`): the greedy schedule swings with
     the junctions, so another partition may work where one does not. Each partition goes through TRIES (one, for one robot) and
-    yields the first that works. Raises :class:`MsliceError` listing every
+    yields the first that works. Where robots must cross, the one try is
+    unlikely to work: on several workers the next share level's first tries
+    run beside it, and are used if it fails (the result is the same as one
+    level after the other). Raises :class:`MsliceError` listing every
     failure where none works.
     """
     timings = [loop_times(setup.kin, setup.settings, setup.limits, known)]
@@ -266,56 +269,136 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     starts = [setup.kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in setup.poses]
     plain = dataclasses.replace(setup.settings, drive_speed=math.inf, turn_speed=math.inf)
     notes: list[str] = []
+    ahead: dict[int, tuple[Partition, _Moves]] = {}
+    """A share level's partition and first moves, prepared while the level before it was tried."""
+
+    def idle(split: Partition) -> None:
+        check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots, setup.fleet.dot_radius)
+
+    def prepare(share: int) -> _Moves | None:
+        report("partitioning the layers", 0, 1)
+        split = partition(walls, robots, timings[0], setup.fleet, starts, share)
+        try:
+            idle(split)
+        except MsliceError:
+            return None  # noted when the level is reached
+        moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
+        ahead[share] = split, moves
+        return moves
+
     for share in range(robots, 0, -1):
         for timed_from, times in zip(("corners", "seams"), timings):
             label = f"with up to {share} robots on an island" + ("" if len(timings) == 1 or share == 1 else
                                                                   f", loops timed from their {timed_from}")
-            report("partitioning the layers", 0, 1)
-            split = partition(walls, robots, times, setup.fleet, starts, share)
+            split, first = ahead.pop(share) if timed_from == "corners" and share in ahead else (None, None)
+            if split is None:
+                report("partitioning the layers", 0, 1)
+                split = partition(walls, robots, times, setup.fleet, starts, share)
             try:
-                check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots,
-                           setup.fleet.dot_radius)
+                idle(split)
             except MsliceError as exc:
                 notes.append(f"{label}: {exc}")
                 break
-            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes)
+            beside = functools.partial(prepare, share - 1) if split.crossing and share > 1 and jobs > 1 else None
+            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes, first, beside)
             # Where robots must cross (the partition's picture), other cuts are no likelier to part them.
             if share == 1 or split.crossing:
                 break
     raise MsliceError("; ".join(notes))
 
 
+@dataclass(eq=False)
+class _Moves:
+    """A partition's moves, planned with travel that sidesteps or not, and the tries that schedule them; their
+    ``outcomes`` (each a Schedule or the MsliceError it raised, in order up to the first that works) where they
+    were run ahead."""
+
+    tries: list[_Try]
+    blocks: list
+    left_out: dict[int, float]
+    timed: list
+    outcomes: list | None = None
+
+    def works(self, setup: _Setup) -> list[Callable[[], Schedule]]:
+        return [functools.partial(schedule, self.blocks, self.timed, setup.poses, setup.shapes, setup.bead_width,
+                                  in_step=attempt.in_step) for attempt in self.tries]
+
+
+def _tries(robots: int, split: Partition) -> tuple[_Try, ...]:
+    """The TRIES for ``split``: the other tries help where the greedy search went astray, not where robots must
+    cross."""
+    return TRIES[:1] if robots == 1 or split.crossing else TRIES
+
+
+def _moves(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, rated: bool,
+           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict) -> _Moves:
+    """``split``'s moves planned (travel that sidesteps if ``rated``) and timed, for its tries of that kind."""
+    report(f"planning moves for {robots} robot(s)", 0, 1)
+    blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs)
+    report("timing moves", 0, 1)
+    timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
+    counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
+    return _Moves([attempt for attempt in _tries(robots, split) if attempt.rated == rated], blocks, left_out,
+                  [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
+
+
 def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, label: str,
-           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict,
-           notes: list[str]) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
-    """The first of TRIES that schedules ``split`` (none where none does, each failure noted)."""
-    # The other tries help where the greedy search went astray, not where robots must cross.
-    tries = TRIES[:1] if robots == 1 or split.crossing else TRIES
-    for rated in dict.fromkeys(attempt.rated for attempt in tries):
-        group = [attempt for attempt in tries if attempt.rated == rated]
-        report(f"planning moves for {robots} robot(s)", 0, 1)
-        blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain,
-                                      setup.poses, jobs)
-        report("timing moves", 0, 1)
-        timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
-        counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
-        timed = [timed[a:b] for a, b in zip(counts[:-1], counts[1:])]
-        report("scheduling", 0, 1)
-        # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
-        works = [functools.partial(schedule, blocks, timed, setup.poses, setup.shapes, setup.bead_width,
-                                   in_step=attempt.in_step) for attempt in group]
+           plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict, notes: list[str],
+           first: _Moves | None = None, beside: Callable[[], _Moves | None] | None = None,
+           ) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
+    """The first of the tries that schedules ``split`` (none where none does, each failure noted). ``first``: its
+    first moves, prepared (and maybe tried) ahead; ``beside``: prepares the next level's first moves, whose tries
+    then run beside these."""
+    for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots, split)):
+        moves = first if first is not None and first.tries[0].rated == rated else \
+            _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         found = None
-        with side_by_side(works, jobs) as results:
-            for attempt, result in zip(group, results):
-                how = f"{label}, {attempt.how}"
-                try:
-                    found = split, result(), left_out, notes, how
-                    break
-                except MsliceError as exc:
-                    notes.append(f"{how}: {exc}")
+        if moves.outcomes is not None:
+            found = _first_works(moves, [functools.partial(_outcome, o) for o in moves.outcomes], split, label, notes)
+        else:
+            following = beside() if beside is not None else None
+            extra = following.works(setup) if following is not None else []
+            report("scheduling", 0, 1)
+            # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
+            with side_by_side(moves.works(setup) + extra, jobs) as results:
+                found = _first_works(moves, results[:len(moves.tries)], split, label, notes)
+                if found is None and following is not None:
+                    following.outcomes = _outcomes(results[len(moves.tries):])
         if found is not None:
             yield found
             return
     if split.crossing and robots > 1:
         notes.append(f"{label}: on {split.crossing} island(s) three or more robots would cross each other's way at "
                      "the best junctions found; the other tries skipped")
+
+
+def _first_works(moves: _Moves, results: Sequence[Callable[[], Schedule]], split: Partition, label: str,
+                 notes: list[str]) -> tuple | None:
+    """The first of ``moves``' tries whose result is a schedule, as :func:`_tried` yields it; each failure before
+    it noted."""
+    for attempt, result in zip(moves.tries, results):
+        how = f"{label}, {attempt.how}"
+        try:
+            return split, result(), moves.left_out, notes, how
+        except MsliceError as exc:
+            notes.append(f"{how}: {exc}")
+    return None
+
+
+def _outcomes(results: Sequence[Callable[[], Schedule]]) -> list:
+    """Each result in turn, a schedule or the MsliceError raised, up to the first schedule."""
+    outcomes: list = []
+    for result in results:
+        try:
+            outcomes.append(result())
+            break
+        except MsliceError as exc:
+            outcomes.append(exc)
+    return outcomes
+
+
+def _outcome(outcome):
+    """A result run ahead, as it came: the schedule, or its failure raised again."""
+    if isinstance(outcome, MsliceError):
+        raise outcome
+    return outcome
