@@ -53,7 +53,15 @@ def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> It
         return
     key, pool = _forked(work, min(jobs, len(items)))
     with pool:
-        yield from pool.imap(functools.partial(_call, key), items, chunksize=1)
+        results = pool.imap(functools.partial(_call, key), items, chunksize=1)
+        for result in results:
+            if isinstance(result, _Failed):
+                # Every other worker finishes and hands its result over before the pool is torn down: one stopped
+                # while handing a result over would hold the results pipe's lock, and the pool would never end.
+                for _ in results:
+                    pass
+                raise result.error
+            yield result
 
 
 @contextlib.contextmanager
@@ -74,7 +82,7 @@ def side_by_side(works: Sequence[Callable[[], R]], jobs: int) -> Iterator[list[C
         return
     key, pool = _forked(lambda k: works[k](), min(jobs, len(works)))
     with pool:
-        yield [pool.apply_async(_call, (key, k)).get for k in range(len(works))]
+        yield [functools.partial(_result, pool.apply_async(_call, (key, k))) for k in range(len(works))]
 
 
 _HANDED: dict[int, Callable] = {}
@@ -98,5 +106,23 @@ def _forked(work: Callable, workers: int):
         del _HANDED[key]
 
 
+class _Failed:
+    """What a worker's work raised, handed back as its result (so that the pool is not torn down at once)."""
+
+    def __init__(self, error: Exception):
+        self.error = error
+
+
 def _call(key: int, item):
-    return _HANDED[key](item)
+    try:
+        return _HANDED[key](item)
+    except Exception as exc:
+        return _Failed(exc)
+
+
+def _result(pending):
+    """A side-by-side work's result, or what it raised, raised here."""
+    result = pending.get()
+    if isinstance(result, _Failed):
+        raise result.error
+    return result

@@ -59,3 +59,24 @@ def test_work_nobody_waits_for_is_ended_with_the_block(tmp_path):
         time.sleep(0.05)
     else:
         pytest.fail(f"worker {pid} still runs after the block")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_failure_is_raised_in_order_after_the_others_have_handed_theirs_over(tmp_path, jobs):
+    """The first item in order that fails is the one raised, though a later one fails sooner; on workers, every
+    item still running finishes and hands its (large) result over before the pool ends, so that no worker is
+    stopped while it holds the results pipe (a pool torn down then never ends)."""
+
+    def work(k: int):
+        if k == 1:
+            time.sleep(0.3)
+            raise MsliceError("item 1")
+        if k == 2:
+            raise MsliceError("item 2")
+        time.sleep(0.6)
+        (tmp_path / f"done{k}").write_text("")
+        return bytes(20_000_000)
+
+    with pytest.raises(MsliceError, match="item 1"):
+        map_in_order(work, list(range(5)), jobs)
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["done0"] if jobs == 1 else ["done0", "done3", "done4"])
