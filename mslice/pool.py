@@ -40,8 +40,8 @@ def _worker_signals() -> None:
 def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[R]:
     """``work`` applied to every item, results in the items' order, on up to ``jobs`` worker processes (1: in this
     one). Workers are forked with ``work`` in hand, so it may be any function (a closure too) and use whatever the
-    caller set up before; only the items and results travel pickled. Any failure, or the parent being stopped,
-    ends every worker."""
+    caller set up before; only the items and results travel pickled. The first item in order that fails is
+    raised once the others have finished; the parent being stopped ends every worker."""
     return list(stream_in_order(work, items, jobs))
 
 
