@@ -84,13 +84,17 @@ def test_check_refuses_a_tampered_schedule(plan, edit):
     one_error_line(invoke("check", plan), "robot1.schedule.csv", message)
 
 
-def test_a_plan_read_on_two_workers_is_the_one_read_on_one_and_refused_at_the_same_file(tmp_path):
-    """Every robot's schedule and track are read on their own workers: the same arrays as read in one process,
-    and of several tampered files the one first in order (schedules, then tracks) is the one refused."""
+def test_a_plan_read_on_two_workers_is_the_one_read_on_one_and_refused_at_the_same_file(tmp_path, monkeypatch):
+    """Every robot's schedule and track are read on their own workers (a plan of many rows: here all of them): the
+    same arrays as read in one process, and of several tampered files the one first in order (schedules, then
+    tracks) is the one refused."""
     from conftest import extrude, write_mesh
     from shapely.geometry import box
 
+    import mslice.io.readback as readback
     from mslice.io.readback import read_plan
+
+    monkeypatch.setattr(readback, "PARALLEL_ROWS", 0)
 
     mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.4))
     job = tmp_path / "long.job"

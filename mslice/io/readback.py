@@ -193,6 +193,11 @@ class StoredPlan:
         return check_params(self.profile, self.bead_width, SCHEDULE_RESOLUTION, declared_overlap_of(self.job["plan"]))
 
 
+PARALLEL_ROWS = 200_000
+"""Schedule rows (all robots) from which the files are read on workers: below, starting them costs more than
+it saves (a schedule reads at about 400,000 rows a second)."""
+
+
 def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
     """The plan in ``jobdir``: job.json, walls, resolved profile, every robot's schedule and (``tracks``) pattern
     track, each checked on its own and against what job.json says of it; the files read on up to ``jobs``
@@ -221,6 +226,7 @@ def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
         return traj
 
     files = [("schedule", entry) for entry in robots] + [("pattern", entry) for entry in robots if tracks]
-    read_all = map_in_order(read, files, jobs)
+    many = sum(entry["samples"] for entry in robots) >= PARALLEL_ROWS
+    read_all = map_in_order(read, files, jobs if many else 1)
     schedules, patterns = read_all[:len(robots)], read_all[len(robots):]
     return StoredPlan(jobdir, job, walls, bead, profile, tuple(schedules), tuple(patterns) if tracks else None)
