@@ -9,6 +9,7 @@ import multiprocessing
 import os
 import signal
 import warnings
+from multiprocessing.connection import Connection, wait
 from typing import Callable, Iterator, Sequence, TypeVar
 
 T = TypeVar("T")
@@ -80,9 +81,77 @@ def side_by_side(works: Sequence[Callable[[], R]], jobs: int) -> Iterator[list[C
     if jobs <= 1:
         yield list(works)
         return
-    key, pool = _forked(lambda k: works[k](), min(jobs, len(works)))
-    with pool:
-        yield [functools.partial(_result, pool.apply_async(_call, (key, k))) for k in range(len(works))]
+    crew = _Crew(works, min(jobs, len(works)))
+    try:
+        yield [functools.partial(crew.result, k) for k in range(len(works))]
+    finally:
+        crew.end()
+
+
+class _Crew:
+    """Works each on a forked process of its own, up to ``size`` at once, each handing its result back over a pipe
+    of its own: a process ended while it sends (its work no longer wanted) holds nothing another one needs, as a
+    pool's worker would hold the shared results pipe's lock."""
+
+    def __init__(self, works: Sequence[Callable[[], R]], size: int):
+        self.works, self.size, self.started = works, size, 0
+        self.running: dict[int, tuple[multiprocessing.Process, Connection]] = {}
+        self.done: dict[int, object] = {}
+        self._start()
+
+    def _start(self) -> None:
+        context = multiprocessing.get_context("fork")
+        while self.started < len(self.works) and len(self.running) < self.size:
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=_run, args=(self.works[self.started], send), daemon=True)
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                        category=DeprecationWarning)
+                process.start()
+            send.close()
+            self.running[self.started] = process, receive
+            self.started += 1
+
+    def result(self, k: int):
+        """Work ``k``'s result, or what it raised, raised here; waits for it, collecting others as they end."""
+        while k not in self.done:
+            ready = wait([receive for _, receive in self.running.values()])
+            for j, (process, receive) in list(self.running.items()):
+                if receive in ready:
+                    try:
+                        self.done[j] = receive.recv()
+                    except EOFError:
+                        process.join()
+                        self.done[j] = _Failed(RuntimeError("a worker process ended without a result (exit status "
+                                                            f"{process.exitcode})"))
+                    receive.close()
+                    process.join()
+                    del self.running[j]
+            self._start()
+        result = self.done.pop(k)
+        if isinstance(result, _Failed):
+            raise result.error
+        return result
+
+    def end(self) -> None:
+        """Every process still running ended."""
+        for process, _ in self.running.values():
+            process.terminate()
+        for process, receive in self.running.values():
+            process.join()
+            receive.close()
+        self.running.clear()
+
+
+def _run(work: Callable[[], R], send: Connection) -> None:
+    """A crew's process: the work, its result (or what it raised) sent back."""
+    _worker_signals()
+    try:
+        result = work()
+    except Exception as exc:
+        result = _Failed(exc)
+    send.send(result)
+    send.close()
 
 
 _HANDED: dict[int, Callable] = {}
@@ -120,9 +189,3 @@ def _call(key: int, item):
         return _Failed(exc)
 
 
-def _result(pending):
-    """A side-by-side work's result, or what it raised, raised here."""
-    result = pending.get()
-    if isinstance(result, _Failed):
-        raise result.error
-    return result

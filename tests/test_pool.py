@@ -80,3 +80,17 @@ def test_a_failure_is_raised_in_order_after_the_others_have_handed_theirs_over(t
     with pytest.raises(MsliceError, match="item 1"):
         map_in_order(work, list(range(5)), jobs)
     assert sorted(p.name for p in tmp_path.iterdir()) == (["done0"] if jobs == 1 else ["done0", "done3", "done4"])
+
+
+def test_side_by_side_work_whose_process_dies_is_an_error_not_a_wait_forever():
+    """A worker process that ends without handing a result back (killed, say) is an error at its result; the
+    works beside it still give theirs."""
+
+    def dies():
+        os._exit(3)
+
+    with side_by_side([lambda: 7, dies, lambda: 8], 2) as results:
+        assert results[0]() == 7
+        with pytest.raises(RuntimeError, match="exit status 3"):
+            results[1]()
+        assert results[2]() == 8
