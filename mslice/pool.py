@@ -104,9 +104,7 @@ class _Crew:
         while self.started < len(self.works) and len(self.running) < self.size:
             receive, send = context.Pipe(duplex=False)
             process = context.Process(target=_run, args=(self.works[self.started], send), daemon=True)
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
-                                        category=DeprecationWarning)
+            with _forking():
                 process.start()
             send.close()
             self.running[self.started] = process, receive
@@ -165,14 +163,20 @@ def _forked(work: Callable, workers: int):
     key = next(_KEYS)
     _HANDED[key] = work
     try:
-        with warnings.catch_warnings():
-            # Python 3.12 and later warn at a fork while native threads (BLAS's) run; the workers only compute,
-            # and numpy's BLAS re-initialises after a fork.
-            warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
-                                    category=DeprecationWarning)
+        with _forking():
             return key, multiprocessing.get_context("fork").Pool(workers, initializer=_worker_signals)
     finally:
         del _HANDED[key]
+
+
+@contextlib.contextmanager
+def _forking() -> Iterator[None]:
+    """Forking without Python 3.12's warning at a fork while native threads (BLAS's) run: the workers only compute,
+    and numpy's BLAS re-initialises after a fork."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        yield
 
 
 class _Failed:
