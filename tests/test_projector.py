@@ -241,17 +241,10 @@ def test_segments_that_ffmpeg_cannot_join_leave_nothing_written_and_say_why(tmp_
     assert os.listdir(tmp_path) == []
 
 
-def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(tmp_path, monkeypatch):
-    """Segments encode apart and join without re-encoding: every frame there once, in order, where the dots are,
-    and the file the same byte for byte on one worker or two."""
-    import imageio_ffmpeg
+def _circling_tracks(pattern, count: int, rate: float = 30.0):
+    """Two robots' tracks going round the part's floor, half a turn apart."""
+    from mslice.projector import Track
 
-    import mslice.projector.video as video
-    from mslice.projector import Track, pattern_params, robot_colours, write_video
-
-    monkeypatch.setattr(video, "SEGMENT", 25)
-    pattern = pattern_params(load_profile("prototype"))
-    rate, count = 30.0, 70
     t = np.arange(count) / rate
     tracks = []
     for robot in (1, 2):
@@ -259,6 +252,28 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
         x, y = 500 * np.cos(angle), 350 * np.sin(angle)
         pixels = pattern.homography.to_pixels(np.column_stack([x, y]))
         tracks.append(Track(np.arange(count), t, x, y, angle + math.pi / 2, pixels[:, 0], pixels[:, 1], np.zeros(count)))
+    return tracks
+
+
+def _bright_centre(frame: np.ndarray, x0: int, y0: int, size: int) -> np.ndarray:
+    """The brightness-weighted centre (px) of the ``size`` x ``size`` window of a decoded RGB frame at (x0, y0)."""
+    window = frame[y0:y0 + size, x0:x0 + size].astype(np.float64).sum(axis=2)
+    rows, cols = np.mgrid[y0:y0 + size, x0:x0 + size]
+    return np.array([(window * (cols + 0.5)).sum(), (window * (rows + 0.5)).sum()]) / window.sum()
+
+
+def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(tmp_path, monkeypatch):
+    """Segments encode apart and join without re-encoding: every frame there once, in order, where the dots are,
+    and the file the same byte for byte on one worker or two."""
+    import imageio_ffmpeg
+
+    import mslice.projector.video as video
+    from mslice.projector import pattern_params, robot_colours, write_video
+
+    monkeypatch.setattr(video, "SEGMENT", 25)
+    pattern = pattern_params(load_profile("prototype"))
+    rate, count = 30.0, 70
+    tracks = _circling_tracks(pattern, count, rate)
     files = {}
     for jobs in (1, 2):
         files[jobs] = tmp_path / f"{jobs}.mp4"
@@ -283,26 +298,8 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
     for k in range(1, count):
         for dots in drawn:
             for u, v in dots[k]:
-                x0, y0 = int(u) - 4, int(v) - 4
-                window = decoded[k][y0:y0 + 9, x0:x0 + 9].astype(np.float64).sum(axis=2)
-                rows, cols = np.mgrid[y0:y0 + 9, x0:x0 + 9]
-                centre = np.array([(window * (cols + 0.5)).sum(), (window * (rows + 0.5)).sum()]) / window.sum()
-                misses.append(np.hypot(*(centre - (u, v))))
+                misses.append(np.hypot(*(_bright_centre(decoded[k], int(u) - 4, int(v) - 4, 9) - (u, v))))
     assert len(misses) == 2 * 5 * (count - 1) and max(misses) < 0.15
-
-
-def _circling_tracks(pattern, count: int, rate: float = 30.0):
-    """Two robots' tracks going round the part's floor, half a turn apart."""
-    from mslice.projector import Track
-
-    t = np.arange(count) / rate
-    tracks = []
-    for robot in (1, 2):
-        angle = 0.05 * t + math.pi * (robot - 1)
-        x, y = 500 * np.cos(angle), 350 * np.sin(angle)
-        pixels = pattern.homography.to_pixels(np.column_stack([x, y]))
-        tracks.append(Track(np.arange(count), t, x, y, angle + math.pi / 2, pixels[:, 0], pixels[:, 1], np.zeros(count)))
-    return tracks
 
 
 def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it(tmp_path, monkeypatch):
@@ -356,8 +353,6 @@ def test_an_image_of_odd_size_is_padded_with_black_its_dots_where_they_are_drawn
                 resolution, 30.0, 3.0)
     reader = imageio_ffmpeg.read_frames(str(tmp_path / "odd.mp4"))
     assert reader.__next__()["size"] == (162, 122)
-    frame = np.frombuffer(list(reader)[5], dtype=np.uint8).reshape(122, 162, 3).astype(np.float64).sum(axis=2)
-    rows, cols = np.mgrid[0:122, 0:162]
-    centre = np.array([(frame * (cols + 0.5)).sum(), (frame * (rows + 0.5)).sum()]) / frame.sum()
-    assert np.hypot(*(centre - (80.3, 60.6))) < 0.15
-    assert frame[:, 161].max() < 60 and frame[121].max() < 60
+    frame = np.frombuffer(list(reader)[5], dtype=np.uint8).reshape(122, 162, 3)
+    assert np.hypot(*(_bright_centre(frame, 70, 50, 21) - (80.3, 60.6))) < 0.15
+    assert frame[:, 161].sum(axis=1).max() < 60 and frame[121].sum(axis=1).max() < 60

@@ -255,8 +255,9 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     partition from a corner fixed by their shape, then (where that differs,
     and no robots must cross) from their seams (see
     :func:`~mslice.plan.times.loop_times`): the greedy schedule swings with
-    the junctions, so another partition may work where one does not. Each partition goes through TRIES (one, for one robot) and
-    yields the first that works. Where robots must cross, the one try is
+    the junctions, so another partition may work where one does not. Each
+    partition goes through TRIES (one, for one robot) and yields the first
+    that works. Where robots must cross, the one try is
     unlikely to work: on several workers the next share level's first tries
     run beside it, and are used if it fails (the result is the same as one
     level after the other). Raises :class:`MsliceError` listing every

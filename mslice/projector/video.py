@@ -168,10 +168,10 @@ class _Encoder:
         import imageio_ffmpeg
 
         width, height = resolution
-        self.frame_bytes = width * height * 3 // (2 if planar else 1)
+        frame_bytes = width * height * 3 // (2 if planar else 1)
         command = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo",
                    "-pix_fmt", "yuv420p" if planar else "rgb24", "-s", f"{width}x{height}",
-                   "-r", str(Fraction(frame_rate).limit_denominator()), "-blocksize", str(self.frame_bytes),
+                   "-r", str(Fraction(frame_rate).limit_denominator()), "-blocksize", str(frame_bytes),
                    "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p"]
         if not planar:
             command += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"]
@@ -183,7 +183,7 @@ class _Encoder:
         heap = {"MALLOC_MMAP_THRESHOLD_": str(1 << 25), "MALLOC_TRIM_THRESHOLD_": str(1 << 27)}
         self.process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self.said,
                                         env=dict(os.environ, **heap), process_group=0)
-        self.splice = _splicer(self.process.stdin.fileno(), self.frame_bytes) if planar else None
+        self.splice = _splicer(self.process.stdin.fileno(), frame_bytes) if planar else None
         self.held = 0 if self.splice is None else self.splice[1]
 
     def send(self, frame: np.ndarray) -> None:
