@@ -29,7 +29,12 @@ class Material:
     last: np.ndarray
     top: np.ndarray
     tree: shapely.STRtree
-    segments: dict
+    path: np.ndarray
+    """(m, 2): the nozzle points of every piece, one piece after another."""
+    times: np.ndarray
+    """(m,): when the nozzle was at each of them."""
+    spans: np.ndarray
+    """(pieces, 2): each piece's first point and the one past its last, in ``path``."""
     footprint: shapely.STRtree
     footprint_slack: float
     field: "Field"
@@ -73,8 +78,8 @@ PIECE = 100
 
 def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     """Everything the robots extrude, as pieces of nozzle path with when they were printed and how high."""
-    pieces, first, last, top, segments = [], [], [], [], {}
-    cells, step = [], 0.0
+    paths, times, spans, first, last, top = [], [], [], [], [], []
+    cells, step, offset = [], 0.0, 0
     for traj in trajectories:
         extruding = traj.extruding.astype(bool)
         both = np.flatnonzero(extruding[1:] & extruding[:-1])
@@ -84,26 +89,34 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
         ends[both] = ends[both + 1] = True
         cells.append(np.unique(_cell_keys(traj.nozzle_x[ends], traj.nozzle_y[ends])))
         step = max(step, float(np.hypot(np.diff(traj.nozzle_x)[both], np.diff(traj.nozzle_y)[both]).max()))
-        # Runs of consecutive printed intervals, cut into pieces of at most PIECE intervals.
-        breaks = np.flatnonzero(np.diff(both) != 1) + 1
-        for run in np.split(both, breaks):
-            for start in range(0, len(run), PIECE):
-                chunk = run[start:start + PIECE]
-                rows = np.append(chunk, chunk[-1] + 1)
-                xy = np.column_stack([traj.nozzle_x[rows], traj.nozzle_y[rows]])
-                segments[len(pieces)] = (xy, traj.t[rows])
-                pieces.append(shapely.linestrings(xy) if len(xy) >= 2 else shapely.points(xy[0]))
-                first.append(traj.t[rows[1]])
-                last.append(traj.t[rows[-1]])
-                top.append(float(traj.z[rows].max()))
-    pieces_arr = np.array(pieces, dtype=object)
+        # Runs of consecutive printed intervals, cut into pieces of at most PIECE intervals: a piece of n intervals
+        # from sample s holds samples s to s + n.
+        runs = np.concatenate([[0], np.flatnonzero(np.diff(both) != 1) + 1])
+        lengths = np.diff(np.append(runs, len(both)))
+        heads = np.flatnonzero((np.arange(len(both)) - np.repeat(runs, lengths)) % PIECE == 0)
+        start = both[heads]
+        count = np.diff(np.append(heads, len(both)))
+        bounds = offset + np.concatenate([[0], np.cumsum(count + 1)])
+        rows = np.arange(bounds[-1] - offset) + np.repeat(start - (bounds[:-1] - offset), count + 1)
+        paths.append(np.column_stack([traj.nozzle_x[rows], traj.nozzle_y[rows]]))
+        times.append(traj.t[rows])
+        spans.append(np.column_stack([bounds[:-1], bounds[1:]]))
+        first.append(traj.t[start + 1])
+        last.append(traj.t[start + count])
+        top.append(np.maximum.reduceat(traj.z[rows], bounds[:-1] - offset))
+        offset = int(bounds[-1])
+    path = np.concatenate(paths) if paths else np.zeros((0, 2))
+    span = np.concatenate(spans) if spans else np.zeros((0, 2), dtype=np.int64)
+    pieces = shapely.linestrings(path, indices=np.repeat(np.arange(len(span)), span[:, 1] - span[:, 0])) \
+        if len(span) else np.zeros(0, dtype=object)
     keys = np.unique(np.concatenate(cells)) if cells else np.zeros(0, dtype=np.int64)
     centres = (np.column_stack([keys >> 32, (keys & 0xFFFFFFFF) - 2**31]) + 0.5) * FOOTPRINT_CELL
     # A printed point lies within half a cell's diagonal of its centre, and a segment's every point within half its
     # length of an end.
     slack = FOOTPRINT_CELL / math.sqrt(2.0) + 0.5 * step
     footprint = shapely.STRtree(shapely.points(centres))
-    return Material(pieces_arr, np.array(first), np.array(last), np.array(top), shapely.STRtree(pieces_arr), segments,
+    joined = [np.concatenate(parts) if parts else np.zeros(0) for parts in (times, first, last, top)]
+    return Material(pieces, joined[1], joined[2], joined[3], shapely.STRtree(pieces), path, joined[0], span,
                     footprint, slack, _field(footprint, centres, slack))
 
 
@@ -138,7 +151,8 @@ def near_material(material: Material, x, y, t, distance):
     # Where the piece was still being printed, measure only to what was already there.
     partial = np.flatnonzero(material.last[piece] > t[sample])
     for k in partial:
-        xy, times = material.segments[int(piece[k])]
+        a, b = material.spans[piece[k]]
+        xy, times = material.path[a:b], material.times[a:b]
         done = np.flatnonzero(times[1:] <= t[sample[k]])
         if len(done) == 0:
             gap[k] = math.inf
@@ -218,6 +232,6 @@ def _subset(material: Material, pieces: np.ndarray) -> Material:
     """The material of the given pieces only."""
     geometry = material.pieces[pieces]
     return Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
-                     shapely.STRtree(geometry), {new: material.segments[int(old)] for new, old in enumerate(pieces)},
+                     shapely.STRtree(geometry), material.path, material.times, material.spans[pieces],
                      material.footprint, material.footprint_slack, material.field)
 
