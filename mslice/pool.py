@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
+import io
 import itertools
+import mmap
 import multiprocessing
 import os
+import pickle
 import signal
 import warnings
 from multiprocessing.connection import Connection, wait
-from typing import Callable, Iterator, Sequence, TypeVar
+from typing import BinaryIO, Callable, Iterator, Sequence, TypeVar
+
+import numpy as np
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -63,6 +69,155 @@ def stream_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> It
                     pass
                 raise result.error
             yield result
+
+
+def write_in_order(work: Callable[[T], bytes], items: Sequence[T], out: BinaryIO, jobs: int) -> None:
+    """``out.write(work(item))`` for every item in order, the bytes made on up to ``jobs`` worker processes: the
+    same file whatever their number. Worker k makes items k, k + jobs, ... and writes each to a pipe of its own;
+    this process moves them into ``out`` in order with splice(2) where it can (the kernel copies them to the file,
+    nothing passes through Python), so that writing hundreds of megabytes costs it little. A work that fails is
+    raised here, in order; a worker that dies is an error; this process being stopped ends every worker."""
+    workers = min(jobs, len(items))
+    if workers <= 1:
+        for item in items:
+            out.write(work(item))
+        return
+    context = multiprocessing.get_context("fork")
+    crew: list[tuple[multiprocessing.Process, int]] = []
+    try:
+        for k in range(workers):
+            receive, send = os.pipe()
+            _widen(receive)
+            process = context.Process(target=_write_items, args=(work, items[k::workers], send), daemon=True)
+            try:
+                with _forking():
+                    process.start()
+            finally:
+                os.close(send)
+            crew.append((process, receive))
+        target = _file_number(out)
+        for k in range(len(items)):
+            process, receive = crew[k % workers]
+            length = int.from_bytes(_read_exactly(receive, HEADER, process), "little", signed=True)
+            if length < 0:
+                raise pickle.loads(_read_exactly(receive, -length, process))
+            if target is not None:
+                out.flush()
+                target = _splice(receive, target, length, process)
+                if target is not None:
+                    continue
+            out.write(_read_exactly(receive, length, process))
+    finally:
+        for process, receive in crew:
+            process.terminate()
+        for process, receive in crew:
+            process.join()
+            os.close(receive)
+
+
+HEADER = 8
+"""Bytes of the length (signed, little-endian) that precedes each item's bytes in a writer's pipe; a negative one
+is that of the pickled exception its work raised."""
+
+
+def _write_items(work: Callable[[T], bytes], items: Sequence[T], send: int) -> None:
+    """A writer's process: each item's bytes, or what its work raised, written to the pipe ``send``."""
+    _worker_signals()
+    for item in items:
+        try:
+            data = work(item)
+        except Exception as exc:
+            failure = pickle.dumps(exc)
+            _write_all(send, (-len(failure)).to_bytes(HEADER, "little", signed=True) + failure)
+            return
+        _write_all(send, len(data).to_bytes(HEADER, "little", signed=True))
+        _write_all(send, data)
+
+
+def _write_all(send: int, data: bytes) -> None:
+    view = memoryview(data)
+    while len(view):
+        view = view[os.write(send, view):]
+
+
+def _widen(pipe: int) -> None:
+    """The pipe made as large as an unprivileged process may (fewer wake-ups per megabyte), where it can be."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(pipe, fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError):
+        pass  # the default size: only more wake-ups
+
+
+def _file_number(out: BinaryIO) -> int | None:
+    """The descriptor splice(2) may write ``out`` through, or None (no splice here, or no descriptor)."""
+    if not hasattr(os, "splice"):
+        return None
+    try:
+        return out.fileno()
+    except (AttributeError, io.UnsupportedOperation):
+        return None
+
+
+def _splice(receive: int, target: int, length: int, process: multiprocessing.Process) -> int | None:
+    """``length`` bytes moved from the pipe to the file by the kernel; ``target`` again, or None if this file takes
+    no splice (nothing moved: the caller copies them itself)."""
+    while length:
+        try:
+            moved = os.splice(receive, target, length)
+        except OSError as exc:
+            if exc.errno in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+                return None
+            raise
+        if moved == 0:
+            raise _death(process)
+        length -= moved
+    return target
+
+
+def _read_exactly(receive: int, length: int, process: multiprocessing.Process) -> bytes:
+    """The next ``length`` bytes of the pipe."""
+    parts = []
+    while length:
+        part = os.read(receive, min(length, 1 << 20))
+        if not part:
+            raise _death(process)
+        parts.append(part)
+        length -= len(part)
+    return b"".join(parts)
+
+
+def _death(process: multiprocessing.Process) -> RuntimeError:
+    """The error of a worker that ended without handing its result over."""
+    process.join()
+    return RuntimeError(f"a worker process ended without a result (exit status {process.exitcode})")
+
+
+def in_pieces(work: Callable[[slice], Sequence[np.ndarray]], count: int, jobs: int) -> list[np.ndarray]:
+    """The arrays of ``count`` rows that ``work(slice(0, count))`` makes, made in consecutive pieces of rows on up
+    to ``jobs`` worker processes, each writing its piece into memory this process shares: no copy of millions of
+    rows travels back. ``work`` makes each row from that row's inputs alone, so the arrays are the same whatever
+    the number of workers. They stay in that shared memory: a worker forked later must not write into them (none
+    does: workers compute and hand results back)."""
+    if jobs <= 1 or count < 2:
+        return list(work(slice(0, count)))
+    first = work(slice(0, 1))
+    out = [shared_zeros((count,) + a.shape[1:], a.dtype) for a in first]
+
+    def piece(rows: range) -> None:
+        for target, made in zip(out, work(slice(rows.start, rows.stop))):
+            target[rows.start:rows.stop] = made
+
+    map_in_order(piece, pieces(count, jobs), jobs)
+    return out
+
+
+def shared_zeros(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """An array of zeros in memory that processes forked from this one write into and this one sees."""
+    dtype = np.dtype(dtype)
+    size = int(np.prod(shape)) * dtype.itemsize
+    return np.frombuffer(mmap.mmap(-1, max(size, 1)), dtype=dtype, count=int(np.prod(shape))).reshape(shape)
 
 
 @contextlib.contextmanager
@@ -119,9 +274,7 @@ class _Crew:
                     try:
                         self.done[j] = receive.recv()
                     except EOFError:
-                        process.join()
-                        self.done[j] = _Failed(RuntimeError("a worker process ended without a result (exit status "
-                                                            f"{process.exitcode})"))
+                        self.done[j] = _Failed(_death(process))
                     receive.close()
                     process.join()
                     del self.running[j]

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import io
 import os
 import time
 
+import numpy as np
 import pytest
 
 from mslice.errors import MsliceError
-from mslice.pool import map_in_order, pieces, side_by_side
+from mslice.pool import in_pieces, map_in_order, pieces, side_by_side, write_in_order
 
 
 def test_pieces_cover_every_index_once_in_order():
@@ -94,3 +96,61 @@ def test_side_by_side_work_whose_process_dies_is_an_error_not_a_wait_forever():
         with pytest.raises(RuntimeError, match="exit status 3"):
             results[1]()
         assert results[2]() == 8
+
+
+def block(k: int) -> bytes:
+    """A block of text whose length varies with k (so that every item's bytes are told apart from its neighbours')."""
+    return b"".join(b"%d,%d\n" % (k, j) for j in range(1000 + 997 * (k % 5)))
+
+
+@pytest.mark.parametrize("jobs", [1, 2, 3])
+def test_written_in_order_the_same_file_into_a_file_or_a_buffer(tmp_path, jobs):
+    expected = b"head\n" + b"".join(block(k) for k in range(11))
+    path = tmp_path / "out.csv"
+    with open(path, "wb") as out:
+        out.write(b"head\n")
+        write_in_order(block, list(range(11)), out, jobs)
+    assert path.read_bytes() == expected
+    buffer = io.BytesIO()
+    buffer.write(b"head\n")
+    write_in_order(block, list(range(11)), buffer, jobs)
+    assert buffer.getvalue() == expected
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_failing_block_is_raised_in_order_with_the_blocks_before_it_written(tmp_path, jobs):
+    def work(k: int) -> bytes:
+        if k == 3:
+            time.sleep(0.2)
+            raise MsliceError("block 3")
+        if k == 4:
+            raise MsliceError("block 4")
+        return block(k)
+
+    path = tmp_path / "out.csv"
+    with open(path, "wb") as out, pytest.raises(MsliceError, match="block 3"):
+        write_in_order(work, list(range(8)), out, jobs)
+    assert path.read_bytes() == b"".join(block(k) for k in range(3))
+
+
+def test_a_writer_that_dies_is_an_error_not_a_wait_forever(tmp_path):
+    def work(k: int) -> bytes:
+        if k == 5:
+            os._exit(4)
+        return block(k)
+
+    with open(tmp_path / "out.csv", "wb") as out, pytest.raises(RuntimeError, match="exit status 4"):
+        write_in_order(work, list(range(9)), out, 2)
+
+
+@pytest.mark.parametrize("jobs", [2, 3])
+def test_arrays_made_in_pieces_are_those_made_whole(jobs):
+    t = np.linspace(0.0, 50.0, 10_001)
+
+    def rows(part: slice):
+        return np.sin(t[part]) * 3.0, (t[part] * 7).astype(np.int8), np.column_stack([t[part], -t[part]])
+
+    whole, made = rows(slice(0, len(t))), in_pieces(rows, len(t), jobs)
+    assert [a.dtype for a in made] == [np.float64, np.int8, np.float64] and made[2].shape == (10_001, 2)
+    for a, b in zip(whole, made):
+        assert np.array_equal(a, b)

@@ -8,7 +8,7 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
-from ..pool import stream_in_order
+from ..pool import write_in_order
 
 EXACT = 2.0**52
 """Scaled values below this are whole numbers exactly in a double; a column with larger ones is formatted by
@@ -27,38 +27,41 @@ KEEP = np.array([int.from_bytes(bytes(4 - c) + b"\xff" * c, "little") for c in r
 
 def fixed(values: np.ndarray, digits: int) -> np.ndarray:
     """Each value rounded to ``digits`` decimals (``digits`` 0: a whole number, no point) as a text cell, NaN as an
-    empty one: rows of ASCII bytes right-aligned, zero bytes padding them on the left."""
+    empty one: rows of ASCII bytes with zero bytes padding them (a row's text is its bytes that are not zero), the
+    last ``digits`` of them the decimals."""
     rounded = np.round(np.asarray(values, dtype=float), digits) + 0.0
     blank = np.isnan(rounded)
     scaled = np.where(blank, 0.0, rounded) * 10.0**digits
     if np.any(np.abs(scaled) >= EXACT):
         return _by_python(rounded, digits)
     whole = np.rint(scaled).astype(np.int64)
-    integer, fraction = np.divmod(np.abs(whole), 10**digits)
-    n = len(whole)
+    integer, fraction = _divmod(np.abs(whole), 10**digits)
+    negative = np.flatnonzero(whole < 0)
     quads = 1
     while np.any(integer >= 10 ** (4 * quads)):
         quads += 1
-    # The whole part, four digits at a time from the right, leading zeros made padding (but one digit always).
-    values = _groups_of_four(integer, quads)
-    groups = np.empty((n, quads), dtype=np.uint32)
-    shown, seen = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
-    for q, value in enumerate(values):
+    # The text is made of four-byte words, written a column at a time: a minus sign's (only where some negative
+    # number fills every group of the whole part), the whole part's, four digits each from the right, with leading
+    # zeros made padding (but one digit always), and the point's and decimals'.
+    sign = int(np.any(integer[negative] >= 10 ** (4 * quads - 1)))
+    tail = (digits + 4) // 4 if digits else 0
+    words = np.zeros((len(whole), sign + quads + tail), dtype=np.uint32)
+    shown, seen = np.zeros(len(whole), dtype=np.int64), np.zeros(len(whole), dtype=bool)
+    for q, value in enumerate(_groups_of_four(integer, quads)):
         count = np.where(seen, 4, QUAD_DIGITS[value] if q == quads - 1 else np.where(value > 0, QUAD_DIGITS[value], 0))
-        groups[:, q] = QUADS[value] & KEEP[count]
+        words[:, sign + q] = QUADS[value] & KEEP[count]
         shown += count
         seen |= value > 0
-    width = 1 + 4 * quads
-    text = np.zeros((n, width + (digits + 1 if digits else 0)), dtype=np.uint8)
-    text[:, 1:width] = groups.view(np.uint8)
-    negative = np.flatnonzero(whole < 0)
-    text[negative, width - 1 - shown[negative]] = ord("-")
     if digits:
-        text[:, width] = ord(".")
-        tail = -(-digits // 4)
-        part = np.column_stack([QUADS[group] for group in _groups_of_four(fraction, tail)])
-        text[:, width + 1:] = part.view(np.uint8)[:, 4 * tail - digits:]
-    text[blank] = 0
+        groups = _groups_of_four(fraction, tail)
+        point = 4 * tail - digits - 1
+        words[:, sign + quads] = (QUADS[groups[0]] & KEEP[3 - point]) | np.uint32(ord(".") << (8 * point))
+        for q, group in enumerate(groups[1:], start=sign + quads + 1):
+            words[:, q] = QUADS[group]
+    text = words.view(np.uint8)
+    text[negative, 4 * (sign + quads) - 1 - shown[negative]] = ord("-")
+    if blank.any():
+        text[blank] = 0
     return text
 
 
@@ -77,9 +80,16 @@ def _groups_of_four(numbers: np.ndarray, count: int) -> list[np.ndarray]:
     """The ``count`` lowest groups of four decimal digits of each number, the most significant first."""
     groups = []
     for _ in range(count):
-        numbers, group = np.divmod(numbers, 10_000)
+        numbers, group = _divmod(numbers, 10_000)
         groups.insert(0, group)
     return groups
+
+
+def _divmod(numbers: np.ndarray, divisor: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.divmod`` of non-negative integers by a constant, in two thirds less time: numpy divides integers by a
+    scalar fast (libdivide), but not in ``divmod``."""
+    quotient = numbers // divisor
+    return quotient, numbers - quotient * divisor
 
 
 def labelled(codes: np.ndarray, labels: Sequence[str]) -> np.ndarray:
@@ -96,7 +106,8 @@ def _by_python(rounded: np.ndarray, digits: int) -> np.ndarray:
 def rows_text(parts: Sequence[np.ndarray | bytes]) -> bytes:
     """Rows made of text cells (arrays, a row each) and the text between them (bytes, the same in every row), one
     row after the other."""
-    return b"".join(row_groups(parts, [len(_table(parts))]))
+    table = _table(parts)
+    return table[table != 0].tobytes()
 
 
 def row_groups(parts: Sequence[np.ndarray | bytes], sizes: Sequence[int]) -> list[bytes]:
@@ -134,7 +145,6 @@ def csv_writer(header: Sequence[str], rows: int, block_cells: Callable[[slice], 
     def write(out: BinaryIO) -> None:
         out.write((",".join(header) + "\n").encode("ascii"))
         blocks = [slice(start, min(start + block, rows)) for start in range(0, rows, block)]
-        for text in stream_in_order(lambda part: csv_text(block_cells(part)), blocks, jobs):
-            out.write(text)
+        write_in_order(lambda part: csv_text(block_cells(part)), blocks, out, jobs)
 
     return write

@@ -32,7 +32,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as Ru
 from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROFILE_CHECK_STEP, RATE_FLOOR, RATE_GRID,
                          SEGMENT_GRID, SLOWDOWN, SLOWDOWN_TRIES)
 from ..errors import MsliceError
-from ..pool import map_in_order
+from ..pool import in_pieces, map_in_order
 from ..profile import Profile
 from .moves import Move, PrintLine, Wait
 
@@ -361,15 +361,23 @@ def _one_after_another(moves: Sequence[Move], profiles: Sequence[Profile1D]) -> 
     return TimedMoves(tuple(moves), starts, tuple(profiles))
 
 
-def sample(timed: TimedMoves, dt: float, pressure_advance: float = 0.0) -> Trajectory:
-    """The robot's state at t = 0, dt, 2 dt, ... and at the very end.
+def sample(timed: TimedMoves, dt: float, pressure_advance: float = 0.0, jobs: int = 1) -> Trajectory:
+    """The robot's state at t = 0, dt, 2 dt, ... and at the very end, in pieces of time on up to ``jobs`` processes
+    (the same samples whatever their number).
 
     While extruding, the feed leads the nozzle speed by ``pressure_advance``
     (s): feed = k * (speed + pressure_advance * acceleration of the nozzle).
     """
     total = timed.duration
     ticks = np.arange(0.0, total, dt) if total > 0 else np.zeros(0)
-    return state_at(timed, np.append(ticks, total), pressure_advance)
+    t = np.append(ticks, total)
+    names = [f.name for f in dataclasses.fields(Trajectory)]
+
+    def rows(part: slice) -> list[np.ndarray]:
+        state = state_at(timed, t[part], pressure_advance)
+        return [getattr(state, name) for name in names]
+
+    return Trajectory(**dict(zip(names, in_pieces(rows, len(t), jobs))))
 
 
 def state_at(timed: TimedMoves, t: np.ndarray, pressure_advance: float = 0.0) -> Trajectory:

@@ -170,12 +170,12 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
     plans = []
     for robot, robot_timed in enumerate(sched.timed, start=1):
         report(f"robot {robot}: sampling", 0, 1)
-        trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance)
+        trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance, jobs)
         plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
     makespan = max(r.trajectory.duration for r in plans)
     pattern = setup.pattern
     plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
-                                                        profile.projector.frame_rate, makespan)) for r in plans]
+                                                        profile.projector.frame_rate, makespan, jobs)) for r in plans]
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs)

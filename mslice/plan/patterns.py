@@ -41,7 +41,7 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], wal
     pattern = pattern_params(profile)
     makespan = max(t.duration for t in trajectories)
     rate = pattern.frame_rate
-    tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan) for t in trajectories)
+    tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan, jobs) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
     every = robot_colours(max(robots), profile.projector.pattern_colours)
     colours = tuple(every[robot - 1] for robot in robots)

@@ -20,6 +20,7 @@ from ..constants import FLOOR_GUARD
 from ..errors import MsliceError
 from ..geometry import frame_to_floor
 from ..motion.timing import Trajectory
+from ..pool import in_pieces
 from ..profile import Profile
 from .homography import Homography, homography_for
 
@@ -92,14 +93,20 @@ def frame_count(duration: float, frame_rate: float) -> int:
     return int(np.floor(duration * frame_rate + FLOOR_GUARD)) + 1
 
 
-def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float) -> Track:
-    """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan)."""
-    frames = np.arange(frame_count(duration, frame_rate))
-    t = frames / frame_rate
-    x, y, theta = base_pose_at(traj, t)
-    centre, heading = pattern_pose(x, y, theta, offset)
-    pixels, angle = image_pose(homography, centre, heading)
-    return Track(frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1], angle)
+def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float,
+                  jobs: int = 1) -> Track:
+    """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan), in pieces of frames on
+    up to ``jobs`` processes (the same track whatever their number)."""
+
+    def rows(part: slice) -> tuple[np.ndarray, ...]:
+        frames = np.arange(part.start, part.stop)
+        t = frames / frame_rate
+        x, y, theta = base_pose_at(traj, t)
+        centre, heading = pattern_pose(x, y, theta, offset)
+        pixels, angle = image_pose(homography, centre, heading)
+        return frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1], angle
+
+    return Track(*in_pieces(rows, frame_count(duration, frame_rate), jobs))
 
 
 def image_pose(homography: Homography, centre: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
