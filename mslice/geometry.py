@@ -100,21 +100,44 @@ def lengths(v: np.ndarray) -> np.ndarray:
     return np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
 
 
+class Segments:
+    """Segments from (ax, ay) to (bx, by), one per row, as 1-D arrays: what measuring points against them needs,
+    worked out once for every point measured."""
+
+    def __init__(self, ax, ay, bx, by):
+        self.ax, self.ay, self.bx, self.by = ax, ay, bx, by
+        self.abx, self.aby = bx - ax, by - ay
+        self.span = np.maximum(self.abx * self.abx + self.aby * self.aby, DIVISOR_FLOOR)
+
+    @classmethod
+    def of(cls, a: np.ndarray, b: np.ndarray) -> "Segments":
+        """The segments from rows of ``a`` (n, 2) to rows of ``b``."""
+        return cls(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+
+    def distance(self, px, py) -> np.ndarray:
+        """Distance from point (px, py) to the segment, row by row."""
+        t = np.clip(((px - self.ax) * self.abx + (py - self.ay) * self.aby) / self.span, 0.0, 1.0)
+        dx, dy = px - (self.ax + t * self.abx), py - (self.ay + t * self.aby)
+        return np.sqrt(dx * dx + dy * dy)
+
+    def side(self, px, py) -> np.ndarray:
+        """Twice the signed area of the triangle from the segment to (px, py): positive on its left."""
+        return self.abx * (py - self.ay) - self.aby * (px - self.ax)
+
+    def crossed_by(self, other: "Segments") -> np.ndarray:
+        """Whether the two segments cross (each one's ends strictly on either side of the other), row by row."""
+        return ((self.side(other.ax, other.ay) * self.side(other.bx, other.by) < 0)
+                & (other.side(self.ax, self.ay) * other.side(self.bx, self.by) < 0))
+
+
 def point_segment(p, a, b) -> np.ndarray:
     """Distance from points p to segments ab, row by row."""
-    ax, ay = a[:, 0], a[:, 1]
-    abx, aby = b[:, 0] - ax, b[:, 1] - ay
-    t = np.clip(((p[:, 0] - ax) * abx + (p[:, 1] - ay) * aby) / np.maximum(abx * abx + aby * aby, DIVISOR_FLOOR),
-                0.0, 1.0)
-    dx, dy = p[:, 0] - (ax + t * abx), p[:, 1] - (ay + t * aby)
-    return np.sqrt(dx * dx + dy * dy)
+    return Segments.of(a, b).distance(p[:, 0], p[:, 1])
 
 
 def segment_segment(a, b, c, d) -> np.ndarray:
     """Least distance between segments ab and cd, row by row (they cross: zero)."""
-    def orient(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    crossing = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
-    least = np.minimum.reduce([point_segment(a, c, d), point_segment(b, c, d), point_segment(c, a, b), point_segment(d, a, b)])
-    return np.where(crossing, 0.0, least)
+    one, two = Segments.of(a, b), Segments.of(c, d)
+    least = np.minimum.reduce([two.distance(a[:, 0], a[:, 1]), two.distance(b[:, 0], b[:, 1]),
+                               one.distance(c[:, 0], c[:, 1]), one.distance(d[:, 0], d[:, 1])])
+    return np.where(one.crossed_by(two), 0.0, least)

@@ -155,19 +155,31 @@ def _with_next(intervals: np.ndarray, samples: int) -> np.ndarray:
     return np.flatnonzero(ends)
 
 
-def _displacement(poses, lever: float, arm: bool = True) -> np.ndarray:
-    """How far any point within ``lever`` of the base centre, on the arm (or, not ``arm``, fixed to the base),
-    can move between samples."""
-    x, y, theta, phi = poses
-    turn = np.abs(np.diff(theta + phi if arm else theta))
-    return np.hypot(np.diff(x), np.diff(y)) + lever * turn
+class _Motion:
+    """How far points of a robot can move between samples: its base centre's travel, and the turns of its base and
+    of its arm."""
+
+    def __init__(self, poses):
+        x, y, theta, phi = poses
+        self.travel = np.hypot(np.diff(x), np.diff(y))
+        self.base_turn, self.arm_turn = np.abs(np.diff(theta)), np.abs(np.diff(theta + phi))
+
+    def on_arm(self, lever: float) -> np.ndarray:
+        """How far any point on the arm within ``lever`` of the base centre can move."""
+        return self.travel + lever * self.arm_turn
+
+    def on_base(self, lever: float) -> np.ndarray:
+        """How far any point fixed to the base within ``lever`` of its centre can move."""
+        return self.travel + lever * self.base_turn
 
 
 def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     """Per scan interval: how far the least gap (shapes, or pattern dots to bodies) may fall short of what is needed."""
     kin = shapes.kinematics
     lever = kin.reach + 0.5 * kin.arm_width
-    moved = _displacement(pa, lever) + _displacement(pb, lever)
+    motion_a, motion_b = _Motion(pa), _Motion(pb)
+    arm_a, arm_b = motion_a.on_arm(lever), motion_b.on_arm(lever)
+    moved = arm_a + arm_b
     centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
     # Every point of a robot lies within its body's radius of its centre: where the centres alone show the shapes
     # clear, that bound stands for the gap; elsewhere the shapes are measured.
@@ -187,11 +199,11 @@ def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     if len(near) == 0:
         return worst
     rows = _with_next(near, len(centres))
-    for one, other in ((pa, pb), (pb, pa)):
+    for one, other, motion, other_arm in ((pa, pb, motion_a, arm_b), (pb, pa, motion_b, arm_a)):
         a = tuple(v[rows] for v in one)
         b = tuple(v[rows] for v in other)
         clear = np.full(len(centres), math.inf)
         clear[rows] = kin.dots_gap(a, b, shapes.dots, shapes.dot_radius)
-        dots_moved = _displacement(one, spread, arm=False) + _displacement(other, lever)
+        dots_moved = motion.on_base(spread) + other_arm
         worst[near] = np.maximum(worst[near], BETWEEN * dots_moved[near] - np.minimum(clear[near], clear[near + 1]))
     return worst

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import SAME_POINT
+from ..constants import DIVISOR_FLOOR, SAME_POINT
 from ..errors import MsliceError
-from ..geometry import frame_to_floor, lengths, point_segment, segment_segment
+from ..geometry import Segments, frame_to_floor, lengths, point_segment
 from ..profile import RobotSettings
 
 
@@ -81,34 +81,52 @@ class DiffDriveArm:
 
     def gap(self, one, other) -> np.ndarray:
         """Least distance between two robots' shapes (base disc, arm capsule) for poses (x, y, theta, phi) each."""
-        ca, cb = np.column_stack(one[:2]), np.column_stack(other[:2])
-        ja, na = self.arm_segments(*one)
-        jb, nb = self.arm_segments(*other)
+        xa, ya, xb, yb = (np.asarray(v, dtype=np.float64).reshape(-1) for v in (one[0], one[1], other[0], other[1]))
+        arm_a, arm_b = Segments.of(*self.arm_segments(*one)), Segments.of(*self.arm_segments(*other))
         base, arm = self.base_radius, 0.5 * self.arm_width
+        joint_a, joint_b = arm_b.distance(arm_a.ax, arm_a.ay), arm_a.distance(arm_b.ax, arm_b.ay)
+        # With the joint on the base's centre, a centre's distance to the other arm is its joint's.
+        centred = self.pivot == (0.0, 0.0)
+        centre_a = joint_a if centred else arm_b.distance(xa, ya)
+        centre_b = joint_b if centred else arm_a.distance(xb, yb)
+        arms = np.minimum.reduce([joint_a, arm_b.distance(arm_a.bx, arm_a.by), joint_b, arm_a.distance(arm_b.bx, arm_b.by)])
+        dx, dy = xa - xb, ya - yb
         return np.minimum.reduce([
-            lengths(ca - cb) - 2 * base,
-            point_segment(ca, jb, nb) - base - arm,
-            point_segment(cb, ja, na) - base - arm,
-            segment_segment(ja, na, jb, nb) - 2 * arm,
+            np.sqrt(dx * dx + dy * dy) - 2 * base,
+            centre_a - base - arm,
+            centre_b - base - arm,
+            np.where(arm_a.crossed_by(arm_b), 0.0, arms) - 2 * arm,
         ])
 
-    def body_distance(self, points, pose, each: int = 1) -> np.ndarray:
-        """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi), or with
-        ``each`` > 1 from each run of that many points to one pose; inside: negative."""
+    def body_distance(self, points, pose) -> np.ndarray:
+        """Distance from each point (n, 2) to the robot's shape at the matching pose (x, y, theta, phi); inside:
+        negative."""
         joint, nozzle = self.arm_segments(*pose)
         centre = np.column_stack(pose[:2])
-        if each > 1:
-            joint, nozzle, centre = (np.repeat(a, each, axis=0) for a in (joint, nozzle, centre))
         return np.minimum(lengths(points - centre) - self.base_radius,
                           point_segment(points, joint, nozzle) - 0.5 * self.arm_width)
 
     def dots_gap(self, one, other, dots: np.ndarray, dot_radius: float) -> np.ndarray:
         """How far robot ``one``'s pattern dots (discs of ``dot_radius`` at ``dots`` (k, 2) in its frame) stay off
-        robot ``other``'s shape, pose by pose: the least over the dots; negative where one covers it."""
-        x, y, theta, _ = one
-        count = len(dots)
-        floor = frame_to_floor(x, y, theta, dots).reshape(-1, 2)
-        return self.body_distance(floor, other, count).reshape(-1, count).min(axis=1) - dot_radius
+        robot ``other``'s shape, pose by pose: the least over the dots; negative where one covers it. The same
+        numbers as :func:`~mslice.geometry.frame_to_floor` and :meth:`body_distance` dot by dot, computed on
+        (dots, poses) arrays: each pose's arm is measured once, not once per dot."""
+        x, y, theta = (np.asarray(a, dtype=np.float64).reshape(-1) for a in one[:3])
+        dots = np.asarray(dots, dtype=np.float64)
+        dx, dy = dots[:, :1], dots[:, 1:]
+        c, s = np.cos(theta), np.sin(theta)
+        px = x + c * dx - s * dy
+        py = y + s * dx + c * dy
+        joint, nozzle = self.arm_segments(*other)
+        jx, jy = joint[:, 0], joint[:, 1]
+        abx, aby = nozzle[:, 0] - jx, nozzle[:, 1] - jy
+        bx = px - np.asarray(other[0], dtype=np.float64).reshape(-1)
+        by = py - np.asarray(other[1], dtype=np.float64).reshape(-1)
+        along = np.clip(((px - jx) * abx + (py - jy) * aby) / np.maximum(abx * abx + aby * aby, DIVISOR_FLOOR), 0.0, 1.0)
+        ex, ey = px - (jx + along * abx), py - (jy + along * aby)
+        gap = np.minimum(np.sqrt(bx * bx + by * by) - self.base_radius,
+                         np.sqrt(ex * ex + ey * ey) - 0.5 * self.arm_width)
+        return gap.min(axis=0) - dot_radius
 
 
 def kinematics_for(robot: RobotSettings) -> DiffDriveArm:
