@@ -45,9 +45,18 @@ class DiffDriveArm:
 
     def nozzle(self, x, y, theta, phi) -> np.ndarray:
         """Nozzle positions (n, 2) for base poses and arm angles (arrays of n)."""
-        alpha = np.asarray(theta, dtype=np.float64).reshape(-1) + np.asarray(phi, dtype=np.float64).reshape(-1)
-        joint = self.joint(x, y, theta)
-        return np.column_stack([joint[:, 0] + self.reach * np.cos(alpha), joint[:, 1] + self.reach * np.sin(alpha)])
+        return np.column_stack(self.arm_ends(x, y, theta, phi)[2:])
+
+    def arm_ends(self, x, y, theta, phi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arm joint's x and y and the nozzle's, each an array of n, for base poses and arm angles."""
+        x, y, theta, phi = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (x, y, theta, phi))
+        if self.pivot == (0.0, 0.0):
+            jx, jy = x, y
+        else:
+            joint = frame_to_floor(x, y, theta, [self.pivot])[:, 0]
+            jx, jy = joint[:, 0], joint[:, 1]
+        alpha = theta + phi
+        return jx, jy, jx + self.reach * np.cos(alpha), jy + self.reach * np.sin(alpha)
 
     def base_for(self, nozzle, alpha) -> np.ndarray:
         """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm pointing along ``alpha`` (world, rad).
@@ -72,7 +81,8 @@ class DiffDriveArm:
         of half ``arm_width`` around this segment, these are the robot's shapes
         for checks between robots.
         """
-        return self.joint(x, y, theta), self.nozzle(x, y, theta, phi)
+        jx, jy, nx, ny = self.arm_ends(x, y, theta, phi)
+        return np.column_stack([jx, jy]), np.column_stack([nx, ny])
 
     @property
     def keep_out(self) -> float:
@@ -82,7 +92,7 @@ class DiffDriveArm:
     def gap(self, one, other) -> np.ndarray:
         """Least distance between two robots' shapes (base disc, arm capsule) for poses (x, y, theta, phi) each."""
         xa, ya, xb, yb = (np.asarray(v, dtype=np.float64).reshape(-1) for v in (one[0], one[1], other[0], other[1]))
-        arm_a, arm_b = Segments.of(*self.arm_segments(*one)), Segments.of(*self.arm_segments(*other))
+        arm_a, arm_b = Segments(*self.arm_ends(*one)), Segments(*self.arm_ends(*other))
         base, arm = self.base_radius, 0.5 * self.arm_width
         joint_a, joint_b = arm_b.distance(arm_a.ax, arm_a.ay), arm_a.distance(arm_b.ax, arm_b.ay)
         # With the joint on the base's centre, a centre's distance to the other arm is its joint's.
@@ -117,9 +127,8 @@ class DiffDriveArm:
         c, s = np.cos(theta), np.sin(theta)
         px = x + c * dx - s * dy
         py = y + s * dx + c * dy
-        joint, nozzle = self.arm_segments(*other)
-        jx, jy = joint[:, 0], joint[:, 1]
-        abx, aby = nozzle[:, 0] - jx, nozzle[:, 1] - jy
+        jx, jy, nx, ny = self.arm_ends(*other)
+        abx, aby = nx - jx, ny - jy
         bx = px - np.asarray(other[0], dtype=np.float64).reshape(-1)
         by = py - np.asarray(other[1], dtype=np.float64).reshape(-1)
         along = np.clip(((px - jx) * abx + (py - jy) * aby) / np.maximum(abx * abx + aby * aby, DIVISOR_FLOOR), 0.0, 1.0)
