@@ -485,11 +485,12 @@ def box_job(tmp_path_factory):
 
 
 def test_split_with_two_robots_writes_both_and_checks_clean(box_job, tmp_path):
+    """On two workers (schedules sampled in pieces, files formatted block by block) and on one: the same files."""
     first, second = tmp_path / "a.job", tmp_path / "b.job"
     shutil.copytree(box_job, first)
     shutil.copytree(box_job, second)
-    for job in (first, second):
-        result = run("split", job, "--robots", "2", "-q", "--set", "robot.sample_rate=10")
+    for job, jobs in ((first, "2"), (second, "1")):
+        result = run("split", job, "--robots", "2", "-q", "--set", "robot.sample_rate=10", "--jobs", jobs)
         assert result.exit_code == 0, result.output
     names = sorted(os.listdir(first))
     assert names == sorted(os.listdir(second))

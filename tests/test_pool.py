@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import io
 import os
 import time
@@ -154,3 +155,14 @@ def test_arrays_made_in_pieces_are_those_made_whole(jobs):
     assert [a.dtype for a in made] == [np.float64, np.int8, np.float64] and made[2].shape == (10_001, 2)
     for a, b in zip(whole, made):
         assert np.array_equal(a, b)
+
+
+def test_a_file_that_takes_no_splice_is_written_the_same(tmp_path, monkeypatch):
+    def refuse(*args):
+        raise OSError(errno.EINVAL, "Invalid argument")
+
+    monkeypatch.setattr(os, "splice", refuse)
+    path = tmp_path / "out.csv"
+    with open(path, "wb") as out:
+        write_in_order(block, list(range(7)), out, 2)
+    assert path.read_bytes() == b"".join(block(k) for k in range(7))
