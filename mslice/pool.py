@@ -103,9 +103,10 @@ def write_in_order(work: Callable[[T], bytes], items: Sequence[T], out: BinaryIO
                 raise pickle.loads(_read_exactly(receive, -length, process))
             if target is not None:
                 out.flush()
-                target = _splice(receive, target, length, process)
-                if target is not None:
+                moved = _splice(receive, target, length, process)
+                if moved == length:
                     continue
+                target, length = None, length - moved
             out.write(_read_exactly(receive, length, process))
     finally:
         for process, receive in crew:
@@ -135,6 +136,7 @@ def _write_items(work: Callable[[T], bytes], items: Sequence[T], send: int) -> N
 
 
 def _write_all(send: int, data: bytes) -> None:
+    """Every byte of ``data`` written to the pipe (a write may take only part of it)."""
     view = memoryview(data)
     while len(view):
         view = view[os.write(send, view):]
@@ -160,20 +162,21 @@ def _file_number(out: BinaryIO) -> int | None:
         return None
 
 
-def _splice(receive: int, target: int, length: int, process: multiprocessing.Process) -> int | None:
-    """``length`` bytes moved from the pipe to the file by the kernel; ``target`` again, or None if this file takes
-    no splice (nothing moved: the caller copies them itself)."""
-    while length:
+def _splice(receive: int, target: int, length: int, process: multiprocessing.Process) -> int:
+    """Up to ``length`` bytes moved from the pipe to the file by the kernel: how many (fewer only where the file
+    takes no splice; the caller copies the rest itself)."""
+    moved = 0
+    while moved < length:
         try:
-            moved = os.splice(receive, target, length)
+            count = os.splice(receive, target, length - moved)
         except OSError as exc:
             if exc.errno in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
-                return None
+                return moved
             raise
-        if moved == 0:
+        if count == 0:
             raise _death(process)
-        length -= moved
-    return target
+        moved += count
+    return moved
 
 
 def _read_exactly(receive: int, length: int, process: multiprocessing.Process) -> bytes:

@@ -158,7 +158,13 @@ def test_arrays_made_in_pieces_are_those_made_whole(jobs):
 
 
 def test_a_file_that_takes_no_splice_is_written_the_same(tmp_path, monkeypatch):
-    def refuse(*args):
+    """Refused after part of a block was moved: the rest of it, and every block after it, read and written."""
+    splice, calls = os.splice, []
+
+    def refuse(source, target, count):
+        calls.append(count)
+        if len(calls) == 1:
+            return splice(source, target, min(count, 1000))
         raise OSError(errno.EINVAL, "Invalid argument")
 
     monkeypatch.setattr(os, "splice", refuse)
@@ -166,3 +172,4 @@ def test_a_file_that_takes_no_splice_is_written_the_same(tmp_path, monkeypatch):
     with open(path, "wb") as out:
         write_in_order(block, list(range(7)), out, 2)
     assert path.read_bytes() == b"".join(block(k) for k in range(7))
+    assert len(calls) == 2
