@@ -115,7 +115,8 @@ class Segments:
         return cls(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
 
     def distance(self, px, py) -> np.ndarray:
-        """Distance from point (px, py) to the segment, row by row."""
+        """Distance from point (px, py) to the segment, row by row (points of shape (..., n) broadcast against
+        the n segments)."""
         t = np.clip(((px - self.ax) * self.abx + (py - self.ay) * self.aby) / self.span, 0.0, 1.0)
         dx, dy = px - (self.ax + t * self.abx), py - (self.ay + t * self.aby)
         return np.sqrt(dx * dx + dy * dy)

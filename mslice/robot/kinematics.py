@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import DIVISOR_FLOOR, SAME_POINT
+from ..constants import SAME_POINT
 from ..errors import MsliceError
 from ..geometry import Segments, frame_to_floor, lengths, point_segment
 from ..profile import RobotSettings
@@ -127,14 +127,10 @@ class DiffDriveArm:
         c, s = np.cos(theta), np.sin(theta)
         px = x + c * dx - s * dy
         py = y + s * dx + c * dy
-        jx, jy, nx, ny = self.arm_ends(*other)
-        abx, aby = nx - jx, ny - jy
         bx = px - np.asarray(other[0], dtype=np.float64).reshape(-1)
         by = py - np.asarray(other[1], dtype=np.float64).reshape(-1)
-        along = np.clip(((px - jx) * abx + (py - jy) * aby) / np.maximum(abx * abx + aby * aby, DIVISOR_FLOOR), 0.0, 1.0)
-        ex, ey = px - (jx + along * abx), py - (jy + along * aby)
-        gap = np.minimum(np.sqrt(bx * bx + by * by) - self.base_radius,
-                         np.sqrt(ex * ex + ey * ey) - 0.5 * self.arm_width)
+        arm = Segments(*self.arm_ends(*other))
+        gap = np.minimum(np.sqrt(bx * bx + by * by) - self.base_radius, arm.distance(px, py) - 0.5 * self.arm_width)
         return gap.min(axis=0) - dot_radius
 
 
