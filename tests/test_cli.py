@@ -131,6 +131,20 @@ def test_any_number_of_workers_gives_the_same_bytes(tmp_path):
     assert sum(loop.hole for loop in middle.loops) == 4  # two walls round each ring's hole
 
 
+def test_previews_drawn_on_workers_are_the_pictures_drawn_here(tmp_path):
+    """The G-code, walls.json and the three previews are made side by side on workers: the same bytes as on one."""
+    outputs = []
+    for jobs in (1, 2):
+        out = tmp_path / f"cuboid-{jobs}.job"
+        result = run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--jobs", jobs)
+        assert result.exit_code == 0, result.output
+        outputs.append({name: (out / name).read_bytes() for name in os.listdir(out)})
+    assert outputs[0].keys() == {"job.json", "walls.json", "walls.gcode", "preview_top.png", "preview_angle.png",
+                                 "preview_layer.png"}
+    assert outputs[0] == outputs[1]
+    assert all(outputs[0][name].startswith(b"\x89PNG") for name in outputs[0] if name.endswith(".png"))
+
+
 def test_overrides_reach_the_walls(tmp_path):
     out = tmp_path / "c.job"
     result = run("slice", EXAMPLES / "cuboid.stl", "-o", out, "-q", "--layer-height", "0.3", "--first-layer-height", "0.5",

@@ -211,7 +211,7 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
         raise MsliceError(f"{model}: {exc}") from None
     for repair in job.repairs:
         progress.message(f"repaired: {repair}")
-    files = job_files(job, previews=not no_previews, preview_layer=preview_layer, progress=progress)
+    files = job_files(job, previews=not no_previews, preview_layer=preview_layer, progress=progress, jobs=jobs or cores())
     write_job_dir(output, files, replaced=previous_files(output))
     for warning in job.warnings[:10]:
         progress.message(f"warning: {warning}")

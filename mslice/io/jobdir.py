@@ -14,6 +14,7 @@ writes them whole or not at all.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
@@ -27,6 +28,7 @@ from ..check.separation import pair_gaps
 from ..errors import MsliceError
 from ..plan.compile import Plan, RobotPlan
 from ..plan.patterns import Patterns
+from ..pool import side_by_side
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
@@ -86,25 +88,31 @@ def previous_files(jobdir: Path) -> list[str]:
 
 
 def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None = None,
-              progress: Progress = quiet) -> dict[str, bytes]:
-    """The files of the job directory, by name."""
+              progress: Progress = quiet, jobs: int = 1) -> dict[str, bytes]:
+    """The files of the job directory, by name: the G-code, walls.json and the previews made side by side on up to
+    ``jobs`` processes."""
     p = job.profile.print
     progress("writing G-code", 0, 1)
-    gcode, stats = walls_gcode(job.walls, job.profile, source_name=job.source_name, source_sha256=job.source_sha256)
-    walls = walls_document(job.walls, p.bead_width)
-    files = {"walls.json": walls, "walls.gcode": gcode.encode("ascii")}
+    works = [functools.partial(walls_gcode, job.walls, job.profile, source_name=job.source_name,
+                               source_sha256=job.source_sha256),
+             functools.partial(walls_document, job.walls, p.bead_width)]
+    pictures = []
     if previews and job.walls:
-        from . import preview  # matplotlib loads (0.4 s) only where pictures are drawn
+        from . import preview  # matplotlib loads (0.4 s) only where pictures are drawn, before the workers fork
 
-        progress("drawing previews", 0, 3)
         title = job.source_name
         index = _preview_index(job.walls, preview_layer)
-        files["preview_top.png"] = preview.top_view(job.walls, title)
-        progress("drawing previews", 1, 3)
-        files["preview_angle.png"] = preview.angle_view(job.walls, title)
-        progress("drawing previews", 2, 3)
-        files["preview_layer.png"] = preview.layer_view(job.walls[index], p.bead_width, title)
-        progress("drawing previews", 3, 3)
+        pictures = [("preview_top.png", functools.partial(preview.top_view, job.walls, title)),
+                    ("preview_angle.png", functools.partial(preview.angle_view, job.walls, title)),
+                    ("preview_layer.png", functools.partial(preview.layer_view, job.walls[index], p.bead_width, title))]
+    with side_by_side(works + [draw for _, draw in pictures], jobs) as made:
+        (gcode, stats), walls = made[0](), made[1]()
+        files = {"walls.json": walls, "walls.gcode": gcode.encode("ascii")}
+        for k, (name, _) in enumerate(pictures):
+            progress("drawing previews", k, len(pictures))
+            files[name] = made[len(works) + k]()
+        if pictures:
+            progress("drawing previews", len(pictures), len(pictures))
     files["job.json"] = dumps_json(job_report(job, stats, sorted(files), hashlib.sha256(walls).hexdigest()))
     return files
 
