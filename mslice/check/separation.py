@@ -29,17 +29,17 @@ def pair_gaps(one: Trajectory, other: Trajectory, kinematics: DiffDriveArm) -> t
     return (one.t if len(one.t) >= len(other.t) else other.t), kinematics.gap(*poses)
 
 
-def closest_approach(trajectories: Sequence[Trajectory], kinematics: DiffDriveArm) -> dict | None:
-    """The least gap between any two robots' shapes over the whole plan: how much, when, where, which robots."""
+def closest_approach(trajectories: Sequence[Trajectory], pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]
+                     ) -> dict | None:
+    """The least gap between any two robots' shapes over the whole plan: how much, when, where, which robots; from
+    the :func:`pair_gaps` of every pair of robots (numbered from 1)."""
     best = None
-    for first in range(len(trajectories)):
-        for second in range(first + 1, len(trajectories)):
-            t, gap = pair_gaps(trajectories[first], trajectories[second], kinematics)
-            i = int(np.argmin(gap))
-            if best is None or gap[i] < best["gap"]:
-                held = _held(trajectories[first], len(t))
-                best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first + 1, second + 1],
-                        "at": [round(float(held["x"][i]), 3), round(float(held["y"][i]), 3)]}
+    for (first, second), (t, gap) in sorted(pairs.items()):
+        i = int(np.argmin(gap))
+        if best is None or gap[i] < best["gap"]:
+            held = _held(trajectories[first - 1], len(t))
+            best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first, second],
+                    "at": [round(float(held["x"][i]), 3), round(float(held["y"][i]), 3)]}
     return best
 
 

@@ -19,12 +19,12 @@ import hashlib
 import io
 import json
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import shapely
 
-from ..check.separation import pair_gaps
+from ..check.separation import closest_approach, pair_gaps
 from ..errors import MsliceError
 from ..plan.compile import Plan, RobotPlan
 from ..plan.patterns import Patterns
@@ -127,17 +127,30 @@ def _preview_index(walls, preview_layer: int | None) -> int:
 
 def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: dict[str, bytes], *,
                    previews: bool = True, preview_layer: int | None = None, jobs: int = 1) -> dict[str, Content]:
-    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated (the
-    CSV files formatted on up to ``jobs`` processes as they are written)."""
-    files = {name: data for name, data in slice_files.items() if name != "job.json"}
+    """The job directory after ``mslice split``: the slice's files, each robot's files, and job.json updated. The
+    G-code, the gaps between robots and the pictures are made side by side on up to ``jobs`` processes (the CSV
+    files are formatted on them as they are written)."""
+    files: dict[str, Content] = {name: data for name, data in slice_files.items() if name != "job.json"}
     index = _preview_index(walls, preview_layer)
     title = job["source"]["file"]
     colours = robot_colours(len(plan.robots), profile.projector.pattern_colours)
-    robots = [_robot_files(files, robot, colour, walls[index] if previews else None, profile, title, jobs)
-              for robot, colour in zip(plan.robots, colours)]
-    fleet = fleet_summary(plan)
     if previews:
-        _fleet_previews(files, plan, walls[index], title, colours)
+        from . import preview  # matplotlib loads before the workers fork, once
+    works: dict[str, Callable[[], Any]] = {}
+    robots = [_robot_files(files, works, robot, colour, walls[index] if previews else None, profile, title, jobs)
+              for robot, colour in zip(plan.robots, colours)]
+    if previews:
+        trajectories = [r.trajectory for r in plan.robots]
+        works["fleet_layer.png"] = functools.partial(preview.fleet_layer_view, trajectories, walls[index],
+                                                     plan.partition.junctions, colours, title)
+        works["fleet_timeline.png"] = functools.partial(preview.fleet_timeline, trajectories, title)
+    works[GAPS] = functools.partial(_gaps, plan, title if previews else None)
+    with side_by_side(list(works.values()), jobs) as made:
+        files.update({name: result() for name, result in zip(works, made)})
+    closest, picture = files.pop(GAPS)
+    if picture is not None:
+        files["separation.png"] = picture
+    fleet = fleet_summary(plan, closest)
     fleet["previews"] = sorted(name for name in ("fleet_layer.png", "fleet_timeline.png", "separation.png") if name in files)
     updated = dict(job)
     updated.pop("simulation", None)
@@ -157,37 +170,47 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
     return files
 
 
-def _robot_files(files: dict, robot: RobotPlan, colour, lw: LayerWalls | None, profile: Profile, title: str,
-                 jobs: int) -> dict:
-    """Add one robot's schedule, pattern track, G-code and (given the layer ``lw`` to draw) previews to ``files``;
-    its entry in job.json."""
+GAPS = "gaps between robots"
+"""The work of :func:`plan_job_files` that finds the gaps between robots (not a file)."""
+
+
+def _robot_files(files: dict, works: dict, robot: RobotPlan, colour, lw: LayerWalls | None, profile: Profile,
+                 title: str, jobs: int) -> dict:
+    """Add one robot's schedule and pattern track to ``files``, and the works that make its G-code and (given the
+    layer ``lw`` to draw) previews to ``works``; its entry in job.json."""
     name = f"robot{robot.robot}"
     entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
              "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
     files[entry["schedule"]] = schedule_csv(robot.trajectory, jobs)
     files[entry["pattern"]] = track_csv(robot.track, jobs)
-    files[entry["gcode"]] = robot_gcode(robot, profile, source_name=title).encode("ascii")
+    works[entry["gcode"]] = functools.partial(_gcode_bytes, robot, profile, title)
     if lw is not None:
         from . import preview
 
         entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
-        files[entry["previews"][0]] = preview.robot_layer_view(robot.trajectory, lw, robot.robot, title)
-        files[entry["previews"][1]] = preview.robot_timeline(robot.trajectory, lw.layer.index, robot.robot, title)
+        works[entry["previews"][0]] = functools.partial(preview.robot_layer_view, robot.trajectory, lw, robot.robot,
+                                                        title)
+        works[entry["previews"][1]] = functools.partial(preview.robot_timeline, robot.trajectory, lw.layer.index,
+                                                        robot.robot, title)
     return entry
 
 
-def _fleet_previews(files: dict, plan: Plan, lw: LayerWalls, title: str, colours) -> None:
-    """Add the layer by robot, the timeline and (several robots) the separation pictures to ``files``."""
+def _gcode_bytes(robot: RobotPlan, profile: Profile, title: str) -> bytes:
+    return robot_gcode(robot, profile, source_name=title).encode("ascii")
+
+
+def _gaps(plan: Plan, title: str | None) -> tuple[dict | None, bytes | None]:
+    """The closest approach of any two robots, and (given a ``title``) the picture of every pair's gap over the
+    print: from one look at the gaps."""
+    pairs = {(a.robot, b.robot): pair_gaps(a.trajectory, b.trajectory, plan.params.kinematics)
+             for i, a in enumerate(plan.robots) for b in plan.robots[i + 1:]}
+    closest = closest_approach([r.trajectory for r in plan.robots], pairs)
+    if title is None or len(plan.robots) < 2:
+        return closest, None
     from . import preview
 
-    trajectories = [r.trajectory for r in plan.robots]
-    files["fleet_layer.png"] = preview.fleet_layer_view(trajectories, lw, plan.partition.junctions, colours, title)
-    files["fleet_timeline.png"] = preview.fleet_timeline(trajectories, title)
-    if len(plan.robots) > 1:
-        pairs = {(a.robot, b.robot): pair_gaps(a.trajectory, b.trajectory, plan.params.kinematics)
-                 for i, a in enumerate(plan.robots) for b in plan.robots[i + 1:]}
-        files["separation.png"] = preview.separation_view(pairs, plan.params.safety_distance, title)
+    return closest, preview.separation_view(pairs, plan.params.safety_distance, title)
 
 
 def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: Progress = quiet,

@@ -10,7 +10,6 @@ import numpy as np
 from .. import __version__
 from ..check.feed import total_filament
 from ..check.report import declared_overlap
-from ..check.separation import closest_approach
 from ..motion.corners import sweep_left_out
 from ..motion.moves import Drive, MoveKind
 from ..plan.compile import Plan, RobotPlan
@@ -83,8 +82,9 @@ def job_report(job: SliceJob, stats: GcodeStats, files: list[str], walls_sha256:
     }
 
 
-def fleet_summary(plan: Plan) -> dict:
-    """The several-robot numbers for job.json: speedup, bound, closest approach, waits, junctions."""
+def fleet_summary(plan: Plan, closest: dict | None) -> dict:
+    """The several-robot numbers for job.json: speedup, bound, closest approach (``closest``, from
+    :func:`~mslice.check.separation.closest_approach`), waits, junctions."""
     robots = len(plan.robots)
     single = plan.single_robot_time
     bound = max(single / robots, plan.partition.longest_piece if plan.partition else 0.0)
@@ -96,7 +96,7 @@ def fleet_summary(plan: Plan) -> dict:
         "speedup": round(single / plan.makespan, 4) if plan.makespan > 0 else 0.0,
         "lower_bound": round(bound, 3),
         "over_lower_bound": round(plan.makespan / bound - 1.0, 4) if bound > 0 else 0.0,
-        "closest_approach": closest_approach([r.trajectory for r in plan.robots], plan.params.kinematics),
+        "closest_approach": closest,
         "waits": {"count": len(plan.waits), "total": round(sum(waited), 3),
                   "by_robot": {str(r.robot): round(w, 3) for r, w in zip(plan.robots, waited)},
                   "list": [{"robot": w.robot, "t": round(w.t, 3), "duration": round(w.duration, 3),
