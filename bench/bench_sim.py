@@ -3,7 +3,7 @@
     python bench/bench_sim.py [JOBDIR] [--paper]
 
 Without JOBDIR the bundled sword is sliced and split between two robots in a
-temporary folder first (about five minutes). `mslice simulate` then runs in a
+temporary folder first (under a minute here). `mslice simulate` then runs in a
 child process twice: on one worker (every robot in turn on one core: the
 figure per robot per core) and on every core. Each run is timed with its
 peak memory; the whole command counts (reading the plan, the closed loop,
