@@ -284,12 +284,12 @@ def test_pattern_stopped_while_writing_leaves_the_job_as_it_was(plan, monkeypatc
 
 
 def test_sigint_during_the_video_leaves_no_video_and_no_temporary(plan, monkeypatch):
-    import mslice.projector.video
+    import mslice.projector.frames
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(mslice.projector.video, "render", interrupted)
+    monkeypatch.setattr(mslice.projector.frames, "render", interrupted)
     before = contents(plan)
     result = invoke("pattern", plan, "-q")
     assert result.exit_code != 0

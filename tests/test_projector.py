@@ -152,12 +152,12 @@ def test_the_checker_catches_bad_patterns():
 
 
 def test_dots_are_drawn_anti_aliased_at_their_sub_pixel_centres():
-    from mslice.projector.video import _stamp, render
+    from mslice.projector.frames import dot_stamp, render
 
     radius = 1.97  # the prototype's 12 mm dots on its 2.44 m x 1.82 m floor at 800 x 600
     rng = np.random.default_rng(3)
     centres = rng.uniform(20.0, 80.0, (40, 2))
-    stamp = _stamp(radius)
+    stamp = dot_stamp(radius)
     for centre in centres:
         image = render([centre[None, None, :]], 0, [(255, 0, 0)], (100, 100), stamp, False, radius)
         weight = image[:, :, 0].astype(np.float64)
@@ -181,16 +181,16 @@ def test_the_planes_the_video_encodes_are_the_drawn_frames_converted(buffers):
     dots of one robot overlapping each other and another robot's, dots off the image's edge, the white first
     frame and the black frames after it; drawn in turn on several sets of planes, each frame's stay as they were
     drawn until its set comes round again."""
-    from mslice.projector.video import _Canvas, _stamp, render, to_yuv
+    from mslice.projector.frames import Canvas, dot_stamp, render, to_yuv
 
     rng = np.random.default_rng(11)
     width, height, frames, radius = 64, 48, 120, 2.3
-    stamp = _stamp(radius)
+    stamp = dot_stamp(radius)
     pixels = [np.cumsum(rng.normal(0.0, 0.7, (frames, 4, 2)), axis=0) + rng.uniform([-3, -3], [67, 51], (1, 4, 2))
               for _ in range(3)]
     pixels[1][:, 0] = pixels[0][:, 0] + 1.5
     colours = [(255, 0, 0), (0, 200, 60), (30, 60, 250)]
-    canvas = _Canvas((width, height), buffers)
+    canvas = Canvas((width, height), buffers)
     overlaps, sent = 0, []
     for block in (slice(0, 50), slice(50, 120)):
         part = [p[block] for p in pixels]
@@ -213,10 +213,11 @@ def test_segments_that_ffmpeg_cannot_join_leave_nothing_written_and_say_why(tmp_
     the video, its segments nor any other file of the same write is left behind."""
     import subprocess
 
-    import mslice.projector.video as video
+    import mslice.io.video as video
     from mslice.errors import MsliceError
     from mslice.io import write_files
-    from mslice.projector import Track, pattern_params, robot_colours, video_writer
+    from mslice.io.video import video_writer
+    from mslice.projector import Track, pattern_params, robot_colours
 
     monkeypatch.setattr(video, "SEGMENT", 10)
     real = subprocess.run
@@ -267,8 +268,9 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
     and the file the same byte for byte on one worker or two."""
     import imageio_ffmpeg
 
-    import mslice.projector.video as video
-    from mslice.projector import pattern_params, robot_colours, write_video
+    import mslice.io.video as video
+    from mslice.io.video import write_video
+    from mslice.projector import pattern_params, robot_colours
 
     monkeypatch.setattr(video, "SEGMENT", 25)
     pattern = pattern_params(load_profile("prototype"))
@@ -291,7 +293,7 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
         u, v = tracks[0].u[k], tracks[0].v[k]
         assert decoded[k][int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3].max() > 100
     # Encoded, each dot's brightness-weighted centre is still where it is drawn: within 0.15 px of its track.
-    from mslice.projector.video import frame_pixels
+    from mslice.projector.frames import frame_pixels
 
     drawn = frame_pixels(tracks, pattern.layout, pattern.homography, 0, count)
     misses = []
@@ -307,8 +309,10 @@ def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it
     same byte for byte as with every frame copied into the pipe from one set of planes."""
     import sys
 
-    import mslice.projector.video as video
-    from mslice.projector import pattern_params, robot_colours, write_video
+    import mslice.io.video as video
+    import mslice.projector.frames as frames
+    from mslice.io.video import write_video
+    from mslice.projector import pattern_params, robot_colours
 
     pattern = pattern_params(load_profile("prototype"))
     tracks = _circling_tracks(pattern, 60)
@@ -316,7 +320,7 @@ def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it
             pattern.dot_radius_px)
     with video._Encoder(str(tmp_path / "probe.mp4"), pattern.resolution, 30.0, True) as probe:
         held = probe.held
-        probe.send(video._black_planes(pattern.resolution[0] * pattern.resolution[1]))
+        probe.send(frames._black_planes(pattern.resolution[0] * pattern.resolution[1]))
     if sys.platform.startswith("linux"):
         assert held >= 2
     write_video(str(tmp_path / "spliced.mp4"), *args, block=25)
@@ -327,7 +331,8 @@ def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it
 
 def test_a_video_ffmpeg_cannot_write_is_refused_with_what_ffmpeg_said(tmp_path):
     """ffmpeg failing (here: no folder to write into) is an OSError naming what ffmpeg said, not a broken pipe."""
-    from mslice.projector import pattern_params, robot_colours, write_video
+    from mslice.io.video import write_video
+    from mslice.projector import pattern_params, robot_colours
 
     pattern = pattern_params(load_profile("prototype"))
     with pytest.raises(OSError) as refused:
@@ -342,7 +347,8 @@ def test_an_image_of_odd_size_is_padded_with_black_its_dots_where_they_are_drawn
     their places (no rescaling)."""
     import imageio_ffmpeg
 
-    from mslice.projector import Track, robot_colours, write_video
+    from mslice.io.video import write_video
+    from mslice.projector import Track, robot_colours
     from mslice.projector.homography import Homography
 
     count, resolution = 10, (161, 121)

@@ -3,7 +3,8 @@
 files (all-or-nothing writing, JSON), meshfile (STL, OBJ, PLY, 3MF), jobdir
 (what a job directory holds after each command), readback and schema (reading
 it back as input), summary (job.json's content), schedules (the controller's
-CSV files), gcode (the only G-code writer), preview (the pictures).
+CSV files), gcode (the only G-code writer), preview (the pictures), video
+(the projector's MP4, encoded by ffmpeg).
 """
 
 from .files import dumps_json, write_file, write_files, write_job_dir

@@ -32,8 +32,8 @@ from ..pool import side_by_side
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
+from ..projector.frames import contact_sheet
 from ..projector.pattern import robot_colours
-from ..projector.video import contact_sheet, video_writer
 from ..slicing.job import SliceJob
 from ..slicing.walls import LayerWalls
 from .csvtext import row_groups, shortest
@@ -41,6 +41,7 @@ from .files import Content, dumps_json, plain_name
 from .gcode import robot_gcode, walls_gcode
 from .schedules import schedule_csv, track_csv
 from .summary import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
+from .video import video_writer
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
     """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm, one compact line a layer (the
