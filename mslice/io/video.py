@@ -21,12 +21,11 @@ from ..projector.frames import Canvas, dot_stamp, frame_pixels, render
 from ..projector.homography import Homography
 from ..projector.pattern import Track
 
-
 SEGMENT = 9000
-"""About how many frames each separately encoded segment holds (five minutes at 30 fps): the frames are split evenly into the
-nearest whole number of such segments, so that none is a short remainder encoded last, alone. Segments encode on
-worker processes, each from a key frame, and are joined without re-encoding; their bounds follow from the frame
-count alone, so the file is the same whatever the number of workers."""
+"""About how many frames each separately encoded segment holds (five minutes at 30 fps): the frames are split
+evenly into the nearest whole number of such segments, so that none is a short remainder encoded last, alone.
+Segments encode on worker processes, each from a key frame, and are joined without re-encoding; their bounds follow
+from the frame count alone, so the file is the same whatever the number of workers."""
 
 QUANTISER = 8
 """libx264's constant quantiser. On the pattern's dots (prototype, 800 x 600) it keeps a dot's brightness-weighted
