@@ -43,6 +43,7 @@ from .schedules import schedule_csv, track_csv
 from .summary import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
 from .video import video_writer
 
+
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
     """``walls.json``: outlines and loops of every layer, coordinates in mm to 1 nm, one compact line a layer (the
     numbers formatted by numpy in one pass: a million-triangle part has millions of them)."""
