@@ -15,6 +15,9 @@ SHARED = ("errors", "constants", "geometry", "progress", "pool", "settings", "pr
 STAGES = ("slicing", "robot", "motion", "fleet", "projector", "camera", "check", "plan", "lbvs", "view", "sim", "io", "cli")
 """The pipeline's packages in order: each imports only from those before it (and the shared modules)."""
 
+DATA = ("profiles",)
+"""Packages that hold data files and no code, read through importlib.resources."""
+
 
 def _modules():
     return sorted(p for p in PACKAGE.rglob("*.py"))
@@ -52,7 +55,12 @@ def _imports(path: Path) -> list[tuple[str, int]]:
 
 def test_every_module_belongs_to_a_shared_module_or_a_stage():
     units = {_unit(".".join(p.relative_to(ROOT).with_suffix("").parts)) for p in _modules()}
-    assert units - {"", "__init__", "__main__"} == set(SHARED) | set(STAGES)
+    assert units - {"", "__init__", "__main__"} == set(SHARED) | set(STAGES) | set(DATA)
+
+
+def test_data_packages_hold_no_code():
+    code = [str(p.relative_to(ROOT)) for name in DATA for p in (PACKAGE / name).glob("*.py") if p.name != "__init__.py"]
+    assert code == []
 
 
 def test_no_stage_imports_a_later_one():
