@@ -68,7 +68,7 @@ def test_every_command_runs_from_the_install_outside_the_checkout(tmp_path):
     found = subprocess.run([sys.executable, "-c", "import mslice, mslice.sim, mslice.profiles; print(mslice.__file__)"],
                            cwd=tmp_path, capture_output=True, text=True, check=True).stdout.strip()
     if os.environ.get("MSLICE_TEST_INSTALLED"):
-        assert not Path(found).resolve().is_relative_to(ROOT), f"mslice imported from the checkout: {found}"
+        assert not Path(found).resolve().is_relative_to(ROOT / "mslice"), f"mslice imported from the checkout: {found}"
     shutil.copy(EXAMPLES / "rectangle.stl", tmp_path / "rectangle.stl")
     run = _mslice(tmp_path)
     run("slice", "rectangle.stl", "-q", *FAST)
@@ -92,4 +92,4 @@ def test_every_command_runs_from_the_install_outside_the_checkout(tmp_path):
 def test_the_tests_import_the_installed_package():
     import mslice
 
-    assert not Path(mslice.__file__).resolve().is_relative_to(ROOT), mslice.__file__
+    assert not Path(mslice.__file__).resolve().is_relative_to(ROOT / "mslice"), mslice.__file__

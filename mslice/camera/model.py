@@ -239,8 +239,15 @@ def camera_for(settings: CameraSettings) -> Camera:
     half = 0.5 * max(settings.fov) if settings.model == "fisheye" else 0.5 * math.pi
     if settings.model == "fisheye" and half >= math.pi:
         raise MsliceError(f"[camera] fov {list(settings.fov)}: a fisheye lens takes in less than 2 pi rad")
-    return Camera(settings.model, tuple(settings.resolution), (fx, fy), (cx, cy), tuple(settings.distortion),
-                  np.array(settings.mount, dtype=np.float64), np.column_stack([right, down, forward]), half)
+    if settings.mount[2] <= 0:
+        raise MsliceError(f"[camera] mount {list(settings.mount)}: the camera stands {settings.mount[2]:g} mm above the "
+                          "floor; it must stand above it to see the pattern")
+    camera = Camera(settings.model, tuple(settings.resolution), (fx, fy), (cx, cy), tuple(settings.distortion),
+                    np.array(settings.mount, dtype=np.float64), np.column_stack([right, down, forward]), half)
+    if footprint(camera, VIEW_REACH)[1] == 0.0:
+        raise MsliceError(f"[camera] mount_angles {list(settings.mount_angles)}: no pixel of the camera sees the floor "
+                          f"within {VIEW_REACH / 1000:g} m (it looks at or above the horizon); pitch it down")
+    return camera
 
 
 def dots_in_view(camera: Camera, dots: np.ndarray) -> np.ndarray:

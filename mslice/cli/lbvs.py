@@ -106,7 +106,7 @@ def synth_command(rundir, output, max_dots, seed, settings, frames_dir, quiet):
     $ mslice lbvs synth calibration.run --set camera.pixel_noise=0.5
     """
     from ..camera.model import camera_for
-    from ..io.files import write_file
+    from ..io.files import write_files
     from ..io.lbvs import read_run, recording_bytes
     from ..io.summary import profile_entry
     from ..lbvs.recording import EDGE_MARGIN, Imperfections, synthesize
@@ -126,9 +126,11 @@ def synth_command(rundir, output, max_dots, seed, settings, frames_dir, quiet):
                      max_dots=max_dots, seed=seed, body=(kin.base_radius, profile.robot.body_height),
                      margin=EDGE_MARGIN, name=_camera_name(profile), truth={"profile": profile_entry(profile)})
     target = output or rundir / "recording.npz"
+    files = {target: recording_bytes(rec)}
     if frames_dir is not None:
-        _write_frames(frames_dir, camera, run, dots, float(doc["dot_radius"]), profile, kin, progress)
-    write_file(target, recording_bytes(rec))
+        frames = _frames(camera, run, dots, float(doc["dot_radius"]), profile, kin, progress)
+        files.update({frames_dir / name: content for name, content in frames.items()})
+    write_files(files)
     progress.message(f"wrote {target}: {rec.frames} frames, {len(rec.u) / rec.frames:.0f} dots a frame on average")
 
 
@@ -137,15 +139,14 @@ def _camera_name(profile) -> str:
     return f"{profile.name}: {c.model} {c.resolution[0]}x{c.resolution[1]}"
 
 
-def _write_frames(folder: Path, camera, run, dots, radius: float, profile, kin, progress) -> None:
-    """The frames the camera would take during the run, and the robot's velocity log."""
+def _frames(camera, run, dots, radius: float, profile, kin, progress) -> dict[str, bytes]:
+    """The frames the camera would take during the run, and the robot's velocity log, by file name."""
     import io
 
     import numpy as np
     from PIL import Image
 
     from ..camera.render import render_frame
-    from ..io.files import write_job_dir
     from ..io.lbvs import velocity_log_csv
     from ..lbvs.run import poses_at
 
@@ -159,7 +160,7 @@ def _write_frames(folder: Path, camera, run, dots, radius: float, profile, kin, 
         Image.fromarray(image, mode="L").save(buffer, format="PNG")
         files[f"frame_{k:05d}.png"] = buffer.getvalue()
     files["velocities.csv"] = velocity_log_csv(run.t, run.v, run.omega)
-    write_job_dir(folder, files)
+    return files
 
 
 @lbvs_group.command("track")
@@ -188,7 +189,7 @@ def track_command(video, log_path, profile_name, output, frame_rate, start, max_
     from ..io.files import write_file
     from ..io.lbvs import read_frames, read_velocity_log, recording_bytes, video_rate
     from ..lbvs.recording import tracked
-    from ..lbvs.track import track_frames
+    from ..lbvs.track import SMALLEST_BLOB, track_frames
     from ..profile import load_profile
 
     progress = Progress(quiet)
@@ -209,11 +210,16 @@ def track_command(video, log_path, profile_name, output, frame_rate, start, max_
             yield image
 
     frame, dot, u, count = track_frames(frames(), max_dots, progress)
+    if count < 2:
+        raise MsliceError(f"{video}: holds {count} frame(s); tracking needs at least two")
     height, width = first["shape"][:2]
     stamps = start + np.arange(count) / rate
     if stamps[0] < log[0][0] or stamps[-1] > log[0][-1]:
         raise MsliceError(f"{log_path}: the log runs from {log[0][0]:g} to {log[0][-1]:g} s, but the frames from "
                           f"{stamps[0]:g} to {stamps[-1]:g} s (see --start and --frame-rate)")
+    if not len(u):
+        raise MsliceError(f"{video}: no dot was found in any of its {count} frames (a blob of at least "
+                          f"{SMALLEST_BLOB} px above the frame's threshold, clear of the image's edge)")
     rec = tracked(frame, dot, u, stamps, log, (width, height), _camera_name(profile))
     target = output or video.with_name(video.name + ".recording.npz")
     write_file(target, recording_bytes(rec))

@@ -42,6 +42,8 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     from ..sim import simulate_plan
 
     progress = Progress(quiet)
+    if seed < 0:
+        raise MsliceError(f"--seed must be a whole number from 0 up, got {seed}")
     overrides = _parse_set(settings)
     for key in overrides:
         if key.partition(".")[0] not in ("sim", "camera") and key not in WORLD_KEYS:

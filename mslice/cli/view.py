@@ -50,7 +50,7 @@ def view_command(jobdir, output, run_check, quiet):
     simulated, summary = (), None
     if "simulation" in stored.job:
         progress("reading the simulation", 0, 1)
-        runs, summary = read_simulation(jobdir, stored.job, stored.profile.sim.motor_rate)
+        runs, summary = read_simulation(jobdir, stored.job, stored.trajectories)
         simulated = [simulated_replay(run) for run in runs]
     data = view_data(shown, f"{stored.job['source']['file']}: {count} robot(s), {shown.makespan / 3600:.2f} h",
                      robot_colours(count, stored.profile.projector.pattern_colours),

@@ -58,14 +58,24 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 
 def _read_npz(path: Path, fmt: str, what: str) -> tuple[dict, dict[str, np.ndarray]]:
-    """The metadata and arrays of one of our NPZ files; its format and version checked."""
+    """The metadata and arrays of one of our NPZ files; its format and version checked. Members are read as plain
+    arrays only: one that holds objects (pickled data, which mslice never writes) is refused as not ours."""
     content = input_bytes(path, what)
+    if not content.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        raise MsliceError(f"{path}: not an mslice {what} (not an NPZ archive)")
+    arrays = {}
     try:
-        with np.load(io.BytesIO(content), allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise MsliceError(f"{path}: not an mslice {what}: {exc}") from None
-    if not isinstance(arrays, dict) or "meta" not in arrays or arrays["meta"].dtype.kind != "U" or arrays["meta"].ndim:
+        with zipfile.ZipFile(io.BytesIO(content)) as archive:
+            for member in archive.namelist():
+                name = member.removesuffix(".npy")
+                if name == member or name in arrays:
+                    raise MsliceError(f"{path}: not an mslice {what} (member '{member}' is not an array of its own)")
+                with archive.open(member) as stream:
+                    arrays[name] = np.lib.format.read_array(stream, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, RuntimeError, NotImplementedError) as exc:
+        reason = "it holds objects, which mslice never writes" if "pickle" in str(exc) else str(exc)
+        raise MsliceError(f"{path}: not an mslice {what} ({reason})") from None
+    if "meta" not in arrays or arrays["meta"].dtype.kind != "U" or arrays["meta"].ndim:
         raise MsliceError(f"{path}: not an mslice {what} (no metadata)")
     try:
         meta = json.loads(str(arrays.pop("meta")))
@@ -281,9 +291,22 @@ def velocity_log_csv(t: np.ndarray, v: np.ndarray, omega: np.ndarray) -> bytes:
 
 
 def read_frames(path):
-    """The frames of a video file, or of a folder of PNG images in name order (OpenCV reads either)."""
+    """The frames of a video file, or of a folder of PNG images in name order (OpenCV reads either), every one of
+    the first one's size."""
     cv2 = opencv()
     path = Path(path)
+    size = None
+    for k, (name, image) in enumerate(_images(cv2, path)):
+        if size is None:
+            size = image.shape[:2]
+        elif image.shape[:2] != size:
+            raise MsliceError(f"{name}: frame {k} is {image.shape[1]} x {image.shape[0]} px, but the first frame is "
+                              f"{size[1]} x {size[0]} px")
+        yield image
+
+
+def _images(cv2, path: Path):
+    """(where, image) of each frame: a folder's PNG files, or a video's frames."""
     if path.is_dir():
         names = sorted(p for p in path.iterdir() if p.suffix.lower() == ".png")
         if not names:
@@ -292,10 +315,12 @@ def read_frames(path):
             image = cv2.imread(str(name), cv2.IMREAD_UNCHANGED)
             if image is None:
                 raise MsliceError(f"{name}: not a readable PNG image")
-            yield image
+            yield name, image
         return
     if not path.exists():
         raise MsliceError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise MsliceError(f"{path}: the file is empty, not a video")
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise MsliceError(f"{path}: OpenCV cannot open this as a video")
@@ -304,7 +329,7 @@ def read_frames(path):
             ok, image = capture.read()
             if not ok:
                 break
-            yield image
+            yield path, image
     finally:
         capture.release()
 

@@ -28,7 +28,7 @@ SIM_KEYS = {"simulation"}
 """The field ``mslice simulate`` adds."""
 
 
-class _Field:
+class Field:
     """One field of job.json, by its path (``plan.junctions[2].layer``): its value, checked."""
 
     def __init__(self, path: Path, name: str, value: Any):
@@ -37,21 +37,21 @@ class _Field:
     def refuse(self, what: str) -> None:
         raise MsliceError(f"{self.path}: {self.name} {what}")
 
-    def __getitem__(self, key) -> "_Field":
+    def __getitem__(self, key) -> "Field":
         if isinstance(key, int):
-            return _Field(self.path, f"{self.name}[{key}]", self.value[key])
+            return Field(self.path, f"{self.name}[{key}]", self.value[key])
         if not isinstance(self.value, dict):
             self.refuse(f"must be a table (an object), got {_kind(self.value)}")
         if key not in self.value:
             raise MsliceError(f"{self.path}: {self.name}.{key} is missing" if self.name else f"{self.path}: {key} is missing")
-        return _Field(self.path, f"{self.name}.{key}" if self.name else key, self.value[key])
+        return Field(self.path, f"{self.name}.{key}" if self.name else key, self.value[key])
 
     def table(self) -> dict:
         if not isinstance(self.value, dict):
             self.refuse(f"must be a table (an object), got {_kind(self.value)}")
         return self.value
 
-    def items(self, count: int | None = None) -> list["_Field"]:
+    def items(self, count: int | None = None) -> list["Field"]:
         """The entries of a list (of ``count`` of them, if given)."""
         if not isinstance(self.value, list):
             self.refuse(f"must be a list, got {_kind(self.value)}")
@@ -97,7 +97,7 @@ def _kind(value: Any) -> str:
 
 def validate_job(data: Any, path: Path) -> None:
     """Refuse a job.json that does not hold what mslice wrote (see docs/job-format.md and docs/plan-format.md)."""
-    job = _Field(path, "", data)
+    job = Field(path, "", data)
     job.table()
     allowed = SLICE_KEYS | PLAN_KEYS | PATTERN_KEYS | SIM_KEYS
     unknown = sorted(set(data) - allowed)
@@ -142,7 +142,7 @@ def validate_job(data: Any, path: Path) -> None:
             simulation["runs"].refuse(f"lists {len(simulation['runs'].value)} runs for {len(data['robots'])} robots")
 
 
-def _validate_plan(job: _Field, files: set[str], layer_count: int) -> None:
+def _validate_plan(job: Field, files: set[str], layer_count: int) -> None:
     """The fields ``mslice split`` adds: the slice's files, every robot's entry and the plan's summary."""
     for entry in job["slice_files"].items():
         entry.file(files)
@@ -176,6 +176,6 @@ def _validate_plan(job: _Field, files: set[str], layer_count: int) -> None:
         plan["single_robot"]["time"].number(0.0)
 
 
-def _each(field: _Field, check: Callable[[_Field], Any]) -> None:
+def _each(field: Field, check: Callable[[Field], Any]) -> None:
     for entry in field.items():
         check(entry)

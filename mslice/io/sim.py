@@ -12,13 +12,15 @@ from matplotlib.collections import LineCollection
 from .. import __version__
 from ..motion.timing import Trajectory
 from ..sim.metrics import planned_base
-from ..sim.run import SimRun
+from ..sim.run import SimRun, motor_updates
 from ..sim.simulate import Simulation
 from ..slicing.walls import LayerWalls
 from ..errors import MsliceError
 from .csvtext import csv_writer, fixed, labelled
 from .files import Content, dumps_json
+from ..profile import profile_from_dict
 from .readback import load_json
+from .schema import Field
 from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
 from .preview import _draw_outline, _figure, _floor_axes, _hex, png
 
@@ -66,12 +68,7 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
     columns = {name: numbers[:, k] for k, name in enumerate(names)}
     words = np.loadtxt(rows, delimiter=",", usecols=[SIM_NAMES.index("deviation"), SIM_NAMES.index("state")],
                        dtype=str, comments=None, ndmin=2)
-    try:
-        columns["deviation"] = np.where(words[:, 0] == "", "nan", words[:, 0]).astype(np.float64)
-    except ValueError:
-        columns["deviation"] = np.array([float(v) if _number(v) else np.inf for v in words[:, 0]])
-    first_bad(path, np.isinf(columns["deviation"]) | (np.isnan(columns["deviation"]) & (words[:, 0] != "")),
-              lambda i: f"deviation is '{words[i, 0]}', not a number")
+    columns["deviation"] = _deviations(path, words[:, 0])
     labels, codes = np.unique(words[:, 1], return_inverse=True)
     first_bad(path, ~np.isin(labels[codes.reshape(-1)], STATES),
               lambda i: f"state '{words[i, 1]}' is none of {', '.join(STATES)}")
@@ -92,6 +89,20 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
     return columns
 
 
+def _deviations(path: Path, cells: np.ndarray) -> np.ndarray:
+    """The ``deviation`` column: NaN where empty, the first cell that is neither empty nor a finite number
+    refused with its own line."""
+    empty = cells == ""
+    values = np.full(len(cells), np.nan)
+    try:
+        values[~empty] = cells[~empty].astype(np.float64)
+        bad = ~empty & ~np.isfinite(values)
+    except ValueError:
+        bad = ~empty & ~np.array([_number(v) for v in cells])
+    first_bad(path, bad, lambda i: f"deviation is '{cells[i]}', not a number")
+    return values
+
+
 def _number(text: str) -> bool:
     """Whether a deviation as written is a finite number."""
     try:
@@ -100,18 +111,96 @@ def _number(text: str) -> bool:
         return False
 
 
-def read_simulation(jobdir: Path, job: dict, motor_rate: float) -> tuple[list[dict[str, np.ndarray]], dict]:
+def read_simulation(jobdir: Path, job: dict, schedules: Sequence[Trajectory]) -> tuple[list[dict[str, np.ndarray]],
+                                                                                         dict]:
     """The simulation of a job (job.json's ``simulation``, already checked): every robot's run as
-    :func:`read_sim_run` gives it, and the summary the replay shows (mode, the nozzle's deviation)."""
+    :func:`read_sim_run` gives it, and the summary the replay shows (mode, the nozzle's deviation). sim.json is
+    checked against the plan (its robots, their print times, the world's settings) and each run against its
+    robot's schedule: on the motor clock of the world it ran in, no longer than the schedule, the base never
+    farther from the plan than ``sim.give_up``, the schedule's layers and extrusion at the run's clock, so that a
+    run of another robot or another plan is refused."""
     simulation = job["simulation"]
-    runs = [read_sim_run(jobdir / name, motor_rate) for name in simulation["runs"]]
     path = jobdir / simulation["report"]
     document = load_json(path, "simulation report", f"{path}: no such file; run mslice simulate again")
-    deviation = document.get("nozzle_deviation") if isinstance(document, dict) else None
-    if not isinstance(deviation, dict) or not all(isinstance(deviation.get(k), (int, float)) and not
-                                                  isinstance(deviation.get(k), bool) for k in ("median", "p95", "max")):
-        raise MsliceError(f"{path}: nozzle_deviation must give median, p95 and max in mm; run mslice simulate again")
-    return runs, {"mode": simulation["mode"], "nozzle_deviation": deviation}
+    report = Field(path, "", document)
+    report.table()
+    if document.get("format") != SIM_FORMAT or document.get("version") != 1:
+        raise MsliceError(f"{path}: not an mslice simulation report of format version 1; run mslice simulate again")
+    world = _world(report, job)
+    deviation = report["nozzle_deviation"]
+    for key in ("median", "p95", "max"):
+        deviation[key].number(0.0)
+    entries = report["robots"].items(len(schedules))
+    runs = []
+    for number, (entry, name, schedule) in enumerate(zip(entries, simulation["runs"], schedules), start=1):
+        if entry["robot"].whole() != number:
+            entry["robot"].refuse(f"is {entry['robot'].value}, where robot {number} comes")
+        if abs(entry["print_time"].number(0.0) - schedule.duration) > PRINT_TIME_SLACK:
+            entry["print_time"].refuse(f"is {entry['print_time'].value:g} s, but robot {number}'s schedule lasts "
+                                       f"{schedule.duration:g} s: the simulation is of another plan")
+        offset = entry["clock_offset"].number(-0.5 / world.camera.frame_rate - PRINT_TIME_SLACK,
+                                              0.5 / world.camera.frame_rate + PRINT_TIME_SLACK)
+        run = read_sim_run(jobdir / name, world.sim.motor_rate)
+        _matches_schedule(jobdir / name, run, schedule, offset, world)
+        _ends_as_reported(jobdir / name, run, entry["stopped"], schedule, world.sim.motor_rate)
+        runs.append(run)
+    return runs, {"mode": simulation["mode"], "nozzle_deviation": document["nozzle_deviation"]}
+
+
+PRINT_TIME_SLACK = 2e-3
+"""s. How far sim.json's times (written to 1e-3 s, or 1e-4 s for the clock offset) may be from the plan's."""
+
+BASE_SLACK = 1e-3
+"""mm. How far past ``sim.give_up`` a run's base may be from its plan: positions are written to 1e-4 mm."""
+
+
+def _world(report: Field, job: dict):
+    """The profile the simulation ran in: the plan's, with sim.json's [sim], [camera] and projector settings,
+    validated as a profile is."""
+    settings = report["settings"]
+    sections = {name: settings[name].table() for name in ("sim", "camera", "projector")}
+    resolved = {**job["profile"], "sim": sections["sim"], "camera": sections["camera"],
+                "projector": {**job["profile"]["projector"], **sections["projector"]}}
+    return profile_from_dict(resolved, f"{report.path} (settings)")
+
+
+def _ends_as_reported(path: Path, run: dict[str, np.ndarray], stopped: Field, schedule: Trajectory,
+                      motor_rate: float) -> None:
+    """Refuse a run cut short of its schedule's end where sim.json says the robot did not stop, or that ends
+    elsewhere than where it says the robot stopped."""
+    ticks = motor_updates(schedule.duration, 1.0 / motor_rate)
+    if stopped.value is None:
+        if len(run["t"]) != ticks:
+            raise MsliceError(f"{path}: {len(run['t'])} rows, but {stopped.path.name} says the robot ran its whole "
+                              f"{schedule.duration:g} s schedule ({ticks} motor updates)")
+        return
+    end = (stopped["t"].number(), stopped["x"].number(), stopped["y"].number())
+    last = (run["t"][-1], run["x"][-1], run["y"][-1])
+    if max(abs(a - b) for a, b in zip(end, last)) > PRINT_TIME_SLACK:
+        stopped.refuse(f"says the robot stopped at t = {end[0]:g} s, ({end[1]:g}, {end[2]:g}), but {path.name} ends "
+                       f"at t = {last[0]:g} s, ({last[1]:g}, {last[2]:g})")
+
+
+def _matches_schedule(path: Path, run: dict[str, np.ndarray], schedule: Trajectory, offset: float, world) -> None:
+    """Refuse a run that is not of this schedule: longer than it, its base straying past ``sim.give_up`` from it,
+    or its layers and extrusion not the schedule's at the run's clock (``t + offset``)."""
+    ticks = motor_updates(schedule.duration, 1.0 / world.sim.motor_rate)
+    if len(run["t"]) > ticks:
+        raise MsliceError(f"{path}: line {ticks + 2}: t = {run['t'][ticks]:.6f} s is past the end of the robot's "
+                          f"schedule ({schedule.duration:g} s): the run is of another plan")
+    plan = np.column_stack([np.interp(run["t"], schedule.t, schedule.x), np.interp(run["t"], schedule.t, schedule.y)])
+    away = np.hypot(run["x"] - plan[:, 0], run["y"] - plan[:, 1])
+    limit = world.sim.give_up + BASE_SLACK
+    first_bad(path, away > limit, lambda i: f"the base is {away[i]:.1f} mm from where this robot's schedule puts it at "
+              f"t = {run['t'][i]:g} s, past sim.give_up ({world.sim.give_up:g} mm): the run is of another robot "
+              "or plan")
+    for name in ("layer", "extruding"):
+        column = getattr(schedule, name)
+        held = [column[np.clip(np.searchsorted(schedule.t, run["t"] + offset + side, side="right") - 1, 0,
+                               len(schedule.t) - 1)] for side in (-PRINT_TIME_SLACK, PRINT_TIME_SLACK)]
+        first_bad(path, (run[name] != held[0]) & (run[name] != held[1]),
+                  lambda i: f"{name} is {run[name][i]}, but this robot's schedule has {held[0][i]} at t = "
+                  f"{run['t'][i]:g} s: the run is of another robot or plan")
 
 
 def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],

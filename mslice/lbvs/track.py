@@ -11,6 +11,7 @@ dependency (``pip install 'mslice[track]'``).
 
 from __future__ import annotations
 
+import os
 from typing import Iterable
 
 import numpy as np
@@ -37,7 +38,10 @@ SMALLEST_BLOB = 3
 
 
 def opencv():
-    """OpenCV, or a clear error where the optional extra is not installed."""
+    """OpenCV, or a clear error where the optional extra is not installed. OpenCV's and its ffmpeg's own log lines
+    are off (unless the user sets them): mslice says in one line of its own what a file it cannot read is."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     try:
         import cv2
     except ImportError:
@@ -79,7 +83,8 @@ def blobs(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def track_frames(frames: Iterable[np.ndarray], max_dots: int, report=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Track dots through ``frames``: per observation its frame, track id and pixel (our convention: the image's
-    top-left corner at 0, 0), and the number of frames."""
+    top-left corner at 0, 0), and the number of frames. A blob is a dot where it has SMALLEST_BLOB pixels or more
+    above the frame's threshold, clear of the image's edge."""
     cv2 = opencv()
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
     previous = None
@@ -121,8 +126,6 @@ def track_frames(frames: Iterable[np.ndarray], max_dots: int, report=None) -> tu
         previous = image
         if report is not None:
             report("tracking the dots", k + 1, 0)
-    if k < 1:
-        raise MsliceError(f"the video holds {k + 1} frame(s); tracking needs at least two")
     if not out_frame:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)), k + 1
     return np.concatenate(out_frame), np.concatenate(out_id), np.vstack(out_u), k + 1

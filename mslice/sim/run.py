@@ -98,6 +98,11 @@ def _robot(robot: int, tracks: list[Track], profile: Profile, interaction: Inter
         Tracker(desired, profile.sim.track_gate), wheels_for(profile))
 
 
+def motor_updates(duration: float, period: float) -> int:
+    """How many motor updates a run of a ``duration`` s schedule takes, one each ``period`` s from 0."""
+    return int(math.floor(duration / period)) + 1
+
+
 def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
                    interaction: Interaction | None = None, mode: str | None = None, seed: int = 0,
                    progress: Progress = quiet) -> SimRun:
@@ -111,7 +116,7 @@ def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track],
     phase = float(rng.uniform(0.0, frame_period))
     offset = float(rng.uniform(-0.5, 0.5)) * frame_period
     period = r.wheels.period
-    ticks = int(math.floor(schedule.duration / period)) + 1
+    ticks = motor_updates(schedule.duration, period)
     clock = np.arange(ticks) * period + offset
     planned = np.column_stack([_at(schedule, clock, "v"), _at(schedule, clock, "omega")]).tolist()
     where = np.column_stack([_at(schedule, clock - offset, "x"), _at(schedule, clock - offset, "y")]).tolist()
