@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import zipfile
+from tokenize import TokenError
 from pathlib import Path
 
 import numpy as np
@@ -66,15 +68,16 @@ def _read_npz(path: Path, fmt: str, what: str) -> tuple[dict, dict[str, np.ndarr
     arrays = {}
     try:
         with zipfile.ZipFile(io.BytesIO(content)) as archive:
-            for member in archive.namelist():
-                name = member.removesuffix(".npy")
-                if name == member or name in arrays:
-                    raise MsliceError(f"{path}: not an mslice {what} (member '{member}' is not an array of its own)")
-                with archive.open(member) as stream:
-                    arrays[name] = np.lib.format.read_array(stream, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, RuntimeError, NotImplementedError) as exc:
-        reason = "it holds objects, which mslice never writes" if "pickle" in str(exc) else str(exc)
-        raise MsliceError(f"{path}: not an mslice {what} ({reason})") from None
+            for info in archive.infolist():
+                name = info.filename.removesuffix(".npy")
+                if name == info.filename or name in arrays:
+                    raise MsliceError(f"{path}: not an mslice {what} (member '{info.filename}' is not an array of its "
+                                      "own)")
+                with archive.open(info) as stream:
+                    arrays[name] = _member_array(stream, info.file_size)
+    except (OSError, ValueError, SyntaxError, TokenError, zipfile.BadZipFile, EOFError, KeyError, RuntimeError,
+            NotImplementedError) as exc:
+        raise MsliceError(f"{path}: not an mslice {what} ({exc})") from None
     if "meta" not in arrays or arrays["meta"].dtype.kind != "U" or arrays["meta"].ndim:
         raise MsliceError(f"{path}: not an mslice {what} (no metadata)")
     try:
@@ -86,6 +89,25 @@ def _read_npz(path: Path, fmt: str, what: str) -> tuple[dict, dict[str, np.ndarr
     if meta.get("version") != LBVS_VERSION:
         raise MsliceError(f"{path}: {what} format version {meta.get('version')!r}, this mslice reads {LBVS_VERSION}")
     return meta, arrays
+
+
+def _member_array(stream, size: int) -> np.ndarray:
+    """One .npy member of an archive, read as plain data: its header checked against the member's ``size`` before
+    anything is allocated, objects (pickled data, which mslice never writes) refused."""
+    version = np.lib.format.read_magic(stream)
+    if version not in ((1, 0), (2, 0)):
+        raise ValueError(f"array format version {version}")
+    read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    shape, fortran, dtype = read_header(stream)
+    if dtype.hasobject:
+        raise ValueError("it holds objects, which mslice never writes")
+    count = math.prod(shape)
+    if count * dtype.itemsize > size or (count and not dtype.itemsize):
+        raise ValueError(f"an array of shape {shape} does not fit in its {size} bytes")
+    data = stream.read(count * dtype.itemsize)
+    if len(data) != count * dtype.itemsize:
+        raise ValueError("an array is cut short")
+    return np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C").copy()
 
 
 def _array(path: Path, arrays: dict, name: str, kind: str, shape: tuple, finite: bool = True) -> np.ndarray:

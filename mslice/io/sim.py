@@ -53,9 +53,9 @@ def sim_csv(run: SimRun, deviation: np.ndarray, jobs: int = 1) -> Callable[[Bina
 
 def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
     """Read ``robotN.sim.csv`` back, refusing what ``mslice simulate`` would not have written: the documented
-    header, every value a finite number (``deviation`` one or empty), whole non-negative dot counts, a known
-    state, ``extruding`` 0 or 1, ``layer`` from -1 up, rows on the motor clock. The columns by name, ``state`` as
-    its code; ``deviation`` NaN where empty."""
+    header, every value a finite number, ``deviation`` a distance where ``extruding`` is 1 and empty elsewhere,
+    whole non-negative dot counts, a known state, ``extruding`` 0 or 1, ``layer`` from -1 up, rows on the motor
+    clock. The columns by name, ``state`` as its code; ``deviation`` NaN where empty."""
     rows = csv_rows(path, SIM_NAMES, "simulated run")
     numeric = [k for k, name in enumerate(SIM_NAMES) if name not in ("deviation", "state")]
     names = [SIM_NAMES[k] for k in numeric]
@@ -80,6 +80,8 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
               lambda i: f"extruding is {columns['extruding'][i]:g}, not 0 or 1")
     first_bad(path, (columns["layer"] != np.round(columns["layer"])) | (columns["layer"] < -1),
               lambda i: f"layer is {columns['layer'][i]:g}, not a whole number from -1 up")
+    first_bad(path, (columns["extruding"] == 1) != np.isfinite(columns["deviation"]),
+              lambda i: "deviation is given where the nozzle does not extrude, or missing where it does")
     ticks = np.arange(len(rows)) / motor_rate
     first_bad(path, np.abs(columns["t"] - ticks) > TICK_SLACK,
               lambda i: f"t = {columns['t'][i]:.6f} s where the {motor_rate:g} Hz motor update is at {ticks[i]:.6f} s")
@@ -100,6 +102,7 @@ def _deviations(path: Path, cells: np.ndarray) -> np.ndarray:
     except ValueError:
         bad = ~empty & ~np.array([_number(v) for v in cells])
     first_bad(path, bad, lambda i: f"deviation is '{cells[i]}', not a number")
+    first_bad(path, values < 0, lambda i: f"deviation is {values[i]:g} mm, not a distance")
     return values
 
 
@@ -184,16 +187,16 @@ def _ends_as_reported(path: Path, run: dict[str, np.ndarray], stopped: Field, sc
 def _matches_schedule(path: Path, run: dict[str, np.ndarray], schedule: Trajectory, offset: float, world) -> None:
     """Refuse a run that is not of this schedule: longer than it, its base straying past ``sim.give_up`` from it,
     or its layers and extrusion not the schedule's at the run's clock (``t + offset``)."""
-    ticks = motor_updates(schedule.duration, 1.0 / world.sim.motor_rate)
-    if len(run["t"]) > ticks:
-        raise MsliceError(f"{path}: line {ticks + 2}: t = {run['t'][ticks]:.6f} s is past the end of the robot's "
-                          f"schedule ({schedule.duration:g} s): the run is of another plan")
     plan = np.column_stack([np.interp(run["t"], schedule.t, schedule.x), np.interp(run["t"], schedule.t, schedule.y)])
     away = np.hypot(run["x"] - plan[:, 0], run["y"] - plan[:, 1])
     limit = world.sim.give_up + BASE_SLACK
     first_bad(path, away > limit, lambda i: f"the base is {away[i]:.1f} mm from where this robot's schedule puts it at "
               f"t = {run['t'][i]:g} s, past sim.give_up ({world.sim.give_up:g} mm): the run is of another robot "
               "or plan")
+    ticks = motor_updates(schedule.duration, 1.0 / world.sim.motor_rate)
+    if len(run["t"]) > ticks:
+        raise MsliceError(f"{path}: line {ticks + 2}: t = {run['t'][ticks]:.6f} s is past the end of the robot's "
+                          f"schedule ({schedule.duration:g} s): the run is of another plan")
     for name in ("layer", "extruding"):
         column = getattr(schedule, name)
         held = [column[np.clip(np.searchsorted(schedule.t, run["t"] + offset + side, side="right") - 1, 0,
