@@ -142,3 +142,15 @@ def segment_segment(a, b, c, d) -> np.ndarray:
     least = np.minimum.reduce([two.distance(a[:, 0], a[:, 1]), two.distance(b[:, 0], b[:, 1]),
                                one.distance(c[:, 0], c[:, 1]), one.distance(d[:, 0], d[:, 1])])
     return np.where(one.crossed_by(two), 0.0, least)
+
+
+def sight_stretch(eye: np.ndarray, height: float, target: np.ndarray, low, high) -> tuple[np.ndarray, np.ndarray,
+                                                                                            np.ndarray]:
+    """The stretch in plan of each line of sight from ``eye`` (n, 2) at ``height`` down to the floor point
+    ``target`` (n, 2) where the line stands between heights ``low`` and ``high`` (scalars or (n,)): its start and
+    end (n, 2), and whether the line is at those heights at all. A shape standing from ``low`` to ``high`` hides
+    the target exactly where it comes, in plan, within its own extent of this stretch."""
+    first = np.clip(1.0 - np.asarray(high, dtype=np.float64) / height, 0.0, 1.0)
+    last = np.clip(1.0 - np.asarray(low, dtype=np.float64) / height, 0.0, 1.0)
+    step = target - eye
+    return eye + np.reshape(first, (-1, 1)) * step, eye + np.reshape(last, (-1, 1)) * step, first < last

@@ -6,11 +6,9 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import shutil
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +17,7 @@ from hypothesis import given, strategies as st
 from shapely.geometry import box
 
 from conftest import FAST, PROGRESS, extrude, invoke, write_mesh
-from test_mutations import EXAMPLES, GARBAGE, cell_damage, damage_cell, damage_json, damage_rows, json_damage, row_damage
+from test_mutations import EXAMPLES, cell_damage, damage_cell, damage_json, damage_rows, json_damage, row_damage
 
 from mslice.io.lbvs import npz_bytes
 

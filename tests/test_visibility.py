@@ -87,8 +87,8 @@ def _standing(x, y, theta, phi, seconds=2.0, rate=10.0):
                       dtype=np.int8), move=np.zeros(n, dtype=np.int64))
 
 
-def _visibility(trajectories):
-    profile = load_profile("prototype", {"projector.frame_rate": 5.0})
+def _visibility(trajectories, settings=None):
+    profile = load_profile("prototype", {"projector.frame_rate": 5.0, **(settings or {})})
     pattern = pattern_params(profile)
     tracks = [pattern_track(t, pattern.homography, pattern.offset, 5.0, 2.0) for t in trajectories]
     params = check_params(profile, 1.0)
@@ -103,7 +103,7 @@ def test_another_robots_arm_across_the_line_of_sight_is_caught():
     # Robot 1 faces -y, its camera at x = -700 looking at its dots at x = -870 and -910, y = -80 to 40. Robot 2
     # stands beside them facing -x, its arm reaching across (to -y), low, between the camera and the dots.
     out = _visibility([_standing(-600.0, 0.0, -math.pi / 2, math.pi), _standing(-870.0, 230.0, math.pi, math.pi / 2)])
-    hidden = [v for v in out.violations if "hidden from its camera by robot 2's body" in v.detail]
+    hidden = [v for v in out.violations if "hidden from its camera by robot 2's arm" in v.detail]
     assert hidden, [str(v) for v in out.violations]
     assert all(v.robot == 1 and "at frame 0 " in v.detail for v in hidden)
     # Only the dots whose lines of sight pass under the arm (those at y > 10 mm where they cross it): dot 4, at
@@ -111,6 +111,54 @@ def test_another_robots_arm_across_the_line_of_sight_is_caught():
     assert _dots(v.detail for v in hidden) == {4}
     # Every frame of the two seconds at 5 Hz.
     assert out.counts[9] == 11
+    # The line of sight passes 20 mm inside the strip's edge where it crosses it.
+    assert hidden[0].amount == pytest.approx(20.0, abs=0.5) and hidden[0].unit == "mm"
+
+
+def test_the_robots_own_body_hides_a_dot_from_a_camera_mounted_behind_it():
+    """A camera behind the body, 120 mm up, aimed at the pattern: the line of sight to dot 2, at (80, -310) mm,
+    passes 37200 / |(200, -310)| = 100.84 mm from the base's centre, 4.16 mm inside its 105 mm disc, all of it below
+    the body's top."""
+    behind = {"camera.mount": [-120.0, 0.0, 120.0], "camera.mount_angles": [-1.094, 0.331, 0.0]}
+    out = _visibility([_standing(0.0, 0.0, 0.0, math.pi / 2)], behind)
+    own = [v for v in out.violations if "by its own robot's base" in v.detail]
+    assert _dots(v.detail for v in own) == {2}
+    assert own[0].amount == pytest.approx(105.0 - 37200.0 / math.hypot(200.0, 310.0), abs=1e-9)
+    assert out.counts[9] == 11
+
+
+def _bead(x0, x1, y, z, seconds=0.5, rate=10.0, after=2.0):
+    """A robot far off that prints a straight bead from (x0, y) to (x1, y) at height z, then stands."""
+    n = int(seconds * rate) + 1
+    m = n + int(after * rate)
+    x = np.concatenate([np.linspace(x0, x1, n), np.full(m - n, x1)])
+    full = lambda value: np.full(m, float(value))  # noqa: E731
+    extruding = (np.arange(m) < n).astype(np.int8)
+    return Trajectory(t=np.arange(m) / rate, x=full(900), y=full(700), theta=full(0), v=full(0), omega=full(0),
+                      phi=full(0), z=full(z), nozzle_x=x, nozzle_y=full(y), feed=full(0), extruding=extruding,
+                      layer=np.zeros(m, dtype=np.int64), motion=np.full(m, int(MoveKind.PRINT), dtype=np.int8),
+                      move=np.zeros(m, dtype=np.int64))
+
+
+def test_a_bead_narrower_than_any_sampling_hides_the_dot_beyond_it(monkeypatch):
+    """Robot 1's camera at (0, -100) mm, 205 mm up, sees dot 3 at (0, -270) over a 1 mm bead 10 mm high across
+    the line 7.5 mm short of the dot, where the line is 205 * 7.5 / 170 = 9.04 mm up: hidden, from the frame after
+    the bead's stretch across the line (printed from 0.2 to 0.3 s) is down, at every 5 Hz frame: 0.4 s to 2.4 s,
+    11 frames. The line is under 10 mm for its last 8.3 mm, so points 2 mm apart along it would step over the bead."""
+    from mslice.check import visibility
+
+    robots = [_standing(0.0, 0.0, 0.0, math.pi / 2, seconds=2.5), _bead(-50.0, 50.0, -262.5, 10.0)]
+    out = _visibility(robots)
+    hidden = [v for v in out.violations if v.robot == 1 and "printed material" in v.detail]
+    assert [(_dots([v.detail]), v.t, v.amount) for v in hidden] == [({3}, pytest.approx(0.4), pytest.approx(0.5))]
+    mine = {(v.robot, v.detail, v.t, v.amount) for v in out.violations}
+    monkeypatch.setattr(visibility, "FRAMES", 3)
+    again = _visibility(robots)
+    assert {(v.robot, v.detail, v.t, v.amount) for v in again.violations} == mine
+    assert again.counts == out.counts
+    # A bead 8 mm high there is under the line (9.04 mm): nothing hidden.
+    low = _visibility([robots[0], _bead(-50.0, 50.0, -262.5, 8.0)])
+    assert not [v for v in low.violations if v.robot == 1 and "printed material" in v.detail]
 
 
 def test_the_own_arm_swung_to_the_camera_side_hides_the_pattern():

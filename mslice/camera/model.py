@@ -20,7 +20,7 @@ import numpy as np
 
 from ..constants import DIVISOR_FLOOR
 from ..errors import MsliceError
-from ..geometry import floor_to_frame
+from ..geometry import floor_to_frame, point_segment, sight_stretch
 from ..profile import CameraSettings
 
 UNDISTORT_STEPS = 30
@@ -125,21 +125,13 @@ def on_floor(p: np.ndarray) -> np.ndarray:
 
 
 def behind_body(camera: Camera, points: np.ndarray, radius: float, body_height: float) -> np.ndarray:
-    """Whether the line from the camera to each floor point (n, 2) in the robot frame leaves the robot's own disc
-    of ``radius`` below the body's top (``body_height``): the camera sits on the body, so the line starts over the
-    disc and must clear its edge; the floor under the disc is hidden too."""
-    points = np.asarray(points, dtype=np.float64)
-    c = camera.position
-    d = points - c[:2]
-    a = np.einsum("ij,ij->i", d, d)
-    b = 2 * (d @ c[:2])
-    q = float(c[:2] @ c[:2]) - radius * radius
-    if q >= 0:
-        return np.zeros(len(d), dtype=bool)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        leave = (-b + np.sqrt(np.maximum(b * b - 4 * a * q, 0.0))) / (2 * a)
-    under = np.einsum("ij,ij->i", points, points) < radius * radius
-    return under | (c[2] * (1.0 - np.clip(np.nan_to_num(leave, nan=0.0), 0.0, 1.0)) < body_height)
+    """Whether the line from the camera to each floor point (n, 2) in the robot frame passes through the robot's own
+    body, a cylinder of ``radius`` about the origin up to ``body_height`` (the floor under it hidden too): exactly,
+    wherever the camera sits, over the body or beside it, above its top or below."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    eye = np.broadcast_to(camera.position[:2], points.shape)
+    start, end, stands = sight_stretch(eye, float(camera.position[2]), points, 0.0, body_height)
+    return stands & (point_segment(np.zeros_like(points), start, end) < radius)
 
 
 def sees(camera: Camera, points: np.ndarray, radius: float = 0.0, body_height: float = 0.0,

@@ -33,6 +33,8 @@ class Material:
     """(m, 2): the nozzle points of every piece, one piece after another."""
     times: np.ndarray
     """(m,): when the nozzle was at each of them."""
+    heights: np.ndarray
+    """(m,): how high the nozzle was there: the top of the bead it laid."""
     spans: np.ndarray
     """(pieces, 2): each piece's first point and the one past its last, in ``path``."""
     footprint: shapely.STRtree
@@ -78,7 +80,7 @@ PIECE = 100
 
 def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     """Everything the robots extrude, as pieces of nozzle path with when they were printed and how high."""
-    paths, times, spans, first, last, top = [], [], [], [], [], []
+    paths, times, heights, spans, first, last, top = [], [], [], [], [], [], []
     cells, step, offset = [], 0.0, 0
     for traj in trajectories:
         extruding = traj.extruding.astype(bool)
@@ -100,6 +102,7 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
         rows = np.arange(bounds[-1] - offset) + np.repeat(start - (bounds[:-1] - offset), count + 1)
         paths.append(np.column_stack([traj.nozzle_x[rows], traj.nozzle_y[rows]]))
         times.append(traj.t[rows])
+        heights.append(traj.z[rows])
         spans.append(np.column_stack([bounds[:-1], bounds[1:]]))
         first.append(traj.t[start + 1])
         last.append(traj.t[start + count])
@@ -115,8 +118,8 @@ def printed_material(trajectories: Sequence[Trajectory]) -> Material:
     # length of an end.
     slack = FOOTPRINT_CELL / math.sqrt(2.0) + 0.5 * step
     footprint = shapely.STRtree(shapely.points(centres))
-    joined = [np.concatenate(parts) if parts else np.zeros(0) for parts in (times, first, last, top)]
-    return Material(pieces, joined[1], joined[2], joined[3], shapely.STRtree(pieces), path, joined[0], span,
+    joined = [np.concatenate(parts) if parts else np.zeros(0) for parts in (times, heights, first, last, top)]
+    return Material(pieces, joined[2], joined[3], joined[4], shapely.STRtree(pieces), path, joined[0], joined[1], span,
                     footprint, slack, _field(footprint, centres, slack))
 
 
@@ -232,6 +235,6 @@ def _subset(material: Material, pieces: np.ndarray) -> Material:
     """The material of the given pieces only."""
     geometry = material.pieces[pieces]
     return Material(geometry, material.first[pieces], material.last[pieces], material.top[pieces],
-                     shapely.STRtree(geometry), material.path, material.times, material.spans[pieces],
+                     shapely.STRtree(geometry), material.path, material.times, material.heights, material.spans[pieces],
                      material.footprint, material.footprint_slack, material.field)
 

@@ -16,18 +16,15 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import shapely
 
-from ..camera.model import Camera, behind_body
-from ..geometry import frame_to_floor, point_segment, segment_segment
+from ..camera.model import Camera
+from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, sight_stretch
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
 from ..robot.kinematics import DiffDriveArm
 from .material import Material, maybe_within, near_material
 from .report import Collector, Sight
-
-SIGHT_STEP = 2.0
-"""mm. Spacing of the points along a line of sight tested against bodies and material: under half a bead and a
-tenth of an arm's width."""
 
 FRAMES = 20_000
 """Frames looked at together (bounds the memory of long prints)."""
@@ -41,9 +38,33 @@ class _Frames:
     poses: list[tuple[np.ndarray, ...]]
 
 
+class _Findings:
+    """What fails, by robot, dot and cause, over every run of frames: the first frame of each and how many frames
+    fail, so that the report is the same however many frames are looked at together."""
+
+    def __init__(self):
+        self.found: dict[tuple[int, int, str], list] = {}
+
+    def add(self, robot: int, track: Track, dots: np.ndarray, k: int, frame: int, amount: float, unit: str, what: str,
+            count: int) -> None:
+        """Dot ``k`` of ``robot`` (from 0) fails for ``what`` at ``count`` frames, first at row ``frame`` of
+        ``track``."""
+        key = (robot, int(k), what)
+        if key in self.found:
+            self.found[key][-1] += count
+            return
+        self.found[key] = [float(track.t[frame]), float(dots[frame, k, 0]), float(dots[frame, k, 1]), amount, unit,
+                           int(track.frame[frame]), count]
+
+    def report(self, out: Collector) -> None:
+        for (robot, k, what), (t, x, y, amount, unit, frame, count) in self.found.items():
+            out.add_one(9, robot + 1, t, x, y, amount, unit, f"at frame {frame} dot {k} of the pattern {what}", count)
+
+
 def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], kin: DiffDriveArm,
                      pattern: PatternParams, sight: Sight, material: Material) -> None:
     """Invariant 9 for every robot and frame (see the module)."""
+    found = _Findings()
     frames = max(len(track.t) for track in tracks)
     for start in range(0, frames, FRAMES):
         rows = slice(start, start + FRAMES)
@@ -57,10 +78,11 @@ def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks:
         for robot, track in enumerate(tracks):
             part = track.part(rows)
             if len(part.t):
-                _one_robot(out, robot, part, now, kin, pattern, sight, material)
+                _one_robot(found, robot, part, now, kin, pattern, sight, material)
+    found.report(out)
 
 
-def _one_robot(out: Collector, robot: int, track: Track, now: _Frames, kin: DiffDriveArm, pattern: PatternParams,
+def _one_robot(out: _Findings, robot: int, track: Track, now: _Frames, kin: DiffDriveArm, pattern: PatternParams,
                sight: Sight, material: Material) -> None:
     count = len(track.t)
     x, y, theta, _, _ = (a[:count] for a in now.poses[robot])
@@ -81,10 +103,9 @@ def _one_robot(out: Collector, robot: int, track: Track, now: _Frames, kin: Diff
         frame, piece, gap = near_material(material, dots[near, k, 0], dots[near, k, 1], track.t[near],
                                           radius + 0.5 * sight.bead_width)
         if len(frame):
-            i = near[frame[0]]
-            out.add_one(9, robot + 1, track.t[i], dots[i, k, 0], dots[i, k, 1], radius + 0.5 * sight.bead_width - gap.min(),
-                        "mm", f"at frame {int(track.frame[i])} dot {k} of the pattern falls on printed material",
-                        len(np.unique(frame)))
+            first = frame == frame.min()
+            out.add(robot, track, dots, k, int(near[frame.min()]), float(radius + 0.5 * sight.bead_width - gap[first].min()),
+                    "mm", "falls on printed material", len(np.unique(frame)))
     _hidden_by_material(out, robot, track, dots, camera, height, sight, material)
     _hidden_by_robots(out, robot, track, dots, camera, height, now, kin, sight)
 
@@ -102,91 +123,79 @@ def _project(camera: Camera, local: np.ndarray) -> np.ndarray:
     return pixels.reshape(local.shape)
 
 
-def _report(out: Collector, robot: int, track: Track, dots: np.ndarray, bad: np.ndarray, amount: np.ndarray, unit: str,
-            what: str) -> None:
-    """One violation per dot that ``bad`` flags at some frame, at its first such frame."""
+def _report(out: _Findings, robot: int, track: Track, dots: np.ndarray, bad: np.ndarray, amount: np.ndarray,
+            unit: str, what: str) -> None:
+    """Each dot that ``bad`` flags at some frame, at its first such frame."""
     for k in np.flatnonzero(bad.any(axis=0)):
         i = int(np.argmax(bad[:, k]))
-        out.add_one(9, robot + 1, track.t[i], dots[i, k, 0], dots[i, k, 1], float(np.nan_to_num(amount[i, k], posinf=1e9)),
-                    unit, f"at frame {int(track.frame[i])} dot {k} of the pattern {what}", int(bad[:, k].sum()))
+        out.add(robot, track, dots, k, i, float(np.nan_to_num(amount[i, k], posinf=1e9)), unit, what,
+                int(bad[:, k].sum()))
 
 
-def _sight_points(camera: np.ndarray, dot: np.ndarray, height: float, first: float, last: float):
-    """Points (frames, n, 2) along the floor under each line of sight from ``camera`` (frames, 2) at ``height`` to
-    ``dot`` (frames, 2), between shares ``first`` and ``last`` of the way to the dot, and the line's height there."""
-    length = float(np.linalg.norm(dot - camera, axis=1).max(initial=0.0))
-    n = max(2, int(np.ceil((last - first) * length / SIGHT_STEP)) + 1)
-    share = np.linspace(first, last, n)
-    points = camera[:, None, :] + share[None, :, None] * (dot - camera)[:, None, :]
-    return points, height * (1.0 - share)
-
-
-def _hidden_by_material(out, robot, track, dots, camera, height, sight: Sight, material: Material) -> None:
-    """Lines of sight that pass under the top of material printed before the frame."""
-    if len(material.top) == 0:
+def _hidden_by_material(out: _Findings, robot, track, dots, camera, height, sight: Sight, material: Material) -> None:
+    """Lines of sight that pass, in plan within half a bead of material printed before the frame, lower than the
+    bead's top: each line's stretch below a bead's top measured exactly against that bead's centre-line."""
+    if len(material.pieces) == 0:
         return
-    top = float(material.top.max())
-    # Only the last stretch of a line, below the highest material, can pass under a top.
-    share = max(0.0, 1.0 - top / height)
+    half = 0.5 * sight.bead_width
     for k in range(dots.shape[1]):
-        reach = float(np.linalg.norm(dots[:, k] - camera, axis=1).max(initial=0.0)) * (1.0 - share) + sight.bead_width
-        near = np.flatnonzero(maybe_within(material, dots[:, k, 0], dots[:, k, 1], reach))
+        # The stretch of each line below the highest material: only there can it pass under a bead's top.
+        start, end, low = sight_stretch(camera, height, dots[:, k], 0.0, float(material.top.max()))
+        middle = 0.5 * (start + end)
+        reach = 0.5 * float(np.max(lengths(end - start), initial=0.0)) + half
+        near = np.flatnonzero(low & maybe_within(material, middle[:, 0], middle[:, 1], reach))
         if len(near) == 0:
             continue
-        points, level = _sight_points(camera[near], dots[near, k], height, share, 1.0)
-        frames = np.repeat(near, points.shape[1])
-        sample, piece, _ = near_material(material, points[..., 0].ravel(), points[..., 1].ravel(), track.t[frames],
-                                         0.5 * sight.bead_width)
-        under = material.top[piece] > np.tile(level, len(near))[sample]
-        hit = np.unique(frames[sample[under]])
-        if len(hit):
-            i = int(hit[0])
-            out.add_one(9, robot + 1, track.t[i], dots[i, k, 0], dots[i, k, 1], 1.0, "lines of sight",
-                        f"at frame {int(track.frame[i])} dot {k} of the pattern is hidden from its camera by printed "
-                        "material", len(hit))
+        lines = shapely.linestrings(np.stack([start[near], end[near]], axis=1))
+        line, piece = material.tree.query(lines, predicate="dwithin", distance=half)
+        frames = near[line]
+        keep = material.first[piece] <= track.t[frames]
+        frames, piece = frames[keep], piece[keep]
+        found, depth = _under_beads(material, camera[frames], height, dots[frames, k], track.t[frames], piece, half)
+        if len(found):
+            hidden = frames[found]
+            i = int(hidden.min())
+            out.add(robot, track, dots, k, i, float(depth[hidden == i].max()), "mm",
+                    "is hidden from its camera by printed material", len(np.unique(hidden)))
 
 
-def _hidden_by_robots(out, robot, track, dots, camera, height, now: _Frames, kin: DiffDriveArm, sight: Sight) -> None:
-    """Lines of sight through a robot's base or arm: the robot's own (its camera must look past them) and the
-    others'."""
+def _under_beads(material: Material, eye, height: float, dot, t, piece, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Of lines of sight paired with material pieces, the pairs (indices) where the line passes under the piece's
+    bead, and by how much (mm into the bead, in plan). Each of the piece's segments printed by ``t`` is measured
+    against the stretch of the line below that segment's top."""
+    a, b = material.spans[piece, 0], material.spans[piece, 1]
+    pair = np.repeat(np.arange(len(piece)), b - a - 1)
+    j = np.arange(len(pair)) - np.repeat(np.cumsum(b - a - 1) - (b - a - 1), b - a - 1) + np.repeat(a, b - a - 1)
+    printed = material.times[j + 1] <= t[pair]
+    pair, j = pair[printed], j[printed]
+    top = np.maximum(material.heights[j], material.heights[j + 1])
+    start, end, stands = sight_stretch(eye[pair], height, dot[pair], 0.0, top)
+    depth = half - segment_segment(start, end, material.path[j], material.path[j + 1])
+    under = stands & (depth > 0)
+    found = np.unique(pair[under])
+    most = np.zeros(len(piece))
+    np.maximum.at(most, pair[under], depth[under])
+    return found, most[found]
+
+
+def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _Frames, kin: DiffDriveArm, sight: Sight) -> None:
+    """Lines of sight through a robot's body (a cylinder of ``base_radius`` up to ``body_height``) or arm (a capsule
+    of half ``arm_width`` round its joint-to-nozzle segment, from the nozzle tip up by ``arm_height``): the robot's
+    own, wherever its camera sits, and the others'. Exact: each line's stretch at the shape's heights against the
+    shape in plan."""
     count = len(track.t)
-    own = now.poses[robot]
-    local = _in_robot_frame(dots, own[0][:count], own[1][:count], own[2][:count])
-    for k in range(dots.shape[1]):
-        blocked = behind_body(sight.camera, local[:, k], kin.base_radius, sight.body_height)
-        if blocked.any():
-            i = int(np.argmax(blocked))
-            out.add_one(9, robot + 1, track.t[i], dots[i, k, 0], dots[i, k, 1], 1.0, "lines of sight",
-                        f"at frame {int(track.frame[i])} dot {k} of the pattern is hidden from its camera by its own "
-                        "robot's base", int(blocked.sum()))
     for other, (x, y, theta, phi, z) in enumerate(now.poses):
         x, y, theta, phi, z = (a[:count] for a in (x, y, theta, phi, z))
         centre = np.column_stack([x, y])
         joint, nozzle = kin.arm_segments(x, y, theta, phi)
         for k in range(dots.shape[1]):
-            # In plan view first: only lines that pass over the robot's disc or arm can be hidden by it.
-            over_arm = segment_segment(camera, dots[:, k], joint, nozzle) < 0.5 * kin.arm_width
-            over_base = np.zeros(count, dtype=bool)
-            if other != robot:
-                reach = np.linalg.norm(dots[:, k] - camera, axis=1) + kin.base_radius
-                close = np.flatnonzero(np.linalg.norm(centre - camera, axis=1) < reach)
-                over_base[close] = point_segment(centre[close], camera[close], dots[close, k]) < kin.base_radius
-            near = np.flatnonzero(over_base | over_arm)
-            if len(near) == 0:
-                continue
-            points, level = _sight_points(camera[near], dots[near, k], height, 0.0, 1.0)
-            flat = points.reshape(-1, 2)
-            rows = np.repeat(near, points.shape[1])
-            lift = np.tile(level, len(near))
-            in_base = np.zeros(len(rows), dtype=bool)
-            if other != robot:
-                in_base = (np.hypot(flat[:, 0] - x[rows], flat[:, 1] - y[rows]) < kin.base_radius) & (lift < sight.body_height)
-            on_arm = point_segment(flat, joint[rows], nozzle[rows]) < 0.5 * kin.arm_width
-            in_arm = on_arm & (lift >= z[rows]) & (lift <= z[rows] + sight.arm_height)
-            hit = np.unique(rows[in_base | in_arm])
-            if len(hit):
-                i = int(hit[0])
-                whose = "its own robot's arm" if other == robot else f"robot {other + 1}'s body"
-                out.add_one(9, robot + 1, track.t[i], dots[i, k, 0], dots[i, k, 1], 1.0, "lines of sight",
-                            f"at frame {int(track.frame[i])} dot {k} of the pattern is hidden from its camera by {whose}",
-                            len(hit))
+            start, end, stands = sight_stretch(camera, height, dots[:, k], 0.0, sight.body_height)
+            base = np.where(stands, kin.base_radius - point_segment(centre, start, end), -np.inf)
+            start, end, stands = sight_stretch(camera, height, dots[:, k], z, z + sight.arm_height)
+            arm = np.where(stands, 0.5 * kin.arm_width - segment_segment(start, end, joint, nozzle), -np.inf)
+            for depth, shape in ((base, "base"), (arm, "arm")):
+                hit = np.flatnonzero(depth > 0)
+                if len(hit):
+                    whose = f"its own robot's {shape}" if other == robot else f"robot {other + 1}'s {shape}"
+                    out.add(robot, track, dots, k, int(hit[0]), float(depth[hit[0]]), "mm",
+                            f"is hidden from its camera by {whose}", len(hit))
