@@ -50,8 +50,9 @@ class PrintSettings:
         0.01, "mm", "Largest distance a simplified outline may move from the sliced one.", min=0.0, max=1.0
     )
     gap_closing: float = _key(
-        0.5, "mm", "Largest gap in a layer's section that is closed by a straight piece of outline, for a mesh that is "
-        "not a closed solid (a hole, a seam of triangles that do not meet).", min=0.0, max=10.0
+        2.0, "mm", "Largest gap in a layer's section that is closed by a straight piece of outline, for a mesh that is "
+        "not a closed solid (a hole, a seam of triangles that do not meet); PrusaSlicer closes up to 2 mm.", min=0.0,
+        max=10.0
     )
     print_speed: float = _key(20.0, "mm/s", "Nozzle speed along the walls.", above=0.0, max=1000.0)
     first_layer_speed: float = _key(10.0, "mm/s", "Nozzle speed along the walls of the first layer.", above=0.0, max=1000.0)

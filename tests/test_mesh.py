@@ -130,7 +130,7 @@ def test_non_manifold_edges_slice_with_the_open_fins_left_out_and_said():
     assert [w.layer for w in pieces] == list(range(10))
     # On the fin's diagonal plane, outside the box (placed with the whole mesh centred: the box spans x -1.5 to 8.5).
     assert all(w.x == pytest.approx(w.y) and w.x < -1.5 + 1e-9 for w in pieces)
-    assert all("left out: the mesh is open there by more than print.gap_closing (0.5 mm)" in w.message for w in pieces)
+    assert all("left out: the mesh is open there by more than print.gap_closing (2 mm)" in w.message for w in pieces)
     assert str(warnings[-1]) == ("layer 10 at (0.0, 0.0) mm: 15 layers from here up hold no closed outline (only an "
                                  "open surface): not printed")
 
@@ -303,3 +303,60 @@ def test_nan_and_infinite_coordinates(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(MsliceError, match="no such file"):
         read_mesh(tmp_path / "nope.stl")
+
+
+def slotted_ring(width: float, height: float = 4.0):
+    """A ring 20 to 30 mm in radius whose outer wall lacks a slot ``width`` wide and 1.5 mm high at its foot, and
+    a fin on the inner wall so that repair cannot close the surface first (an exported bearing, say)."""
+    ring = trimesh.creation.annulus(20, 30, height, sections=256)
+    ring.apply_translation((0, 0, height / 2))
+    for _ in range(3):
+        ring = ring.subdivide()
+    c = ring.triangles_center
+    slot = (np.hypot(c[:, 0], c[:, 1]) > 29.5) & (np.abs(c[:, 1]) < width / 2) & (c[:, 0] > 0) & (c[:, 2] < 1.5)
+    v, f = arrays(ring)
+    f = f[~slot]
+    inner = int(np.argmin(np.abs(np.hypot(v[:, 0], v[:, 1]) - 20) + np.abs(v[:, 2] - 2) + np.abs(v[:, 1])))
+    edge = next(face for face in f if inner in face)
+    other = next(k for k in edge if k != inner)
+    return np.vstack([v, [[0.0, 0.0, 2.0]]]), np.vstack([f, [[inner, other, len(v)]]])
+
+
+@pytest.mark.parametrize("width, bridged", [(1.5, False), (3.0, True)])
+def test_a_ring_with_a_hole_at_its_foot_is_sliced_whole(width, bridged):
+    """Layer 0 (0.5 mm up) crosses the slot: its outer loop is open by the slot's width. Up to print.gap_closing
+    (2 mm, as PrusaSlicer) the gap is closed silently; a wider one, a small share of the loop it closes, is closed
+    straight across and said. Either way every layer is the ring, 1571 mm^2 (less the chords' sliver)."""
+    layers, warnings = sections_of(*slotted_ring(width))
+    assert len(layers) == 4
+    assert [len(layer.outline.geoms) for layer in layers] == [1] * 4
+    assert all(len(layer.outline.geoms[0].interiors) == 1 for layer in layers)
+    assert [layer.outline.area for layer in layers] == pytest.approx([math.pi * (30**2 - 20**2)] * 4, rel=2e-3)
+    said = [w for w in warnings if "closed straight across" in w.message]
+    assert [(w.layer, round(w.x), round(w.y)) for w in said] == ([(0, 30, 0)] if bridged else [])
+    if bridged:
+        # The slot is cut along the wall's triangles: its edges lie within a triangle's width of +-1.5 mm.
+        assert 2.0 < float(said[0].message.split()[1]) <= width
+
+
+def test_an_inside_out_body_apart_is_turned_and_a_cavity_is_kept():
+    """Three closed bodies: a 60 mm box; inside it a 20 mm cube facing inwards (a cavity, as modelled); beside it
+    a 20 x 10 x 10 mm block facing inwards too (exported inside out). The block is turned outward and printed;
+    the cavity stays a hole."""
+    def body(size, at, inside_out=False):
+        mesh = trimesh.creation.box(size)
+        mesh.apply_translation(at)
+        if inside_out:
+            mesh.invert()
+        return mesh
+
+    mesh = trimesh.util.concatenate([body((60, 60, 20), (0, 0, 10)), body((20, 20, 10), (0, 0, 10), True),
+                                     body((20, 10, 10), (60, 0, 5), True)])
+    v, f = arrays(mesh)
+    repaired = repair(v, f)
+    assert repaired.repairs == ("1 of 3 bodies faced inwards without being a cavity inside another body: turned "
+                                "outward",)
+    layers, _ = sections_of(v, f, layer_height=2.0)
+    low, middle = layers[0].outline, layers[5].outline
+    assert len(low.geoms) == 2 and low.area == pytest.approx(3600 + 200)
+    assert len(middle.geoms) == 1 and len(middle.geoms[0].interiors) == 1 and middle.area == pytest.approx(3600 - 400)

@@ -73,7 +73,7 @@ def slice_solid(
     layer_height: float,
     first_layer_height: float,
     simplify_tolerance: float,
-    gap_closing: float = 0.5,
+    gap_closing: float = 2.0,
     progress: Callable[[int, int], None] | None = None,
     jobs: int = 1,
 ) -> tuple[tuple[Layer, ...], tuple[SliceWarning, ...]]:
@@ -99,7 +99,11 @@ def slice_solid(
             found.append((_outline(cross.outline, simplify_tolerance),
                           [SliceWarning(index, x, y, f"an open piece of the section, {length:.1f} mm long, left out: "
                                         f"the mesh is open there by more than print.gap_closing ({gap_closing:g} mm)")
-                           for length, (x, y) in cross.open_pieces]))
+                           for length, (x, y) in cross.open_pieces]
+                          + [SliceWarning(index, x, y, f"a {width:.1f} mm gap in the section (the mesh has a hole "
+                                          f"there, wider than print.gap_closing, {gap_closing:g} mm) closed straight "
+                                          "across")
+                             for width, (x, y) in cross.bridged]))
         return found
 
     layers, warnings = [], []

@@ -112,7 +112,68 @@ def repair(vertices: np.ndarray, faces: np.ndarray) -> RepairedMesh:
         faces = faces[:, ::-1].copy()
         solid, _ = _manifold(vertices, faces)
         repairs.append("the surface was inside out: turned all normals outward")
+    if len(solid.decompose()) > 1:
+        faces, turned, bodies = _orient_bodies(vertices, faces)
+        if turned:
+            solid, _ = _manifold(vertices, faces)
+            repairs.append(f"{turned} of {bodies} bodies faced inwards without being a cavity inside another body: "
+                           "turned outward")
     return RepairedMesh(vertices=vertices, faces=faces, manifold=solid, repairs=tuple(repairs))
+
+
+CAVITY_POINTS = 16
+"""Points of an inside-out body tested for standing inside another body: all of them must, for it to be a cavity."""
+
+
+def _orient_bodies(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Each closed body of the surface facing out, unless it is a cavity: a body whose triangles face inwards is
+    turned unless it stands inside another body (winding number 1 about each of CAVITY_POINTS of its corners), where
+    it is a hollow modelled as such. Sliced as it was, an inside-out body standing apart would be left out of every layer. The
+    faces, how many bodies were turned, and how many there are."""
+    label = _bodies(faces, len(vertices))
+    count = int(label.max()) + 1
+    volumes = np.array([signed_volume(vertices, faces[label == k]) for k in range(count)])
+    outward = faces[np.isin(label, np.flatnonzero(volumes > 0))]
+    turned = 0
+    faces = faces.copy()
+    for k in np.flatnonzero(volumes < 0):
+        own = label == k
+        corners = np.unique(faces[own])
+        points = vertices[corners[np.linspace(0, len(corners) - 1, min(len(corners), CAVITY_POINTS)).astype(int)]]
+        if min(abs(_winding_number(vertices, outward, p)) for p in points) < 0.5:
+            faces[own] = faces[own][:, ::-1]
+            turned += 1
+    return faces, turned, count
+
+
+def _bodies(faces: np.ndarray, vertex_count: int) -> np.ndarray:
+    """The connected body each face belongs to, numbered from 0 (union-find by pointer jumping over the edges)."""
+    parent = np.arange(vertex_count)
+    a, b = faces[:, [0, 1, 2]].ravel(), faces[:, [1, 2, 0]].ravel()
+    while True:
+        low = np.minimum(parent[a], parent[b])
+        before = parent.copy()
+        np.minimum.at(parent, parent[a], low)
+        np.minimum.at(parent, parent[b], low)
+        while not np.array_equal(parent, parent[parent]):
+            parent = parent[parent]
+        if np.array_equal(parent, before):
+            break
+    _, label = np.unique(parent[faces[:, 0]], return_inverse=True)
+    return label.reshape(-1)
+
+
+def _winding_number(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) -> float:
+    """How many times the triangles wind round ``point``: their solid angles seen from it over 4 pi (van Oosterom
+    and Strackee's formula), 1 inside a closed outward surface, 0 outside."""
+    if len(faces) == 0:
+        return 0.0
+    a, b, c = (vertices[faces[:, k]] - point for k in range(3))
+    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    div = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la \
+        + np.einsum("ij,ij->i", c, a) * lb
+    return float(2.0 * np.arctan2(det, div).sum() / (4.0 * math.pi))
 
 
 def _manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[manifold3d.Manifold | None, str]:

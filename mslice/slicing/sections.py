@@ -6,7 +6,8 @@ Such a mesh is still sliced, layer by layer: every triangle the plane cuts
 gives a segment between the two edges it crosses, directed by the
 triangle's facing (material on the left seen from above); segments meeting
 on a shared edge chain into loops, open ends within ``gap`` of each other are
-joined by a straight piece, and the closed loops are filled by the non-zero
+joined by a straight piece (and wider gaps where they are a small share of the
+loop they close: see BRIDGE_SHARE), and the closed loops are filled by the non-zero
 rule (so a doubled surface is one solid and an inside-out shell still
 counts). What cannot be closed is left out, and said where.
 
@@ -24,16 +25,29 @@ import manifold3d
 import numpy as np
 
 from ..constants import SAME_POINT
+from ..geometry import signed_area
+
+FLAT_AREA = 1e-6
+"""mm^2. A closed chain enclosing no more than this is a sliver, not an outline."""
+
+
+BRIDGE_SHARE = 0.1
+"""A gap wider than ``print.gap_closing`` is still closed straight across where it is at most this share of the
+chains it closes into a loop: a hole in a wall (a window of missing triangles) crossed by the plane, which leaves
+the wall's loop open by the hole's width; a fin's cut or a sheet's, whose ends are as far apart as it is long, is
+never closed so."""
 
 
 @dataclass(frozen=True, eq=False)
 class Section:
-    """The cut of one plane: the closed outline (a manifold3d CrossSection, maybe empty) and the open pieces left
-    out, each (length in mm, a point on it)."""
+    """The cut of one plane: the closed outline (a manifold3d CrossSection, maybe empty), the open pieces left out,
+    each (length in mm, a point on it), and the gaps wider than ``gap`` closed straight across (width in mm, its
+    middle)."""
 
     outline: manifold3d.CrossSection
     open_pieces: tuple[tuple[float, tuple[float, float]], ...]
     segments: int
+    bridged: tuple[tuple[float, tuple[float, float]], ...] = ()
 
     @property
     def open_length(self) -> float:
@@ -46,8 +60,9 @@ def section(vertices: np.ndarray, faces: np.ndarray, z: float, gap: float) -> Se
     loose = _dangling(starts, ends)
     rings, chains = _chain(starts[~loose], ends[~loose], first[~loose], last[~loose])
     more, pieces = _chain(starts[loose], ends[loose], first[loose], last[loose])
-    closed, left = _close(chains + pieces + more, gap)
-    rings += closed
+    closed, left, _ = _close(chains + pieces + more, gap)
+    bridged, left, bridges = _close(left, gap, BRIDGE_SHARE)
+    rings += closed + bridged
     rings = [r for r in (_distinct(ring) for ring in rings) if len(r) >= 3]
     outline = manifold3d.CrossSection()
     if rings:
@@ -55,7 +70,7 @@ def section(vertices: np.ndarray, faces: np.ndarray, z: float, gap: float) -> Se
         outline = manifold3d.CrossSection(rings) + manifold3d.CrossSection([r[::-1].copy() for r in rings])
     pieces = tuple((float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum()), (float(c[0, 0]), float(c[0, 1])))
                    for c in left)
-    return Section(outline, pieces, len(starts))
+    return Section(outline, pieces, len(starts), tuple(bridges))
 
 
 def _segments(vertices: np.ndarray, faces: np.ndarray, z: float):
@@ -82,6 +97,11 @@ def _segments(vertices: np.ndarray, faces: np.ndarray, z: float):
     a, b, c = (vertices[tri[:, k]] for k in range(3))
     normal = np.cross(b - a, c - a)
     along = points[:, 1] - points[:, 0]
+    # Where a vertex lies on the plane the cut of a triangle above it shrinks to that point: its direction is how its
+    # two ends part as the plane rises past the vertex (the plane counts as just above it).
+    point = np.abs(along).max(axis=1) <= SAME_POINT
+    rate = (high[point, :, :2] - low[point, :, :2]) / (high[point, :, 2] - low[point, :, 2])[..., None]
+    along[point] = rate[:, 1] - rate[:, 0]
     # Outward normals point right of the direction of travel round material: along . (z x n) > 0.
     flip = along[:, 0] * -normal[:, 1] + along[:, 1] * normal[:, 0] < 0
     keys[flip] = keys[flip][:, ::-1]
@@ -153,29 +173,40 @@ def _chain(starts, ends, first, last) -> tuple[list[np.ndarray], list[np.ndarray
     return rings, chains
 
 
-def _close(chains: list[np.ndarray], gap: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Open chains joined end to start (or end to end, one reversed) across gaps of at most ``gap``, nearest first,
-    until each closes on itself; the rings made, and the chains that stay open."""
+def _close(chains: list[np.ndarray], gap: float, share: float = 0.0):
+    """Open chains joined end to start (or end to end, one reversed) across gaps of at most ``gap``, or of at most
+    ``share`` of the chains' joint length, nearest first, until each closes on itself; the rings made, the chains
+    that stay open, and each gap wider than ``gap`` crossed (width, middle)."""
     open_chains = list(chains)
-    rings, left = [], []
+    rings, left, crossed = [], [], []
     while open_chains:
         chain = open_chains.pop()
         tail = chain[-1]
-        best, choice = float(np.linalg.norm(tail - chain[0])), None
+        best, choice, joint = float(np.linalg.norm(tail - chain[0])), None, _length(chain)
         for k, other in enumerate(open_chains):
             for reverse, end in ((False, other[0]), (True, other[-1])):
                 d = float(np.linalg.norm(tail - end))
                 if d < best:
-                    best, choice = d, (k, reverse)
-        if best > gap:
+                    best, choice, joint = d, (k, reverse), _length(chain) + _length(other)
+        # A chain that would close on itself round no area (a fin's short cut, folded back) stays an open piece.
+        if best > max(gap, share * joint) or (choice is None and abs(signed_area(_distinct(chain))) <= FLAT_AREA):
             left.append(chain)
-        elif choice is None:
+            continue
+        if best > gap:
+            far = chain[0] if choice is None else (open_chains[choice[0]][-1 if choice[1] else 0])
+            middle = 0.5 * (tail + far)
+            crossed.append((best, (float(middle[0]), float(middle[1]))))
+        if choice is None:
             rings.append(chain)
         else:
             k, reverse = choice
             other = open_chains.pop(k)
             open_chains.append(np.vstack([chain, other[::-1] if reverse else other]))
-    return rings, left
+    return rings, left, crossed
+
+
+def _length(chain: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
 
 
 def _distinct(ring: np.ndarray) -> np.ndarray:
