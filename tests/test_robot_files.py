@@ -452,3 +452,14 @@ def test_the_jobs_simulation_entry_damage_is_refused_cleanly(sim_work, data):
     damage = data.draw(json_damage(entry))
     content = json.dumps({**document, **json.loads(damage_json(entry, damage))}).encode()
     damaged(path, content, lambda: clean(invoke("view", sim_work, "-o", page, "-q"), page))
+
+
+def test_simulate_reports_how_close_the_robots_came_in_closed_loop(simulated):
+    """The two robots of the box follow their plans within a few millimetres: their least simulated gap is the
+    plan's closest approach within 5 mm, above the safety distance; their patterns stay apart."""
+    report = json.loads((simulated / "sim.json").read_text())["between_robots"]
+    planned = json.loads((simulated / "job.json").read_text())["plan"]["closest_approach"]
+    assert report["safety_distance"] == 50.0
+    assert report["least"]["robots"] == [1, 2]
+    assert abs(report["least"]["least"] - planned["gap"]) < 5.0 and report["least"]["least"] > 50.0
+    assert report["patterns"]["least"]["least"] > 0.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -19,6 +20,7 @@ from mslice.io.readback import read_plan
 from mslice.io.sim import SIM_NAMES, read_sim_run
 from mslice.profile import load_profile, profile_from_dict
 from mslice.projector.pattern import Track, pattern_params
+from mslice.robot.kinematics import kinematics_for
 from mslice.sim import Controller, control_settings, flow_table, simulate_plan, simulate_robot
 from mslice.sim import deposit, metrics
 from mslice.sim.world import drive, wheels_for
@@ -367,3 +369,33 @@ def test_a_job_without_a_plan_is_refused(tmp_path):
     assert result.exit_code == 1 and "holds no plan yet" in result.output
     assert not (job / "sim.json").exists()
 
+
+
+def _still(robot: int, x: float, y: float, theta: float, phi: float, rows: int, kin) -> "SimRun":
+    from mslice.sim.run import SimRun
+
+    nozzle = kin.nozzle([x], [y], [theta], [phi])[0]
+    full = lambda value: np.full(rows, float(value))  # noqa: E731
+    whole = lambda value: np.full(rows, value, dtype=np.int64)  # noqa: E731
+    return SimRun(robot=robot, t=np.arange(rows) / 30.0, x=full(x), y=full(y), theta=full(theta),
+                  nozzle_x=full(nozzle[0]), nozzle_y=full(nozzle[1]), v=full(0), omega=full(0), dots=whole(5),
+                  in_view=whole(5), error=full(0), state=np.zeros(rows, dtype=np.int8), extruding=np.zeros(rows, np.int8),
+                  layer=whole(0), feed=full(0), clock_offset=0.0)
+
+
+def test_the_simulated_robots_gap_is_measured_where_they_truly_are():
+    """Two robots 600 mm apart facing each other with their arms (200 mm, 40 mm wide) reaching sideways: bases
+    105 mm in radius, 390 mm between their discs. The second's run ends early: it stays where it stopped, and a
+    third that drives at the first is measured at its closest, 50 mm from the first's disc."""
+    from mslice.sim import metrics
+
+    kin = kinematics_for(load_profile("prototype").robot)
+    one = _still(1, 0.0, 0.0, 0.0, math.pi / 2, 90, kin)
+    two = _still(2, 600.0, 0.0, math.pi, math.pi / 2, 30, kin)
+    pairs = metrics.robots_apart([one, two], kin)
+    assert pairs == [{"robots": [1, 2], "least": pytest.approx(390.0), "t": 0.0, "x": 300.0, "y": 0.0}]
+    three = dataclasses.replace(two, robot=3, x=np.linspace(600.0, 260.0, 30), nozzle_x=np.linspace(600.0, 260.0, 30))
+    three = dataclasses.replace(three, nozzle_x=kin.nozzle(three.x, three.y, three.theta, np.full(30, math.pi / 2))[:, 0],
+                                nozzle_y=kin.nozzle(three.x, three.y, three.theta, np.full(30, math.pi / 2))[:, 1])
+    least = metrics.robots_apart([one, three], kin)[0]
+    assert least["least"] == pytest.approx(260.0 - 2 * 105.0) and least["t"] == pytest.approx(29 / 30.0)

@@ -78,9 +78,15 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
             progress.message(f"robot {robot['robot']} strayed {profile.sim.give_up:g} mm from its plan at "
                              f"t = {stop['t']:.1f} s, ({stop['x']:.0f}, {stop['y']:.0f}): the print fails there, and "
                              "its simulation stopped")
+    between = r["between_robots"]["least"]
+    if between is not None and between["least"] < profile.fleet.safety_distance:
+        progress.message(f"robots {between['robots'][0]} and {between['robots'][1]} came within {between['least']:.0f} mm "
+                         f"of each other at t = {between['t']:.1f} s, near ({between['x']:.0f}, {between['y']:.0f}): "
+                         f"closer than fleet.safety_distance ({profile.fleet.safety_distance:g} mm) in closed loop")
+    apart = f"; robots at least {between['least']:.0f} mm apart" if between is not None else ""
     walls = r["walls"]
     thickness = (f", walls {walls['simulated']['mean']:.2f} mm thick on average (design {walls['design']:.2f})"
                  if walls.get("stations") else "")
     progress.message(f"wrote {jobdir / 'sim.json'}: nozzle within {r['nozzle_deviation']['p95']:.2f} mm of the wall "
                      f"95 % of the time, {r['nozzle_deviation']['max']:.2f} mm at worst{thickness}; "
-                     f"{r['tracking_losses']} tracking loss(es)")
+                     f"{r['tracking_losses']} tracking loss(es){apart}")

@@ -9,6 +9,7 @@ import numpy as np
 import shapely
 
 from ..motion.timing import Trajectory
+from ..projector.pattern import Track, dots_on_floor
 from ..slicing.walls import LayerWalls
 from .control import LOST
 from .run import SimRun
@@ -123,3 +124,53 @@ def tracking_losses(run: SimRun, settle: float) -> tuple[list[dict], int]:
     return ([{"t": round(float(run.t[a]), 3), "duration": round(float((b - a) * period), 3),
               "x": round(float(run.x[a]), 3), "y": round(float(run.y[a]), 3), "layer": int(run.layer[a])}
              for a, b in zip(starts[long], stops[long])], int((~long).sum()))
+
+
+def _arm_angles(run: SimRun, kinematics) -> np.ndarray:
+    """The arm angle (rad, from the heading) of each row: the direction from the arm's joint to the simulated
+    nozzle."""
+    x, y, theta = run.x, run.y, run.theta
+    jx, jy, _, _ = kinematics.arm_ends(x, y, theta, np.zeros(len(x)))
+    return np.arctan2(run.nozzle_y - jy, run.nozzle_x - jx) - theta
+
+
+def _held_rows(run: SimRun, kinematics, rows: int) -> tuple[np.ndarray, ...]:
+    """The run's poses (x, y, theta, phi) over ``rows`` motor updates: a robot whose run has ended stays where it
+    stopped."""
+    index = np.minimum(np.arange(rows), len(run.t) - 1)
+    phi = _arm_angles(run, kinematics)
+    return run.x[index], run.y[index], run.theta[index], phi[index]
+
+
+def robots_apart(runs: Sequence[SimRun], kinematics) -> list[dict]:
+    """For each pair of simulated robots, the least distance between their shapes (base disc, arm capsule) over
+    the print, where the robots truly were (not where their plans put them), and when and where it happened (the
+    midpoint of their centres)."""
+    pairs = []
+    rows = max((len(r.t) for r in runs), default=0)
+    period = float(runs[0].t[1] - runs[0].t[0]) if runs and len(runs[0].t) > 1 else 0.0
+    for a in range(len(runs)):
+        for b in range(a + 1, len(runs)):
+            one, other = _held_rows(runs[a], kinematics, rows), _held_rows(runs[b], kinematics, rows)
+            gap = kinematics.gap(one, other)
+            k = int(np.argmin(gap))
+            pairs.append({"robots": [runs[a].robot, runs[b].robot], "least": float(gap[k]), "t": k * period,
+                          "x": 0.5 * float(one[0][k] + other[0][k]), "y": 0.5 * float(one[1][k] + other[1][k])})
+    return pairs
+
+
+def patterns_apart(tracks: Sequence[Track], layout: np.ndarray, dot_size: float) -> list[dict]:
+    """For each pair of robots, the least distance between the edges of their patterns' dots on the floor over the
+    print (as the projector draws them), and when: only the colour filter tells a camera whose dots are whose, so
+    patterns that come close are where a robot may read another's."""
+    pairs = []
+    for a in range(len(tracks)):
+        for b in range(a + 1, len(tracks)):
+            frames = min(len(tracks[a].t), len(tracks[b].t))
+            one = dots_on_floor(tracks[a].part(slice(0, frames)), layout)
+            other = dots_on_floor(tracks[b].part(slice(0, frames)), layout)
+            apart = np.linalg.norm(one[:, :, None, :] - other[:, None, :, :], axis=-1).min(axis=(1, 2)) - dot_size
+            k = int(np.argmin(apart)) if frames else 0
+            pairs.append({"robots": [a + 1, b + 1], "least": float(apart[k]) if frames else math.inf,
+                          "t": float(tracks[a].t[k]) if frames else 0.0})
+    return pairs

@@ -16,6 +16,7 @@ from ..pool import map_in_order
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.pattern import Track, pattern_params
+from ..robot.kinematics import kinematics_for
 from ..slicing.walls import LayerWalls
 from . import deposit, metrics
 from .control import Interaction
@@ -82,8 +83,20 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
         "walls": deposit.wall_report(walls, planned, laid, p.bead_width, p.walls),
         "junctions": deposit.junction_report(junctions, walls, planned, laid, p.bead_width),
         "tracking_losses": sum(r["tracking"]["losses"] for r in per_robot),
+        "between_robots": _between_robots(runs, tracks, profile),
     }
     return Simulation(runs, deviations, _rounded(report))
+
+
+def _between_robots(runs: Sequence[SimRun], tracks: Sequence[Track], profile: Profile) -> dict:
+    """How close the simulated robots came to each other (their shapes, where they truly were) against
+    ``fleet.safety_distance``, and their patterns on the floor, pair by pair; the least of each."""
+    pattern = pattern_params(profile)
+    robots = metrics.robots_apart(runs, kinematics_for(profile.robot))
+    patterns = metrics.patterns_apart(tracks, pattern.layout, pattern.dot_size)
+    least = min(robots, key=lambda p: p["least"], default=None)
+    return {"safety_distance": profile.fleet.safety_distance, "least": least, "pairs": robots,
+            "patterns": {"least": min(patterns, key=lambda p: p["least"], default=None), "pairs": patterns}}
 
 
 def _robot_report(run: SimRun, schedule: Trajectory, deviation: np.ndarray, settle: float, dots: int,
