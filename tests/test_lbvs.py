@@ -122,14 +122,45 @@ def test_training_recovers_the_interaction_matrix_and_the_latency(trained):
     model = read_model(path)
     m = model.metrics
     assert m["delay"] == pytest.approx(0.1, abs=0.01)
-    # The structured fit is exact for a pinhole lens: far inside 2 %; the MLP after four short epochs within 5 %.
-    assert m["planar"]["truth"]["median"] < 0.005
+    # The structured and the lens fits are exact for a pinhole lens: far inside 2 %; the MLP after four short
+    # epochs within 5 %.
+    assert m["planar"]["truth"]["median"] < 0.005 and m["camera"]["truth"]["median"] < 0.005
     assert m["mlp"]["truth"]["median"] < 0.05
-    assert model.default == "planar"
+    assert model.default in ("planar", "camera")
     # The held-out flow error is the noise floor: two noisy positions of 0.25 px, 0.5 px.
     assert m["noise_floor"] == pytest.approx(0.5)
     assert m["planar"]["held_out_rms"] == pytest.approx(0.5, rel=0.05)
+    assert m["camera"]["held_out_rms"] == pytest.approx(0.5, rel=0.05)
     assert "(default)" in output and "latency 0.1" in output
+    # Each column on its own, over the floor within 1.2 m past the body.
+    columns = m["camera"]["truth"]["columns"]
+    assert columns["pixels"] > 1000 and columns["v"]["p90"] < 0.015 and columns["omega"]["p90"] < 0.015
+    assert "lens fit (pinhole), found against the profile's and the recording's truth:" in output
+
+
+@pytest.mark.parametrize("camera, profile", [
+    # The default camera pitched 8 degrees further down than its profile says.
+    (["--set", "camera.mount_angles=[-1.570796,0.959626,0]"], []),
+    # A 160 degree fisheye on a mount turned 70 degrees from the default, its profile right.
+    (["--set", "camera.model=fisheye", "--set", "camera.fov=[2.792527,2.094395]",
+      "--set", "camera.mount_angles=[-0.349066,0.82,0]"], None),
+])
+def test_the_lens_fit_finds_the_camera_and_its_matrix(short_run, tmp_path, camera, profile):
+    recording, model = tmp_path / "r.npz", tmp_path / "r.lbvs.npz"
+    assert invoke("lbvs", "synth", short_run, "-o", recording, "--max-dots", 150, "-q", *camera).exit_code == 0
+    result = invoke("lbvs", "train", recording, "-o", model, "--epochs", 1, "-q",
+                    *(camera if profile is None else profile))
+    assert result.exit_code == 0, result.output
+    trained = read_model(model)
+    m = trained.metrics
+    assert trained.default == "camera"
+    for column in ("v", "omega"):
+        assert m["camera"]["truth"]["columns"][column]["median"] < 0.005
+        assert m["camera"]["truth"]["columns"][column]["p90"] < 0.015
+    found = m["camera"]["found"]["mount_angles"]
+    truth = m["camera"]["truth_settings"]["mount_angles"]
+    assert found == pytest.approx(truth, abs=0.01)
+    assert trained.lens.model == ("fisheye" if profile is None else "pinhole")
 
 
 def test_training_is_deterministic_for_a_seed(short_run, trained, tmp_path):

@@ -212,30 +212,48 @@ def _fisheye_ray(x, y, coefficients):
     return np.column_stack([x * scale, y * scale, np.cos(angle)])
 
 
-def camera_for(settings: CameraSettings) -> Camera:
-    """The camera a profile describes; intrinsics from the field of view where none are given."""
-    width, height = settings.resolution
-    if settings.intrinsics:
-        fx, fy, cx, cy = settings.intrinsics
-    elif settings.model == "fisheye":
-        fx, fy = width / settings.fov[0], height / settings.fov[1]
-        cx, cy = width / 2, height / 2
-    else:
-        fx, fy = (width / 2) / math.tan(settings.fov[0] / 2), (height / 2) / math.tan(settings.fov[1] / 2)
-        cx, cy = width / 2, height / 2
-    yaw, pitch, roll = settings.mount_angles
+def largest_angle(settings: CameraSettings) -> float:
+    """rad: the largest angle off the optical axis the lens takes in: half a fisheye's widest field of view, a
+    right angle for the others (their image bounds what they see)."""
+    return 0.5 * max(settings.fov) if settings.model == "fisheye" else 0.5 * math.pi
+
+
+def mounted(model: str, resolution: tuple[int, int], focal: tuple[float, float], centre: tuple[float, float],
+            distortion: tuple[float, ...], mount, angles, largest: float) -> Camera:
+    """A camera of lens ``model`` with these intrinsics and distortion, at ``mount`` (x, y, height, mm) in the robot
+    frame, turned by ``angles`` (yaw, pitch down, roll; rad)."""
+    yaw, pitch, roll = (float(a) for a in angles)
     forward = np.array([math.cos(yaw) * math.cos(pitch), math.sin(yaw) * math.cos(pitch), -math.sin(pitch)])
     right = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
     down = np.cross(forward, right)
     right, down = math.cos(roll) * right + math.sin(roll) * down, -math.sin(roll) * right + math.cos(roll) * down
-    half = 0.5 * max(settings.fov) if settings.model == "fisheye" else 0.5 * math.pi
+    return Camera(model, tuple(resolution), (float(focal[0]), float(focal[1])), (float(centre[0]), float(centre[1])),
+                  tuple(float(d) for d in distortion), np.array(mount, dtype=np.float64),
+                  np.column_stack([right, down, forward]), largest)
+
+
+def intrinsics(settings: CameraSettings) -> tuple[float, float, float, float]:
+    """The lens's [fx, fy, cx, cy] (px): the profile's, or from its field of view, centred."""
+    width, height = settings.resolution
+    if settings.intrinsics:
+        fx, fy, cx, cy = settings.intrinsics
+        return float(fx), float(fy), float(cx), float(cy)
+    if settings.model == "fisheye":
+        return width / settings.fov[0], height / settings.fov[1], width / 2, height / 2
+    return (width / 2) / math.tan(settings.fov[0] / 2), (height / 2) / math.tan(settings.fov[1] / 2), width / 2, height / 2
+
+
+def camera_for(settings: CameraSettings) -> Camera:
+    """The camera a profile describes; intrinsics from the field of view where none are given."""
+    fx, fy, cx, cy = intrinsics(settings)
+    half = largest_angle(settings)
     if settings.model == "fisheye" and half >= math.pi:
         raise MsliceError(f"[camera] fov {list(settings.fov)}: a fisheye lens takes in less than 2 pi rad")
     if settings.mount[2] <= 0:
         raise MsliceError(f"[camera] mount {list(settings.mount)}: the camera stands {settings.mount[2]:g} mm above the "
                           "floor; it must stand above it to see the pattern")
-    camera = Camera(settings.model, tuple(settings.resolution), (fx, fy), (cx, cy), tuple(settings.distortion),
-                    np.array(settings.mount, dtype=np.float64), np.column_stack([right, down, forward]), half)
+    camera = mounted(settings.model, tuple(settings.resolution), (fx, fy), (cx, cy), tuple(settings.distortion),
+                     settings.mount, settings.mount_angles, half)
     if footprint(camera, VIEW_REACH)[1] == 0.0:
         raise MsliceError(f"[camera] mount_angles {list(settings.mount_angles)}: no pixel of the camera sees the floor "
                           f"within {VIEW_REACH / 1000:g} m (it looks at or above the horizon); pitch it down")

@@ -232,37 +232,49 @@ def track_command(video, log_path, profile_name, output, frame_rate, start, max_
               "with .lbvs.npz].")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the split, the weights and the batches.")
 @click.option("--epochs", type=int, default=10, show_default=True, help="Most epochs of the MLP.")
-@click.option("--fit", type=click.Choice(["auto", "mlp", "planar"]), default="auto", show_default=True,
+@click.option("--fit", type=click.Choice(["auto", "mlp", "planar", "camera"]), default="auto", show_default=True,
               help="The model's default fit; auto: the one with the least held-out flow error.")
 @click.option("--delay", type=float, help="Latency (s) from exposure to stamp [default: found from the recording].")
+@click.option("-p", "--profile", "profile_name", default="prototype", show_default=True,
+              help="The robot's profile: its [camera] is where the lens fit starts (the lens family, its figures).")
+@click.option("--set", "settings", multiple=True, metavar="SECTION.KEY=VALUE", help="Override a key of that profile "
+              "(e.g. camera.model=fisheye); repeatable.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 @reports_errors
-def train_command(recording, output, seed, epochs, fit, delay, quiet):
-    """Learn the interaction matrix L_e(u) from RECORDING: the paper's MLP and the structured fit, both reported.
+def train_command(recording, output, seed, epochs, fit, delay, profile_name, settings, quiet):
+    """Learn the interaction matrix L_e(u) from RECORDING: the paper's MLP, the structured planar fit and the lens
+    fit (the camera's intrinsics, distortion and mount found from the flow), all reported.
 
     \b
     $ mslice lbvs train calibration.run/recording.npz -o robot.lbvs.npz
+    $ mslice lbvs train fisheye.npz --set camera.model=fisheye --set camera.fov=[2.79,2.09]
     """
     import dataclasses
 
     from ..camera.model import camera_for
     from ..io.files import write_file
     from ..io.lbvs import model_bytes, read_recording, truth_profile
-    from ..lbvs.learn import TrainSettings, train, truth_errors
+    from ..lbvs.learn import TrainSettings, column_errors, train, truth_errors
+    from ..lbvs.lens import profile_figures
+    from ..profile import load_profile
 
     progress = Progress(quiet)
     if seed < 0 or not 1 <= epochs <= 10000:
         raise MsliceError(f"--seed must be from 0 up and --epochs from 1 to 10000, got {seed} and {epochs}")
     if delay is not None and not (math.isfinite(delay) and abs(delay) <= 10):
         raise MsliceError(f"--delay must be a time from -10 to 10 s, got {delay}")
+    nominal = load_profile(profile_name, _parse_set(settings))
     rec = read_recording(recording)
     progress("finding the latency" if delay is None else "training", 0, 1)
-    model = train(rec, TrainSettings(seed=seed, epochs=epochs, delay=delay), progress)
+    model = train(rec, TrainSettings(seed=seed, epochs=epochs, delay=delay), nominal.camera, progress)
     truth = truth_profile(model.truth, str(recording))
     if truth is not None:
         camera = camera_for(truth.camera)
-        for name in ("mlp", "planar"):
+        for name in FIT_NAMES:
             model.metrics[name]["truth"] = truth_errors(model, camera, name)
+            model.metrics[name]["truth"]["columns"] = column_errors(model, camera, name,
+                                                                    truth.robot.base_radius + NEAR_FLOOR)
+        model.metrics["camera"]["truth_settings"] = profile_figures(truth.camera)
         model.metrics["noise_floor"] = 2.0 * truth.camera.pixel_noise
     if fit != "auto":
         model = dataclasses.replace(model, default=fit)
@@ -273,10 +285,18 @@ def train_command(recording, output, seed, epochs, fit, delay, quiet):
     progress.message(f"wrote {target}: default fit {model.default}")
 
 
+FIT_NAMES = ("mlp", "planar", "camera")
+"""The fits a model holds, in the order they are reported."""
+
+NEAR_FLOOR = 1200.0
+"""mm. How far past the robot's body the floor is counted in each column's error against a synthetic recording's
+camera."""
+
+
 def _metrics_table(model) -> list[str]:
     m = model.metrics
     lines = [f"{'fit':8} {'held-out flow':>14} {'train flow':>11} {'L_e error median':>17} {'p90':>7}"]
-    for name in ("mlp", "planar"):
+    for name in FIT_NAMES:
         truth = m[name].get("truth")
         error = (f"{100 * truth['median']:16.2f}% {100 * truth['p90']:6.2f}%" if truth else f"{'-':>17} {'-':>7}")
         mark = " (default)" if name == model.default else ""
@@ -284,7 +304,21 @@ def _metrics_table(model) -> list[str]:
     floor = f", noise floor {m['noise_floor']:.4f} px" if "noise_floor" in m else ""
     lines.append(f"latency {m['delay']:.4f} s, {m['samples']} training and {m['held_out_samples']} held-out flow "
                  f"samples, {m['epochs']} epochs (best {m['best_epoch']}){floor}")
+    lens = m["camera"]
+    lines.append(f"lens fit ({lens['model']}), found against the profile's"
+                 + (" and the recording's truth:" if "truth_settings" in lens else ":"))
+    for key, found in lens["found"].items():
+        if not found:
+            continue
+        given = lens["profile"][key]
+        truth = lens.get("truth_settings", {}).get(key)
+        said = f"  {key:13} {_figures(found)}  profile {_figures(given)}"
+        lines.append(said + (f"  truth {_figures(truth)}" if truth else ""))
     return lines
+
+
+def _figures(values) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
 
 
 @lbvs_group.command("show")
@@ -292,8 +326,8 @@ def _metrics_table(model) -> list[str]:
 @click.option("-o", "--output", type=click.Path(path_type=Path), help="Picture to write [default: MODEL's name with "
               ".png; none with --at].")
 @click.option("--at", "at_text", metavar="U,V", help="Print L_e at this pixel.")
-@click.option("--fit", type=click.Choice(["default", "mlp", "planar"]), default="default", show_default=True,
-              help="Which fit to show.")
+@click.option("--fit", type=click.Choice(["default", "mlp", "planar", "camera"]), default="default",
+              show_default=True, help="Which fit to show.")
 @click.option("-p", "--profile", "profile_name", help="Compare with this profile's camera [default: the camera the "
               "recording was made from, where it was synthetic].")
 @reports_errors

@@ -23,8 +23,10 @@ from ..lbvs.recording import Recording
 from ..lbvs.run import CalibrationRun
 from ..lbvs.track import opencv
 from ..lbvs.learn import COVERAGE_CELLS, FITS, HIDDEN, InteractionModel, Mlp, Planar, Scales
+from ..lbvs.lens import NAMES as LENS_NAMES, LensFit
 from ..motion.timing import Trajectory
 from ..profile import Profile, profile_from_dict
+from ..settings import LENS_MODELS
 from .files import input_bytes
 from .readback import load_json
 from .schedules import csv_finite, csv_numbers, csv_rows, first_bad, read_schedule, schedule_csv
@@ -34,7 +36,10 @@ RECORDING_FORMAT = "mslice.lbvs.recording"
 MODEL_FORMAT = "mslice.lbvs.model"
 RUN_FORMAT = "mslice.lbvs.run"
 LBVS_VERSION = 1
-"""The version of the calibration files' formats; a reader refuses any other."""
+"""The version of the calibration run's and the recording's formats; a reader refuses any other."""
+
+MODEL_VERSION = 2
+"""The version of the learned model's format (2: with the lens fit); a reader refuses any other."""
 
 RUN_SCHEDULE = "run.schedule.csv"
 RUN_JSON = "run.json"
@@ -86,8 +91,10 @@ def _read_npz(path: Path, fmt: str, what: str) -> tuple[dict, dict[str, np.ndarr
         raise MsliceError(f"{path}: not an mslice {what} (its metadata is not JSON)") from None
     if not isinstance(meta, dict) or meta.get("format") != fmt:
         raise MsliceError(f"{path}: not an mslice {what}")
-    if meta.get("version") != LBVS_VERSION:
-        raise MsliceError(f"{path}: {what} format version {meta.get('version')!r}, this mslice reads {LBVS_VERSION}")
+    version = MODEL_VERSION if fmt == MODEL_FORMAT else LBVS_VERSION
+    if meta.get("version") != version:
+        raise MsliceError(f"{path}: {what} format version {meta.get('version')!r}, this mslice reads {version}"
+                          + ("; train it again" if fmt == MODEL_FORMAT else ""))
     return meta, arrays
 
 
@@ -212,13 +219,14 @@ def _increasing(path: Path, values: np.ndarray, name: str) -> None:
 
 def model_bytes(model: InteractionModel) -> bytes:
     """The learned model as an NPZ (docs/lbvs.md)."""
-    meta = {"format": MODEL_FORMAT, "version": LBVS_VERSION, "mslice_version": __version__, "camera": model.camera,
+    meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "mslice_version": __version__, "camera": model.camera,
             "resolution": list(model.resolution), "default": model.default, "metrics": model.metrics,
-            "truth": model.truth, "hidden": list(HIDDEN)}
+            "truth": model.truth, "hidden": list(HIDDEN), "lens_model": model.lens.model}
     s = model.mlp.scales
     arrays = {"meta": np.array(json.dumps(meta, sort_keys=True)), "centre": s.centre, "scale": np.array(s.scale),
               "w_scale": s.w_scale, "f_scale": np.array(s.f_scale), "planar": model.planar.coefficients,
-              "coverage": model.coverage.astype(np.int64)}
+              "coverage": model.coverage.astype(np.int64), "lens": model.lens.parameters,
+              "lens_angle": np.array(model.lens.largest)}
     for k, (w, b) in enumerate(zip(model.mlp.weights, model.mlp.biases)):
         arrays[f"weight{k}"], arrays[f"bias{k}"] = w, b
     return npz_bytes(arrays)
@@ -244,8 +252,26 @@ def read_model(path: Path) -> InteractionModel:
     if not isinstance(meta.get("metrics"), dict) or not isinstance(meta.get("camera"), str):
         raise MsliceError(f"{path}: not an mslice LBVS model (metrics or camera missing)")
     scales = Scales(centre, scale, w_scale, f_scale)
-    return InteractionModel(Mlp(weights, biases, scales), Planar(planar, scales), default, _resolution(path, meta),
-                            meta["camera"], meta["metrics"], cover, _truth(path, meta))
+    resolution = _resolution(path, meta)
+    return InteractionModel(Mlp(weights, biases, scales), Planar(planar, scales), default, resolution, meta["camera"],
+                            meta["metrics"], cover, _lens(path, meta, arrays, resolution), _truth(path, meta))
+
+
+def _lens(path: Path, meta: dict, arrays: dict, resolution: tuple[int, int]) -> LensFit:
+    """The model's lens fit: a lens family mslice models, positive focal lengths, a camera above the floor, a lens
+    angle its family can have."""
+    model = meta.get("lens_model")
+    if model not in LENS_MODELS:
+        raise MsliceError(f"{path}: lens_model is {model!r}, not one of {', '.join(LENS_MODELS)}")
+    p = _array(path, arrays, "lens", "f", (len(LENS_NAMES),))
+    largest = float(_array(path, arrays, "lens_angle", "f", ()))
+    if p[0] <= 0 or p[1] <= 0:
+        raise MsliceError(f"{path}: the lens fit's focal lengths are {p[0]:g} and {p[1]:g} px; they must be positive")
+    if p[10] <= 0:
+        raise MsliceError(f"{path}: the lens fit's camera stands {p[10]:g} mm above the floor; it must stand above it")
+    if not 0 < largest < (math.pi if model == "fisheye" else math.pi / 2 + 1e-9):
+        raise MsliceError(f"{path}: lens_angle is {largest:g} rad, which a {model} lens cannot take in")
+    return LensFit(model, resolution, p, largest)
 
 
 def run_files(run: CalibrationRun, profile: Profile, seed: int, dots: int, dot_radius: float,

@@ -16,8 +16,12 @@ Two fits, each minimising the paper's loss ``mean ||L_e(u) w - f||^2``:
   16 parameters in all, linear in the loss: one least-squares solve. Exact
   for a pinhole lens, approximate where the lens distorts.
 
-Both are fitted on the same frames and judged on the same held-out frames;
-the better is the model's default. Before fitting, the latency between
+- ``camera``: the lens fit (:mod:`mslice.lbvs.lens`): the lens family the
+  robot's profile names, its intrinsics, distortion and mount found by
+  nonlinear least squares; exact for every lens family mslice models.
+
+All are fitted on the same frames and judged on the same held-out frames;
+the best is the model's default. Before fitting, the latency between
 exposure and stamp is found as the shift of the velocity log that explains
 the flow best (a cubic field fitted by least squares at each shift).
 """
@@ -31,9 +35,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..errors import MsliceError
+from ..profile import CameraSettings
+from .lens import LensFit, fit_lens, profile_figures
 from .recording import FlowSamples, Recording, flow_samples, motion
 
-FITS = ("mlp", "planar")
+FITS = ("mlp", "planar", "camera")
 """The fits, by name."""
 
 HIDDEN = (64, 64, 64)
@@ -121,22 +127,25 @@ class InteractionModel:
     metrics: dict
     coverage: np.ndarray
     """Training samples per cell of the image (COVERAGE_CELLS, rows down): where the model has seen the floor."""
+    lens: LensFit
     truth: dict = field(default_factory=dict)
     """The camera's profile section where the recording came from the camera model; empty otherwise."""
 
     def matrices(self, u: np.ndarray, fit: str | None = None) -> np.ndarray:
-        """``L_e`` (n, 2, 2) at pixels ``u`` (n, 2) by ``fit`` (the default if None)."""
-        return (self.mlp if (fit or self.default) == "mlp" else self.planar).matrices(u)
+        """``L_e`` (n, 2, 2) at pixels ``u`` (n, 2) by ``fit`` (the default if None); the camera fit's is NaN where
+        a pixel sees no floor."""
+        return {"mlp": self.mlp, "planar": self.planar, "camera": self.lens}[fit or self.default].matrices(u)
 
 
-def train(rec: Recording, settings: TrainSettings, report=None) -> InteractionModel:
-    """Both fits on ``rec`` (see the module); ``report(what, done, total)`` hears of the epochs. Runs on one BLAS
-    thread: the MLP's small matrices run faster so than on two, and the result is the same on any machine size."""
+def train(rec: Recording, settings: TrainSettings, nominal: CameraSettings, report=None) -> InteractionModel:
+    """Every fit on ``rec`` (see the module), the lens fit from the profile's camera ``nominal``; ``report(what,
+    done, total)`` hears of the epochs. Runs on one BLAS thread: the MLP's small matrices run faster so than on
+    two, and the result is the same on any machine size."""
     with threadpool_limits(1):
-        return _train(rec, settings, report)
+        return _train(rec, settings, nominal, report)
 
 
-def _train(rec: Recording, settings: TrainSettings, report) -> InteractionModel:
+def _train(rec: Recording, settings: TrainSettings, nominal: CameraSettings, report) -> InteractionModel:
     delay = settings.delay if settings.delay is not None else estimate_delay(rec)
     samples = flow_samples(rec, delay)
     if len(samples) < MIN_SAMPLES:
@@ -145,26 +154,31 @@ def _train(rec: Recording, settings: TrainSettings, report) -> InteractionModel:
     fit, held = _split(samples, rec.frames, settings)
     scales = _scales(fit, rec.resolution)
     planar = fit_planar(fit, scales)
+    if report is not None:
+        report("fitting the lens", 0, 1)
+    lens = fit_lens(fit, nominal, tuple(rec.resolution))
     mlp, history = fit_mlp(fit, held, scales, settings, report)
     metrics = {"delay": delay, "samples": len(fit), "held_out_samples": len(held),
                "frames": rec.frames, "epochs": len(history), "best_epoch": int(np.argmin(history)) + 1 if history else 0}
-    for name, model in (("mlp", mlp), ("planar", planar)):
+    for name, model in (("mlp", mlp), ("planar", planar), ("camera", lens)):
         metrics[name] = {"train_rms": flow_rms(model, fit), "held_out_rms": flow_rms(model, held)}
+    metrics["camera"].update({"model": lens.model, "found": lens.settings(), "profile": profile_figures(nominal)})
     default = min(FITS, key=lambda name: metrics[name]["held_out_rms"])
     return InteractionModel(mlp, planar, default, tuple(rec.resolution), rec.camera, metrics,
-                            coverage(fit.u, rec.resolution), dict(rec.truth))
+                            coverage(fit.u, rec.resolution), lens, dict(rec.truth))
 
 
-def flow_rms(model: Mlp | Planar, samples: FlowSamples, chunk: int = 65536) -> float:
+def flow_rms(model: Mlp | Planar | LensFit, samples: FlowSamples, chunk: int = 65536) -> float:
     """Root mean square (px) of ``||L_e(u) w - f||`` over ``samples``, ``chunk`` samples at a time (the MLP's
-    activations for all of them at once would take gigabytes)."""
+    activations for all of them at once would take gigabytes); a pixel the model gives no matrix for (the lens
+    fit's where it sees no floor) predicts no flow."""
     if len(samples) == 0:
         return float("nan")
     total = 0.0
     for start in range(0, len(samples), chunk):
         rows = slice(start, start + chunk)
-        residual = np.einsum("nrc,nc->nr", model.matrices(samples.u[rows]), samples.w[rows]) - samples.f[rows]
-        total += float(np.sum(residual**2))
+        predicted = np.einsum("nrc,nc->nr", np.nan_to_num(model.matrices(samples.u[rows]), nan=0.0), samples.w[rows])
+        total += float(np.sum((predicted - samples.f[rows]) ** 2))
     return math.sqrt(total / len(samples))
 
 
@@ -386,8 +400,35 @@ def truth_errors_at(model: InteractionModel, truth, fit: str | None = None) -> t
         nan = float("nan")
         return np.zeros((0, 2)), np.zeros(0), {"median": nan, "p90": nan, "max": nan, "compared": 0.0}
     weight = model.mlp.scales.w_scale[None, None, :]
-    learned = model.matrices(pixels[compared], fit) * weight
+    learned = np.nan_to_num(model.matrices(pixels[compared], fit), nan=0.0) * weight
     exact = true[compared] * weight
     error = np.linalg.norm(learned - exact, axis=(1, 2)) / np.linalg.norm(exact, axis=(1, 2))
     return pixels[compared], error, {"median": float(np.median(error)), "p90": float(np.percentile(error, 90)),
                                      "max": float(error.max()), "compared": float(compared.mean())}
+
+
+COLUMN_GRID = (81, 61)
+"""Grid points across and down the whole image at which each column of a model is compared with the truth."""
+
+
+def column_errors(model: InteractionModel, truth, fit: str | None, reach: float) -> dict:
+    """How far each column of ``model`` (v and omega, each relative to its own true norm) is from camera
+    ``truth``'s, over every pixel of a grid of the whole image that sees the floor within ``reach`` mm of the
+    robot's centre, trained there or not: median and 90th percentile of each, and how many pixels."""
+    width, height = model.resolution
+    u, v = np.meshgrid(np.linspace(0, width, COLUMN_GRID[0]), np.linspace(0, height, COLUMN_GRID[1]))
+    pixels = np.column_stack([u.ravel(), v.ravel()])
+    floor = truth.floor_points(pixels)
+    near = np.isfinite(floor).all(axis=1)
+    near[near] = np.linalg.norm(floor[near], axis=1) <= reach
+    exact = truth.interaction(pixels[near])
+    seen = np.isfinite(exact).all(axis=(1, 2))
+    exact = exact[seen]
+    learned = np.nan_to_num(model.matrices(pixels[near][seen], fit), nan=0.0)
+    out = {"pixels": int(len(exact))}
+    for column, name in enumerate(("v", "omega")):
+        error = np.linalg.norm(learned[:, :, column] - exact[:, :, column], axis=1) / np.linalg.norm(
+            exact[:, :, column], axis=1)
+        out[name] = ({"median": float(np.median(error)), "p90": float(np.percentile(error, 90))} if len(error)
+                     else {"median": float("nan"), "p90": float("nan")})
+    return out
