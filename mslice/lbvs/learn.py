@@ -57,6 +57,12 @@ DELAY_SAMPLES = 60_000
 MIN_SAMPLES = 1000
 """Fewest flow samples a recording must give to be trained on."""
 
+PREFERENCE = ("camera", "planar", "mlp")
+"""The fits from the most structured to the least: which the default is where they explain the flow alike."""
+
+SIGNIFICANCE = 2.0
+"""Standard errors by which a fit must explain the held-out flow worse than the best to lose a tie."""
+
 COVERAGE_CELLS = (32, 24)
 """Cells across and down the image of the model's coverage map (training samples per cell)."""
 
@@ -160,26 +166,48 @@ def _train(rec: Recording, settings: TrainSettings, nominal: CameraSettings, rep
     mlp, history = fit_mlp(fit, held, scales, settings, report)
     metrics = {"delay": delay, "samples": len(fit), "held_out_samples": len(held),
                "frames": rec.frames, "epochs": len(history), "best_epoch": int(np.argmin(history)) + 1 if history else 0}
+    judged = held if len(held) else fit
+    errors = {name: flow_errors(model, judged) for name, model in (("mlp", mlp), ("planar", planar), ("camera", lens))}
     for name, model in (("mlp", mlp), ("planar", planar), ("camera", lens)):
-        metrics[name] = {"train_rms": flow_rms(model, fit), "held_out_rms": flow_rms(model, held)}
+        metrics[name] = {"train_rms": flow_rms(model, fit), "held_out_rms": math.sqrt(float(errors[name].mean()))}
     metrics["camera"].update({"model": lens.model, "found": lens.settings(), "profile": profile_figures(nominal)})
-    default = min(FITS, key=lambda name: metrics[name]["held_out_rms"])
+    default = default_fit(errors)
     return InteractionModel(mlp, planar, default, tuple(rec.resolution), rec.camera, metrics,
                             coverage(fit.u, rec.resolution), lens, dict(rec.truth))
 
 
-def flow_rms(model: Mlp | Planar | LensFit, samples: FlowSamples, chunk: int = 65536) -> float:
-    """Root mean square (px) of ``||L_e(u) w - f||`` over ``samples``, ``chunk`` samples at a time (the MLP's
-    activations for all of them at once would take gigabytes); a pixel the model gives no matrix for (the lens
-    fit's where it sees no floor) predicts no flow."""
-    if len(samples) == 0:
-        return float("nan")
-    total = 0.0
+def flow_errors(model: Mlp | Planar | LensFit, samples: FlowSamples, chunk: int = 65536) -> np.ndarray:
+    """``||L_e(u) w - f||^2`` (px^2) of each sample, ``chunk`` samples at a time (the MLP's activations for all of
+    them at once would take gigabytes); a pixel the model gives no matrix for (the lens fit's where it sees no
+    floor) predicts no flow."""
+    out = np.empty(len(samples))
     for start in range(0, len(samples), chunk):
         rows = slice(start, start + chunk)
         predicted = np.einsum("nrc,nc->nr", np.nan_to_num(model.matrices(samples.u[rows]), nan=0.0), samples.w[rows])
-        total += float(np.sum((predicted - samples.f[rows]) ** 2))
-    return math.sqrt(total / len(samples))
+        out[rows] = np.sum((predicted - samples.f[rows]) ** 2, axis=1)
+    return out
+
+
+def flow_rms(model: Mlp | Planar | LensFit, samples: FlowSamples) -> float:
+    """Root mean square (px) of ``||L_e(u) w - f||`` over ``samples``."""
+    return math.sqrt(float(flow_errors(model, samples).mean())) if len(samples) else float("nan")
+
+
+def default_fit(errors: dict[str, np.ndarray]) -> str:
+    """The fit to steer by, from each fit's squared flow errors on the same held-out samples: the first of
+    PREFERENCE that explains them not significantly worse than the best (a paired comparison: the mean of the
+    differences within SIGNIFICANCE standard errors of it). Flows a few tenths of a pixel long under as much
+    noise leave fits that are right where the floor was seen and wrong beyond it (the MLP) tied with fits
+    that follow the optics everywhere (the lens fit); a tie goes to the structured fit."""
+    best = min(errors, key=lambda name: float(errors[name].mean()))
+    for name in PREFERENCE:
+        if name not in errors or not len(errors[name]):
+            continue
+        difference = errors[name] - errors[best]
+        spread = float(difference.std()) / math.sqrt(len(difference))
+        if float(difference.mean()) <= SIGNIFICANCE * spread:
+            return name
+    return best
 
 
 def coverage(u: np.ndarray, resolution: tuple[int, int]) -> np.ndarray:
