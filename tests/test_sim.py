@@ -371,7 +371,8 @@ def test_a_job_without_a_plan_is_refused(tmp_path):
 
 
 
-def _still(robot: int, x: float, y: float, theta: float, phi: float, rows: int, kin) -> "SimRun":
+def _still(robot: int, x: float, y: float, theta: float, phi: float, rows: int, kin):
+    """A simulated run of ``rows`` motor updates standing at (x, y, theta), the arm at ``phi``."""
     from mslice.sim.run import SimRun
 
     nozzle = kin.nozzle([x], [y], [theta], [phi])[0]

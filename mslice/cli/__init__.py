@@ -2,7 +2,6 @@
 
     $ mslice slice examples/sword.stl
     $ mslice slice part.3mf -p fine --walls 3 --seam rear -o out/part.job
-    $ mslice profiles
     $ mslice profiles show prototype
 """
 
@@ -103,10 +102,8 @@ def reports_errors(command):
             sys.exit(128 + signum)
         except (click.exceptions.Exit, click.ClickException):
             raise
-        except BrokenPipeError:
-            # What reads the command's output stopped reading (`| head`): stop as a pipeline expects, quietly.
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
+        except BrokenPipeError:  # what reads the output stopped reading (`| head`): stop quietly, as pipelines expect
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             sys.exit(128 + signal.SIGPIPE)
         except Exception as exc:  # a bug, not bad input: say so in one line, keep the traceback on request
             if os.environ.get("MSLICE_DEBUG"):
