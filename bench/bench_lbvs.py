@@ -68,8 +68,10 @@ def mslice(*args: str) -> list[str]:
 
 
 def model_metrics(path: Path) -> dict:
+    """The model's metrics, with the fit it holds as its default."""
     with np.load(path, allow_pickle=False) as data:
-        return json.loads(str(data["meta"]))["metrics"]
+        meta = json.loads(str(data["meta"]))
+    return {**meta["metrics"], "default": meta["default"]}
 
 
 def main() -> int:
@@ -100,7 +102,7 @@ def main() -> int:
           "median | held-out flow (default) | noise floor | latency | train s | train MB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for camera, style, m, synth_s, train_s, train_mb in rows:
-        default = _default(m)
+        default = m["default"]
         c = m[default]["truth"]["columns"]
         others = " | ".join(f"{100 * m[f]['truth']['columns']['v']['median']:.2f} / "
                             f"{100 * m[f]['truth']['columns']['omega']['median']:.2f} %" for f in ("mlp", "planar"))
@@ -112,13 +114,8 @@ def main() -> int:
     return 0 if all(ok for _, ok, _ in verdicts) else 1
 
 
-def _default(m: dict) -> str:
-    """The fit the model holds as its default: the least held-out flow error."""
-    return min(("mlp", "planar", "camera"), key=lambda fit: m[fit]["held_out_rms"])
-
-
 def _verdicts(camera: str, m: dict, train_s: float, train_mb: float) -> list[tuple[str, bool, str]]:
-    default = _default(m)
+    default = m["default"]
     columns = m[default]["truth"]["columns"]
     held = m[default]["held_out_rms"]
     out = []

@@ -41,6 +41,15 @@ LBVS_VERSION = 1
 MODEL_VERSION = 2
 """The version of the learned model's format (2: with the lens fit); a reader refuses any other."""
 
+LARGEST_SPEED = 10_000.0
+"""mm/s. No floor robot's measured speed is larger: a recording that says so is damaged."""
+
+LARGEST_TURN = 100.0
+"""rad/s. Likewise for turn rates."""
+
+LARGEST_TIME = 1e7
+"""s. Likewise for times (115 days)."""
+
 RUN_SCHEDULE = "run.schedule.csv"
 RUN_JSON = "run.json"
 RUN_PATTERN = "pattern"
@@ -183,6 +192,14 @@ def read_recording(path: Path) -> Recording:
     log_v, log_omega = (_array(path, arrays, name, "f", (len(log_t),)) for name in ("log_v", "log_omega"))
     _increasing(path, t, "t")
     _increasing(path, log_t, "log_t")
+    for name, values, unit, largest in (("t", t, "s", LARGEST_TIME), ("log_t", log_t, "s", LARGEST_TIME),
+                                        ("v", v, "mm/s", LARGEST_SPEED), ("log_v", log_v, "mm/s", LARGEST_SPEED),
+                                        ("omega", omega, "rad/s", LARGEST_TURN),
+                                        ("log_omega", log_omega, "rad/s", LARGEST_TURN)):
+        beyond = np.flatnonzero(np.abs(values) > largest)
+        if len(beyond):
+            i = int(beyond[0])
+            raise MsliceError(f"{path}: {name}[{i}] is {values[i]:g} {unit}, beyond any robot's ({largest:g} {unit})")
     if len(log_t) < 2:
         raise MsliceError(f"{path}: the velocity log has {len(log_t)} row(s), it needs at least two")
     if len(frame) and (frame.min() < 0 or frame.max() >= frames):
@@ -329,6 +346,9 @@ def read_velocity_log(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise MsliceError(f"{path}: the velocity log has one row; it needs at least two")
     first_bad(path, np.concatenate([[False], np.diff(numbers[:, 0]) <= 0]),
               lambda i: f"t = {numbers[i, 0]:g} s is not after the row before ({numbers[i - 1, 0]:g} s)")
+    for k, (unit, largest) in enumerate((("s", LARGEST_TIME), ("mm/s", LARGEST_SPEED), ("rad/s", LARGEST_TURN))):
+        first_bad(path, np.abs(numbers[:, k]) > largest, lambda i: f"{LOG_NAMES[k]} is {numbers[i, k]:g} {unit}, "
+                  f"beyond any robot's ({largest:g} {unit})")
     return numbers[:, 0].copy(), numbers[:, 1].copy(), numbers[:, 2].copy()
 
 

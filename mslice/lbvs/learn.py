@@ -368,7 +368,7 @@ def _constant_matrix(w: np.ndarray, f: np.ndarray) -> np.ndarray:
     """The one matrix (flattened, 4) that best maps the motions to the flows."""
     ww = w.astype(np.float64)
     gram = ww.T @ ww
-    return np.linalg.solve(gram, ww.T @ f.astype(np.float64)).T.reshape(-1)
+    return np.linalg.lstsq(gram, ww.T @ f.astype(np.float64), rcond=None)[0].T.reshape(-1)
 
 
 def _loss(weights, biases, x, w, f, chunk: int = 65536) -> float:
