@@ -221,3 +221,15 @@ def test_the_footprint_never_clears_a_point_that_printed_material_is_near(seed, 
     assert kept[exact <= distance].all()
     # And it rules out points far from everything.
     assert not kept[exact > distance + 2 * material.footprint_slack + 1e-9].any()
+
+
+def test_the_checkers_parts_are_named_in_one_table():
+    """Every part the checker runs is in its table; a name that is not (a typo) is an error, never a silent run of
+    another part."""
+    from mslice.check import checker
+
+    assert [name for name, _ in checker.parts(3)] == ["visibility", "patterns", "robot", "robot", "robot", "total",
+                                                      "separation", "material"]
+    assert {name for name, _ in checker.parts(3)} == set(checker.PARTS)
+    with pytest.raises(KeyError):
+        checker._part(None, ("visibilty", None))

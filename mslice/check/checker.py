@@ -12,7 +12,8 @@ size. docs/architecture.md states the invariants; each has its module:
 from __future__ import annotations
 
 import functools
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 from ..motion.timing import Trajectory
 from ..pool import map_in_order
@@ -28,40 +29,73 @@ from .separation import check_separation
 from .visibility import check_visibility
 
 
-def parts(robots: int) -> list[str]:
-    """The checker's independent parts, each run whole in one process: visibility (the longest, so first),
-    the patterns, each robot's path, limits and feed, the total material, separation and material. Every
-    invariant is checked in exactly one part for each robot, so the report is the same however they are
-    spread."""
-    return ["visibility", "patterns"] + [f"robot {r}" for r in range(1, robots + 1)] + ["total", "separation",
-                                                                                         "material"]
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """What every part of the check reads: the plan as sampled, the walls, the profile's values, the pattern
+    tracks and pattern (None for a plan checked without them) and the material printed."""
+
+    trajectories: Sequence[Trajectory]
+    walls: Sequence[LayerWalls]
+    params: CheckParams
+    tracks: Sequence[Track] | None
+    pattern: PatternParams | None
+    material: Material
 
 
-def _part(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
-          tracks: Sequence[Track] | None, pattern: PatternParams | None, material: Material, name: str) -> Collector:
+def _visibility(plan: _Plan, out: Collector, robot: int | None) -> None:
+    if plan.tracks is not None and plan.pattern is not None and plan.params.sight is not None:
+        check_visibility(out, plan.trajectories, plan.tracks, plan.params.kinematics, plan.pattern, plan.params.sight,
+                         plan.material)
+
+
+def _patterns(plan: _Plan, out: Collector, robot: int | None) -> None:
+    if plan.tracks is not None and plan.pattern is not None:
+        check_patterns(out, plan.trajectories, plan.tracks, plan.params, plan.pattern)
+
+
+def _robot(plan: _Plan, out: Collector, robot: int | None) -> None:
+    traj = plan.trajectories[robot - 1]
+    check_path(out, robot, traj, plan.walls, plan.params)
+    check_limits(out, robot, traj, plan.params)
+    check_sideways(out, robot, traj)
+    check_feed(out, robot, traj, plan.walls, plan.params)
+
+
+def _total(plan: _Plan, out: Collector, robot: int | None) -> None:
+    check_total(out, plan.trajectories, plan.walls, plan.params)
+
+
+def _separation(plan: _Plan, out: Collector, robot: int | None) -> None:
+    for first in range(len(plan.trajectories)):
+        for second in range(first + 1, len(plan.trajectories)):
+            check_separation(out, first + 1, second + 1, plan.trajectories[first], plan.trajectories[second],
+                             plan.params)
+
+
+def _material(plan: _Plan, out: Collector, robot: int | None) -> None:
+    for number, traj in enumerate(plan.trajectories, start=1):
+        check_clearance(out, number, traj, plan.material, plan.params)
+        check_through(out, number, traj, plan.material, plan.params)
+
+
+PARTS: dict[str, Callable[[_Plan, Collector, int | None], None]] = {
+    "visibility": _visibility, "patterns": _patterns, "robot": _robot, "total": _total, "separation": _separation,
+    "material": _material}
+"""The checker's independent parts by name, each run whole in one process (``robot``: one robot's path, limits and
+feed; the others cover every robot at once). Every invariant is checked in exactly one part for each robot, so
+the report is the same however they are spread."""
+
+
+def parts(robots: int) -> list[tuple[str, int | None]]:
+    """The parts to run for a plan of ``robots`` robots, visibility (the longest) first."""
+    return [("visibility", None), ("patterns", None)] + [("robot", r) for r in range(1, robots + 1)] + [
+        ("total", None), ("separation", None), ("material", None)]
+
+
+def _part(plan: _Plan, part: tuple[str, int | None]) -> Collector:
+    name, robot = part
     out = Collector()
-    if name == "patterns":
-        if tracks is not None and pattern is not None:
-            check_patterns(out, trajectories, tracks, params, pattern)
-    elif name == "total":
-        check_total(out, trajectories, walls, params)
-    elif name.startswith("robot "):
-        robot = int(name.split()[1])
-        traj = trajectories[robot - 1]
-        check_path(out, robot, traj, walls, params)
-        check_limits(out, robot, traj, params)
-        check_sideways(out, robot, traj)
-        check_feed(out, robot, traj, walls, params)
-    elif name == "separation":
-        for first in range(len(trajectories)):
-            for second in range(first + 1, len(trajectories)):
-                check_separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params)
-    elif name == "material":
-        for robot, traj in enumerate(trajectories, start=1):
-            check_clearance(out, robot, traj, material, params)
-            check_through(out, robot, traj, material, params)
-    elif tracks is not None and pattern is not None and params.sight is not None:
-        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, material)
+    PARTS[name](plan, out, robot)
     return out
 
 
@@ -70,9 +104,8 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
                jobs: int = 1) -> CheckReport:
     """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
     tracks; on up to ``jobs`` processes, with the same report whatever their number."""
-    part = functools.partial(_part, list(trajectories), list(walls), params, tracks, pattern,
-                             printed_material(trajectories))
-    found = map_in_order(part, parts(len(trajectories)), jobs)
+    plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories))
+    found = map_in_order(functools.partial(_part, plan), parts(len(trajectories)), jobs)
     violations, counts = [], {}
     for part in found:
         violations += part.violations
