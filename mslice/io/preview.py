@@ -31,7 +31,8 @@ from ..slicing.walls import LayerWalls
 WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 
 
-def _figure(width_in: float = 10.0, height_in: float = 7.5) -> Figure:
+def new_figure(width_in: float = 10.0, height_in: float = 7.5) -> Figure:
+    """A figure of this size (inches) drawn by Agg, off any screen: every picture of mslice starts as one."""
     figure = Figure(figsize=(width_in, height_in), dpi=100)
     FigureCanvasAgg(figure)
     return figure
@@ -45,7 +46,7 @@ def png(figure: Figure) -> bytes:
 
 def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
     """All wall loops from above, coloured by layer height."""
-    figure = _figure()
+    figure = new_figure()
     ax = figure.add_subplot()
     segments, heights = [], []
     for lw in walls:
@@ -67,7 +68,7 @@ def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
 
 def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radians(-50), elevation: float = np.radians(30)) -> bytes:
     """All wall loops seen from ``azimuth`` and ``elevation`` (rad), orthographic, z stretched to show the layers."""
-    figure = _figure()
+    figure = new_figure()
     ax = figure.add_subplot()
     segments, heights = [], []
     xy = [loop.points for lw in walls for loop in lw.loops]
@@ -98,10 +99,10 @@ def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radi
 
 def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
     """One layer: the whole layer, and a close-up of the first seam with the beads drawn to width."""
-    figure = _figure(10.0, 11.0)
+    figure = new_figure(10.0, 11.0)
     whole, close = figure.add_subplot(2, 1, 1), figure.add_subplot(2, 1, 2)
     for ax in (whole, close):
-        _draw_outline(ax, lw)
+        draw_outline(ax, lw)
         ax.set_aspect("equal")
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
@@ -137,7 +138,7 @@ def layer_view(lw: LayerWalls, bead_width: float, title: str) -> bytes:
     return png(figure)
 
 
-def _floor_axes(ax) -> None:
+def floor_axes(ax) -> None:
     """Floor millimetres, equal scale, a light grid and the legend."""
     ax.set_aspect("equal")
     ax.autoscale()
@@ -147,7 +148,8 @@ def _floor_axes(ax) -> None:
     ax.legend(loc="upper right", fontsize="small")
 
 
-def _draw_outline(ax, lw: LayerWalls) -> None:
+def draw_outline(ax, lw: LayerWalls) -> None:
+    """A layer's outline as grey islands under what is drawn over it."""
     _draw_polygons(ax, lw.layer.outline, facecolor="#dddddd", edgecolor="#555555", linewidth=0.8)
 
 
@@ -162,9 +164,9 @@ def _draw_polygons(ax, shape, **style) -> None:
 
 def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
     """One layer of one robot: nozzle path, base path, and where it pivots and arcs around corners."""
-    figure = _figure(10.0, 8.0)
+    figure = new_figure(10.0, 8.0)
     ax = figure.add_subplot()
-    _draw_outline(ax, lw)
+    draw_outline(ax, lw)
     rows = np.flatnonzero(traj.layer == lw.layer.index)
     motion = traj.motion[rows]
     x, y, nx, ny = traj.x[rows], traj.y[rows], traj.nozzle_x[rows], traj.nozzle_y[rows]
@@ -183,14 +185,14 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
         if where.any():
             ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == MoveKind.ARC else 4,
                     linestyle="none", label=f"base during {kind.label}")
-    _floor_axes(ax)
+    floor_axes(ax)
     ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
     return png(figure)
 
 
 def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
     """Speed, turn rate, arm angle and filament feed over time while one robot prints one layer."""
-    figure = _figure(10.0, 9.0)
+    figure = new_figure(10.0, 9.0)
     rows = np.flatnonzero(traj.layer == layer)
     t = traj.t[rows]
     series = [
@@ -209,25 +211,26 @@ def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
     return png(figure)
 
 
-def _hex(rgb: tuple[int, int, int]) -> str:
+def hex_colour(rgb: tuple[int, int, int]) -> str:
+    """A pattern colour (r, g, b from 0 to 255) as matplotlib takes it."""
     return "#%02x%02x%02x" % rgb
 
 
 def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: str) -> bytes:
     """One layer as the robots print it: each robot's nozzle path in its colour, bases faint, junctions marked."""
-    figure = _figure(10.0, 8.0)
+    figure = new_figure(10.0, 8.0)
     ax = figure.add_subplot()
-    _draw_outline(ax, lw)
+    draw_outline(ax, lw)
     for robot, (traj, colour) in enumerate(zip(trajectories, colours), start=1):
         rows = traj.layer == lw.layer.index
         printing = rows & traj.extruding.astype(bool)
-        ax.plot(traj.x[rows], traj.y[rows], color=_hex(colour), linewidth=0.5, alpha=0.35)
-        ax.plot(np.where(printing, traj.nozzle_x, np.nan), np.where(printing, traj.nozzle_y, np.nan), color=_hex(colour),
+        ax.plot(traj.x[rows], traj.y[rows], color=hex_colour(colour), linewidth=0.5, alpha=0.35)
+        ax.plot(np.where(printing, traj.nozzle_x, np.nan), np.where(printing, traj.nozzle_y, np.nan), color=hex_colour(colour),
                 linewidth=1.6, label=f"robot {robot}")
     here = [j for j in junctions if j.layer == lw.layer.index]
     if here:
         ax.plot([j.x for j in here], [j.y for j in here], "kx", markersize=8, label="junctions")
-    _floor_axes(ax)
+    floor_axes(ax)
     ax.set_title(f"{title}: layer {lw.layer.index} by robot (bases faint)")
     return png(figure)
 
@@ -239,7 +242,7 @@ MOTION_COLOURS = {MoveKind.PRINT: "#1f77b4", MoveKind.TRAVEL: "#7f7f7f", MoveKin
 
 def fleet_timeline(trajectories, title: str) -> bytes:
     """What each robot does over the whole print: printing, travel, corner moves, waits, lifts."""
-    figure = _figure(12.0, 1.2 + 0.8 * len(trajectories))
+    figure = new_figure(12.0, 1.2 + 0.8 * len(trajectories))
     ax = figure.add_subplot()
     labelled = set()
     for robot, traj in enumerate(trajectories, start=1):
@@ -264,7 +267,7 @@ def fleet_timeline(trajectories, title: str) -> bytes:
 
 def separation_view(pairs, safety: float, title: str) -> bytes:
     """Gap between the shapes of each pair of robots over time, against the safety distance."""
-    figure = _figure(12.0, 5.0)
+    figure = new_figure(12.0, 5.0)
     ax = figure.add_subplot()
     for (first, second), (t, gap) in pairs.items():
         ax.plot(t / 3600, gap, linewidth=0.6, label=f"robots {first} and {second}")

@@ -22,7 +22,7 @@ from ..profile import profile_from_dict
 from .readback import load_json
 from .schema import Field
 from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
-from .preview import _draw_outline, _figure, _floor_axes, _hex, png
+from .preview import draw_outline, new_figure, floor_axes, hex_colour, png
 
 SIM_FORMAT = "mslice.sim"
 """``sim.json``'s format name."""
@@ -244,7 +244,7 @@ def _worst(sim: Simulation) -> dict | None:
 def error_picture(sim: Simulation, schedules: Sequence[Trajectory], title: str, colours) -> bytes:
     """Per robot over the print: the nozzle's deviation from the wall while extruding, and the base's distance from
     where the plan puts it, with tracking losses marked."""
-    figure = _figure(11.0, 6.5)
+    figure = new_figure(11.0, 6.5)
     top = figure.add_subplot(2, 1, 1)
     bottom = figure.add_subplot(2, 1, 2, sharex=top)
     hours = max((r.t[-1] for r in sim.runs if len(r.t)), default=0.0) > 2 * 3600
@@ -253,8 +253,8 @@ def error_picture(sim: Simulation, schedules: Sequence[Trajectory], title: str, 
                                                        sim.report["robots"]):
         step = max(len(run.t) // 20000, 1)
         base = np.linalg.norm(np.column_stack([run.x, run.y]) - planned_base(run, schedule), axis=1)
-        top.plot(run.t[::step] / scale, deviation[::step], color=_hex(colour), lw=0.6, label=f"robot {run.robot}")
-        bottom.plot(run.t[::step] / scale, base[::step], color=_hex(colour), lw=0.6)
+        top.plot(run.t[::step] / scale, deviation[::step], color=hex_colour(colour), lw=0.6, label=f"robot {run.robot}")
+        bottom.plot(run.t[::step] / scale, base[::step], color=hex_colour(colour), lw=0.6)
         for loss in entry["tracking"]["list"]:
             top.axvline(loss["t"] / scale, color="red", lw=0.4, alpha=0.5)
     top.set_ylabel("nozzle deviation (mm)")
@@ -270,11 +270,11 @@ def error_picture(sim: Simulation, schedules: Sequence[Trajectory], title: str, 
 
 def layer_picture(sim: Simulation, walls: Sequence[LayerWalls], layer: int, title: str) -> bytes:
     """One layer's simulated nozzle paths while extruding, coloured by their deviation from the wall."""
-    figure = _figure()
+    figure = new_figure()
     ax = figure.add_subplot()
     lw = next((w for w in walls if w.layer.index == layer), None)
     if lw is not None:
-        _draw_outline(ax, lw)
+        draw_outline(ax, lw)
     segments, values = [], []
     for run, deviation in zip(sim.runs, sim.deviations):
         rows = np.flatnonzero((run.layer[:-1] == layer) & np.isfinite(deviation[:-1]) & np.isfinite(deviation[1:]))
@@ -287,21 +287,21 @@ def layer_picture(sim: Simulation, walls: Sequence[LayerWalls], layer: int, titl
         ax.add_collection(lines)
         figure.colorbar(lines, ax=ax, label="nozzle deviation from the wall (mm)")
         ax.autoscale()
-    _floor_axes(ax)
+    floor_axes(ax)
     ax.set_title(f"{title}: layer {layer}, simulated nozzle paths coloured by deviation")
     return png(figure)
 
 
 def worst_picture(sim: Simulation, schedules: Sequence[Trajectory], worst: dict, title: str, colours) -> bytes:
     """The simulated nozzle and base paths over the planned ones, around the worst deviation of the print."""
-    figure = _figure(11.0, 5.5)
+    figure = new_figure(11.0, 5.5)
     near, wide = figure.add_subplot(1, 2, 1), figure.add_subplot(1, 2, 2)
     robot = worst["robot"]
     run, schedule = sim.runs[robot - 1], schedules[robot - 1]
     window = (worst["t"] - 30.0, worst["t"] + 30.0)
     rows = (run.t >= window[0]) & (run.t <= window[1])
     plan_rows = (schedule.t >= window[0]) & (schedule.t <= window[1])
-    colour = _hex(colours[robot - 1])
+    colour = hex_colour(colours[robot - 1])
     for ax, span in ((near, 5.0), (wide, 250.0)):
         ax.plot(schedule.nozzle_x[plan_rows], schedule.nozzle_y[plan_rows], color="black", lw=1.0, label="planned nozzle")
         ax.plot(run.nozzle_x[rows], run.nozzle_y[rows], color=colour, lw=1.0, ls="--", label="simulated nozzle")
@@ -309,7 +309,7 @@ def worst_picture(sim: Simulation, schedules: Sequence[Trajectory], worst: dict,
             ax.plot(schedule.x[plan_rows], schedule.y[plan_rows], color="grey", lw=0.8, label="planned base")
             ax.plot(run.x[rows], run.y[rows], color=colour, lw=0.8, ls=":", label="simulated base")
         ax.plot([worst["x"]], [worst["y"]], "x", color="red")
-        _floor_axes(ax)
+        floor_axes(ax)
         ax.set_xlim(worst["x"] - span, worst["x"] + span)
         ax.set_ylim(worst["y"] - span, worst["y"] + span)
     near.set_title(f"worst: {worst['deviation']:.2f} mm, robot {robot}, layer {worst['layer']}, t = {worst['t']:.0f} s",
