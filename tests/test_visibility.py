@@ -229,7 +229,7 @@ def test_the_checkers_parts_are_named_in_one_table():
     from mslice.check import checker
 
     assert [name for name, _ in checker.parts(3)] == ["visibility", "patterns", "robot", "robot", "robot", "total",
-                                                      "separation", "material"]
+                                                      "separation", "material", "lag"]
     assert {name for name, _ in checker.parts(3)} == set(checker.PARTS)
     with pytest.raises(KeyError):
         checker._part(None, ("visibilty", None))

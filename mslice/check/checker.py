@@ -6,7 +6,8 @@ every violation with the invariant, the robot, the time, the place and the
 size. docs/architecture.md states the invariants; each has its module:
 1 :mod:`~mslice.check.path`, 2 and 8 :mod:`~mslice.check.material`, 3 and 4
 :mod:`~mslice.check.limits`, 5 :mod:`~mslice.check.feed`, 6
-:mod:`~mslice.check.separation`, 7 :mod:`~mslice.check.patterns`, 9 :mod:`~mslice.check.visibility`.
+:mod:`~mslice.check.separation`, 7 :mod:`~mslice.check.patterns`, 9 :mod:`~mslice.check.visibility`; with
+robots running late, 6 and layer order :mod:`~mslice.check.lag`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ..pool import map_in_order
 from ..projector.pattern import PatternParams, Track
 from ..slicing.walls import LayerWalls
 from .feed import check_feed, check_total
+from .lag import check_lag
 from .limits import check_limits, check_sideways
 from .material import Material, check_clearance, check_through, printed_material
 from .path import check_path
@@ -40,6 +42,8 @@ class _Plan:
     tracks: Sequence[Track] | None
     pattern: PatternParams | None
     material: Material
+    lag: float = 0.0
+    """s. How late any robot may run (0: on time): the lag part checks separation and layer order then."""
 
 
 def _visibility(plan: _Plan, out: Collector, robot: int | None) -> None:
@@ -78,9 +82,14 @@ def _material(plan: _Plan, out: Collector, robot: int | None) -> None:
         check_through(out, number, traj, plan.material, plan.params)
 
 
+def _lag(plan: _Plan, out: Collector, robot: int | None) -> None:
+    if plan.lag > 0:
+        check_lag(out, plan.trajectories, plan.params, plan.lag)
+
+
 PARTS: dict[str, Callable[[_Plan, Collector, int | None], None]] = {
     "visibility": _visibility, "patterns": _patterns, "robot": _robot, "total": _total, "separation": _separation,
-    "material": _material}
+    "material": _material, "lag": _lag}
 """The checker's independent parts by name, each run whole in one process (``robot``: one robot's path, limits and
 feed; the others cover every robot at once). Every invariant is checked in exactly one part for each robot, so
 the report is the same however they are spread."""
@@ -89,7 +98,7 @@ the report is the same however they are spread."""
 def parts(robots: int) -> list[tuple[str, int | None]]:
     """The parts to run for a plan of ``robots`` robots, visibility (the longest) first."""
     return [("visibility", None), ("patterns", None)] + [("robot", r) for r in range(1, robots + 1)] + [
-        ("total", None), ("separation", None), ("material", None)]
+        ("total", None), ("separation", None), ("material", None), ("lag", None)]
 
 
 def _part(plan: _Plan, part: tuple[str, int | None]) -> Collector:
@@ -101,10 +110,11 @@ def _part(plan: _Plan, part: tuple[str, int | None]) -> Collector:
 
 def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
                tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None,
-               jobs: int = 1) -> CheckReport:
+               jobs: int = 1, lag: float = 0.0) -> CheckReport:
     """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
-    tracks; on up to ``jobs`` processes, with the same report whatever their number."""
-    plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories))
+    tracks; with ``lag``, separation and layer order also with any robot up to that late (:mod:`.lag`); on up to
+    ``jobs`` processes, with the same report whatever their number."""
+    plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories), lag)
     found = map_in_order(functools.partial(_part, plan), parts(len(trajectories)), jobs)
     violations, counts = [], {}
     for part in found:

@@ -295,33 +295,6 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
         _make_patterns(jobdir, video=True, progress=progress, jobs=jobs or cores())
 
 
-@main.command("check")
-@click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
-@click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
-@click.option("-q", "--quiet", is_flag=True, help="Print only violations.")
-@reports_errors
-def check_command(jobdir, jobs, quiet):
-    """Verify every invariant (docs/architecture.md) on the plan stored in JOBDIR; exit 1 if any fails.
-
-    \b
-    $ mslice check examples/sword.job
-    """
-    from ..check.checker import check_plan
-    from ..io.readback import read_plan
-    from ..pool import cores
-    from ..projector.pattern import pattern_params
-
-    stored = read_plan(jobdir, jobs=jobs or cores())
-    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile),
-                        jobs or cores())
-    for violation in report.violations:
-        click.echo(str(violation))
-    if not report.ok:
-        raise MsliceError(f"{jobdir}: {sum(report.counts.values())} failing samples")
-    if not quiet:
-        click.echo(f"{jobdir}: all invariants hold on {report.samples} samples of {len(stored.trajectories)} robot(s)")
-
-
 @main.command("pattern")
 @click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--no-video", is_flag=True, help="Write the pattern tracks and contact sheet only.")
@@ -481,10 +454,12 @@ def _toml_value(value) -> str:
 
 
 from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above)
+from .check import check_command  # noqa: E402
 from .simulate import simulate_command  # noqa: E402
 from .view import view_command  # noqa: E402
 
 main.add_command(lbvs_group)
+main.add_command(check_command)
 main.add_command(view_command)
 main.add_command(simulate_command)
 
