@@ -13,7 +13,9 @@ runs too, and its figures are printed beside the feed-forward ones.
 Targets: at least 200 robot-seconds of print simulated per second on one core;
 peak memory under 2 GB; for the two-robot sword in feed-forward mode, the
 nozzle within 1.0 mm of the wall 95 % of the time and within 3 mm at worst,
-no tracking loss, walls within 10 % of the design on average.
+no tracking loss, walls within 10 % of the design on average, and the two
+robots, where they truly were, never closer than the safety distance less
+5 mm.
 """
 
 from __future__ import annotations
@@ -80,7 +82,14 @@ def main() -> None:
         if args.paper:
             print(row("paper", simulate(job, scratch, 2, "paper")[2]))
         walls, nozzle = report["walls"], report["nozzle_deviation"]
-        print_verdicts([
+        apart = report["between_robots"]
+        verdicts = []
+        if apart["least"] is not None:
+            least, safety = apart["least"]["least"], apart["safety_distance"]
+            verdicts.append(("least simulated gap between robots", least >= safety - 5.0,
+                             f"{least:.1f} mm at t = {apart['least']['t']:.0f} s (target >= safety distance {safety:g} "
+                             "mm - 5 mm)"))
+        print_verdicts(verdicts + [
             ("simulated print per second, one core", rate >= 200, f"{rate:.0f} (target >= 200)"),
             ("peak memory", max(peak_one, peak_every) < 2048, f"{max(peak_one, peak_every):.0f} MB (target < 2048)"),
             ("nozzle deviation, 95th percentile", nozzle["p95"] <= 1.0, f"{nozzle['p95']:.3f} mm (target <= 1.0)"),
