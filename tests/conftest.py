@@ -110,6 +110,19 @@ def tiny_plan(tmp_path_factory):
     return job
 
 
+@pytest.fixture(scope="session")
+def two_robot_plan(tmp_path_factory):
+    """A 200 mm x 120 mm box, one wall of two layers, planned for two robots that share each loop: a job directory
+    made in two seconds. Tests that change it work on a copy."""
+    base = tmp_path_factory.mktemp("two-robots")
+    mesh = write_mesh(base / "box.stl", extrude(box(-100, -60, 100, 60), 0.8))
+    job = base / "box.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews", *FAST).exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews", "-n", 2)
+    assert result.exit_code == 0, result.output
+    return job
+
+
 def chromium():
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if found is None:

@@ -571,31 +571,16 @@ def test_split_refuses_bad_homes_and_leaves_the_job_alone(box_job, tmp_path):
     assert {p.name: p.read_bytes() for p in job.iterdir()} == before
 
 
-@pytest.fixture(scope="module")
-def two_robot_box(tmp_path_factory):
-    """A 200 mm x 120 mm box, one wall of two layers, planned for two robots that share each loop."""
-    from shapely.geometry import box
-
-    from conftest import FAST, extrude, write_mesh
-
-    base = tmp_path_factory.mktemp("lag")
-    mesh = write_mesh(base / "box.stl", extrude(box(-100, -60, 100, 60), 0.8))
-    job = base / "box.job"
-    assert run("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews", *FAST).exit_code == 0
-    assert run("split", job, "-q", "--no-previews", "-n", 2).exit_code == 0
-    return job
-
-
-def test_check_with_robots_running_late(two_robot_box):
+def test_check_with_robots_running_late(two_robot_plan):
     """The plan holds with either robot 2 s late; with 30 s the robots could meet (separation), and with 120 s
     robot 2 could lay its second layer where robot 1 had not yet laid the first (layer order, invariant 8)."""
-    on_time = run("check", two_robot_box, "--lag", 2)
+    on_time = run("check", two_robot_plan, "--lag", 2)
     assert on_time.exit_code == 0 and "with any robot up to 2 s late" in on_time.stdout
-    meet = run("check", two_robot_box, "--lag", 30)
+    meet = run("check", two_robot_plan, "--lag", 30)
     assert meet.exit_code == 1
     assert re.search(r"^invariant 6 .* when one runs up to 30 s behind the other by [0-9.]+ mm$", meet.stdout, re.M)
     assert not re.search(r"^invariant [^6]", meet.stdout, re.M)
-    early = run("check", two_robot_box, "--lag", 120)
+    early = run("check", two_robot_plan, "--lag", 120)
     assert re.search(r"^invariant 8 .* lays a bead over robot \d's of the layer below less than 120 s after it", early.stdout,
                      re.M)
-    assert run("check", two_robot_box, "--lag", -1).exit_code == 2
+    assert run("check", two_robot_plan, "--lag", -1).exit_code == 2

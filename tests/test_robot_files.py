@@ -14,9 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import given, strategies as st
-from shapely.geometry import box
 
-from conftest import FAST, PROGRESS, extrude, invoke, write_mesh
+from conftest import PROGRESS, invoke
 from test_mutations import EXAMPLES, cell_damage, damage_cell, damage_json, damage_rows, json_damage, row_damage
 
 from mslice.io.lbvs import npz_bytes
@@ -316,13 +315,9 @@ def test_video_damage_is_refused_cleanly(video, data):
 
 
 @pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
-    """A 200 mm x 120 mm box, one wall of two layers, planned for two robots and simulated."""
-    base = tmp_path_factory.mktemp("simulated")
-    mesh = write_mesh(base / "box.stl", extrude(box(-100, -60, 100, 60), 0.8))
-    job = base / "box.job"
-    assert invoke("slice", mesh, "-o", job, "-q", "--walls", "1", "--no-previews", *FAST).exit_code == 0
-    assert invoke("split", job, "-q", "--no-previews", "-n", 2).exit_code == 0
+def simulated(two_robot_plan, tmp_path_factory):
+    """The two-robot box (conftest), simulated."""
+    job = _copy(two_robot_plan, tmp_path_factory.mktemp("simulated"))
     assert invoke("simulate", job, "-q", "--jobs", 1).exit_code == 0
     return job
 
