@@ -126,20 +126,17 @@ def tracking_losses(run: SimRun, settle: float) -> tuple[list[dict], int]:
              for a, b in zip(starts[long], stops[long])], int((~long).sum()))
 
 
-def _arm_angles(run: SimRun, kinematics) -> np.ndarray:
-    """The arm angle (rad, from the heading) of each row: the direction from the arm's joint to the simulated
-    nozzle."""
-    x, y, theta = run.x, run.y, run.theta
-    jx, jy, _, _ = kinematics.arm_ends(x, y, theta, np.zeros(len(x)))
-    return np.arctan2(run.nozzle_y - jy, run.nozzle_x - jx) - theta
-
-
-def _held_rows(run: SimRun, kinematics, rows: int) -> tuple[np.ndarray, ...]:
-    """The run's poses (x, y, theta, phi) over ``rows`` motor updates: a robot whose run has ended stays where it
+def _held_rows(run: SimRun, kinematics, rows: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The run's poses (x, y, theta, phi) at motor updates ``rows``: a robot whose run has ended stays where it
     stopped."""
-    index = np.minimum(np.arange(rows), len(run.t) - 1)
-    phi = _arm_angles(run, kinematics)
-    return run.x[index], run.y[index], run.theta[index], phi[index]
+    index = np.minimum(rows, len(run.t) - 1)
+    x, y, theta = run.x[index], run.y[index], run.theta[index]
+    jx, jy, _, _ = kinematics.arm_ends(x, y, theta, np.zeros(len(index)))
+    return x, y, theta, np.arctan2(run.nozzle_y[index] - jy, run.nozzle_x[index] - jx) - theta
+
+
+APART_ROWS = 65_536
+"""Motor updates or projector frames measured at a time between two robots (bounds the memory of long prints)."""
 
 
 def robots_apart(runs: Sequence[SimRun], kinematics) -> list[dict]:
@@ -151,11 +148,17 @@ def robots_apart(runs: Sequence[SimRun], kinematics) -> list[dict]:
     period = float(runs[0].t[1] - runs[0].t[0]) if runs and len(runs[0].t) > 1 else 0.0
     for a in range(len(runs)):
         for b in range(a + 1, len(runs)):
-            one, other = _held_rows(runs[a], kinematics, rows), _held_rows(runs[b], kinematics, rows)
-            gap = kinematics.gap(one, other)
-            k = int(np.argmin(gap))
-            pairs.append({"robots": [runs[a].robot, runs[b].robot], "least": float(gap[k]), "t": k * period,
-                          "x": 0.5 * float(one[0][k] + other[0][k]), "y": 0.5 * float(one[1][k] + other[1][k])})
+            best = None
+            for start in range(0, rows, APART_ROWS):
+                part = np.arange(start, min(start + APART_ROWS, rows))
+                one, other = _held_rows(runs[a], kinematics, part), _held_rows(runs[b], kinematics, part)
+                gap = kinematics.gap(one, other)
+                k = int(np.argmin(gap))
+                if best is None or gap[k] < best["least"]:
+                    best = {"robots": [runs[a].robot, runs[b].robot], "least": float(gap[k]),
+                            "t": int(part[k]) * period, "x": 0.5 * float(one[0][k] + other[0][k]),
+                            "y": 0.5 * float(one[1][k] + other[1][k])}
+            pairs.append(best)
     return pairs
 
 
@@ -167,10 +170,13 @@ def patterns_apart(tracks: Sequence[Track], layout: np.ndarray, dot_size: float)
     for a in range(len(tracks)):
         for b in range(a + 1, len(tracks)):
             frames = min(len(tracks[a].t), len(tracks[b].t))
-            one = dots_on_floor(tracks[a].part(slice(0, frames)), layout)
-            other = dots_on_floor(tracks[b].part(slice(0, frames)), layout)
-            apart = np.linalg.norm(one[:, :, None, :] - other[:, None, :, :], axis=-1).min(axis=(1, 2)) - dot_size
-            k = int(np.argmin(apart)) if frames else 0
-            pairs.append({"robots": [a + 1, b + 1], "least": float(apart[k]) if frames else math.inf,
-                          "t": float(tracks[a].t[k]) if frames else 0.0})
+            best = {"robots": [a + 1, b + 1], "least": math.inf, "t": 0.0}
+            for start in range(0, frames, APART_ROWS):
+                rows = slice(start, min(start + APART_ROWS, frames))
+                one, other = dots_on_floor(tracks[a].part(rows), layout), dots_on_floor(tracks[b].part(rows), layout)
+                apart = np.linalg.norm(one[:, :, None, :] - other[:, None, :, :], axis=-1).min(axis=(1, 2)) - dot_size
+                k = int(np.argmin(apart))
+                if apart[k] < best["least"]:
+                    best.update(least=float(apart[k]), t=float(tracks[a].t[start + k]))
+            pairs.append(best)
     return pairs
