@@ -286,10 +286,11 @@ def main() -> int:
         row["to clean (mslice)"] = apart(mine, clean_ours) if mine else None
         row["to clean (Prusa)"] = apart(peer, clean_theirs) if peer else None
         row["to Prusa"] = apart(mine, peer) if mine and peer else None
-        row["loops"] = loops_and_areas(mine, peer, lambda z: clean_theirs and z in clean_theirs and shapely.hausdorff_distance(
-            peer[z], clean_theirs[z], densify=0.05) <= LOST) if mine and peer else None
-        row["peer lost"] = (sum(1 for z in peer if clean_theirs and z in clean_theirs and shapely.hausdorff_distance(
-            peer[z], clean_theirs[z], densify=0.05) > LOST) if peer else 0)
+        wrong = {z for z in (peer or {}) if clean_theirs and z in clean_theirs
+                 and shapely.hausdorff_distance(peer[z], clean_theirs[z], densify=0.05) > LOST}
+        trusted = {z for z in (peer or {}) if clean_theirs and z in clean_theirs} - wrong
+        row["loops"] = loops_and_areas(mine, peer, trusted.__contains__) if mine and peer else None
+        row["peer lost"] = len(wrong)
         rows.append(row)
     print("\nHausdorff distances per layer (mm): median / worst, over the layers compared\n")
     print("| mesh | mslice layers | mslice to clean part | PrusaSlicer layers | PrusaSlicer to clean part | mslice to "

@@ -26,6 +26,7 @@ import shapely
 from ..constants import CHECK_SLACK
 from ..motion.timing import Trajectory
 from .report import CheckParams, Collector
+from .separation import held_poses
 
 
 def check_lag(out: Collector, trajectories: Sequence[Trajectory], params: CheckParams, lag: float) -> None:
@@ -39,12 +40,6 @@ def check_lag(out: Collector, trajectories: Sequence[Trajectory], params: CheckP
                 _layer_order(out, lower + 1, upper + 1, trajectories[lower], trajectories[upper], params, lag)
 
 
-def _held(traj: Trajectory, rows: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The pose (x, y, theta, phi) at sample ``rows`` of the shared clock, held before the start and after the end."""
-    rows = np.clip(rows, 0, len(traj.t) - 1)
-    return traj.x[rows], traj.y[rows], traj.theta[rows], traj.phi[rows]
-
-
 def _separation(out: Collector, first: int, second: int, one: Trajectory, other: Trajectory, params: CheckParams,
                 lag: float) -> None:
     """The least gap between the two robots' shapes over every offset of their clocks within ``lag``, sample by
@@ -54,9 +49,9 @@ def _separation(out: Collector, first: int, second: int, one: Trajectory, other:
     step = float(np.median(np.diff(longer.t))) if len(longer.t) > 1 else 1.0
     reach = int(np.ceil(lag / step - 1e-9))
     least = np.full(len(rows), np.inf)
-    mine = _held(one, rows)
+    mine = held_poses(one, rows)
     for offset in range(-reach, reach + 1):
-        least = np.minimum(least, params.kinematics.gap(mine, _held(other, rows + offset)))
+        least = np.minimum(least, params.kinematics.gap(mine, held_poses(other, rows + offset)))
     shortfall = params.safety_distance - least
     out.add(6, first, longer, shortfall > CHECK_SLACK, shortfall, "mm",
             f"robots {first} and {second} closer than the safety distance when one runs up to {lag:g} s behind "

@@ -15,18 +15,18 @@ from ..robot.kinematics import DiffDriveArm
 from .report import CheckParams, Collector
 
 
-def _held(traj: Trajectory, n: int) -> dict[str, np.ndarray]:
-    """Pose columns of ``traj`` over n samples of the shared clock, the last pose held after its end."""
-    rows = np.minimum(np.arange(n), len(traj.t) - 1)
-    return {name: getattr(traj, name)[rows] for name in ("x", "y", "theta", "phi")}
+def held_poses(traj: Trajectory, rows: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The pose (x, y, theta, phi) of ``traj`` at samples ``rows`` of the shared clock: its first pose before its
+    start, its last after its end."""
+    rows = np.clip(rows, 0, len(traj.t) - 1)
+    return traj.x[rows], traj.y[rows], traj.theta[rows], traj.phi[rows]
 
 
 def pair_gaps(one: Trajectory, other: Trajectory, kinematics: DiffDriveArm) -> tuple[np.ndarray, np.ndarray]:
     """Times and gaps between two robots' shapes on the shared clock (a robot whose schedule ended stays put)."""
-    n = max(len(one.t), len(other.t))
-    a, b = _held(one, n), _held(other, n)
-    poses = [tuple(p[k] for k in ("x", "y", "theta", "phi")) for p in (a, b)]
-    return (one.t if len(one.t) >= len(other.t) else other.t), kinematics.gap(*poses)
+    rows = np.arange(max(len(one.t), len(other.t)))
+    return (one.t if len(one.t) >= len(other.t) else other.t), kinematics.gap(held_poses(one, rows),
+                                                                               held_poses(other, rows))
 
 
 def closest_approach(trajectories: Sequence[Trajectory], pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]
@@ -37,9 +37,9 @@ def closest_approach(trajectories: Sequence[Trajectory], pairs: dict[tuple[int, 
     for (first, second), (t, gap) in sorted(pairs.items()):
         i = int(np.argmin(gap))
         if best is None or gap[i] < best["gap"]:
-            held = _held(trajectories[first - 1], len(t))
+            x, y, _, _ = held_poses(trajectories[first - 1], np.array([i]))
             best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first, second],
-                    "at": [round(float(held["x"][i]), 3), round(float(held["y"][i]), 3)]}
+                    "at": [round(float(x[0]), 3), round(float(y[0]), 3)]}
     return best
 
 

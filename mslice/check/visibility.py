@@ -178,18 +178,21 @@ def _under_beads(material: Material, eye, height: float, dot, t, piece, half: fl
     return found, most[found]
 
 
-def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _Frames, kin: DiffDriveArm, sight: Sight) -> None:
+def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _Frames, kin: DiffDriveArm,
+                      sight: Sight) -> None:
     """Lines of sight through a robot's body (a cylinder of ``base_radius`` up to ``body_height``) or arm (a capsule
     of half ``arm_width`` round its joint-to-nozzle segment, from the nozzle tip up by ``arm_height``): the robot's
     own, wherever its camera sits, and the others'. Exact: each line's stretch at the shape's heights against the
     shape in plan."""
     count = len(track.t)
+    # Below the bodies' top: the same stretch of each line whichever robot's body is measured against it.
+    below_top = [sight_stretch(camera, height, dots[:, k], 0.0, sight.body_height) for k in range(dots.shape[1])]
     for other, (x, y, theta, phi, z) in enumerate(now.poses):
         x, y, theta, phi, z = (a[:count] for a in (x, y, theta, phi, z))
         centre = np.column_stack([x, y])
         joint, nozzle = kin.arm_segments(x, y, theta, phi)
         for k in range(dots.shape[1]):
-            start, end, stands = sight_stretch(camera, height, dots[:, k], 0.0, sight.body_height)
+            start, end, stands = below_top[k]
             base = np.where(stands, kin.base_radius - point_segment(centre, start, end), -np.inf)
             start, end, stands = sight_stretch(camera, height, dots[:, k], z, z + sight.arm_height)
             arm = np.where(stands, 0.5 * kin.arm_width - segment_segment(start, end, joint, nozzle), -np.inf)
