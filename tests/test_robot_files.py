@@ -458,3 +458,12 @@ def test_simulate_reports_how_close_the_robots_came_in_closed_loop(simulated):
     assert report["least"]["robots"] == [1, 2]
     assert abs(report["least"]["least"] - planned["gap"]) < 5.0 and report["least"]["least"] > 50.0
     assert report["patterns"]["least"]["least"] > 0.0
+
+
+def test_training_with_a_profile_of_another_image_size_is_refused(calibration, tmp_path):
+    """The lens fit starts from the robot's profile: one whose camera takes another image than the recording's is
+    the wrong profile, said in one line, nothing written."""
+    run, _ = calibration
+    refused(invoke("lbvs", "train", run / "recording.npz", "-o", tmp_path / "m.npz", "--epochs", 1, "-q", "--set",
+                   "camera.resolution=[800,600]"), "the profile's camera takes 800x600 px, the recording is of 640x480 px")
+    assert not (tmp_path / "m.npz").exists()
