@@ -219,3 +219,7 @@ class FleetSettings:
                                    min=0.0, max=1000.0)
     junction_corner_distance: float = _key(20.0, "mm", "Least distance along the wall from a junction to a corner: junctions sit on straight stretches.",
                                            min=0.0, max=1000.0)
+    lag_margin: float = _key(2.0, "s", "How late behind its schedule any robot may run, which the plan keeps safe: "
+                             "robots keep the safety distance between any two poses this close in time, and a bead "
+                             "laid on another robot's waits this long after it (docs/plan-format.md gives the "
+                             "source).", min=0.0, max=30.0)

@@ -143,6 +143,66 @@ def test_a_planted_crossing_conflict_is_found_and_resolved():
     assert durations[1] == pytest.approx(durations[0] + wait.duration, abs=1e-6)
 
 
+def _least_gap_within(trajectories, lag: float) -> float:
+    """The least gap between the two robots' shapes over every pair of their samples at most ``lag`` apart."""
+    from mslice.check.separation import held_poses
+
+    one, other = trajectories
+    rows = np.arange(max(len(one.t), len(other.t)))
+    reach = round(lag / float(one.t[1] - one.t[0]))
+    return min(float(KIN.gap(held_poses(one, rows), held_poses(other, rows + k)).min()) for k in range(-reach, reach + 1))
+
+
+def test_a_crossing_planned_for_robots_running_late_keeps_apart_when_either_is():
+    """Two robots whose ways cross, planned with a 5 s lag margin: the safety distance holds between any two of
+    their poses up to 5 s apart, where the plan with no margin (the later robot passing just behind) breaks it."""
+    limits = Limits.from_profile(PROTOTYPE)
+    east = Drive(0, np.array([-900.0, 0.0]), 0.0, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
+    north = Drive(0, np.array([0.0, -900.0]), 0.5 * math.pi, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
+    homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, -900.0, 0.5 * math.pi, 0.5 * math.pi, 5.0)]
+    blocks = [[Block(0, (east,), opens_layer=True)], [Block(0, (north,), opens_layer=True)]]
+    timed = [[time_moves(b.moves, limits) for b in robot] for robot in blocks]
+    waits = {}
+    for lag in (0.0, 5.0):
+        result = schedule(blocks, timed, homes, Shapes(KIN, SAFETY, lag=lag), 1.0)
+        trajectories = [sample(t, 0.05) for t in result.timed]
+        waits[lag] = sum(w.duration for w in result.waits)
+        assert _least_gap_within(trajectories, 0.0) >= SAFETY - 1e-6
+        if lag == 0.0:
+            assert _least_gap_within(trajectories, 5.0) < SAFETY - 10.0
+        else:
+            assert _least_gap_within(trajectories, 5.0) >= SAFETY - 1e-6
+    # Waiting 5 s longer at 25 mm/s clears the 125 mm the later robot may lag.
+    assert waits[5.0] == pytest.approx(waits[0.0] + 5.0, abs=1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 8))
+def test_the_lagged_look_at_two_robots_is_the_worst_of_every_offset(seed, lag_steps):
+    """The scheduler's lagged look (measured only where the centres leave doubt) flags exactly the scan intervals
+    that the plain look at some offset within the lag flags."""
+    from mslice.fleet.separation import SCAN_STEP, lagged_shortfalls, shortfalls
+
+    rng = np.random.default_rng(seed)
+    n = 40
+
+    def walk(count: int, x: float, y: float) -> tuple[np.ndarray, ...]:
+        """A random walk of poses: steps of 15 mm and 0.15 rad (base and arm) about (x, y)."""
+        steps = rng.normal(0.0, 1.0, (4, count)).cumsum(axis=1)
+        return x + 15.0 * steps[0], y + 15.0 * steps[1], 0.15 * steps[2], 1.5 + 0.15 * steps[3]
+
+    mine = walk(n, 0.0, 0.0)
+    theirs = walk(n + 2 * lag_steps, rng.uniform(-700, 700), rng.uniform(-700, 700))
+    shapes = Shapes(KIN, SAFETY, lag=lag_steps * SCAN_STEP)
+    lagged = lagged_shortfalls(mine, theirs, shapes) > 1e-9
+    plain = np.any([shortfalls(mine, tuple(v[k:k + n] for v in theirs), Shapes(KIN, SAFETY)) > 1e-9
+                    for k in range(2 * lag_steps + 1)], axis=0)
+    assert lagged.any() == plain.any()
+    on_time = shortfalls(mine, tuple(v[lag_steps:lag_steps + n] for v in theirs), Shapes(KIN, SAFETY)) > 1e-9
+    if not on_time.any():  # a look already blocked on time is not measured at the other offsets
+        np.testing.assert_array_equal(lagged, plain)
+
+
 def test_more_robots_than_work_still_give_a_valid_plan():
     walls = walls_of(box(-50, -30, 50, 30), layers=2)
     plan = compile_plan(walls, W, FAST, robots=4)

@@ -18,6 +18,7 @@ A robot's own beads keep their order whatever its lag.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -48,10 +49,21 @@ def _separation(out: Collector, first: int, second: int, one: Trajectory, other:
     rows = np.arange(len(longer.t))
     step = float(np.median(np.diff(longer.t))) if len(longer.t) > 1 else 1.0
     reach = int(np.ceil(lag / step - 1e-9))
+    kin = params.kinematics
+    # Every point of a robot lies within ``body`` of its centre: centres farther apart than twice that and the
+    # safety distance settle the pair without measuring the shapes.
+    body = max(kin.base_radius, math.hypot(*kin.pivot) + kin.reach + 0.5 * kin.arm_width)
+    far = params.safety_distance + 2.0 * body + CHECK_SLACK
     least = np.full(len(rows), np.inf)
     mine = held_poses(one, rows)
     for offset in range(-reach, reach + 1):
-        least = np.minimum(least, params.kinematics.gap(mine, held_poses(other, rows + offset)))
+        theirs = held_poses(other, rows + offset)
+        centres = np.hypot(mine[0] - theirs[0], mine[1] - theirs[1])
+        gap = centres - 2.0 * body
+        near = np.flatnonzero(centres < far)
+        if len(near):
+            gap[near] = kin.gap(tuple(v[near] for v in mine), tuple(v[near] for v in theirs))
+        least = np.minimum(least, gap)
     shortfall = params.safety_distance - least
     out.add(6, first, longer, shortfall > CHECK_SLACK, shortfall, "mm",
             f"robots {first} and {second} closer than the safety distance when one runs up to {lag:g} s behind "

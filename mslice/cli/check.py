@@ -14,8 +14,9 @@ from . import reports_errors
 @click.argument("jobdir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("-j", "--jobs", type=click.IntRange(min=1), help="Worker processes [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="Print only violations.")
-@click.option("--lag", type=click.FloatRange(min=0.0, max=3600.0), default=0.0, show_default=True,
-              help="Also check separation and layer order with any robot up to this many seconds behind its schedule.")
+@click.option("--lag", type=click.FloatRange(min=0.0, max=3600.0),
+              help="Also check separation and layer order with any robot up to this many seconds behind its schedule "
+              "[default: the plan's fleet.lag_margin, which split planned for; 0: on time only].")
 @reports_errors
 def check_command(jobdir, jobs, quiet, lag):
     """Verify every invariant (docs/architecture.md) on the plan stored in JOBDIR; exit 1 if any fails.
@@ -29,6 +30,8 @@ def check_command(jobdir, jobs, quiet, lag):
     from ..projector.pattern import pattern_params
 
     stored = read_plan(jobdir, jobs=jobs or cores())
+    if lag is None:
+        lag = stored.profile.fleet.lag_margin if len(stored.trajectories) > 1 else 0.0
     report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile),
                         jobs or cores(), lag=lag)
     for violation in report.violations:

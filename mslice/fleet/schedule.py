@@ -129,7 +129,7 @@ class _Scheduler:
     def __init__(self, blocks, timed, homes, shapes: Shapes, bead_width: float, in_step: bool):
         self.blocks, self.timed, self.shapes = blocks, timed, shapes
         self.fleet = [Timeline(t, h) for t, h in zip(timed, homes)]
-        self.rests = [[tuple(Dependency(q, c, 0.0) for q, c in after) for after in robot_rests]
+        self.rests = [[tuple(Dependency(q, c, shapes.lag) for q, c in after) for after in robot_rests]
                       for robot_rests in resting_order(blocks, bead_width)]
         self.steps = [[() for _ in robot_blocks] for robot_blocks in blocks]
         if in_step:

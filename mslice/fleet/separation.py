@@ -1,8 +1,9 @@
 """Keeping robots apart on the shared clock: how long a robot must wait before a block so that it stays clear.
 
 Clear means the shapes of any two robots (base disc, arm capsule) keep the
-safety distance, and no robot's pattern dots fall on another robot's body.
-Robots are looked at on one grid of the shared clock (multiples of
+safety distance, also with either running up to ``lag`` seconds late (each
+robot's pose set against the other's at every scan sample within the lag),
+and no robot's pattern dots fall on another robot's body. Robots are looked at on one grid of the shared clock (multiples of
 SCAN_STEP); between two samples a gap is taken to dip below the smaller
 sampled value by a share (BETWEEN) of how far the shapes move (base travel
 plus arm swing). The checker verifies the result again on every sample of
@@ -52,6 +53,13 @@ class Shapes:
     dots: np.ndarray | None = None
     """Pattern dot centres in the robot frame (n, 2), mm; None: no patterns."""
     dot_radius: float = 0.0
+    lag: float = 0.0
+    """How late (s) any robot may run: shapes keep the safety distance between any two poses this close in time."""
+
+    @property
+    def lag_steps(self) -> int:
+        """The lag in scan steps, rounded up."""
+        return math.ceil(self.lag / SCAN_STEP - FLOOR_GUARD)
 
 
 def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeline], shapes: Shapes,
@@ -76,7 +84,9 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
     span = int(math.ceil((block.duration + HORIZON) / step)) + 1
     shifts = min(int(math.ceil((max(settle - earliest, least)) / step)) + 1, int(MAX_WAIT / step))
     t = (base + np.arange(aligned - base + shifts + span + 1)) * step
-    others = [(q, o.poses(t)) for q, o in enumerate(fleet) if q != r]
+    lag = shapes.lag_steps
+    # The others are looked at lag steps either side of each instant: their poses run that much longer each way.
+    others = [(q, o.poses((base + np.arange(-lag, len(t) + lag)) * step)) for q, o in enumerate(fleet) if q != r]
     if not others and least <= 0:
         return 0.0, -1
     # As early as allowed: standing from where the robot stopped, then the block.
@@ -91,7 +101,7 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
     standing = tuple(np.full(len(t), v) for v in mine.pose[:4])
     limit = len(t)
     for q, theirs in others:
-        bad = np.flatnonzero(shortfalls(standing, theirs, shapes) > CHECK_SLACK)
+        bad = np.flatnonzero(lagged_shortfalls(standing, theirs, shapes) > CHECK_SLACK)
         if len(bad) and int(bad[0]) < limit:
             limit = int(bad[0])
             met = q
@@ -133,14 +143,17 @@ def _in_the_way_at(own, offsets: Sequence[int], others, shapes: Shapes) -> list[
     into the others' poses, would come too near (None where they stay clear); all in one pass, the windows
     stacked end to end, the intervals across their joins left out."""
     n = len(own[0])
+    lag = shapes.lag_steps
     blockers: list[int | None] = [None] * len(offsets)
     for q, theirs in others:
         todo = [k for k, b in enumerate(blockers) if b is None]
         if not todo:
             break
-        window = tuple(np.concatenate([a[offsets[k]: offsets[k] + n] for k in todo]) for a in theirs)
-        short = shortfalls(tuple(np.tile(a, len(todo)) for a in own), window, shapes) > CHECK_SLACK
-        bad = np.append(short, False).reshape(len(todo), n)[:, :n - 1].any(axis=1)
+        # Each window with the lag's steps either side, stacked: the k-th lagged look pairs own sample i with
+        # theirs i + k - lag of the same window.
+        width = n + 2 * lag
+        window = tuple(np.concatenate([a[offsets[k]: offsets[k] + width] for k in todo]) for a in theirs)
+        bad = (_stacked_shortfalls(own, window, len(todo), n, shapes) > CHECK_SLACK).any(axis=1)
         for k, hit in zip(todo, bad):
             if hit:
                 blockers[k] = q
@@ -171,6 +184,69 @@ class _Motion:
     def on_base(self, lever: float) -> np.ndarray:
         """How far any point fixed to the base within ``lever`` of its centre can move."""
         return self.travel + lever * self.base_turn
+
+
+def lagged_shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
+    """:func:`shortfalls` of poses ``pa`` against ``pb``, whose samples run ``shapes.lag_steps`` longer each way:
+    the worst over every pairing of pa's sample with pb's within the lag (patterns' dots at no lag only)."""
+    return _stacked_shortfalls(pa, pb, 1, len(pa[0]), shapes)[0]
+
+
+def _stacked_shortfalls(own, windows, count: int, n: int, shapes: Shapes) -> np.ndarray:
+    """Per window (``count`` of them stacked in ``windows``, each n + 2 lag samples) and scan interval (n - 1): the
+    worst shortfall of ``own`` (n samples) against the window at every offset within the lag.
+
+    At no lag it is :func:`shortfalls`. The other offsets are looked at only
+    where the centres at no lag, less the other's base travel within the
+    lag, leave room for doubt; there each is measured as :func:`shortfalls`
+    measures (the centres, then the shapes where those do not settle it)."""
+    lag = shapes.lag_steps
+    width = n + 2 * lag
+    mine = tuple(np.tile(a, count) for a in own)
+    window_of = np.arange(count)[:, None]
+    at_lag = ((window_of * width + lag) + np.arange(n)[None, :]).ravel()
+    worst = np.append(shortfalls(mine, tuple(a[at_lag] for a in windows), shapes), -math.inf)
+    worst = worst.reshape(count, n)[:, :n - 1].ravel()
+    if lag == 0:
+        return worst.reshape(count, n - 1)
+    kin = shapes.kinematics
+    lever = kin.reach + 0.5 * kin.arm_width
+    body = max(kin.base_radius, math.hypot(*kin.pivot) + lever)
+    mine_at = (window_of * n + np.arange(n - 1)[None, :]).ravel()
+    theirs_at = (window_of * width + np.arange(n - 1)[None, :]).ravel()
+    arm_a = _Motion(mine).on_arm(lever)[mine_at]
+    arm_b = _Motion(windows).on_arm(lever)
+    arm_b_most = np.max([arm_b[theirs_at + k] for k in range(2 * lag + 1)], axis=0)
+    travel = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(windows[0]), np.diff(windows[1])))])
+    roam = travel[theirs_at + 2 * lag + 1] - travel[theirs_at]
+    x, y = mine[0], mine[1]
+    centres = np.minimum(np.hypot(x[mine_at] - windows[0][theirs_at + lag], y[mine_at] - windows[1][theirs_at + lag]),
+                         np.hypot(x[mine_at + 1] - windows[0][theirs_at + lag + 1],
+                                  y[mine_at + 1] - windows[1][theirs_at + lag + 1]))
+    # A window already blocked at no lag needs no other offset.
+    open_ = np.repeat(~(worst.reshape(count, n - 1) > CHECK_SLACK).any(axis=1), n - 1)
+    doubt = np.flatnonzero(open_ & (shapes.safety - (centres - roam - 2.0 * body) + BETWEEN * (arm_a + arm_b_most)
+                                    > CHECK_SLACK))
+    if not len(doubt):
+        return worst.reshape(count, n - 1)
+    # Every other offset of the doubtful intervals at once: (offset, interval) pairs, by the centres, then the shapes.
+    offsets = np.array([k for k in range(2 * lag + 1) if k != lag])
+    interval = np.repeat(doubt, len(offsets))
+    a0 = mine_at[interval]
+    b0 = theirs_at[interval] + np.tile(offsets, len(doubt))
+    moved = arm_a[interval] + arm_b[b0]
+    near = np.minimum(np.hypot(x[a0] - windows[0][b0], y[a0] - windows[1][b0]),
+                      np.hypot(x[a0 + 1] - windows[0][b0 + 1], y[a0 + 1] - windows[1][b0 + 1]))
+    short = shapes.safety - (near - 2.0 * body) + BETWEEN * moved
+    close = np.flatnonzero(short > CHECK_SLACK)
+    if len(close):
+        rows_a, rows_b = np.concatenate([a0[close], a0[close] + 1]), np.concatenate([b0[close], b0[close] + 1])
+        arms_a, arms_b = kin.arm_ends(*mine), kin.arm_ends(*windows)
+        gap = kin.gap_of_arms(x[rows_a], y[rows_a], tuple(v[rows_a] for v in arms_a), windows[0][rows_b],
+                              windows[1][rows_b], tuple(v[rows_b] for v in arms_b)).reshape(2, len(close))
+        short[close] = shapes.safety - gap.min(axis=0) + BETWEEN * moved[close]
+    np.maximum.at(worst, interval, short)
+    return worst.reshape(count, n - 1)
 
 
 def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:

@@ -92,7 +92,12 @@ class DiffDriveArm:
     def gap(self, one, other) -> np.ndarray:
         """Least distance between two robots' shapes (base disc, arm capsule) for poses (x, y, theta, phi) each."""
         xa, ya, xb, yb = (np.asarray(v, dtype=np.float64).reshape(-1) for v in (one[0], one[1], other[0], other[1]))
-        arm_a, arm_b = Segments(*self.arm_ends(*one)), Segments(*self.arm_ends(*other))
+        return self.gap_of_arms(xa, ya, self.arm_ends(*one), xb, yb, self.arm_ends(*other))
+
+    def gap_of_arms(self, xa, ya, ends_a, xb, yb, ends_b) -> np.ndarray:
+        """:meth:`gap` from the base centres and the :meth:`arm_ends` worked out before (each measured once where
+        many pairs share a pose)."""
+        arm_a, arm_b = Segments(*ends_a), Segments(*ends_b)
         base, arm = self.base_radius, 0.5 * self.arm_width
         joint_a, joint_b = arm_b.distance(arm_a.ax, arm_a.ay), arm_a.distance(arm_b.ax, arm_b.ay)
         # With the joint on the base's centre, a centre's distance to the other arm is its joint's.

@@ -54,8 +54,9 @@ def planned_base(run: SimRun, schedule: Trajectory) -> np.ndarray:
 
 def trajectory_error(run: SimRun, schedule: Trajectory) -> dict:
     """The base's absolute trajectory error against the plan at the same times (mm): unaligned, after the SE(2)
-    alignment that best lays the whole run onto the plan, and how far ahead of the plan along its heading the base
-    runs (negative: the lag behind the pattern)."""
+    alignment that best lays the whole run onto the plan, how far ahead of the plan along its heading the base
+    runs (negative: the lag behind the pattern), and how late (s) it runs where the plan drives: that distance
+    behind over the plan's speed."""
     truth = np.column_stack([run.x, run.y])
     plan = planned_base(run, schedule)
     rotation, shift = se2_alignment(truth, plan)
@@ -63,10 +64,16 @@ def trajectory_error(run: SimRun, schedule: Trajectory) -> dict:
     heading = np.interp(run.t, schedule.t, schedule.theta)
     offset = truth - plan
     along = offset[:, 0] * np.cos(heading) + offset[:, 1] * np.sin(heading)
+    # Late (s): how far behind the plan along its way, over the plan's speed, where the plan drives.
+    speed = np.interp(run.t, schedule.t, schedule.v)
+    driving = np.abs(speed) >= DRIVING
+    late = -along[driving] * np.sign(speed[driving]) / np.abs(speed[driving])
     return {"unaligned": stats(np.linalg.norm(truth - plan, axis=1)),
             "aligned": stats(np.linalg.norm(aligned - plan, axis=1)),
             "ahead": {"mean": float(along.mean()), "median": float(np.median(along))} if len(along) else
             {"mean": 0.0, "median": 0.0},
+            "late": {"median": float(np.median(late)), "p95": float(np.percentile(late, 95)), "max": float(late.max())}
+            if len(late) else {"median": 0.0, "p95": 0.0, "max": 0.0},
             "alignment": {"angle": float(math.atan2(rotation[1, 0], rotation[0, 0])), "shift": shift.tolist()}}
 
 
