@@ -72,13 +72,16 @@ def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, se
                                    backwards=backwards, entry_alpha=entry_alpha, shade=shade)
         low, high = _phi_span(turned_moves)
         return turned_moves if low >= kin.phi_min and high <= kin.phi_max else moves
-    turn = 2 * math.pi * round((0.5 * (kin.phi_min + kin.phi_max) - 0.5 * (low + high)) / (2 * math.pi))
-    if high - low > kin.phi_max - kin.phi_min or turn == 0.0:
-        x, y = path.start
-        raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
-                          f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
-    return _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, phi_turn=turn,
-                       backwards=backwards, entry_alpha=entry_alpha, shade=shade)
+    for turn in (2 * math.pi * k for k in (-2, -1, 1, 2)):
+        if low + turn >= kin.phi_min and high + turn <= kin.phi_max:
+            turned_moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, phi_turn=turn,
+                                       backwards=backwards, entry_alpha=entry_alpha, shade=shade)
+            low_turned, high_turned = _phi_span(turned_moves)
+            if low_turned >= kin.phi_min and high_turned <= kin.phi_max:
+                return turned_moves
+    x, y = path.start
+    raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
+                      f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
 
 
 def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
@@ -345,6 +348,11 @@ def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDr
     if options and min(option[0] for option in options) > 0:
         # Turning the other way round on the way there may keep the pattern in sight.
         for winding in (-2 * math.pi, 2 * math.pi):
+            for backwards in (False, True):
+                attempt(backwards, None, winding)
+    if not options:
+        # The arm's range may fit the path only with the base facing the other way from the start.
+        for winding in (-math.pi, math.pi):
             for backwards in (False, True):
                 attempt(backwards, None, winding)
     if not options:
