@@ -571,6 +571,39 @@ def test_split_refuses_bad_homes_and_leaves_the_job_alone(box_job, tmp_path):
     assert {p.name: p.read_bytes() for p in job.iterdir()} == before
 
 
+def test_a_pattern_that_must_leave_the_floor_is_refused_before_scheduling(tmp_path):
+    """A 0.8 m ring centred on the floor: printing its outer wall from outside, the base stands 598.5 mm from the
+    centre and its pattern 310 mm further out, past the image's edge at 910 mm whatever the timing: refused
+    from the moves, naming the layer, the robot, the place and by how much, with nothing written."""
+    from conftest import extrude, write_mesh
+    from shapely.geometry import Point
+
+    ring = Point(0, 0).buffer(400, quad_segs=64).difference(Point(0, 0).buffer(396, quad_segs=64))
+    mesh = write_mesh(tmp_path / "ring.stl", extrude(ring, 0.4))
+    job = tmp_path / "ring.job"
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    before = sorted(p.name for p in job.iterdir())
+    result = run("split", job, "-q", "--no-previews")
+    assert result.exit_code == 1
+    message = result.output.strip().splitlines()[-1]
+    assert re.search(r"layer 0: robot 1's pattern would leave the projected image by [0-9.]+ px at \(-?[0-9.]+, "
+                     r"-?9[0-9][0-9]\.[0-9]\) mm, its base at .* whatever the timing \(the projector lights "
+                     r"-1220\.\.1220 x -910\.\.910 mm", message), message
+    assert sorted(p.name for p in job.iterdir()) == before
+
+
+def test_split_plans_for_robots_running_late_and_check_holds_it_to_that(two_robot_plan, tmp_path):
+    """With fleet.lag_margin = 30 s, split plans the box so that the check with any robot 30 s late passes (the
+    default plan, with 2 s, fails it: the next test), and `mslice check` checks the plan's own margin unless told
+    otherwise."""
+    job = tmp_path / "late.job"
+    shutil.copytree(two_robot_plan, job)
+    assert run("split", job, "-q", "--no-previews", "-n", 2, "--set", "fleet.lag_margin=30").exit_code == 0
+    checked = run("check", job)
+    assert checked.exit_code == 0 and "with any robot up to 30 s late" in checked.stdout
+    assert run("check", job, "--lag", 0).stdout.rstrip().endswith("robot(s)")
+
+
 def test_check_with_robots_running_late(two_robot_plan):
     """The plan holds with either robot 2 s late; with 30 s the robots could meet (separation), and with 120 s
     robot 2 could lay its second layer where robot 1 had not yet laid the first (layer order, invariant 8)."""

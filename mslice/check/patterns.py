@@ -51,7 +51,6 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
 
 def _dots_where_seen(out: Collector, trajectories, tracks, kin: DiffDriveArm, pattern: PatternParams, rows: slice) -> None:
     """For the frames ``rows``: every dot inside the projected image and off every robot's body."""
-    width, height = pattern.resolution
     radius = 0.5 * pattern.dot_size
     poses = []
     for traj, track in zip(trajectories, tracks):
@@ -66,11 +65,7 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: DiffDriveArm, pa
         dots = dots_on_floor(part, pattern.layout)
         frames, count = dots.shape[:2]
         flat = dots.reshape(-1, 2)
-        pixels = pattern.homography.to_pixels(flat)
-        # A dot's radius in pixels, from the local scale of the mapping.
-        scale = np.linalg.norm(pattern.homography.to_pixels(flat + [radius, 0.0]) - pixels, axis=1)
-        outside = np.maximum.reduce([scale - pixels[:, 0], pixels[:, 0] + scale - width, scale - pixels[:, 1],
-                                     pixels[:, 1] + scale - height])
+        outside, pixels = pattern.beyond_image(flat)
         bad = np.flatnonzero(outside > 0)
         if len(bad):
             i = bad[0]

@@ -230,6 +230,13 @@ SHADE_STEP = 5.0
 dots are tested against the shade: under half a dot."""
 
 
+def states_along(move: Move):
+    """The move's states every SHADE_STEP along it (turns every SHADE_STEP / 1000 rad), both ends included: where
+    its pattern dots are looked at."""
+    step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
+    return move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1)))
+
+
 def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) -> int:
     """How many of the pattern dots' positions, at poses every SHADE_STEP along ``moves``, the camera cannot see
     well: off the projected image, on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip
@@ -238,10 +245,7 @@ def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) ->
         return 0
     dots = np.asarray(settings.pattern_dots, dtype=np.float64)
     shaded = shade is not None and not shade.is_empty
-    states = []
-    for move in moves:
-        step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
-        states.append(move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1))))
+    states = [states_along(move) for move in moves]
     hits = 0
     if shaded or settings.image is not None:
         x, y, theta = (np.concatenate([getattr(state, name) for state in states]) for name in ("x", "y", "theta"))

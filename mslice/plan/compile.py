@@ -28,9 +28,11 @@ from ..fleet.junctions import FleetShape
 from ..fleet.partition import Partition, partition
 from ..fleet.schedule import AddedWait, Schedule, schedule
 from ..fleet.separation import Shapes
+from ..geometry import frame_to_floor
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
+from ..motion.travel import states_along
 from ..pool import meanwhile, side_by_side
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
@@ -208,7 +210,7 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
                        stagger=f.junction_stagger, corner_distance=f.junction_corner_distance,
                        travel_speed=p.travel_speed, dots=pattern.dots, dot_radius=0.5 * pattern.dot_size)
     return _Setup(kin, motion_settings(profile, bead_width, pattern), Limits.from_profile(profile), pattern, outline,
-                  poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius), bead_width)
+                  poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius, f.lag_margin), bead_width)
 
 
 def motion_settings(profile: Profile, bead_width: float, pattern: PatternParams) -> PrintSettingsForMotion:
@@ -283,7 +285,10 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             idle(split)
         except MsliceError:
             return None  # noted when the level is reached
-        moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
+        try:
+            moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
+        except MsliceError:
+            return None  # found again when the level is reached
         ahead[share] = split, moves
         return moves
 
@@ -336,11 +341,32 @@ def _moves(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
     """``split``'s moves planned (travel that sidesteps if ``rated``) and timed, for its tries of that kind."""
     report(f"planning moves for {robots} robot(s)", 0, 1)
     blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs)
+    _patterns_on_image(blocks, setup.pattern)
     report("timing moves", 0, 1)
     timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
     counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
     return _Moves([attempt for attempt in _tries(robots, split) if attempt.rated == rated], blocks, left_out,
                   [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
+
+
+def _patterns_on_image(blocks, pattern: PatternParams) -> None:
+    """Refuse moves that take a robot's pattern off the projected image (invariant 7): where the bases go, which
+    no timing changes, so found before any scheduling."""
+    for robot, robot_blocks in enumerate(blocks, start=1):
+        for move in (m for block in robot_blocks for m in block.moves):
+            state = states_along(move)
+            centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
+            beyond, _ = pattern.beyond_image(centres)
+            worst = int(np.argmax(beyond))
+            if beyond[worst] > 0:
+                x, y = centres[worst]
+                (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
+                base = worst // len(pattern.dots)
+                raise MsliceError(
+                    f"layer {move.layer}: robot {robot}'s pattern would leave the projected image by "
+                    f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
+                    f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
+                    f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
 
 
 def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, label: str,
@@ -351,8 +377,12 @@ def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
     first moves, prepared (and maybe tried) ahead; ``beside``: prepares the next level's first moves, whose tries
     then run beside these."""
     for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots, split)):
-        moves = first if first is not None and first.tries[0].rated == rated else \
-            _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
+        try:
+            moves = first if first is not None and first.tries[0].rated == rated else \
+                _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
+        except MsliceError as exc:
+            notes.append(f"{label}: {exc}")
+            continue
         found = None
         if moves.outcomes is not None:
             found = _first_works(moves, [functools.partial(_outcome, o) for o in moves.outcomes], split, label, notes)

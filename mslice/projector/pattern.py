@@ -149,6 +149,15 @@ class PatternParams:
         width, height = self.resolution
         return self.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
 
+    def beyond_image(self, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """How far (px) each dot centred at ``centres`` (n, 2, floor) reaches past the projected image's edge (<= 0:
+        inside), its radius in pixels taken from the mapping's local scale; and the centres in pixels."""
+        width, height = self.resolution
+        pixels = self.homography.to_pixels(centres)
+        scale = np.linalg.norm(self.homography.to_pixels(centres + [0.5 * self.dot_size, 0.0]) - pixels, axis=1)
+        return np.maximum.reduce([scale - pixels[:, 0], pixels[:, 0] + scale - width, scale - pixels[:, 1],
+                                  pixels[:, 1] + scale - height]), pixels
+
     @property
     def dot_radius_px(self) -> float:
         """Half a dot's diameter in projector pixels, at the image's mean scale."""
