@@ -1,100 +1,134 @@
-"""Several robots on one print: makespan, speedup, separation and waits for N = 1 to 4.
+"""The fleet planner on the parts a new user tries: planned or refused, makespan, speedup and bound, for N = 1 to 4.
 
-    python bench/bench_fleet.py [--keep DIR] [--ring-layers N] [--robots N] [--only sword|ring]
+    python bench/bench_fleet.py [--keep DIR] [--robots N] [--only NAME ...] [--jobs J]
 
-Jobs: the bundled sword and a ring of 0.8 m diameter with 10 mm walls, both
-sliced with the prototype profile, then `mslice split --robots N` for N = 1..4
-(the checker runs in every one; a plan that fails it is refused). The lower
-bound is the larger of one robot's print time over N and the longest island
-no split can share. Targets: the makespan within 10 % of that bound for N = 2
-on the sword and within 20 % for N = 4 on the ring, with no separation
-violation.
+Parts: the bundled sword (0.4 mm layers), the sword at twice its size
+(`--scale 2`, 1.6 m long), and the outlines of `examples/make_examples.py`
+PARTS (a T, a plus sign, a U, a comb, a six-point star, an E and a 0.8 m ring,
+2 mm walls 10 mm tall at 1 mm layers), each sliced with the prototype profile
+and split by `mslice split --robots N` in a child process (its wall time and
+peak memory measured). The checker runs in every split, invariants 1 to 9;
+a plan that fails it is refused. For each: planned or refused (the refusal's
+last line), makespan, speedup over one robot, the split's own lower bound and
+the makespan's ratio to it, the base's half turns (its pivots' total turn
+over pi), the split's time and peak memory.
 
-The ring is printed from homes at the projected floor's inner corners, facing
-it (RING_HOMES): the profile's homes stand 832 mm from the ring's centre,
-inside the band its robots' bases sweep (out to 860 mm with the safety
-distance), and a robot facing away from the part has its pattern, 310 mm
-behind it, in that band.
+Targets (issue 32): every part one robot can reach planned with one robot;
+every refusal within 30 s; sword speedup >= 1.85 / 2.4 / 2.9 for N = 2 / 3 /
+4; the single-robot sword <= 14.8 h; every makespan <= 1.15 of its bound;
+the four-robot sword split <= 3 min and < 2 GB.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
-import os
+import math
 import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from bench_compile import make_ring  # noqa: E402  (bench/, beside this script)
+from measure import measure, print_verdicts  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
-TARGETS = {("sword", 2): 0.10, ("ring", 4): 0.20}
-RING_HOMES = "-850,-540,32.4;850,540,212.4;850,-540,147.6;-850,540,-32.4"
+sys.path.insert(0, str(ROOT / "examples"))
+from make_examples import PARTS  # noqa: E402
+
+SWORD_SPEEDUP = {2: 1.85, 3: 2.4, 4: 2.9}
+SINGLE_SWORD_H = 14.8
+OVER_BOUND = 1.15
+REFUSAL_S = 30.0
+SPLIT4_S, SPLIT4_MB = 180.0, 2048.0
+SMALL = ["--layer-height", "1", "--first-layer-height", "1"]
+
+
+def jobs_to_run(work: Path, only: list[str] | None) -> list[tuple[str, Path, list[str]]]:
+    """(name, mesh, slice options) of every part benched."""
+    subprocess.run([sys.executable, str(ROOT / "examples" / "make_examples.py"), "--parts", str(work)], check=True)
+    sword = ROOT / "examples" / "sword.stl"
+    found = [("sword", sword, []), ("sword x2", sword, ["--scale", "2"])]
+    found += [(name, work / f"{name}.stl", SMALL) for name in PARTS]
+    return [j for j in found if only is None or j[0] in only]
+
+
+def half_turns(job: Path) -> float:
+    """Every robot's pivots' total turn, in half turns (pi)."""
+    total = 0.0
+    for schedule in sorted(job.glob("robot*.schedule.csv")):
+        with schedule.open() as f:
+            rows = csv.reader(f)
+            header = next(rows)
+            theta, motion = header.index("theta"), header.index("motion")
+            last = None
+            for row in rows:
+                if row[motion] == "pivot" and last is not None:
+                    total += abs(float(row[theta]) - last)
+                last = float(row[theta])
+    return total / math.pi
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
-    parser.add_argument("--ring-layers", type=int, default=20, help="layers of the ring")
     parser.add_argument("--robots", type=int, default=4, help="largest fleet tried")
-    parser.add_argument("--only", choices=("sword", "ring"), help="one of the two jobs")
+    parser.add_argument("--only", nargs="+", help="these parts only (sword, 'sword x2', T, plus, U, comb, star, E, ring)")
+    parser.add_argument("--jobs", type=int, help="worker processes of each split [default: every core]")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-fleet-"))
     work.mkdir(parents=True, exist_ok=True)
-    ring = work / "ring.stl"
-    make_ring(ring, args.ring_layers)
     mslice = [sys.executable, "-m", "mslice"]
-    rows = []
-    for name, mesh in (("sword", ROOT / "examples" / "sword.stl"), ("ring", ring)):
-        if args.only not in (None, name):
-            continue
-        sliced = work / f"{name}.sliced"
-        subprocess.run(mslice + ["slice", str(mesh), "-o", str(sliced), "-q", "--no-previews"], check=True)
+    workers = ["--jobs", str(args.jobs)] if args.jobs else []
+    rows, verdicts = [], []
+    for name, mesh, options in jobs_to_run(work, args.only):
+        slug = name.replace(" ", "")
+        sliced = work / f"{slug}.sliced"
+        shutil.rmtree(sliced, ignore_errors=True)
+        subprocess.run(mslice + ["slice", str(mesh), "-o", str(sliced), "-q", "--no-previews"] + options, check=True)
         single = None
         for robots in range(1, args.robots + 1):
-            job = work / f"{name}-{robots}.job"
+            job = work / f"{slug}-{robots}.job"
             shutil.rmtree(job, ignore_errors=True)
             shutil.copytree(sliced, job)
-            began = time.perf_counter()
-            homes = ["--homes", RING_HOMES] if name == "ring" else []
-            done = subprocess.run(mslice + ["split", str(job), "--robots", str(robots), "-q", "--no-previews"] + homes,
-                                  capture_output=True, text=True)
-            seconds = time.perf_counter() - began
-            if done.returncode != 0:
-                rows.append((name, robots, None, done.stderr.strip().splitlines()[-1], seconds))
+            log = work / f"{slug}-{robots}.log"
+            seconds, peak = measure(mslice + ["split", str(job), "-n", str(robots), "-q", "--no-previews"] + workers,
+                                    log, refusals=(1,))
+            plan = None
+            if (job / "job.json").exists() and list(job.glob("robot*.schedule.csv")):
+                plan = json.loads((job / "job.json").read_text())["plan"]
+            if plan is None:
+                reason = (log.read_text().strip().splitlines() or ["(no message)"])[-1]
+                rows.append(f"| {name} | {robots} | refused: {reason} | | | | | | {seconds:.0f} | {peak:.0f} |")
+                verdicts.append((f"{name}, N = {robots}: refusal within {REFUSAL_S:.0f} s", seconds <= REFUSAL_S,
+                                 f"{seconds:.0f} s"))
+                if robots == 1 and name != "E":
+                    verdicts.append((f"{name} planned with one robot", False, "refused"))
                 continue
-            plan = json.loads((job / "job.json").read_text())["plan"]
-            single = plan["makespan"] if robots == 1 else single
-            rows.append((name, robots, plan, single, seconds))
-    print(f"\nmeasured on {os.cpu_count()} cores; ring {args.ring_layers} layers\n")
-    print("| job | N | makespan (h) | speedup | lower bound (h) | over bound | closest approach (mm) | waits | waited (h) | checker | compute (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    verdicts = []
-    for name, robots, plan, single, seconds in rows:
-        if plan is None:
-            print(f"| {name} | {robots} | refused: {single} | | | | | | | | {seconds:.0f} |")
-            verdicts.append(f"MISS  {name}, {robots} robots: refused")
-            continue
-        one = single or plan["single_robot_time"]
-        bound = max(one / robots, plan["lower_bound"] if robots > 1 else 0.0)
-        over = plan["makespan"] / bound - 1.0
-        gap = plan.get("closest_approach") or {}
-        closest = f"{gap['gap']:.1f} (robots {gap['robots'][0]}, {gap['robots'][1]} at t = {gap['t'] / 3600:.2f} h)" if gap else "-"
-        ok = "clean" if plan["check"]["ok"] else "FAILS"
-        print(f"| {name} | {robots} | {plan['makespan'] / 3600:.2f} | {one / plan['makespan']:.2f} | {bound / 3600:.2f} | "
-              f"{100 * over:+.1f} % | {closest} | {plan['waits']['count']} | {plan['waits']['total'] / 3600:.2f} | {ok} | {seconds:.0f} |")
-        target = TARGETS.get((name, robots))
-        if target is not None:
-            passed = over <= target and plan["check"]["invariants"]["6"]["violations"] == 0
-            verdicts.append(f"{'PASS' if passed else 'MISS'}  {name}, {robots} robots: {100 * over:+.1f} % over the lower "
-                            f"bound (target within {100 * target:.0f} %), separation violations "
-                            f"{plan['check']['invariants']['6']['violations']}")
-    print()
-    print("\n".join(verdicts))
+            makespan, bound = plan["makespan"], plan["lower_bound"]
+            single = makespan if robots == 1 else single
+            speedup = single / makespan if single else plan["speedup"]
+            turns = half_turns(job)
+            rows.append(f"| {name} | {robots} | planned | {makespan / 3600:.2f} | {speedup:.2f} | {bound / 3600:.2f} | "
+                        f"{makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | {peak:.0f} |")
+            verdicts.append((f"{name}, N = {robots}: makespan over its lower bound <= {OVER_BOUND}",
+                             makespan / bound <= OVER_BOUND, f"{makespan / bound:.3f}"))
+            if name == "sword" and robots in SWORD_SPEEDUP:
+                verdicts.append((f"sword speedup, N = {robots} >= {SWORD_SPEEDUP[robots]}",
+                                 speedup >= SWORD_SPEEDUP[robots], f"{speedup:.2f}"))
+            if name == "sword" and robots == 1:
+                verdicts.append((f"single-robot sword <= {SINGLE_SWORD_H} h", makespan / 3600 <= SINGLE_SWORD_H,
+                                 f"{makespan / 3600:.2f} h"))
+            if name == "sword" and robots == 4:
+                verdicts.append((f"four-robot sword split <= {SPLIT4_S:.0f} s, < {SPLIT4_MB:.0f} MB",
+                                 seconds <= SPLIT4_S and peak < SPLIT4_MB, f"{seconds:.0f} s, {peak:.0f} MB"))
+            if not args.keep:
+                shutil.rmtree(job)
+    print("\n| part | N | plan | makespan (h) | speedup | lower bound (h) | ratio | half turns | split (s) | peak (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
+    print_verdicts(verdicts)
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
     return 0

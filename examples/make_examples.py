@@ -12,13 +12,20 @@
   control accuracy experiment, for ``trajectory_experiment.py``.
 
 All are written as binary STL; the script is deterministic.
+
+``python examples/make_examples.py --parts DIR`` writes instead the shapes a new
+user tries a fleet planner on (``PARTS``: a T, a plus sign, a U, a comb, a
+six-point star, an E and a 0.8 m ring, each a 2 mm wall 10 mm tall), for
+``bench/bench_fleet.py``.
 """
 
+import argparse
+import math
 from pathlib import Path
 
 import shapely
 import trimesh
-from shapely.geometry import Polygon, box
+from shapely.geometry import Point, Polygon, box
 
 HERE = Path(__file__).resolve().parent
 WALL = 2.0
@@ -43,7 +50,43 @@ def sword_outline() -> Polygon:
     return shapely.union_all([blade, guard, grip]).normalize()
 
 
+def star(points: int = 6, outer: float = 400.0, inner: float = 220.0) -> Polygon:
+    """A star of ``points`` tips on a circle of radius ``outer``, its inner corners on one of ``inner``."""
+    corners = []
+    for k in range(2 * points):
+        radius = outer if k % 2 == 0 else inner
+        angle = math.pi / 2 + k * math.pi / points
+        corners.append((radius * math.cos(angle), radius * math.sin(angle)))
+    return Polygon(corners)
+
+
+PARTS = {
+    # A 600 x 100 mm bar on a 100 x 350 mm stem: two inner corners under the bar.
+    "T": shapely.union_all([box(-300, 125, 300, 225), box(-50, -225, 50, 125)]),
+    # Four arms 120 mm wide, 720 mm across: four plain inner corners.
+    "plus": shapely.union_all([box(-360, -60, 360, 60), box(-60, -360, 60, 360)]),
+    # A 700 x 500 mm U, arms 100 mm wide: its 500 mm channel takes a base.
+    "U": shapely.union_all([box(-350, -250, 350, -150), box(-350, -150, -250, 250), box(250, -150, 350, 250)]),
+    # A spine and three teeth 80 mm wide with 320 mm between them.
+    "comb": shapely.union_all([box(-440, -250, 440, -170)] + [box(x - 40, -170, x + 40, 250) for x in (-400, 0, 400)]),
+    "star": star(),
+    # An E whose 100 mm notches no base enters.
+    "E": shapely.union_all([box(-200, -250, -100, 250)] + [box(-100, y - 50, 200, y + 50) for y in (-200, 0, 200)]),
+    # A ring of 0.8 m outer diameter.
+    "ring": Point(0, 0).buffer(400, quad_segs=128),
+}
+"""Fleet test parts by name: outlines (mm), centred on the origin."""
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--parts", type=Path, help="write the fleet test parts (PARTS) into this folder instead")
+    args = parser.parse_args()
+    if args.parts:
+        args.parts.mkdir(parents=True, exist_ok=True)
+        for name, outline in PARTS.items():
+            shell(outline.normalize(), 10.0).export(args.parts / f"{name}.stl")
+        return
     shell(box(-50, -30, 50, 30), 30.0).export(HERE / "cuboid.stl")
     shell(sword_outline(), 20.0).export(HERE / "sword.stl")
     shell(box(-200, -150, 200, 150), 0.4).export(HERE / "rectangle.stl")
