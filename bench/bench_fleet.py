@@ -1,6 +1,6 @@
 """The fleet planner on the parts a new user tries: planned or refused, makespan, speedup and bound, for N = 1 to 4.
 
-    python bench/bench_fleet.py [--keep DIR] [--robots N] [--only NAME ...] [--jobs J]
+    python bench/bench_fleet.py [--keep DIR] [--robots N] [--only NAME ...] [--jobs J] [--timeout S]
 
 Parts: the bundled sword (0.4 mm layers), the sword at twice its size
 (`--scale 2`, 1.6 m long), and the outlines of `examples/make_examples.py`
@@ -76,6 +76,7 @@ def main() -> int:
     parser.add_argument("--robots", type=int, default=4, help="largest fleet tried")
     parser.add_argument("--only", nargs="+", help="these parts only (sword, 'sword x2', T, plus, U, comb, star, E, ring)")
     parser.add_argument("--jobs", type=int, help="worker processes of each split [default: every core]")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds a split may take before it is stopped")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-fleet-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -94,7 +95,7 @@ def main() -> int:
             shutil.copytree(sliced, job)
             log = work / f"{slug}-{robots}.log"
             seconds, peak = measure(mslice + ["split", str(job), "-n", str(robots), "-q", "--no-previews"] + workers,
-                                    log, refusals=(1,))
+                                    log, refusals=(1, -9), timeout=args.timeout)
             plan = None
             if (job / "job.json").exists() and list(job.glob("robot*.schedule.csv")):
                 plan = json.loads((job / "job.json").read_text())["plan"]

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import os
 import subprocess
+import threading
 import time
 from pathlib import Path
 from typing import Iterable
 
 
 def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | None = None,
-            refusals: tuple[int, ...] = ()) -> tuple[float, float]:
+            refusals: tuple[int, ...] = (), timeout: float | None = None) -> tuple[float, float]:
     """Run a command (in ``env`` and ``cwd``, default this one's); return its wall time (s) and peak resident memory
     (MB). An exit status other than 0 raises RuntimeError, but for those in ``refusals`` (the command said no:
-    the caller reads why in ``log``).
+    the caller reads why in ``log``). Past ``timeout`` s the command is killed, and a line saying so ends the log
+    (its status is then -9: pass it in ``refusals`` to read it as a refusal).
 
     The peak comes from wait4's rusage, which also counts what the forking
     process held, so the calling script keeps itself small until all runs are done.
@@ -21,8 +23,16 @@ def measure(command: list[str], log: Path, env: dict | None = None, cwd: Path | 
     with log.open("wb") as out:
         start = time.perf_counter()
         process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
+        timer = threading.Timer(timeout, process.kill) if timeout else None
+        if timer:
+            timer.start()
         _, status, usage = os.wait4(process.pid, 0)
         elapsed = time.perf_counter() - start
+        if timer:
+            timer.cancel()
+    if timeout and elapsed >= timeout:
+        with log.open("a") as out:
+            out.write(f"timed out after {timeout:.0f} s\n")
     code = os.waitstatus_to_exitcode(status)
     if code != 0 and code not in refusals:
         raise RuntimeError(f"{command[0]} failed ({code}); see {log}")
