@@ -571,6 +571,18 @@ def test_split_refuses_bad_homes_and_leaves_the_job_alone(box_job, tmp_path):
     assert {p.name: p.read_bytes() for p in job.iterdir()} == before
 
 
+def test_a_split_ends_saying_its_makespan_against_its_lower_bound(two_robot_plan, tmp_path):
+    job = tmp_path / "again.job"
+    shutil.copytree(two_robot_plan, job)
+    result = run("split", job, "--no-previews", "-n", 2)
+    assert result.exit_code == 0, result.output
+    plan = json.loads((job / "job.json").read_text())["plan"]
+    line = result.output.strip().splitlines()[-1]
+    ratio, bound = re.search(r", ([0-9.]+)x its lower bound ([0-9.]+) h, \d+ waits\), checker clean", line).groups()
+    assert float(bound) == pytest.approx(plan["lower_bound"] / 3600, abs=0.006)
+    assert float(ratio) == pytest.approx(plan["makespan"] / plan["lower_bound"], abs=0.006) and float(ratio) >= 1.0
+
+
 def test_a_pattern_that_must_leave_the_floor_is_refused_before_scheduling(tmp_path):
     """A 0.8 m ring centred on the floor: printing its outer wall from outside, the base stands 598.5 mm from the
     centre and its pattern 310 mm further out, past the image's edge at 910 mm whatever the timing: refused

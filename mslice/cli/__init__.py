@@ -288,6 +288,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     fleet = ""
     if len(plan.robots) > 1:
         fleet = (f" ({plan.single_robot_time / plan.makespan:.2f}x one robot's {plan.single_robot_time / 3600:.2f} h, "
+                 f"{plan.makespan / plan.lower_bound:.2f}x its lower bound {plan.lower_bound / 3600:.2f} h, "
                  f"{len(plan.waits)} waits)")
     progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h{fleet}, "
                      f"checker clean on {plan.report.samples} samples")

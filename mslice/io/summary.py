@@ -85,9 +85,8 @@ def job_report(job: SliceJob, stats: GcodeStats, files: list[str], walls_sha256:
 def fleet_summary(plan: Plan, closest: dict | None) -> dict:
     """The several-robot numbers for job.json: speedup, bound, closest approach (``closest``, from
     :func:`~mslice.check.separation.closest_approach`), waits, junctions."""
-    robots = len(plan.robots)
     single = plan.single_robot_time
-    bound = max(single / robots, plan.partition.longest_piece if plan.partition else 0.0)
+    bound = plan.lower_bound
     waited = [sum(w.duration for w in plan.waits if w.robot == r.robot) for r in plan.robots]
     junctions = plan.partition.junctions if plan.partition else ()
     return {

@@ -90,6 +90,12 @@ class Plan:
     def makespan(self) -> float:
         return max((r.trajectory.duration for r in self.robots), default=0.0)
 
+    @property
+    def lower_bound(self) -> float:
+        """No plan of these robots ends sooner (s): one robot's print time shared evenly, or the longest island
+        that no split shares, whichever is longer."""
+        return max(self.single_robot_time / len(self.robots), self.partition.longest_piece if self.partition else 0.0)
+
 
 @dataclass(frozen=True, eq=False)
 class _Setup:
