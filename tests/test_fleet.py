@@ -120,14 +120,20 @@ def test_directions_alternate_and_robots_end_a_layer_where_they_start_the_next(s
             assert plan.partition.work[k][r][-1].side == -plan.partition.work[k + 1][r][0].side
 
 
-def test_a_planted_crossing_conflict_is_found_and_resolved():
+def _crossing():
+    """Robot 1 drives west to east through the origin; robot 2 south to north through it, at the same time: their
+    blocks, timed moves and homes."""
     limits = Limits.from_profile(PROTOTYPE)
-    # Robot 1 drives west to east through the origin; robot 2 south to north through it, at the same time.
     east = Drive(0, np.array([-900.0, 0.0]), 0.0, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
     north = Drive(0, np.array([0.0, -900.0]), 0.5 * math.pi, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
     homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, -900.0, 0.5 * math.pi, 0.5 * math.pi, 5.0)]
     blocks = [[Block(0, (east,), opens_layer=True)], [Block(0, (north,), opens_layer=True)]]
     timed = [[time_moves(b.moves, limits) for b in robot] for robot in blocks]
+    return blocks, timed, homes
+
+
+def test_a_planted_crossing_conflict_is_found_and_resolved():
+    blocks, timed, homes = _crossing()
     unscheduled = [sample(t[0], 0.1) for t in timed]
     _, gap = pair_gaps(*unscheduled, KIN)
     assert gap.min() < 0.0  # as planted, they collide
@@ -156,12 +162,7 @@ def _least_gap_within(trajectories, lag: float) -> float:
 def test_a_crossing_planned_for_robots_running_late_keeps_apart_when_either_is():
     """Two robots whose ways cross, planned with a 5 s lag margin: the safety distance holds between any two of
     their poses up to 5 s apart, where the plan with no margin (the later robot passing just behind) breaks it."""
-    limits = Limits.from_profile(PROTOTYPE)
-    east = Drive(0, np.array([-900.0, 0.0]), 0.0, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
-    north = Drive(0, np.array([0.0, -900.0]), 0.5 * math.pi, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
-    homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, -900.0, 0.5 * math.pi, 0.5 * math.pi, 5.0)]
-    blocks = [[Block(0, (east,), opens_layer=True)], [Block(0, (north,), opens_layer=True)]]
-    timed = [[time_moves(b.moves, limits) for b in robot] for robot in blocks]
+    blocks, timed, homes = _crossing()
     waits = {}
     for lag in (0.0, 5.0):
         result = schedule(blocks, timed, homes, Shapes(KIN, SAFETY, lag=lag), 1.0)
