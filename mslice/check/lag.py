@@ -18,7 +18,6 @@ A robot's own beads keep their order whatever its lag.
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
@@ -52,7 +51,7 @@ def _separation(out: Collector, first: int, second: int, one: Trajectory, other:
     kin = params.kinematics
     # Every point of a robot lies within ``body`` of its centre: centres farther apart than twice that and the
     # safety distance settle the pair without measuring the shapes.
-    body = max(kin.base_radius, math.hypot(*kin.pivot) + kin.reach + 0.5 * kin.arm_width)
+    body = kin.body_radius
     far = params.safety_distance + 2.0 * body + CHECK_SLACK
     least = np.full(len(rows), np.inf)
     mine = held_poses(one, rows)

@@ -3,8 +3,8 @@
 Clear means the shapes of any two robots (base disc, arm capsule) keep the
 safety distance, also with either running up to ``lag`` seconds late (each
 robot's pose set against the other's at every scan sample within the lag),
-and no robot's pattern dots fall on another robot's body. Robots are looked at on one grid of the shared clock (multiples of
-SCAN_STEP); between two samples a gap is taken to dip below the smaller
+and no robot's pattern dots fall on another robot's body. Robots are looked
+at on one grid of the shared clock (multiples of SCAN_STEP); between two samples a gap is taken to dip below the smaller
 sampled value by a share (BETWEEN) of how far the shapes move (base travel
 plus arm swing). The checker verifies the result again on every sample of
 the written schedules.
@@ -211,7 +211,7 @@ def _stacked_shortfalls(own, windows, count: int, n: int, shapes: Shapes) -> np.
         return worst.reshape(count, n - 1)
     kin = shapes.kinematics
     lever = kin.reach + 0.5 * kin.arm_width
-    body = max(kin.base_radius, math.hypot(*kin.pivot) + lever)
+    body = kin.body_radius
     mine_at = (window_of * n + np.arange(n - 1)[None, :]).ravel()
     theirs_at = (window_of * width + np.arange(n - 1)[None, :]).ravel()
     arm_a = _Motion(mine).on_arm(lever)[mine_at]
@@ -259,7 +259,7 @@ def shortfalls(pa, pb, shapes: Shapes) -> np.ndarray:
     centres = np.hypot(pa[0] - pb[0], pa[1] - pb[1])
     # Every point of a robot lies within its body's radius of its centre: where the centres alone show the shapes
     # clear, that bound stands for the gap; elsewhere the shapes are measured.
-    body = max(kin.base_radius, math.hypot(*kin.pivot) + lever)
+    body = kin.body_radius
     worst = shapes.safety - (np.minimum(centres[:-1], centres[1:]) - 2.0 * body) + BETWEEN * moved
     doubt = np.flatnonzero(worst > CHECK_SLACK)
     if len(doubt):

@@ -85,6 +85,11 @@ class DiffDriveArm:
         return np.column_stack([jx, jy]), np.column_stack([nx, ny])
 
     @property
+    def body_radius(self) -> float:
+        """How far from its base centre any point of the robot's shapes (base disc, arm capsule) may be."""
+        return max(self.base_radius, math.hypot(*self.pivot) + self.reach + 0.5 * self.arm_width)
+
+    @property
     def keep_out(self) -> float:
         """Least distance from the base centre to any printed material's edge."""
         return self.base_radius + self.clearance
