@@ -351,11 +351,6 @@ def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDr
             for backwards in (False, True):
                 attempt(backwards, None, winding)
     if not options:
-        # The arm's range may fit the path only with the base facing the other way from the start.
-        for winding in (-math.pi, math.pi):
-            for backwards in (False, True):
-                attempt(backwards, None, winding)
-    if not options:
         raise failure
     _, _, _, travel, body = min(options, key=lambda option: option[:3])
     return travel, body

@@ -291,10 +291,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             idle(split)
         except MsliceError:
             return None  # noted when the level is reached
-        try:
-            moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
-        except MsliceError:
-            return None  # found again when the level is reached
+        moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
         ahead[share] = split, moves
         return moves
 
@@ -347,7 +344,6 @@ def _moves(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
     """``split``'s moves planned (travel that sidesteps if ``rated``) and timed, for its tries of that kind."""
     report(f"planning moves for {robots} robot(s)", 0, 1)
     blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs)
-    _patterns_on_image(blocks, setup.pattern)
     report("timing moves", 0, 1)
     timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
     counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
@@ -383,10 +379,13 @@ def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
     first moves, prepared (and maybe tried) ahead; ``beside``: prepares the next level's first moves, whose tries
     then run beside these."""
     for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots, split)):
+        moves = first if first is not None and first.tries[0].rated == rated else \
+            _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         try:
-            moves = first if first is not None and first.tries[0].rated == rated else \
-                _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
+            _patterns_on_image(moves.blocks, setup.pattern)
         except MsliceError as exc:
+            if robots == 1:
+                raise
             notes.append(f"{label}: {exc}")
             continue
         found = None
