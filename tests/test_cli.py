@@ -541,9 +541,9 @@ def test_split_refuses_a_plan_no_way_of_which_passes_the_checker_and_writes_noth
     job = tmp_path / "box.job"
     shutil.copytree(box_job, job)
     before = {p.name: p.read_bytes() for p in job.iterdir()}
-    # Robot 2's home far out, so that one robot to the island is a way too.
+    # Robot 2's home far out (its pattern on the image), so that one robot to the island is a way too.
     result = CliRunner().invoke(main, ["split", str(job), "--robots", "2", "-j", "1", "--no-previews",
-                                       "--homes", "-700,-450,180;1100,800,0", "--set", "robot.sample_rate=10"])
+                                       "--homes", "-700,-450,180;1000,500,180", "--set", "robot.sample_rate=10"])
     assert result.exit_code == 1
     assert result.exception is None or isinstance(result.exception, SystemExit)
     lines = result.stderr.strip().splitlines()

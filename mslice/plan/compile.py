@@ -364,8 +364,9 @@ def _patterns_on_image(blocks, pattern: PatternParams) -> None:
                 x, y = centres[worst]
                 (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
                 base = worst // len(pattern.dots)
+                when = f"layer {move.layer}" if move.layer >= 0 else "parking"
                 raise MsliceError(
-                    f"layer {move.layer}: robot {robot}'s pattern would leave the projected image by "
+                    f"{when}: robot {robot}'s pattern would leave the projected image by "
                     f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
                     f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
                     f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
@@ -386,7 +387,8 @@ def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
         except MsliceError as exc:
             if robots == 1:
                 raise
-            notes.append(f"{label}: {exc}")
+            if f"{label}: {exc}" not in notes:  # the travel without sidesteps may meet it again
+                notes.append(f"{label}: {exc}")
             continue
         found = None
         if moves.outcomes is not None:
