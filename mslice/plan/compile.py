@@ -313,7 +313,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             # Where robots must cross (the partition's picture), other cuts are no likelier to part them.
             if share == 1 or split.crossing:
                 break
-    raise MsliceError("; ".join(notes))
+    raise MsliceError("; ".join(dict.fromkeys(notes)))
 
 
 @dataclass(eq=False)
