@@ -67,6 +67,9 @@ def test_feedforward_lays_the_designed_wall(clean):
     assert robot["trajectory_error"]["unaligned"]["median"] < 0.6
     assert robot["trajectory_error"]["unaligned"]["max"] < 2.0
     assert -0.5 < robot["trajectory_error"]["ahead"]["mean"] < 0.0
+    # Late by a few hundredths of a second, a tenth at worst: well inside fleet.lag_margin (2 s).
+    late = robot["trajectory_error"]["late"]
+    assert 0.0 < late["median"] <= late["p95"] <= late["max"] < 0.3
     assert robot["tracking"]["losses"] == 0
     assert abs(robot["speed_ratio"] - 1.0) < 0.005
     # The walls: 2 mm as designed, within 2 % on average, at hundreds of stations along the box's straight sides.
@@ -81,6 +84,9 @@ def test_the_papers_law_lags_the_pattern(stored, clean):
     lag = paper["robots"][0]["trajectory_error"]
     # Pure feedback trails a moving pattern by about speed / gain: millimetres where feed-forward has tenths.
     assert lag["ahead"]["mean"] < -3.0
+    # In time: about a second behind at the median, several seconds at worst, where feed-forward is tenths late.
+    assert lag["late"]["median"] > 0.5 and lag["late"]["max"] > 2.0
+    assert lag["late"]["median"] > 5 * clean.report["robots"][0]["trajectory_error"]["late"]["median"]
     assert lag["unaligned"]["median"] > 5 * clean.report["robots"][0]["trajectory_error"]["unaligned"]["median"]
     assert paper["nozzle_deviation"]["p95"] > 5 * clean.report["nozzle_deviation"]["p95"]
 

@@ -67,7 +67,7 @@ def trajectory_error(run: SimRun, schedule: Trajectory) -> dict:
     # Late (s): how far behind the plan along its way, over the plan's speed, where the plan drives.
     speed = np.interp(run.t, schedule.t, schedule.v)
     driving = np.abs(speed) >= DRIVING
-    late = -along[driving] * np.sign(speed[driving]) / np.abs(speed[driving])
+    late = -along[driving] / speed[driving]
     return {"unaligned": stats(np.linalg.norm(truth - plan, axis=1)),
             "aligned": stats(np.linalg.norm(aligned - plan, axis=1)),
             "ahead": {"mean": float(along.mean()), "median": float(np.median(along))} if len(along) else
