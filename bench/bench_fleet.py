@@ -43,6 +43,8 @@ OVER_BOUND = 1.15
 REFUSAL_S = 30.0
 SPLIT4_S, SPLIT4_MB = 180.0, 2048.0
 SMALL = ["--layer-height", "1", "--first-layer-height", "1"]
+UNREACHABLE = {"E"}
+"""Parts no robot can print: the E's 100 mm notches take no base (its refusal says so, with the wall's length)."""
 
 
 def jobs_to_run(work: Path, only: list[str] | None) -> list[tuple[str, Path, list[str]]]:
@@ -104,7 +106,7 @@ def main() -> int:
                 rows.append(f"| {name} | {robots} | refused: {reason} | | | | | | {seconds:.0f} | {peak:.0f} |")
                 verdicts.append((f"{name}, N = {robots}: refusal within {REFUSAL_S:.0f} s", seconds <= REFUSAL_S,
                                  f"{seconds:.0f} s"))
-                if robots == 1 and name != "E":
+                if robots == 1 and name not in UNREACHABLE:
                     verdicts.append((f"{name} planned with one robot", False, "refused"))
                 continue
             makespan, bound = plan["makespan"], plan["lower_bound"]
