@@ -118,6 +118,9 @@ class ProjectorSettings:
     pattern_offset: tuple[float, float] = _key(
         (0.0, -310.0), "mm", "Centre [x, y] of the servo pattern in the robot frame (x forward), in the camera's view, beyond the arm's reach: by default to the base's right, away from the wall its arm reaches to on its left."
     )
+    pattern_search: float = _key(60.0, "mm", "Farthest from pattern_offset, in x and in y, that mslice split may draw the "
+                                 "pattern where the plan fails only for where the pattern is (30 mm steps); 0: always "
+                                 "at pattern_offset.", min=0.0, max=300.0)
     floor_corners: tuple[tuple[float, float], ...] = _key(
         ((-1220.0, 910.0), (1220.0, 910.0), (1220.0, -910.0), (-1220.0, -910.0)),
         "mm",

@@ -583,25 +583,69 @@ def test_a_split_ends_saying_its_makespan_against_its_lower_bound(two_robot_plan
     assert float(ratio) == pytest.approx(plan["makespan"] / plan["lower_bound"], abs=0.006) and float(ratio) >= 1.0
 
 
-def test_a_pattern_that_must_leave_the_floor_is_refused_before_scheduling(tmp_path):
-    """A 0.8 m ring centred on the floor: printing its outer wall from outside, the base stands 598.5 mm from the
-    centre and its pattern 310 mm further out, past the image's edge at 910 mm whatever the timing: refused
-    from the moves, naming the layer, the robot, the place and by how much, with nothing written."""
+def _ring_job(tmp_path, radius: float) -> Path:
     from conftest import extrude, write_mesh
     from shapely.geometry import Point
 
-    ring = Point(0, 0).buffer(400, quad_segs=64).difference(Point(0, 0).buffer(396, quad_segs=64))
+    ring = Point(0, 0).buffer(radius, quad_segs=64).difference(Point(0, 0).buffer(radius - 4, quad_segs=64))
     mesh = write_mesh(tmp_path / "ring.stl", extrude(ring, 0.4))
     job = tmp_path / "ring.job"
     assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    return job
+
+
+def test_a_pattern_that_must_leave_the_floor_is_refused_before_scheduling(tmp_path):
+    """A 0.8 m ring centred on the floor: printing its outer wall from outside, the base stands 598.5 mm from the
+    centre and its pattern 310 mm further out, past the image's edge at 910 mm whatever the timing. With the
+    pattern held where the profile puts it (pattern_search = 0), refused from the moves, naming the layer, the
+    robot, the place and by how much, with nothing written."""
+    job = _ring_job(tmp_path, 400.0)
     before = sorted(p.name for p in job.iterdir())
-    result = run("split", job, "-q", "--no-previews")
+    result = run("split", job, "-q", "--no-previews", "--set", "projector.pattern_search=0")
     assert result.exit_code == 1
     message = result.output.strip().splitlines()[-1]
     assert re.search(r"layer 0: robot 1's pattern would leave the projected image by [0-9.]+ px at \(-?[0-9.]+, "
                      r"-?9[0-9][0-9]\.[0-9]\) mm, its base at .* whatever the timing \(the projector lights "
                      r"-1220\.\.1220 x -910\.\.910 mm", message), message
+    assert "other places tried" not in message
     assert sorted(p.name for p in job.iterdir()) == before
+
+
+def test_the_pattern_drawn_nearer_the_base_prints_the_ring_and_every_later_command_follows_it(tmp_path):
+    """The same ring with the pattern free to move: drawn 30 mm nearer the base it stays on the image; split says
+    so, job.json records it, and check, pattern and the simulated robot use it."""
+    job = _ring_job(tmp_path, 400.0)
+    result = run("split", job, "--no-previews")
+    assert result.exit_code == 0, result.output
+    assert "warning: the pattern drawn at (0, -280) mm from the base, not at the profile's (0, -310) mm: there, " \
+           "layer 0: robot 1's pattern would leave the projected image" in result.output
+    assert "recovered: the pattern drawn at (0, -280) mm from the base, scheduled" in result.output
+    document = json.loads((job / "job.json").read_text())
+    assert document["plan"]["pattern_offset"] == [0.0, -280.0]
+    assert document["profile"]["projector"]["pattern_offset"] == [0.0, -310.0]
+    track = np.loadtxt(job / "robot1.pattern.csv", delimiter=",", skiprows=1, usecols=(2, 3, 4), max_rows=1)
+    schedule = np.loadtxt(job / "robot1.schedule.csv", delimiter=",", skiprows=1, usecols=(1, 2, 3), max_rows=1)
+    x, y, theta = schedule
+    assert track[:2] == pytest.approx([x + 280.0 * math.sin(theta), y - 280.0 * math.cos(theta)], abs=1e-3)
+    assert run("check", job).exit_code == 0
+    assert run("pattern", job, "--no-video", "-q").exit_code == 0
+    # Put back at the profile's place, the plan's own pattern track no longer agrees with it.
+    document["plan"]["pattern_offset"] = [0.0, -310.0]
+    (job / "job.json").write_text(json.dumps(document))
+    checked = run("check", job)
+    assert checked.exit_code == 1, checked.output
+
+
+def test_a_ring_no_placement_keeps_on_the_floor_is_refused_saying_what_was_tried(tmp_path):
+    """A ring 0.9 m across: its outer wall's pattern is 50 mm past the image's edge, farther than the 30 mm the
+    pattern may move here: refused, naming the profile's placement and how many others were tried."""
+    job = _ring_job(tmp_path, 450.0)
+    result = run("split", job, "-q", "--no-previews", "--set", "projector.pattern_search=30")
+    assert result.exit_code == 1
+    message = result.output.strip().splitlines()[-1]
+    assert re.search(r"robot 1's pattern would leave the projected image by [0-9.]+ px .* nor at any of the "
+                     r"8 other places within 30 mm of it where the camera sees the whole pattern$",
+                     message), message
 
 
 def test_split_plans_for_robots_running_late_and_check_holds_it_to_that(two_robot_plan, tmp_path):

@@ -186,7 +186,7 @@ def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan)
 
 def test_fixed_arm_sweeps_the_pattern_of_a_camera_looking_backwards_over_the_walls(fixed_arm_plan):
     walls, _ = fixed_arm_plan
-    back = load_profile("prototype", {**BACK_CAMERA, "robot.corner_mode": "fixed-arm"})
+    back = load_profile("prototype", {**BACK_CAMERA, "robot.corner_mode": "fixed-arm", "projector.pattern_search": 0})
     plan = compiled(walls, back)
     robot = plan.robots[0]
     # The pattern, 230 to 350 mm behind the base, farther than the reach, sweeps over the notch's walls whichever
@@ -198,6 +198,27 @@ def test_fixed_arm_sweeps_the_pattern_of_a_camera_looking_backwards_over_the_wal
     for v in plan.report.violations:
         assert any(a <= v.t <= b for a, b in sweeps), v
         assert v.detail.endswith(("falls on printed material", "hidden from its camera by printed material")), v
+
+
+def test_the_pattern_is_drawn_elsewhere_where_its_place_alone_fails(fixed_arm_plan):
+    """The same sweeps with the pattern free to move (projector.pattern_search, 60 mm by default): the profile's
+    placement fails invariant 9 alone, so the planner tries the others in the camera's view, nearest first, and
+    keeps the first that passes, saying where and why."""
+    from mslice.plan.placement import placements
+
+    walls, _ = fixed_arm_plan
+    back = load_profile("prototype", {**BACK_CAMERA, "robot.corner_mode": "fixed-arm"})
+    tried = placements(back)
+    assert tried[0] == (-310.0, 0.0) and 1 < len(tried) <= 9
+    assert all(max(abs(x + 310.0), abs(y)) <= 60.0 and (x, y) != (-310.0, 0.0) for x, y in tried[1:])
+    distance = [math.hypot(x + 310.0, y) for x, y in tried[1:]]
+    assert distance == sorted(distance) and distance[0] == 30.0
+    plan = compiled(walls, back)
+    assert plan.report.ok, plan.report.violations[:3]
+    assert plan.pattern.offset in tried[1:]
+    note = plan.notes[0]
+    assert note.startswith(f"the pattern drawn at ({plan.pattern.offset[0]:g}, {plan.pattern.offset[1]:g}) mm from "
+                           "the base, not at the profile's (-310, 0) mm: there, invariant 9"), note
 
 
 def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):

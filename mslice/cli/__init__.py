@@ -276,7 +276,10 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     for note in plan.notes:
         progress.message(f"warning: {note}")
     if plan.notes and plan.report.ok:
-        progress.message(f"recovered: scheduled {plan.scheduled_as}")
+        moved = plan.pattern.offset != tuple(profile.projector.pattern_offset)
+        placed = f"the pattern drawn at ({plan.pattern.offset[0]:g}, {plan.pattern.offset[1]:g}) mm from the base, " \
+            if moved else ""
+        progress.message(f"recovered: {placed}scheduled {plan.scheduled_as}")
     if not plan.report.ok:
         count = sum(plan.report.counts.values())
         raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "

@@ -34,7 +34,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     """
     from ..io.files import write_job_dir
     from ..io.lbvs import read_model
-    from ..io.readback import read_plan
+    from ..io.readback import planned_profile, read_plan
     from ..io.sim import sim_job_files
     from ..pool import cores
     from ..profile import profile_from_dict
@@ -51,7 +51,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
                               "it changed")
     progress("reading the plan", 0, 1)
     stored = read_plan(jobdir, jobs=jobs or cores())
-    profile = profile_from_dict(stored.job["profile"], f"{jobdir / 'job.json'}", overrides)
+    profile = profile_from_dict(planned_profile(stored.job), f"{jobdir / 'job.json'}", overrides)
     interaction = None
     if model is not None:
         learned = read_model(model)

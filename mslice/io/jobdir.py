@@ -165,6 +165,7 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
         **fleet,
         "sample_rate": profile.robot.sample_rate,
         "frame_rate": profile.projector.frame_rate,
+        "pattern_offset": [float(v) for v in plan.pattern.offset],
         "check": plan.report.summary(),
     }
     updated["files"] = sorted(set(files) | {"job.json"})

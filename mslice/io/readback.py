@@ -193,6 +193,14 @@ class StoredPlan:
         return check_params(self.profile, self.bead_width, SCHEDULE_RESOLUTION, declared_overlap_of(self.job["plan"]))
 
 
+def planned_profile(job: dict) -> dict:
+    """The resolved profile a plan was made with, as job.json keeps it: the job's, with the pattern drawn where the
+    plan placed it (``plan.pattern_offset``)."""
+    data = dict(job["profile"])
+    data["projector"] = {**data["projector"], "pattern_offset": job["plan"]["pattern_offset"]}
+    return data
+
+
 PARALLEL_ROWS = 200_000
 """Schedule rows (all robots) from which the files are read on workers: below, starting them costs more than
 it saves (a schedule reads at about 400,000 rows a second)."""
@@ -206,7 +214,7 @@ def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
     job, walls, bead, _ = read_job(jobdir)
     if not job.get("robots"):
         raise MsliceError(f"{jobdir}: holds no plan yet; make one with mslice split")
-    profile = profile_from_dict(job["profile"], f"{jobdir / 'job.json'}")
+    profile = profile_from_dict(planned_profile(job), f"{jobdir / 'job.json'}")
     plan = job["plan"]
     for key, value in (("sample_rate", profile.robot.sample_rate), ("frame_rate", profile.projector.frame_rate)):
         if plan[key] != value:

@@ -165,6 +165,8 @@ def _validate_plan(job: Field, files: set[str], layer_count: int) -> None:
     plan["makespan"].number(0.0)
     plan["sample_rate"].number(0.0)
     plan["frame_rate"].number(0.0)
+    for value in plan["pattern_offset"].items(2):
+        value.number()
     _each(plan["junctions"], lambda j: (j["layer"].whole(0, layer_count - 1), [v.number() for v in j["at"].items(2)],
                                         j["overlap"].number(0.0),
                                         [r.whole(1, len(robots)) for r in j["robots"].items(2)]))

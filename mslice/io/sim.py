@@ -19,7 +19,7 @@ from ..errors import MsliceError
 from .csvtext import csv_writer, fixed, labelled
 from .files import Content, dumps_json
 from ..profile import profile_from_dict
-from .readback import load_json
+from .readback import load_json, planned_profile
 from .schema import Field
 from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
 from .preview import draw_outline, new_figure, floor_axes, hex_colour, png
@@ -162,8 +162,9 @@ def _world(report: Field, job: dict):
     validated as a profile is."""
     settings = report["settings"]
     sections = {name: settings[name].table() for name in ("sim", "camera", "projector")}
-    resolved = {**job["profile"], "sim": sections["sim"], "camera": sections["camera"],
-                "projector": {**job["profile"]["projector"], **sections["projector"]}}
+    planned = planned_profile(job)
+    resolved = {**planned, "sim": sections["sim"], "camera": sections["camera"],
+                "projector": {**planned["projector"], **sections["projector"]}}
     return profile_from_dict(resolved, f"{report.path} (settings)")
 
 

@@ -28,11 +28,9 @@ from ..fleet.junctions import FleetShape
 from ..fleet.partition import Partition, partition
 from ..fleet.schedule import AddedWait, Schedule, schedule
 from ..fleet.separation import Shapes
-from ..geometry import frame_to_floor
 from ..motion.moves import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
-from ..motion.travel import states_along
 from ..pool import meanwhile, side_by_side
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
@@ -41,6 +39,7 @@ from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, home_pose, part_outline
+from .placement import PatternOffImage, leaves_image, pattern_failure, patterns_on_image, placements
 from .times import corner_origin, loop_times, single_robot_key, single_robot_time
 
 IMAGE_MARGIN = 1.0
@@ -124,9 +123,52 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     will be written with, so that the checker verifies exactly what is written.
     ``jobs``: processes the stages may use (the plan is the same whatever their number). ``known_single``:
     a single-robot time planned before, with its :func:`single_robot_key`, reused if the key still holds.
+
+    Where the pattern is drawn is a variable of the plan (:mod:`mslice.plan.placement`): where the profile's
+    placement fails only for where the pattern is (invariants 7 and 9), the others are tried in turn, and the first
+    that passes is kept (``Plan.pattern.offset``, with a note of why).
     """
     report = progress or quiet
     robot_colours(robots, profile.projector.pattern_colours)  # refused now, not after the plan is made
+    offsets = placements(profile)
+    first: tuple[Plan | None, str] | None = None
+    off_at: list = []  # base poses where a placement tried took the pattern off the image
+    pattern = pattern_params(profile)
+    for offset in offsets:
+        if leaves_image(pattern, offset, off_at):
+            continue
+        placed = dataclasses.replace(profile, projector=dataclasses.replace(profile.projector, pattern_offset=offset))
+        try:
+            plan = _plan_placed(walls, bead_width, placed, robots, homes, quantize, resolution, report, jobs,
+                                known_single)
+        except PatternOffImage as exc:
+            plan, failure = None, str(exc)
+            off_at += exc.poses
+        else:
+            if plan.report.ok or not pattern_failure(plan.report.violations):
+                if first is not None:
+                    plan = dataclasses.replace(plan, notes=(f"the pattern drawn at ({offset[0]:g}, {offset[1]:g}) mm "
+                                                            f"from the base, not at the profile's "
+                                                            f"({offsets[0][0]:g}, {offsets[0][1]:g}) mm: there, "
+                                                            f"{first[1]}",) + plan.notes)
+                return plan
+            failure = str(plan.report.violations[0])
+        first = first or (plan, failure)
+        if len(offsets) > 1:
+            report(f"the pattern fails at ({offset[0]:g}, {offset[1]:g}) mm; trying another placement", 0, 1)
+    others = (f"; nor at any of the {len(offsets) - 1} other places within {profile.projector.pattern_search:g} mm "
+              "of it where the camera sees the whole pattern") if len(offsets) > 1 else ""
+    plan, failure = first
+    if plan is None:
+        raise PatternOffImage(off_at, failure + others)
+    return dataclasses.replace(plan, notes=plan.notes + (f"the pattern at the profile's place fails the checker{others}",))
+
+
+def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,
+                 homes: Sequence[tuple[float, float, float]] | None,
+                 quantize: Callable[[Trajectory], Trajectory] | None, resolution: dict | None, report: Progress,
+                 jobs: int, known_single: tuple[str, float] | None) -> Plan:
+    """:func:`compile_plan` with the pattern where ``profile`` puts it."""
     setup = _setup(walls, bead_width, profile, robots, homes)
     key = single_robot_key(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1 else ""
     fresh = robots > 1 and (known_single is None or known_single[0] != key)
@@ -278,6 +320,8 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     starts = [setup.kin.nozzle([h.x], [h.y], [h.theta], [h.phi])[0] for h in setup.poses]
     plain = dataclasses.replace(setup.settings, drive_speed=math.inf, turn_speed=math.inf)
     notes: list[str] = []
+    off_image: dict[str, PatternOffImage] = {}
+    """The notes of ways dropped because a pattern leaves the image: where these are all, another placement may do."""
     ahead: dict[int, tuple[Partition, _Moves]] = {}
     """A share level's partition and first moves, prepared while the level before it was tried."""
 
@@ -309,11 +353,15 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
                 notes.append(f"{label}: {exc}")
                 break
             beside = functools.partial(prepare, share - 1) if split.crossing and share > 1 and jobs > 1 else None
-            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes, first, beside)
+            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes, off_image, first,
+                              beside)
             # Where robots must cross (the partition's picture), other cuts are no likelier to part them.
             if share == 1 or split.crossing:
                 break
-    raise MsliceError("; ".join(dict.fromkeys(notes)))
+    refusal = "; ".join(dict.fromkeys(notes))
+    if notes and set(notes) <= off_image.keys():
+        raise PatternOffImage([pose for exc in off_image.values() for pose in exc.poses], refusal)
+    raise MsliceError(refusal)
 
 
 @dataclass(eq=False)
@@ -351,44 +399,25 @@ def _moves(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Parti
                   [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
 
 
-def _patterns_on_image(blocks, pattern: PatternParams) -> None:
-    """Refuse moves that take a robot's pattern off the projected image (invariant 7): where the bases go, which
-    no timing changes, so found before any scheduling."""
-    for robot, robot_blocks in enumerate(blocks, start=1):
-        for move in (m for block in robot_blocks for m in block.moves):
-            state = states_along(move)
-            centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
-            beyond, _ = pattern.beyond_image(centres)
-            worst = int(np.argmax(beyond))
-            if beyond[worst] > 0:
-                x, y = centres[worst]
-                (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
-                base = worst // len(pattern.dots)
-                when = f"layer {move.layer}" if move.layer >= 0 else "parking"
-                raise MsliceError(
-                    f"{when}: robot {robot}'s pattern would leave the projected image by "
-                    f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
-                    f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
-                    f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
-
-
 def _tried(walls: Sequence[LayerWalls], setup: _Setup, robots: int, split: Partition, label: str,
            plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict, notes: list[str],
-           first: _Moves | None = None, beside: Callable[[], _Moves | None] | None = None,
+           off_image: dict, first: _Moves | None = None, beside: Callable[[], _Moves | None] | None = None,
            ) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
-    """The first of the tries that schedules ``split`` (none where none does, each failure noted). ``first``: its
+    """The first of the tries that schedules ``split`` (none where none does, each failure noted, in ``off_image``
+    too where a pattern leaves the image). ``first``: its
     first moves, prepared (and maybe tried) ahead; ``beside``: prepares the next level's first moves, whose tries
     then run beside these."""
     for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots, split)):
         moves = first if first is not None and first.tries[0].rated == rated else \
             _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         try:
-            _patterns_on_image(moves.blocks, setup.pattern)
-        except MsliceError as exc:
+            patterns_on_image(moves.blocks, setup.pattern)
+        except PatternOffImage as exc:
             if robots == 1:
                 raise
             if f"{label}: {exc}" not in notes:  # the travel without sidesteps may meet it again
                 notes.append(f"{label}: {exc}")
+                off_image[notes[-1]] = exc
             continue
         found = None
         if moves.outcomes is not None:

@@ -1,0 +1,110 @@
+"""Where the projector draws a robot's servo pattern, relative to its base: a variable of the plan.
+
+The projector can draw the pattern anywhere the robot's camera sees the
+floor, and the profile's ``pattern_offset`` is only where a plan starts. A
+part whose outer wall runs near the image's edge pushes a pattern beside the
+base off the image, and a notch can put a dot on a wall printed before; a
+pattern drawn a little nearer the base, or farther out, or ahead, keeps
+clear. The planner tries the profile's placement first, then these others,
+nearest first, and keeps the first whose plan passes the checker: one
+placement for the whole plan and every robot, recorded in job.json
+(``plan.pattern_offset``) so that the projector, the checker and the
+simulated robot all draw and look for the pattern there.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from ..camera.model import camera_for, sees
+from ..errors import MsliceError
+from ..geometry import frame_to_floor
+from ..motion.travel import states_along
+from ..profile import Profile
+from ..projector.pattern import PatternParams, dot_layout
+from ..robot.kinematics import kinematics_for
+
+STEP = 30.0
+"""mm between neighbouring placements tried."""
+
+MOST = 8
+"""Placements tried besides the profile's, at most: each is a whole plan."""
+
+PATTERN_INVARIANTS = frozenset({7, 9})
+"""The invariants where the pattern is (and not the moves or the timing) fails: those another placement may pass."""
+
+
+class PatternOffImage(MsliceError):
+    """The moves take a robot's pattern off the projected image, whatever their timing (invariant 7); ``poses``: the
+    base poses (x, y, theta) where it leaves."""
+
+    def __init__(self, poses, message: str):
+        super().__init__(message)
+        self.poses = tuple(poses)
+
+
+def patterns_on_image(blocks, pattern: PatternParams) -> None:
+    """Refuse moves that take a robot's pattern off the projected image (invariant 7): where the bases go, which
+    no timing changes, so found before any scheduling."""
+    for robot, robot_blocks in enumerate(blocks, start=1):
+        for move in (m for block in robot_blocks for m in block.moves):
+            state = states_along(move)
+            centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
+            beyond, _ = pattern.beyond_image(centres)
+            worst = int(np.argmax(beyond))
+            if beyond[worst] > 0:
+                x, y = centres[worst]
+                (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
+                base = worst // len(pattern.dots)
+                when = f"layer {move.layer}" if move.layer >= 0 else "parking"
+                raise PatternOffImage(
+                    [(float(state.x[base]), float(state.y[base]), float(state.theta[base]))],
+                    f"{when}: robot {robot}'s pattern would leave the projected image by "
+                    f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
+                    f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
+                    f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
+
+
+def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> bool:
+    """Whether the pattern drawn at ``offset`` leaves the image from any of the base ``poses``: a placement that
+    cannot mend what another failed on is not worth a plan."""
+    dots = np.asarray(pattern.layout) + np.asarray(offset)
+    return any(pattern.beyond_image(frame_to_floor([x], [y], [theta], dots).reshape(-1, 2))[0].max() > 0
+               for x, y, theta in poses)
+
+
+def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
+    """The pattern offsets (mm, robot frame) a plan tries: the profile's, then up to MOST others on a grid STEP
+    apart around it within ``projector.pattern_search`` in x and in y, nearest first, each with every dot inside the camera's image by a dot's diameter, not behind
+    the base's body and beyond the arm's sweep, seen from the base at rest."""
+    pr, robot = profile.projector, profile.robot
+    camera = camera_for(profile.camera)
+    kin = kinematics_for(robot)
+    layout = dot_layout(pr.pattern_dots, pr.pattern_spacing)
+    radius = 0.5 * pr.pattern_dot_size
+    clear = kin.body_radius + radius
+    first = (float(pr.pattern_offset[0]), float(pr.pattern_offset[1]))
+    rings = int(pr.pattern_search // STEP)
+    steps = sorted((p for p in itertools.product(range(-rings, rings + 1), repeat=2) if p != (0, 0)),
+                   key=lambda p: (math.hypot(*p), math.atan2(p[1], p[0])))
+    found = [first]
+    for i, j in steps:
+        offset = (first[0] + STEP * i, first[1] + STEP * j)
+        dots = layout + np.asarray(offset)
+        if np.linalg.norm(dots, axis=1).min() < clear:
+            continue
+        pixels, seen = sees(camera, dots, kin.base_radius, robot.body_height)
+        across = np.linalg.norm(sees(camera, dots + [radius, 0.0])[0] - sees(camera, dots - [radius, 0.0])[0], axis=1)
+        if seen.all() and (camera.in_image(pixels, across) >= 0).all():
+            found.append(offset)
+        if len(found) > MOST:
+            break
+    return tuple(found)
+
+
+def pattern_failure(violations) -> bool:
+    """Whether a checker's ``violations`` are all of where the pattern is, which another placement may mend."""
+    return bool(violations) and all(v.invariant in PATTERN_INVARIANTS for v in violations)
