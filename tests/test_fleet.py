@@ -49,6 +49,61 @@ def shared_box():
     return walls, compile_plan(walls, W, FAST, robots=2)
 
 
+def test_the_least_work_of_a_box_is_its_corners_turned_and_no_plan_beats_it(shared_box):
+    """The 700 x 400 box's loop: 2.2 m of wall at 20 mm/s (110 s; the first layer's at 10 mm/s, 220 s) against four
+    right-angle corners at 0.05 rad/s (2 pi / 0.05 = 125.7 s): the turns are the longer on every layer but the
+    first. The plan's lower bound is that over two robots, and the two-robot plan (and the one robot's) take
+    longer."""
+    from mslice.motion import Limits
+    from mslice.plan import least_work
+
+    walls, plan = shared_box
+    limits = Limits.from_profile(FAST)
+    loop = walls[1].loops[0]
+    assert loop.length / limits.print_speed == pytest.approx(2 * (699.5 + 399.5) / 20.0, rel=1e-3)
+    first = walls[0].loops[0].length / limits.first_layer_speed
+    assert first == pytest.approx(2 * (699.5 + 399.5) / 10.0, rel=1e-3)
+    turns = 2 * math.pi / FAST.robot.max_angular_speed
+    assert least_work(walls, limits) == pytest.approx(first + 7 * turns, rel=1e-9)
+    assert plan.lower_bound == pytest.approx((first + 7 * turns) / 2, rel=1e-9)
+    assert plan.makespan > plan.lower_bound and plan.single_robot_time > 2 * plan.lower_bound
+    # Slower turns, faster beads: the bound follows the turns alone; faster turns: the wall's length.
+    slow = dataclasses.replace(limits, max_angular_speed=0.01)
+    assert least_work(walls, slow) == pytest.approx(8 * 2 * math.pi / 0.01, rel=1e-9)
+    quick = dataclasses.replace(limits, max_angular_speed=10.0)
+    lengths = [lw.loops[0].length / (limits.first_layer_speed if lw.layer.index == 0 else limits.print_speed)
+               for lw in walls]
+    assert least_work(walls, quick) == pytest.approx(sum(lengths), rel=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(-300, 300), st.floats(-300, 300)), min_size=3, max_size=12),
+       st.floats(0.01, 1.0))
+def test_the_least_work_never_exceeds_a_loop_printed_edge_by_edge(corners, turn_rate):
+    """Random polygons: the bound is at most the time of the plainest motion there is (each edge driven at the print
+    speed, the base turning at each corner by the short way round) and at least either part alone."""
+    from mslice.motion import Limits
+    from mslice.plan import least_work
+    from mslice.geometry import vertex_turns
+
+    ring = shapely.Polygon(corners).buffer(0)
+    assume(isinstance(ring, shapely.Polygon) and ring.area > 100.0)
+    points = np.asarray(ring.exterior.coords)[:-1]
+    walls = walls_of(shapely.Polygon(points), layers=2)
+    assume(all(lw.loops for lw in walls))
+    limits = dataclasses.replace(Limits.from_profile(FAST), max_angular_speed=turn_rate)
+    bound = least_work(walls, limits)
+    plain = length = turning = 0.0
+    for lw in walls:
+        cap = limits.first_layer_speed if lw.layer.index == 0 else limits.print_speed
+        for loop in lw.loops:
+            turns = np.abs(vertex_turns(loop.points))
+            length += loop.length / cap
+            turning += np.minimum(turns, math.pi - turns).sum() / turn_rate
+            plain += loop.length / cap + np.minimum(turns, math.pi - turns).sum() / turn_rate
+    assert max(length, turning) * (1 - 1e-12) <= bound <= plain * (1 + 1e-12)
+
+
 def test_two_robots_share_a_loop_over_many_layers_without_coming_too_close(shared_box):
     walls, plan = shared_box
     assert plan.report.ok, plan.report.violations[:3]

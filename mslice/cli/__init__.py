@@ -288,11 +288,11 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer,
                            jobs=jobs or cores())
     write_job_dir(jobdir, files, replaced=job["files"])
-    fleet = ""
+    bound = f"{plan.makespan / plan.lower_bound:.2f}x its lower bound {plan.lower_bound / 3600:.2f} h"
+    fleet = f" ({bound})"
     if len(plan.robots) > 1:
         fleet = (f" ({plan.single_robot_time / plan.makespan:.2f}x one robot's {plan.single_robot_time / 3600:.2f} h, "
-                 f"{plan.makespan / plan.lower_bound:.2f}x its lower bound {plan.lower_bound / 3600:.2f} h, "
-                 f"{len(plan.waits)} waits)")
+                 f"{bound}, {len(plan.waits)} waits)")
     progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h{fleet}, "
                      f"checker clean on {plan.report.samples} samples")
     if video:

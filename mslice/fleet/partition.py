@@ -56,8 +56,6 @@ class Partition:
     robots: int
     work: tuple[tuple[tuple[Path, ...], ...], ...]
     junctions: tuple[Junction, ...]
-    longest_piece: float = 0.0
-    """Print time (s) of the longest island given whole to one robot: no split makes the print shorter."""
     crossing: int = 0
     """Islands shared by three or more robots whose junctions, the best found, still have them cross each other's
     way mid-pass (see :func:`mslice.fleet.junctions.apart`): waits must part them, if any can."""
@@ -81,7 +79,7 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
         return Partition(1, tuple(((tuple(whole(l) for l in lw.loops)),) for lw in walls), ())
     here = [np.asarray(p, dtype=np.float64) for p in starts]
     work, junctions = [], []
-    longest, crossing = 0.0, 0
+    crossing = 0
     anchors: list[tuple[np.ndarray, int]] = []
     costs: dict = {}
     for position, lw in enumerate(walls):
@@ -108,11 +106,10 @@ def partition(walls: Sequence[LayerWalls], robots: int, times: TimeProfile, flee
                 here[r] = rp[-1].end
             junctions.extend(Junction(lw.layer.index, float(x), float(y), fleet.overlap, pair) for x, y, pair in meets)
         whole_islands = [i for i, k in zip(islands, shares) if k < 2]
-        longest = max([longest] + [i.time for i in whole_islands])
         _assign_whole(whole_islands, layer_work, here, times, fleet)
         anchors = new_anchors
         work.append(tuple(tuple(p) for p in layer_work))
-    return Partition(robots, tuple(work), tuple(junctions), longest, crossing)
+    return Partition(robots, tuple(work), tuple(junctions), crossing)
 
 
 def _robots_per_island(islands: Sequence[Island], robots: int, fleet: FleetShape, share: int) -> list[int]:

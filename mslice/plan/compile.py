@@ -39,8 +39,9 @@ from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, home_pose, part_outline
-from .placement import PatternOffImage, leaves_image, pattern_failure, patterns_on_image, placements
-from .times import corner_origin, loop_times, single_robot_key, single_robot_time
+from .placement import (PatternOffImage, lands_on_walls, leaves_image, on_material_at, pattern_failure,
+                        patterns_on_image, placements)
+from .times import corner_origin, least_work, loop_times, single_robot_key, single_robot_time
 
 IMAGE_MARGIN = 1.0
 """Distance (mm) travel keeps pattern dots inside the image's edge, beyond their radius."""
@@ -84,6 +85,8 @@ class Plan:
     """How the schedule that worked was made: robots an island at most, and the try (e.g. in step)."""
     single_robot_key: str = ""
     """The digest ``single_robot_time`` was planned under (several robots only), for reuse by a later split."""
+    least_work: float = 0.0
+    """Time (s) no set of robots can print these walls in less, summed over the robots (:func:`least_work`)."""
 
     @property
     def makespan(self) -> float:
@@ -91,9 +94,8 @@ class Plan:
 
     @property
     def lower_bound(self) -> float:
-        """No plan of these robots ends sooner (s): one robot's print time shared evenly, or the longest island
-        that no split shares, whichever is longer."""
-        return max(self.single_robot_time / len(self.robots), self.partition.longest_piece if self.partition else 0.0)
+        """No plan of these robots ends sooner (s): the least work of the walls shared evenly between them."""
+        return self.least_work / len(self.robots)
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,9 +135,10 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     offsets = placements(profile)
     first: tuple[Plan | None, str] | None = None
     off_at: list = []  # base poses where a placement tried took the pattern off the image
+    on_at: list = []  # base poses and layers where one put a dot on printed material
     pattern = pattern_params(profile)
     for offset in offsets:
-        if leaves_image(pattern, offset, off_at):
+        if leaves_image(pattern, offset, off_at) or lands_on_walls(pattern, offset, on_at, walls, bead_width):
             continue
         placed = dataclasses.replace(profile, projector=dataclasses.replace(profile.projector, pattern_offset=offset))
         try:
@@ -153,6 +156,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                                             f"{first[1]}",) + plan.notes)
                 return plan
             failure = str(plan.report.violations[0])
+            on_at += on_material_at([r.trajectory for r in plan.robots], plan.report.violations)
         first = first or (plan, failure)
         if len(offsets) > 1:
             report(f"the pattern fails at ({offset[0]:g}, {offset[1]:g}) mm; trying another placement", 0, 1)
@@ -208,7 +212,7 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         elif robots > 1:
             single = known_single[1]
     return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
-                key)
+                key, least_work(walls, setup.limits))
 
 
 def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],

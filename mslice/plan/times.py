@@ -27,6 +27,25 @@ from ..robot.kinematics import DiffDriveArm
 from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_at
 
 
+def least_work(walls: Sequence[LayerWalls], limits: Limits) -> float:
+    """A time (s) that the robots printing ``walls`` spend in all at least, whoever prints what and however the
+    work is split: a proof, under the motion every plan is made of, of a lower bound on the makespan (this over N).
+
+    The nozzle lays each loop no faster than its layer's print speed. And the base drives parallel to the wall it
+    prints, its arm across it, so its heading turns through every corner of the loop at no more than
+    ``max_angular_speed``; by the short way round, since it may print the next edge driving backwards (a turn of
+    a, or pi - a). The two may overlap (a base turning as it drives round a curve), so each loop counts the
+    longer of the two; the pieces of a shared loop take at least as long in all."""
+    total = 0.0
+    for lw in walls:
+        cap = limits.first_layer_speed if lw.layer.index == 0 else limits.print_speed
+        for loop in lw.loops:
+            turns = np.abs(vertex_turns(loop.points))
+            heading = float(np.minimum(turns, math.pi - turns).sum())
+            total += max(loop.length / cap, heading / limits.max_angular_speed)
+    return total
+
+
 def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
                known: dict | None = None, from_corner: bool = True) -> TimeProfile:
     """Time profiles of loops for the partition: planned and timed as one robot prints them whole (``known``: the
