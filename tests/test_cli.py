@@ -643,8 +643,9 @@ def test_a_ring_no_placement_keeps_on_the_floor_is_refused_saying_what_was_tried
     result = run("split", job, "-q", "--no-previews", "--set", "projector.pattern_search=30")
     assert result.exit_code == 1
     message = result.output.strip().splitlines()[-1]
-    assert re.search(r"robot 1's pattern would leave the projected image by [0-9.]+ px .* nor at any of the "
-                     r"8 other places within 30 mm of it where the camera sees the whole pattern$",
+    assert re.search(r"robot 1's pattern would leave the projected image by [0-9.]+ px .*; of the 8 other places "
+                     r"within 30 mm of it where the camera sees the whole pattern, 1 planned fail too, and 7 would put "
+                     r"it off the image where those did$",
                      message), message
 
 

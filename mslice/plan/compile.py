@@ -39,8 +39,7 @@ from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, home_pose, part_outline
-from .placement import (PatternOffImage, lands_on_walls, leaves_image, on_material_at, pattern_failure,
-                        patterns_on_image, placements)
+from .placement import PatternOffImage, leaves_image, pattern_failure, patterns_on_image, placements
 from .times import corner_origin, least_work, loop_times, single_robot_key, single_robot_time
 
 IMAGE_MARGIN = 1.0
@@ -135,10 +134,11 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     offsets = placements(profile)
     first: tuple[Plan | None, str] | None = None
     off_at: list = []  # base poses where a placement tried took the pattern off the image
-    on_at: list = []  # base poses and layers where one put a dot on printed material
     pattern = pattern_params(profile)
+    skipped = 0
     for offset in offsets:
-        if leaves_image(pattern, offset, off_at) or lands_on_walls(pattern, offset, on_at, walls, bead_width):
+        if leaves_image(pattern, offset, off_at):
+            skipped += 1
             continue
         placed = dataclasses.replace(profile, projector=dataclasses.replace(profile.projector, pattern_offset=offset))
         try:
@@ -156,12 +156,14 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                                                             f"{first[1]}",) + plan.notes)
                 return plan
             failure = str(plan.report.violations[0])
-            on_at += on_material_at([r.trajectory for r in plan.robots], plan.report.violations)
         first = first or (plan, failure)
         if len(offsets) > 1:
             report(f"the pattern fails at ({offset[0]:g}, {offset[1]:g}) mm; trying another placement", 0, 1)
-    others = (f"; nor at any of the {len(offsets) - 1} other places within {profile.projector.pattern_search:g} mm "
-              "of it where the camera sees the whole pattern") if len(offsets) > 1 else ""
+    others = ""
+    if len(offsets) > 1:
+        others = (f"; of the {len(offsets) - 1} other places within {profile.projector.pattern_search:g} mm of it "
+                  f"where the camera sees the whole pattern, {len(offsets) - 1 - skipped} planned fail too, and "
+                  f"{skipped} would put it off the image where those did")
     plan, failure = first
     if plan is None:
         raise PatternOffImage(off_at, failure + others)

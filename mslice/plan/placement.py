@@ -18,11 +18,10 @@ import itertools
 import math
 
 import numpy as np
-import shapely
 
 from ..camera.model import camera_for, sees
 from ..errors import MsliceError
-from ..geometry import closed, frame_to_floor
+from ..geometry import frame_to_floor
 from ..motion.travel import states_along
 from ..profile import Profile
 from ..projector.pattern import PatternParams, dot_layout
@@ -75,34 +74,6 @@ def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> 
     dots = np.asarray(pattern.layout) + np.asarray(offset)
     return any(pattern.beyond_image(frame_to_floor([x], [y], [theta], dots).reshape(-1, 2))[0].max() > 0
                for x, y, theta in poses)
-
-
-def on_material_at(trajectories, violations) -> list[tuple[float, float, float, int]]:
-    """The base poses (x, y, theta) and the layers printed there where the checker found a dot of a robot's
-    pattern on printed material (invariant 9)."""
-    found = []
-    for v in violations:
-        if v.invariant == 9 and v.detail.endswith("falls on printed material"):
-            traj = trajectories[v.robot - 1]
-            k = min(int(np.searchsorted(traj.t, v.t)), len(traj.t) - 1)
-            found.append((float(traj.x[k]), float(traj.y[k]), float(traj.theta[k]), int(traj.layer[k])))
-    return found
-
-
-def lands_on_walls(pattern: PatternParams, offset: tuple[float, float], poses, walls, bead_width: float) -> bool:
-    """Whether the pattern drawn at ``offset`` puts a dot on the walls of the layer below the one printed at any of
-    ``poses`` (from :func:`on_material_at`), from there: walls a robot that prints layer by layer has printed by
-    then, so that a placement failing there is not worth a plan."""
-    dots = np.asarray(pattern.layout) + np.asarray(offset)
-    below = {lw.layer.index + 1: lw for lw in walls if lw.loops}
-    for x, y, theta, layer in poses:
-        if layer not in below:
-            continue
-        rings = shapely.multilinestrings([closed(loop.points) for loop in below[layer].loops])
-        centres = shapely.points(frame_to_floor([x], [y], [theta], dots).reshape(-1, 2))
-        if (shapely.distance(centres, rings) < 0.5 * (pattern.dot_size + bead_width)).any():
-            return True
-    return False
 
 
 def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
