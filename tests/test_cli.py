@@ -636,6 +636,25 @@ def test_the_pattern_drawn_nearer_the_base_prints_the_ring_and_every_later_comma
     assert checked.exit_code == 1, checked.output
 
 
+def test_a_robot_the_homes_leave_out_gets_a_home_and_split_says_where(tmp_path):
+    """Three robots on a 200 mm box with two homes given: the third starts and parks where mslice chose, and split
+    names it in a warning before writing a clean plan."""
+    from conftest import FAST, extrude, write_mesh
+    from shapely.geometry import box
+
+    mesh = write_mesh(tmp_path / "box.stl", extrude(box(-100, -100, 100, 100), 0.8))
+    job = tmp_path / "box.job"
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    result = run("split", job, "--no-previews", "--robots", 3, "--homes", "-700,-450,180;700,450,0", *FAST)
+    assert result.exit_code == 0, result.output
+    assert ("warning: [fleet] homes gives 2 pose(s); the other robots start and park where mslice chose, clear of "
+            "the part and of each other (robot 3: (880, -560) mm, 148 deg); --homes sets them") in result.output
+    document = json.loads((job / "job.json").read_text())
+    assert document["plan"]["robot_count"] == 3 and document["plan"]["check"]["ok"]
+    schedule = np.loadtxt(job / "robot3.schedule.csv", delimiter=",", skiprows=1, usecols=(1, 2), max_rows=1)
+    assert schedule == pytest.approx([880.0, -560.0], abs=1e-3)
+
+
 def test_a_ring_no_placement_keeps_on_the_floor_is_refused_saying_what_was_tried(tmp_path):
     """A ring 0.9 m across: its outer wall's pattern is 50 mm past the image's edge, farther than the 30 mm the
     pattern may move here: refused, naming the profile's placement and how many others were tried."""

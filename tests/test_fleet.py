@@ -104,6 +104,34 @@ def test_the_least_work_never_exceeds_a_loop_printed_edge_by_edge(corners, turn_
     assert max(length, turning) * (1 - 1e-12) <= bound <= plain * (1 + 1e-12)
 
 
+def test_robots_beyond_the_homes_given_get_homes_of_their_own():
+    """Two homes given for six robots round a 200 mm box: four more, each the farthest place from the homes before
+    it where the robot may turn round whole with its pattern on the image and clear of where the others work,
+    facing the part; a ninth robot finds no room, and says so."""
+    from mslice.geometry import frame_to_floor
+    from mslice.plan.homes import check_fleet, fill_homes, home_pose, part_outline
+    from mslice.projector.pattern import pattern_params
+
+    pattern = pattern_params(PROTOTYPE)
+    outline = part_outline(walls_of(box(-100, -100, 100, 100), layers=1))
+    homes = fill_homes(PROTOTYPE.fleet.homes[:2], 6, outline, KIN, pattern, SAFETY)
+    assert homes[:2] == [tuple(h) for h in PROTOTYPE.fleet.homes[:2]]
+    assert np.array(homes[2:])[:, :2] == pytest.approx(np.array([(880, -560), (-870, 540), (730, -60), (-820, 40)]),
+                                                       abs=1e-6)
+    for x, y, theta in homes[2:]:
+        assert theta == pytest.approx(math.atan2(-y, -x), abs=1e-9)  # facing the box's centre
+        for turn in np.linspace(0, 2 * math.pi, 64):
+            assert pattern.beyond_image(frame_to_floor(x, y, theta + turn, pattern.dots)[0])[0].max() < 0
+    centres = np.array([h[:2] for h in homes])
+    apart = np.linalg.norm(centres[:, None] - centres[None], axis=2) + np.eye(6) * 1e9
+    assert apart.min() >= 2 * KIN.body_radius + SAFETY
+    poses = [home_pose(x, y, t, outline, KIN, 1.0, PROTOTYPE.camera.mount[:2], pattern.dots) for x, y, t in homes]
+    check_fleet(poses, outline, KIN, PROTOTYPE, pattern, W)
+    with pytest.raises(MsliceError, match=r"homes lists 2 poses for 9 robots, .* no room for robot 7's home .* "
+                                          r"\(4 found\)"):
+        fill_homes(PROTOTYPE.fleet.homes[:2], 9, outline, KIN, pattern, SAFETY)
+
+
 def test_two_robots_share_a_loop_over_many_layers_without_coming_too_close(shared_box):
     walls, plan = shared_box
     assert plan.report.ok, plan.report.violations[:3]
@@ -278,7 +306,7 @@ def test_more_robots_than_work_still_give_a_valid_plan():
         (2, [(0.0, 0.0, 0.0), (700.0, 450.0, 0.0)], "lies inside the part"),
         (2, [(-700.0, -450.0, math.pi), (-650.0, -450.0, math.pi)], "less than the safety distance"),
         (2, [(-700.0, -450.0, math.pi), (-300.0, 0.0, 0.0)], "mm from the part's walls"),
-        (5, None, "homes lists 4 poses for 5 robots"),
+        (9, None, "homes lists 4 poses for 9 robots, and the projected floor has no room for robot [5-9]"),
     ],
 )
 def test_bad_fleets_are_refused(robots, homes, message):

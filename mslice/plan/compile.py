@@ -38,7 +38,7 @@ from ..projector.pattern import PatternParams, Track, pattern_params, pattern_tr
 from ..robot.kinematics import DiffDriveArm, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
-from .homes import check_fleet, check_idle, home_pose, part_outline
+from .homes import check_fleet, check_idle, fill_homes, home_pose, part_outline
 from .placement import PatternOffImage, leaves_image, pattern_failure, patterns_on_image, placements
 from .times import corner_origin, least_work, loop_times, single_robot_key, single_robot_time
 
@@ -111,6 +111,8 @@ class _Setup:
     fleet: FleetShape
     shapes: Shapes
     bead_width: float
+    chosen_homes: str = ""
+    """Where robots the profile and --homes give no home start and park, in words (empty: none such)."""
 
 
 def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, *, robots: int = 1,
@@ -213,6 +215,7 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             single = single_robot()
         elif robots > 1:
             single = known_single[1]
+    notes = ([setup.chosen_homes] if setup.chosen_homes else []) + notes
     return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
                 key, least_work(walls, setup.limits))
 
@@ -249,22 +252,31 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
     if profile.print.edge_passes > 1 and robots > 1:
         raise MsliceError(f"[print] edge_passes = {profile.print.edge_passes}: {EDGE_PASSES_ALONE}; use --robots 1, "
                           "or edge_passes = 1")
-    homes = list(homes if homes is not None else profile.fleet.homes)
-    if len(homes) < robots:
-        raise MsliceError(f"[fleet] homes lists {len(homes)} poses for {robots} robots: give one pose per robot "
-                          "(--homes 'X,Y,DEG;...')")
     kin = kinematics_for(profile.robot)
     pattern = pattern_params(profile)
     outline = part_outline(walls)
+    given = list(homes if homes is not None else profile.fleet.homes)
+    homes = fill_homes(given, robots, outline, kin, pattern, profile.fleet.safety_distance)
     poses = tuple(home_pose(x, y, theta, outline, kin, profile.print.z_hop, profile.camera.mount[:2], pattern.dots)
-                  for x, y, theta in homes[:robots])
+                  for x, y, theta in homes)
     check_fleet(poses, outline, kin, profile, pattern, bead_width)
     f, p = profile.fleet, profile.print
     fleet = FleetShape(kinematics=kin, safety=f.safety_distance, overlap=f.junction_overlap * bead_width,
                        stagger=f.junction_stagger, corner_distance=f.junction_corner_distance,
                        travel_speed=p.travel_speed, dots=pattern.dots, dot_radius=0.5 * pattern.dot_size)
     return _Setup(kin, motion_settings(profile, bead_width, pattern), Limits.from_profile(profile), pattern, outline,
-                  poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius, f.lag_margin), bead_width)
+                  poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius, f.lag_margin), bead_width,
+                  _chosen(homes[len(given):], len(given)))
+
+
+def _chosen(homes: Sequence[tuple[float, float, float]], before: int) -> str:
+    """The note of the homes :func:`fill_homes` chose for robots ``before + 1`` on."""
+    if not homes:
+        return ""
+    places = ", ".join(f"robot {before + k}: ({x:.0f}, {y:.0f}) mm, {math.degrees(theta):.0f} deg"
+                       for k, (x, y, theta) in enumerate(homes, start=1))
+    return (f"[fleet] homes gives {before} pose(s); the other robots start and park where mslice chose, clear of the "
+            f"part and of each other ({places}); --homes sets them")
 
 
 def motion_settings(profile: Profile, bead_width: float, pattern: PatternParams) -> PrintSettingsForMotion:

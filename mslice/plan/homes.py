@@ -26,6 +26,57 @@ def part_outline(walls: Sequence[LayerWalls]):
                               if not l.hole])
 
 
+HOME_STEP = 50.0
+"""mm between the places on the floor a home is chosen from, where the profile and --homes give too few."""
+
+HOME_TURNS = 16
+"""Headings, evenly round, at which a chosen home keeps the robot's pattern on the image."""
+
+
+def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline, kin: DiffDriveArm,
+               pattern: PatternParams, safety: float) -> list[tuple[float, float, float]]:
+    """``homes`` (x, y, theta), and for the robots up to ``count`` beyond them homes of their own, one by one: the
+    place on the projected floor (every HOME_STEP mm) farthest from every home before it where the robot stands
+    clear of where the working robots reach by the safety distance, and keeps its whole pattern inside the image
+    and clear of that band too at any heading (HOME_TURNS of them): it turns at home to leave and to park, and
+    may stay idle there. It faces the part's centre."""
+    homes = [tuple(map(float, h)) for h in homes[:count]]
+    given = len(homes)
+    if given >= count:
+        return homes
+    floor = shapely.polygons(pattern.image_on_floor())
+    (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
+    xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, HOME_STEP), np.arange(y0, y1 + 1e-9, HOME_STEP))
+    x, y = xs.ravel(), ys.ravel()
+    cx, cy = shapely.get_coordinates(shapely.centroid(outline))[0]
+    theta = np.arctan2(cy - y, cx - x)
+    band = shapely.buffer(outline, kin.reach + kin.base_radius)
+    spot = shapely.points(np.column_stack([x, y]))
+    fits = shapely.covers(floor, spot) & (shapely.distance(spot, band) >= kin.body_radius + safety)
+    for turn in np.arange(HOME_TURNS) * (2 * math.pi / HOME_TURNS):
+        dots = frame_to_floor(x, y, theta + turn, pattern.dots).reshape(-1, 2)
+        fits &= ((pattern.beyond_image(dots)[0].reshape(len(x), -1).max(axis=1) < 0)
+                 & (shapely.distance(shapely.points(dots), band).reshape(len(x), -1).min(axis=1)
+                    > 0.5 * pattern.dot_size))
+    x, y, theta = x[fits], y[fits], theta[fits]
+    while len(homes) < count:
+        if homes:
+            taken = np.array([h[:2] for h in homes])
+            far = np.min(np.linalg.norm(np.column_stack([x, y])[:, None, :] - taken[None], axis=2), axis=1)
+        else:
+            far = np.asarray(shapely.distance(shapely.points(np.column_stack([x, y])), outline))
+        # Two robots' bodies reach at most their reach from their centres: room for both and the safety distance.
+        room = far >= 2 * kin.body_radius + safety
+        if not room.any():
+            raise MsliceError(f"[fleet] homes lists {given} poses for {count} robots, and the projected floor has no "
+                              f"room for robot {len(homes) + 1}'s home where it may turn clear of the part's band and "
+                              f"of the other homes ({len(homes) - given} found): give one pose per robot (--homes "
+                              "'X,Y,DEG;...') or use fewer robots")
+        best = int(np.argmax(np.where(room, far, -np.inf)))
+        homes.append((float(x[best]), float(y[best]), float(theta[best])))
+    return homes
+
+
 def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float, camera_at=(), dots=()) -> Pose:
     """A robot's home with its arm across the heading, out of its camera's sight of its pattern (``camera_at`` and
     ``dots`` in the robot frame) and on the side away from the part (``outline``), so that a robot standing at home
