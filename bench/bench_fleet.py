@@ -9,8 +9,9 @@ PARTS (a T, a plus sign, a U, a comb, a six-point star, an E and a 0.8 m ring,
 and split by `mslice split --robots N` in a child process (its wall time and
 peak memory measured). The checker runs in every split, invariants 1 to 9;
 a plan that fails it is refused. For each: planned or refused (the refusal's
-last line), makespan, speedup over one robot, the split's own lower bound and
-the makespan's ratio to it, the base's half turns (its pivots' total turn
+last line), where the plan draws the pattern (its offset from the base),
+makespan, speedup over one robot, the split's own lower bound (a proof: the
+walls' least work over N) and the makespan's ratio to it, the base's half turns (its pivots' total turn
 over pi), the split's time and peak memory.
 
 Targets (issue 32): every part one robot can reach planned with one robot;
@@ -103,7 +104,7 @@ def main() -> int:
                 plan = json.loads((job / "job.json").read_text())["plan"]
             if plan is None:
                 reason = (log.read_text().strip().splitlines() or ["(no message)"])[-1]
-                rows.append(f"| {name} | {robots} | refused: {reason} | | | | | | {seconds:.0f} | {peak:.0f} |")
+                rows.append(f"| {name} | {robots} | refused: {reason} | | | | | | | {seconds:.0f} | {peak:.0f} |")
                 verdicts.append((f"{name}, N = {robots}: refusal within {REFUSAL_S:.0f} s", seconds <= REFUSAL_S,
                                  f"{seconds:.0f} s"))
                 if robots == 1 and name not in UNREACHABLE:
@@ -113,8 +114,9 @@ def main() -> int:
             single = makespan if robots == 1 else single
             speedup = single / makespan if single else plan["speedup"]
             turns = half_turns(job)
-            rows.append(f"| {name} | {robots} | planned | {makespan / 3600:.2f} | {speedup:.2f} | {bound / 3600:.2f} | "
-                        f"{makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | {peak:.0f} |")
+            x, y = plan["pattern_offset"]
+            rows.append(f"| {name} | {robots} | planned | ({x:g}, {y:g}) | {makespan / 3600:.2f} | {speedup:.2f} | "
+                        f"{bound / 3600:.2f} | {makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | {peak:.0f} |")
             verdicts.append((f"{name}, N = {robots}: makespan over its lower bound <= {OVER_BOUND}",
                              makespan / bound <= OVER_BOUND, f"{makespan / bound:.3f}"))
             if name == "sword" and robots in SWORD_SPEEDUP:
@@ -128,8 +130,9 @@ def main() -> int:
                                  seconds <= SPLIT4_S and peak < SPLIT4_MB, f"{seconds:.0f} s, {peak:.0f} MB"))
             if not args.keep:
                 shutil.rmtree(job)
-    print("\n| part | N | plan | makespan (h) | speedup | lower bound (h) | ratio | half turns | split (s) | peak (MB) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| part | N | plan | pattern at (mm) | makespan (h) | speedup | lower bound (h) | ratio | half turns | "
+          "split (s) | peak (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print_verdicts(verdicts)
     if args.keep is None:

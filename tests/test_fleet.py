@@ -77,19 +77,18 @@ def test_the_least_work_of_a_box_is_its_corners_turned_and_no_plan_beats_it(shar
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.floats(-300, 300), st.floats(-300, 300)), min_size=3, max_size=12),
-       st.floats(0.01, 1.0))
-def test_the_least_work_never_exceeds_a_loop_printed_edge_by_edge(corners, turn_rate):
-    """Random polygons: the bound is at most the time of the plainest motion there is (each edge driven at the print
-    speed, the base turning at each corner by the short way round) and at least either part alone."""
+@given(st.lists(st.floats(60.0, 300.0), min_size=3, max_size=12), st.floats(0.01, 1.0))
+def test_the_least_work_never_exceeds_a_loop_printed_edge_by_edge(radii, turn_rate):
+    """Random star-shaped polygons, concave corners and all: the bound is at most the time of the plainest motion
+    there is (each edge driven at the print speed, the base turning at each corner by the short way round) and at
+    least either part alone."""
     from mslice.motion import Limits
     from mslice.plan import least_work
     from mslice.geometry import vertex_turns
 
-    ring = shapely.Polygon(corners).buffer(0)
-    assume(isinstance(ring, shapely.Polygon) and ring.area > 100.0)
-    points = np.asarray(ring.exterior.coords)[:-1]
-    walls = walls_of(shapely.Polygon(points), layers=2)
+    angles = np.arange(len(radii)) * (2 * math.pi / len(radii))
+    corners = np.column_stack([np.cos(angles), np.sin(angles)]) * np.asarray(radii)[:, None]
+    walls = walls_of(shapely.Polygon(corners), layers=2)
     assume(all(lw.loops for lw in walls))
     limits = dataclasses.replace(Limits.from_profile(FAST), max_angular_speed=turn_rate)
     bound = least_work(walls, limits)

@@ -160,7 +160,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             failure = str(plan.report.violations[0])
         first = first or (plan, failure)
         if len(offsets) > 1:
-            report(f"the pattern fails at ({offset[0]:g}, {offset[1]:g}) mm; trying another placement", 0, 1)
+            report("trying another placement of the pattern", 0, 1)
     others = ""
     if len(offsets) > 1:
         others = (f"; of the {len(offsets) - 1} other places within {profile.projector.pattern_search:g} mm of it "
@@ -339,7 +339,8 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
     plain = dataclasses.replace(setup.settings, drive_speed=math.inf, turn_speed=math.inf)
     notes: list[str] = []
     off_image: dict[str, PatternOffImage] = {}
-    """The notes of ways dropped because a pattern leaves the image: where these are all, another placement may do."""
+    """The notes of ways dropped because a pattern leaves the image: where there are any, another placement may
+    let those ways work."""
     ahead: dict[int, tuple[Partition, _Moves]] = {}
     """A share level's partition and first moves, prepared while the level before it was tried."""
 
@@ -377,7 +378,7 @@ def _scheduled(walls: Sequence[LayerWalls], setup: _Setup, robots: int, safety: 
             if share == 1 or split.crossing:
                 break
     refusal = "; ".join(dict.fromkeys(notes))
-    if notes and set(notes) <= off_image.keys():
+    if off_image:
         raise PatternOffImage([pose for exc in off_image.values() for pose in exc.poses], refusal)
     raise MsliceError(refusal)
 
