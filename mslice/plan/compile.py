@@ -150,7 +150,7 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             plan, failure = None, str(exc)
             off_at += exc.poses
         else:
-            if plan.report.ok or not pattern_failure(plan.report.violations):
+            if plan.report.ok or not pattern_failure(plan.report):
                 if first is not None:
                     plan = dataclasses.replace(plan, notes=(f"the pattern drawn at ({offset[0]:g}, {offset[1]:g}) mm "
                                                             f"from the base, not at the profile's "
@@ -169,7 +169,8 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
     plan, failure = first
     if plan is None:
         raise PatternOffImage(off_at, failure + others)
-    return dataclasses.replace(plan, notes=plan.notes + (f"the pattern at the profile's place fails the checker{others}",))
+    note = f"the pattern at the profile's place fails the checker{others}"
+    return dataclasses.replace(plan, notes=plan.notes + (note,))
 
 
 def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,

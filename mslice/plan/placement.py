@@ -78,8 +78,9 @@ def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> 
 
 def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
     """The pattern offsets (mm, robot frame) a plan tries: the profile's, then up to MOST others on a grid STEP
-    apart around it within ``projector.pattern_search`` in x and in y, nearest first, each with every dot inside the camera's image by a dot's diameter, not behind
-    the base's body and beyond the arm's sweep, seen from the base at rest."""
+    apart around it within ``projector.pattern_search`` in x and in y, nearest first, each with every dot inside
+    the camera's image by a dot's diameter, not behind the base's body and beyond the arm's sweep, seen from the
+    base at rest."""
     pr, robot = profile.projector, profile.robot
     camera = camera_for(profile.camera)
     kin = kinematics_for(robot)
@@ -105,6 +106,7 @@ def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
     return tuple(found)
 
 
-def pattern_failure(violations) -> bool:
-    """Whether a checker's ``violations`` are all of where the pattern is, which another placement may mend."""
-    return bool(violations) and all(v.invariant in PATTERN_INVARIANTS for v in violations)
+def pattern_failure(report) -> bool:
+    """Whether every invariant the checker's ``report`` finds failing is of where the pattern is, which another
+    placement may mend."""
+    return bool(report.counts) and set(report.counts) <= PATTERN_INVARIANTS
