@@ -126,6 +126,10 @@ def test_robots_beyond_the_homes_given_get_homes_of_their_own():
     assert apart.min() >= 2 * KIN.body_radius + SAFETY
     poses = [home_pose(x, y, t, outline, KIN, 1.0, PROTOTYPE.camera.mount[:2], pattern.dots) for x, y, t in homes]
     check_fleet(poses, outline, KIN, PROTOTYPE, pattern, W)
+    # With no home given, the first is the place farthest from the part (a corner, 1,043 mm from the box's centre),
+    # the next the farthest from it.
+    alone = fill_homes([], 2, outline, KIN, pattern, SAFETY)
+    assert np.array(alone)[:, :2] == pytest.approx(np.array([(880, -560), (-870, 540)]), abs=1e-6)
     with pytest.raises(MsliceError, match=r"homes lists 2 poses for 9 robots, .* no room for robot 7's home .* "
                                           r"\(4 found\)"):
         fill_homes(PROTOTYPE.fleet.homes[:2], 9, outline, KIN, pattern, SAFETY)

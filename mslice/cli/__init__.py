@@ -273,7 +273,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     plan = compile_plan(walls, bead, profile, robots=robots, homes=_parse_homes(homes), quantize=quantize,
                         resolution=SCHEDULE_RESOLUTION, progress=progress, jobs=jobs or cores(),
                         known_single=(known["key"], known["time"]) if known else None)
-    for note in plan.notes:
+    for note in ((plan.chosen_homes,) if plan.chosen_homes else ()) + plan.notes:
         progress.message(f"warning: {note}")
     if plan.notes and plan.report.ok:
         moved = plan.pattern.offset != tuple(profile.projector.pattern_offset)

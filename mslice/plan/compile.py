@@ -86,6 +86,8 @@ class Plan:
     """The digest ``single_robot_time`` was planned under (several robots only), for reuse by a later split."""
     least_work: float = 0.0
     """Time (s) no set of robots can print these walls in less, summed over the robots (:func:`least_work`)."""
+    chosen_homes: str = ""
+    """Where robots the profile and --homes give no home start and park, in words (empty: none such)."""
 
     @property
     def makespan(self) -> float:
@@ -216,9 +218,8 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             single = single_robot()
         elif robots > 1:
             single = known_single[1]
-    notes = ([setup.chosen_homes] if setup.chosen_homes else []) + notes
     return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
-                key, least_work(walls, setup.limits))
+                key, least_work(walls, setup.limits), setup.chosen_homes)
 
 
 def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],

@@ -63,10 +63,11 @@ def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline,
         if homes:
             taken = np.array([h[:2] for h in homes])
             far = np.min(np.linalg.norm(np.column_stack([x, y])[:, None, :] - taken[None], axis=2), axis=1)
+            # Two robots' bodies reach at most their reach from their centres: room for both and the safety distance.
+            room = far >= 2 * kin.body_radius + safety
         else:
             far = np.asarray(shapely.distance(shapely.points(np.column_stack([x, y])), outline))
-        # Two robots' bodies reach at most their reach from their centres: room for both and the safety distance.
-        room = far >= 2 * kin.body_radius + safety
+            room = np.ones(len(x), dtype=bool)
         if not room.any():
             raise MsliceError(f"[fleet] homes lists {given} poses for {count} robots, and the projected floor has no "
                               f"room for robot {len(homes) + 1}'s home where it may turn clear of the part's band and "
