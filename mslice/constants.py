@@ -63,8 +63,17 @@ CORNER_FIT = 1e-6
 """Share of the image's size by which a fitted homography may miss an image corner and still be the projection."""
 
 SINGULAR = 1e-12
-"""Determinant below which a given homography matrix counts as singular: floor millimetres to pixels scale by
-about 0.3 px/mm, so a real projector's matrix is far above it."""
+"""Determinant (or cross product) below which a matrix counts as singular, or two directions as parallel: floor
+millimetres to pixels scale by about 0.3 px/mm, so a real projector's homography is far above it, as are the
+controller's normal equations over a few dots and two bead edges that truly cross."""
+
+SPAN_FLOOR = 1e-12
+"""mm or s. Floor under a length or a time span that divides where it may be zero (a bead's degenerate tangent,
+two samples at one stamp): keeps the quotient finite, and no real span comes near it."""
+
+ANGLE_BISECTION = 1e-12
+"""rad. Width to which a bisection over an angle narrows an event (the arm crossing a line of sight): a
+picometre over a metre's reach."""
 
 LARGEST_VALUE = 1e7
 """Largest magnitude of any number read from a job directory (mm, s, rad, mm/s): 10 km, 115 days, a million

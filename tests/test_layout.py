@@ -108,3 +108,39 @@ def test_nothing_points_outside_the_repository():
              + sorted((ROOT / "bench").glob("*.py")) + [ROOT / "README.md"])
     mentions = [str(p.relative_to(ROOT)) for p in texts if re.search(r"DESIGN\.md|\.\./shared", p.read_text())]
     assert mentions == []
+
+
+def test_a_robot_kind_is_named_only_in_its_module_and_the_table_of_kinds():
+    """Every stage asks the Kinematics protocol: a kind's class appears in its own module alone, and the profile
+    offers exactly the kinds the table builds."""
+    import dataclasses
+
+    from mslice.robot import KINDS
+    from mslice.settings import RobotSettings
+
+    kind = next(f for f in dataclasses.fields(RobotSettings) if f.name == "kind")
+    assert tuple(kind.metadata["choices"]) == tuple(KINDS)
+    for builder in KINDS.values():
+        module = Path(builder.__code__.co_filename)
+        cls = builder.__annotations__["return"]
+        named = [p.relative_to(ROOT).as_posix() for p in _modules() if p != module and re.search(rf"\b{cls}\b", p.read_text())]
+        assert named == [], f"{cls} named outside {module.name}: {named}"
+
+
+def test_every_tolerance_is_named():
+    """No tolerance is a bare literal in the code: a small number written with an exponent appears only as the
+    value of a named constant (constants.py for the shared ones, a module's top for its own) or a settings default."""
+    bare = []
+    for path in _modules():
+        source = path.read_text()
+        tree = ast.parse(source)
+        named = set()
+        for node in tree.body + [n for c in tree.body if isinstance(c, ast.ClassDef) for n in c.body]:
+            if isinstance(node, (ast.Assign, ast.AnnAssign)) and node.value is not None:
+                named |= {id(n) for n in ast.walk(node.value)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, float) and id(node) not in named:
+                text = ast.get_source_segment(source, node) or ""
+                if "e-" in text.lower():
+                    bare.append(f"{path.relative_to(ROOT)}:{node.lineno} {text}")
+    assert bare == []

@@ -21,7 +21,7 @@ from mslice.check.report import Collector, check_params
 from mslice.check.visibility import check_visibility
 from mslice.cli import main
 from mslice.io.readback import read_plan
-from mslice.motion.moves import MoveKind
+from mslice.motion.move import MoveKind
 from mslice.motion.timing import Trajectory
 from mslice.profile import load_profile
 from mslice.projector.pattern import pattern_params, pattern_track

@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from ..constants import CHECK_FLOOR, CHECK_SLACK, DIVISOR_FLOOR, FEED_SHARE, FEED_SLACK, FILAMENT_SHARE, TRAPEZOID_ALLOWANCE
-from ..motion.moves import MoveKind
+from ..motion.move import MoveKind
 from ..motion.timing import Trajectory
 from ..slicing.bead import bead_area, filament_length, filament_per_mm
 from ..slicing.walls import LayerWalls

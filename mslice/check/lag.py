@@ -23,7 +23,7 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from ..constants import CHECK_SLACK
+from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..motion.timing import Trajectory
 from .report import CheckParams, Collector
 from .separation import held_poses
@@ -47,7 +47,7 @@ def _separation(out: Collector, first: int, second: int, one: Trajectory, other:
     longer = one if len(one.t) >= len(other.t) else other
     rows = np.arange(len(longer.t))
     step = float(np.median(np.diff(longer.t))) if len(longer.t) > 1 else 1.0
-    reach = int(np.ceil(lag / step - 1e-9))
+    reach = int(np.ceil(lag / step - FLOOR_GUARD))
     kin = params.kinematics
     # Every point of a robot lies within ``body`` of its centre: centres farther apart than twice that and the
     # safety distance settle the pair without measuring the shapes.

@@ -14,9 +14,9 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from ..constants import CHECK_SLACK, NOZZLE_AGREEMENT
+from ..constants import CHECK_SLACK, FLOOR_GUARD, NOZZLE_AGREEMENT
 from ..geometry import closed
-from ..motion.moves import MoveKind
+from ..motion.move import MoveKind
 from ..motion.timing import Trajectory
 from ..slicing.bead import filament_per_mm
 from ..slicing.walls import LayerWalls
@@ -98,7 +98,7 @@ def _within(lw: LayerWalls, tolerance: float):
     """The floor within ``tolerance`` of the layer's loops, from inside (the buffer's corners lie on its true
     curve, so a point in it is within the tolerance), prepared for point tests."""
     band = shapely.buffer(shapely.MultiLineString([closed(loop.points) for loop in lw.loops]),
-                          tolerance * (1.0 - 1e-9))
+                          tolerance * (1.0 - FLOOR_GUARD))
     shapely.prepare(band)
     return band
 

@@ -11,7 +11,7 @@ from ..constants import PATTERN_FLOOR_SLACK, PATTERN_HEADING_SLACK, PATTERN_PIXE
 from ..geometry import wrap_angle
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 FRAME_CHUNK = 100_000
@@ -49,7 +49,7 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
         _dots_where_seen(out, trajectories, tracks, kin, pattern, slice(start, start + FRAME_CHUNK))
 
 
-def _dots_where_seen(out: Collector, trajectories, tracks, kin: DiffDriveArm, pattern: PatternParams, rows: slice) -> None:
+def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, pattern: PatternParams, rows: slice) -> None:
     """For the frames ``rows``: every dot inside the projected image and off every robot's body."""
     radius = 0.5 * pattern.dot_size
     poses = []

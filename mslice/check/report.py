@@ -9,7 +9,7 @@ import numpy as np
 from ..camera.model import Camera, camera_for
 from ..motion.timing import Limits, Trajectory
 from ..profile import Profile
-from ..robot.kinematics import DiffDriveArm, kinematics_for
+from ..robot.kinematics import Kinematics, kinematics_for
 
 INVARIANTS = {
     1: "nozzle on the wall path",
@@ -42,7 +42,7 @@ class Sight:
 class CheckParams:
     """The resolved profile values the checker uses, in house units."""
 
-    kinematics: DiffDriveArm
+    kinematics: Kinematics
     limits: Limits
     bead_width: float
     filament_diameter: float

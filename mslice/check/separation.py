@@ -11,7 +11,7 @@ import numpy as np
 
 from ..constants import CHECK_SLACK
 from ..motion.timing import Trajectory
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 
@@ -22,7 +22,7 @@ def held_poses(traj: Trajectory, rows: np.ndarray) -> tuple[np.ndarray, ...]:
     return traj.x[rows], traj.y[rows], traj.theta[rows], traj.phi[rows]
 
 
-def pair_gaps(one: Trajectory, other: Trajectory, kinematics: DiffDriveArm) -> tuple[np.ndarray, np.ndarray]:
+def pair_gaps(one: Trajectory, other: Trajectory, kinematics: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """Times and gaps between two robots' shapes on the shared clock (a robot whose schedule ended stays put)."""
     rows = np.arange(max(len(one.t), len(other.t)))
     return (one.t if len(one.t) >= len(other.t) else other.t), kinematics.gap(held_poses(one, rows),

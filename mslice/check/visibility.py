@@ -22,7 +22,7 @@ from ..camera.model import Camera
 from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, sight_stretch
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .material import Material, maybe_within, near_material
 from .report import Collector, Sight
 
@@ -61,7 +61,7 @@ class _Findings:
             out.add_one(9, robot + 1, t, x, y, amount, unit, f"at frame {frame} dot {k} of the pattern {what}", count)
 
 
-def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], kin: DiffDriveArm,
+def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], kin: Kinematics,
                      pattern: PatternParams, sight: Sight, material: Material) -> None:
     """Invariant 9 for every robot and frame (see the module)."""
     found = _Findings()
@@ -82,7 +82,7 @@ def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks:
     found.report(out)
 
 
-def _one_robot(out: _Findings, robot: int, track: Track, now: _Frames, kin: DiffDriveArm, pattern: PatternParams,
+def _one_robot(out: _Findings, robot: int, track: Track, now: _Frames, kin: Kinematics, pattern: PatternParams,
                sight: Sight, material: Material) -> None:
     count = len(track.t)
     x, y, theta, _, _ = (a[:count] for a in now.poses[robot])
@@ -178,7 +178,7 @@ def _under_beads(material: Material, eye, height: float, dot, t, piece, half: fl
     return found, most[found]
 
 
-def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _Frames, kin: DiffDriveArm,
+def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _Frames, kin: Kinematics,
                       sight: Sight) -> None:
     """Lines of sight through a robot's body (a cylinder of ``base_radius`` up to ``body_height``) or arm (a capsule
     of half ``arm_width`` round its joint-to-nozzle segment, from the nozzle tip up by ``arm_height``): the robot's

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from ..constants import SAME_TIME
 from ..errors import MsliceError
 from . import Progress, _numbers, _parse_set, reports_errors
 
@@ -53,7 +54,7 @@ def plan_command(profile_name, output, style, duration, seed, dots, at_text, set
     from ..io.lbvs import run_files
     from ..io.schedules import SCHEDULE_RESOLUTION, quantize
     from ..lbvs.run import calibration_run
-    from ..motion.moves import Pose
+    from ..motion.move import Pose
     from ..motion.timing import Limits
     from ..profile import load_profile
     from ..projector.calibration import calibration_pattern
@@ -150,7 +151,7 @@ def _frames(camera, run, dots, radius: float, profile, kin, progress) -> dict[st
     from ..io.lbvs import velocity_log_csv
     from ..lbvs.run import poses_at
 
-    exposed = np.arange(0.0, run.duration + 1e-9, 1.0 / profile.camera.frame_rate)
+    exposed = np.arange(0.0, run.duration + SAME_TIME, 1.0 / profile.camera.frame_rate)
     poses = poses_at(run, exposed)
     files = {}
     for k, pose in enumerate(poses):

@@ -15,11 +15,11 @@ from typing import Sequence
 from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
 from ..motion.footprint import TRAVEL_MARGIN, Footprint
 from ..motion.loops import reach_and_print
-from ..motion.moves import Move, MoveKind, Pose, on_layer, pose_after
+from ..motion.move import Move, MoveKind, Pose, on_layer, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
 from ..pool import map_in_order
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls
 
@@ -43,7 +43,7 @@ class Block:
     shared: tuple[int, int] | None = None
 
 
-def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
+def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: Kinematics,
                settings: PrintSettingsForMotion, homes: Sequence[Pose],
                jobs: int = 1) -> tuple[list[list[Block]], dict[int, float]]:
     """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home; and the
@@ -67,7 +67,7 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
     return [blocks for blocks, _ in planned], left_out
 
 
-def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: DiffDriveArm,
+def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: Kinematics,
                  settings: PrintSettingsForMotion, homes: Sequence[Pose], r: int) -> tuple[list[Block], dict[int, float]]:
     """Robot r's blocks, and the wall its edge passes leave out per layer index (see :func:`plan_moves`)."""
     here, printed = homes[r], False

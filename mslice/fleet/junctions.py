@@ -18,7 +18,7 @@ import shapely
 
 from ..constants import APART_SAMPLES, DIVISOR_FLOOR, SHORTEST_PIECE
 from ..geometry import closed, point_at
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .islands import Island
 
 
@@ -39,7 +39,7 @@ that part them."""
 class FleetShape:
     """What the partition needs to know about the robots and the junctions, in house units."""
 
-    kinematics: DiffDriveArm
+    kinematics: Kinematics
     safety: float
     overlap: float
     stagger: float

@@ -35,7 +35,7 @@ from typing import NamedTuple, Sequence
 
 from ..constants import SAME_TIME
 from ..errors import MsliceError
-from ..motion.moves import Pose
+from ..motion.move import Pose
 from ..motion.timing import TimedMoves
 from .blocks import Block
 from .order import resting_order, step_order

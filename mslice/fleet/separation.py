@@ -21,7 +21,7 @@ import numpy as np
 from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..errors import MsliceError
 from ..motion.timing import TimedMoves
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .timeline import Timeline, poses_at
 
 SCAN_STEP = 0.25
@@ -48,7 +48,7 @@ DOTS_MARGIN = 100.0
 class Shapes:
     """What the scheduler keeps apart: robot shapes by the safety distance, pattern dots off other robots."""
 
-    kinematics: DiffDriveArm
+    kinematics: Kinematics
     safety: float
     dots: np.ndarray | None = None
     """Pattern dot centres in the robot frame (n, 2), mm; None: no patterns."""

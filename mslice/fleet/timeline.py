@@ -14,7 +14,8 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..constants import SAME_TIME
-from ..motion.moves import Pose, Wait
+from ..motion.move import Pose
+from ..motion.moves import Wait
 from ..motion.timing import TimedMoves, hold
 
 

@@ -14,7 +14,8 @@ import numpy as np
 
 from .. import __version__
 from ..geometry import closed, vertex_turns
-from ..motion.moves import MoveKind, Pivot, PrintArc
+from ..motion.move import MoveKind
+from ..motion.moves import Pivot, PrintArc
 from ..profile import Profile
 from ..slicing.bead import filament_per_mm
 from ..slicing.walls import LayerWalls

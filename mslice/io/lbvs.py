@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..constants import NO_TURN
 from .. import __version__
 from ..errors import MsliceError
 from ..lbvs.recording import Recording
@@ -286,7 +287,7 @@ def _lens(path: Path, meta: dict, arrays: dict, resolution: tuple[int, int]) -> 
         raise MsliceError(f"{path}: the lens fit's focal lengths are {p[0]:g} and {p[1]:g} px; they must be positive")
     if p[10] <= 0:
         raise MsliceError(f"{path}: the lens fit's camera stands {p[10]:g} mm above the floor; it must stand above it")
-    if not 0 < largest < (math.pi if model == "fisheye" else math.pi / 2 + 1e-9):
+    if not 0 < largest < (math.pi if model == "fisheye" else math.pi / 2 + NO_TURN):
         raise MsliceError(f"{path}: lens_angle is {largest:g} rad, which a {model} lens cannot take in")
     return LensFit(model, resolution, p, largest)
 

@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..constants import SPAN_FLOOR
 from ..lbvs.learn import truth_errors_at
 from .preview import png
 
@@ -33,7 +34,7 @@ def field_picture(model, fit: str | None, camera) -> bytes:
         lengths = np.linalg.norm(learned[:, :, column], axis=1)
         if true is not None:
             lengths = np.concatenate([lengths, np.linalg.norm(true[:, :, column], axis=1)])
-        scale = max(float(np.nanmax(lengths, initial=0.0)), 1e-12) / (0.9 * spacing)
+        scale = max(float(np.nanmax(lengths, initial=0.0)), SPAN_FLOOR) / (0.9 * spacing)
         arrows = dict(angles="xy", scale_units="xy", scale=scale)
         ax.quiver(pixels[:, 0], pixels[:, 1], learned[:, 0, column], learned[:, 1, column], color="tab:blue",
                   label=f"learned ({name})", **arrows)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..constants import LARGEST_VALUE
 from ..errors import MsliceError
-from ..motion.moves import MoveKind
+from ..motion.move import MoveKind
 from ..motion.timing import Trajectory
 from ..projector.pattern import Track
 from .csvtext import csv_writer, fixed, labelled

@@ -11,7 +11,8 @@ from .. import __version__
 from ..check.feed import total_filament
 from ..check.report import declared_overlap
 from ..motion.corners import sweep_left_out
-from ..motion.moves import Drive, MoveKind
+from ..motion.move import MoveKind
+from ..motion.moves import Drive
 from ..plan.compile import Plan, RobotPlan
 from ..profile import Profile
 from ..slicing.bead import bead_area, filament_area, filament_length

@@ -66,6 +66,9 @@ SIGNIFICANCE = 2.0
 COVERAGE_CELLS = (32, 24)
 """Cells across and down the image of the model's coverage map (training samples per cell)."""
 
+ADAM_EPSILON = 1e-8
+"""Adam's guard against dividing by a vanishing second moment (Kingma and Ba's value, with their 0.9 and 0.999)."""
+
 
 @dataclass(frozen=True)
 class TrainSettings:
@@ -350,7 +353,7 @@ def fit_mlp(fit: FlowSamples, held: FlowSamples, scales: Scales, settings: Train
                 m += 0.1 * g
                 v *= 0.999
                 v += 0.001 * g * g
-                p -= rate * (m / (1 - 0.9**steps)) / (np.sqrt(v / (1 - 0.999**steps)) + 1e-8)
+                p -= rate * (m / (1 - 0.9**steps)) / (np.sqrt(v / (1 - 0.999**steps)) + ADAM_EPSILON)
         loss = _loss(weights, biases, held_x, held_w, held_f) if len(held_x) else _loss(weights, biases, x, w, f)
         history.append(loss)
         if report is not None:

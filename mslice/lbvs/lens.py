@@ -41,6 +41,10 @@ nonlinear fit weighs every sample of the recording at the cost of a few thousand
 CELL_SAMPLES = 20
 """Fewest flow samples a cell needs to be fitted on."""
 
+CELL_CONDITION = 1e-3
+"""Least determinant of a cell's normalised motions, per squared sample: below it the cell's samples drove
+without turning or turned without driving, and one column of its flow is not seen there."""
+
 ROBUST = 3.0
 """Cell residuals beyond this (in the units of a sample's flow error, px) count less (soft L1 loss)."""
 
@@ -143,7 +147,7 @@ def cell_matrices(samples: FlowSamples, resolution: tuple[int, int]) -> tuple[np
     # Enough samples, and motions that both drove and turned there (else one column is not seen in that cell).
     normalised = g / np.outer(scale, scale)
     det = normalised[:, 0, 0] * normalised[:, 1, 1] - normalised[:, 0, 1] ** 2
-    keep = (count >= CELL_SAMPLES) & (det > 1e-3 * np.maximum(count, 1) ** 2)
+    keep = (count >= CELL_SAMPLES) & (det > CELL_CONDITION * np.maximum(count, 1) ** 2)
     g, b = g[keep], cross[keep].reshape(-1, 2, 2)
     measured = np.einsum("nrc,ncd->nrd", b, np.linalg.inv(g))
     return centre[keep], measured, np.linalg.cholesky(g)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import SAME_TIME
 from ..camera.model import VIEW_REACH, Camera, footprint, visible_dots
 from ..motion.timing import Trajectory
 from .run import poses_at
@@ -75,7 +76,7 @@ def synthesize(camera: Camera, run: Trajectory, dots: np.ndarray, *, imperfect: 
     of them for that frame, and each position has Gaussian ``pixel_noise``.
     """
     rng = np.random.default_rng(seed)
-    exposed = np.arange(0.0, run.duration + 1e-9, 1.0 / imperfect.frame_rate)
+    exposed = np.arange(0.0, run.duration + SAME_TIME, 1.0 / imperfect.frame_rate)
     x, y, theta = poses_at(run, exposed).T
     view = footprint(camera, VIEW_REACH)
     tracked = np.zeros(0, dtype=np.int64)

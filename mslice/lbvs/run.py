@@ -25,12 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from ..constants import RATE_FLOOR, SAME_POINT, SPAN_FLOOR
 from ..camera.model import Camera
 from ..errors import MsliceError
 from ..geometry import frame_to_floor
-from ..motion.moves import MoveKind, Pose
+from ..motion.move import MoveKind, Pose
 from ..motion.timing import Limits, Trajectory
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 
 STYLES = ("mixed", "paper")
 """Calibration run styles (see the module)."""
@@ -79,7 +80,7 @@ class CalibrationRun:
         return self.trajectory.duration
 
 
-def view_points(camera: Camera, kin: DiffDriveArm) -> np.ndarray:
+def view_points(camera: Camera, kin: Kinematics) -> np.ndarray:
     """Points (k, 2) in the robot frame that must stay inside the projected floor: the base's edge and the floor
     the middle of the image sees."""
     ring = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
@@ -93,7 +94,7 @@ def view_points(camera: Camera, kin: DiffDriveArm) -> np.ndarray:
     return np.vstack([edge, floor[near]])
 
 
-def calibration_run(limits: Limits, kin: DiffDriveArm, camera: Camera, floor, start: Pose, *, style: str,
+def calibration_run(limits: Limits, kin: Kinematics, camera: Camera, floor, start: Pose, *, style: str,
                     duration: float, seed: int, sample_rate: float) -> CalibrationRun:
     """The calibration run of ``style`` from ``start``, about ``duration`` s long, inside ``floor`` (a polygon);
     seeded, sampled at ``sample_rate``."""
@@ -214,11 +215,11 @@ def _integrate(state: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np
     return pose
 
 
-def _trajectory(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, start: Pose, kin: DiffDriveArm) -> Trajectory:
+def _trajectory(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, start: Pose, kin: Kinematics) -> Trajectory:
     n = len(v)
     phi = np.full(n, start.phi)
     nozzle = kin.nozzle(pose[:, 0], pose[:, 1], pose[:, 2], phi)
-    moving = np.where(np.abs(v) > 1e-9, MoveKind.TRAVEL, np.where(np.abs(w) > 1e-12, MoveKind.PIVOT, MoveKind.WAIT))
+    moving = np.where(np.abs(v) > SAME_POINT, MoveKind.TRAVEL, np.where(np.abs(w) > RATE_FLOOR, MoveKind.PIVOT, MoveKind.WAIT))
     return Trajectory(t=np.arange(n) * dt, x=pose[:, 0].copy(), y=pose[:, 1].copy(), theta=pose[:, 2].copy(), v=v, omega=w,
                       phi=phi, z=np.full(n, start.z), nozzle_x=nozzle[:, 0].copy(), nozzle_y=nozzle[:, 1].copy(),
                       feed=np.zeros(n), extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1, dtype=np.int64),
@@ -230,7 +231,7 @@ def poses_at(run: Trajectory, t: np.ndarray) -> np.ndarray:
     (velocities linear between ticks), so that poses between ticks follow the drive's arcs, not chords."""
     t = np.clip(np.asarray(t, dtype=np.float64), run.t[0], run.t[-1])
     i = np.clip(np.searchsorted(run.t, t, side="right") - 1, 0, max(len(run.t) - 2, 0))
-    span = np.maximum(run.t[np.minimum(i + 1, len(run.t) - 1)] - run.t[i], 1e-12)
+    span = np.maximum(run.t[np.minimum(i + 1, len(run.t) - 1)] - run.t[i], SPAN_FLOOR)
     elapsed = t - run.t[i]
     share = (np.arange(INTEGRATION_STEPS) + 0.5) / INTEGRATION_STEPS
     at = elapsed[:, None] * share[None, :] / span[:, None]

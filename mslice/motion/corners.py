@@ -23,16 +23,17 @@ import numpy as np
 
 from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE
 from ..errors import MsliceError
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from .arcs import arc_run
 from .heading import choose_heading
 from .lines import line_clear
-from .moves import ArcAround, Move, MoveKind, Pivot, PrintLine
+from .move import Move, MoveKind
+from .moves import ArcAround, Pivot, PrintLine
 from .path import Path, PrintSettingsForMotion
 
 
 def bisectors(path: Path, turns: np.ndarray, perpendicular: np.ndarray, away: np.ndarray, sweeps: dict[int, float],
-              kin: DiffDriveArm, bead_width: float) -> dict[int, float]:
+              kin: Kinematics, bead_width: float) -> dict[int, float]:
     """The arm direction at each corner bulging away from the base (``away``) that no sweep turns: the corner's
     bisector. Raises :class:`MsliceError` where the base, standing there, cannot keep clear of the walls."""
     need = kin.keep_out + 0.5 * bead_width
@@ -55,7 +56,7 @@ def bisectors(path: Path, turns: np.ndarray, perpendicular: np.ndarray, away: np
     return found
 
 
-def sweep_corners(path: Path, turns, away, lengths, edges: int, kin: DiffDriveArm,
+def sweep_corners(path: Path, turns, away, lengths, edges: int, kin: Kinematics,
                    settings: PrintSettingsForMotion) -> dict[int, float]:
     """Fixed-arm mode: the corners turned by a sweep, each with the wall it leaves out either side of the vertex (mm).
 
@@ -138,7 +139,7 @@ def turn_in_place(layer, nozzle, alpha, theta, heading, kin, z) -> list[Move]:
     return [Pivot(layer, kin.base_for(nozzle, alpha)[0], theta, heading - theta, alpha - theta, kin.reach, z, compensate=True)]
 
 
-def vertex_moves(layer: int, vertex: np.ndarray, alpha_in: float, alpha_out: float, theta: float, kin: DiffDriveArm,
+def vertex_moves(layer: int, vertex: np.ndarray, alpha_in: float, alpha_out: float, theta: float, kin: Kinematics,
                  z: float, phi_preferred: float) -> list[Move]:
     """Nozzle still at ``vertex``: from arm direction ``alpha_in`` to ``alpha_out`` (pivots and an arc-around)."""
     sweep = alpha_out - alpha_in

@@ -35,7 +35,8 @@ from ..constants import SAME_POINT, SHORTEST_PIECE
 from ..errors import MsliceError
 from ..geometry import wrap_angle
 from ..slicing.walls import LayerWalls, Loop
-from .moves import Lift, Move, MoveKind, PrintArc, PrintLine
+from .move import Move, MoveKind
+from .moves import Lift, PrintArc, PrintLine
 
 GAP = 0.75
 """Wall left out (bead widths) at the joint end of an edge's passes above a group's first layer, at a right angle."""

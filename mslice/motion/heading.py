@@ -9,7 +9,7 @@ import numpy as np
 
 from ..constants import TURNING_SAMPLES
 from ..geometry import nearest_branch, wrap_angle
-from .moves import ArmTurn, Move, Pivot
+from .move import Move
 
 
 def choose_heading(raw: float, alpha: float, phi_preferred: float, current: float) -> float:
@@ -25,7 +25,7 @@ def turning(moves: Sequence[Move]) -> float:
     turns of its heading, which an arm blending fast along a short wall swings round."""
     total = 0.0
     for m in moves:
-        if isinstance(m, (Pivot, ArmTurn)):
+        if m.in_place:
             total += m.length
         elif m.extruding:
             theta = m.state(np.linspace(0.0, m.length, TURNING_SAMPLES)).theta

@@ -21,14 +21,15 @@ import numpy as np
 from ..constants import NO_TURN, PHI_SPAN_SAMPLES, SAME_POINT
 from ..errors import MsliceError
 from ..geometry import nearest_branch, wrap_angle
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls, Loop
 from .arcs import arc_run, print_arc, turned
 from .corners import bisectors, overprint, overprinted, sweep_corners, turn_in_place, vertex_moves
 from .heading import turning
 from .lines import DEVIATIONS, edge_pieces, print_line
-from .moves import Move, MoveKind, Pivot, Pose, entry_pose, pose_after
+from .move import Move, MoveKind, Pose, entry_pose, pose_after
+from .moves import Pivot
 from .path import Path, PrintSettingsForMotion, whole
 from .travel import travel_moves, unseen
 
@@ -45,7 +46,7 @@ ENTRY_TURN = 0.1
 """Turning (rad) on the way to an open path above which starting it with the arm turned is tried too."""
 
 
-def loop_moves(loop: Loop | Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def loop_moves(loop: Loop | Path, z: float, height: float, kin: Kinematics, settings: PrintSettingsForMotion,
                theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False,
                entry_alpha: float | None = None, shade=None) -> list[Move]:
     """The moves that print one loop (or one robot's arc of a loop), with the arm's angles inside its range.
@@ -108,7 +109,7 @@ class _Edges:
     feed: float
 
 
-def _edges(path: Path, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion, theta_hint: float,
+def _edges(path: Path, height: float, kin: Kinematics, settings: PrintSettingsForMotion, theta_hint: float,
            phi_hint: float, phi_turn: float, backwards: bool) -> _Edges:
     """The edges of ``path``; the arm angle of its first edge's right angle is taken as near ``phi_hint`` as the arm's
     range allows, then turned by ``phi_turn`` (whole turns)."""
@@ -134,7 +135,7 @@ def _edges(path: Path, height: float, kin: DiffDriveArm, settings: PrintSettings
                   perpendicular + shift, preferred, bead_area(settings.bead_width, height) / settings.filament_area)
 
 
-def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def _loop_moves(path: Path, z: float, height: float, kin: Kinematics, settings: PrintSettingsForMotion,
                 theta_hint: float, phi_hint: float, blocked=None, phi_turn: float = 0.0,
                 backwards: bool = False, entry_alpha: float | None = None, shade=None) -> list[Move]:
     """The moves that print one path, starting with the nozzle on its first point and the base in place.
@@ -166,7 +167,7 @@ def _loop_moves(path: Path, z: float, height: float, kin: DiffDriveArm, settings
 class _Laying:
     """The moves of a path as they are laid, edge by edge, with the heading and arm direction they end in."""
 
-    def __init__(self, path: Path, edges: _Edges, z: float, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+    def __init__(self, path: Path, edges: _Edges, z: float, kin: Kinematics, settings: PrintSettingsForMotion,
                  blocked, entry_alpha: float | None, sweeps: dict[int, float], bisector: dict[int, float], theta: float):
         self.path, self.edges, self.z, self.kin, self.settings = path, edges, z, kin, settings
         self.blocked, self.entry_alpha, self.sweeps, self.bisector = blocked, entry_alpha, sweeps, bisector
@@ -316,7 +317,7 @@ class _Laying:
                                 self.blocked))
 
 
-def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDriveArm,
+def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: Kinematics,
                     settings: PrintSettingsForMotion, retract: bool, shade=None) -> tuple[list[Move], list[Move]]:
     """Travel to ``path`` and print it with the least turning on the way and in its first print move: driving it
     forwards or backwards, and (an open path starting near) with the arm turned at its start so that the base only
@@ -356,7 +357,7 @@ def reach_and_print(path: Path, lw: LayerWalls, here: Pose, blocked, kin: DiffDr
     return travel, body
 
 
-def _entry_alphas(path: Path, here: Pose, kin: DiffDriveArm) -> list[float]:
+def _entry_alphas(path: Path, here: Pose, kin: Kinematics) -> list[float]:
     """Arm directions at the path's first point that put the base on the line it stands on, along its heading,
     within the largest deviation from a right angle to the wall."""
     heading = np.array([math.cos(here.theta), math.sin(here.theta)])

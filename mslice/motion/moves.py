@@ -28,85 +28,33 @@ column says the robot is doing.
 
 from __future__ import annotations
 
-import copy
-import enum
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import ClassVar
 
 import numpy as np
 
 from ..constants import HEADING_GRID, RATE_FLOOR, RATE_STEP, SAME_POINT
-
-
-class MoveKind(enum.IntEnum):
-    """What a move does, as the schedule's ``motion`` column names it; the value is its code in a trajectory."""
-
-    PRINT = 0
-    TRAVEL = 1
-    ARC = 2
-    PIVOT = 3
-    OVERPRINT = 4
-    WAIT = 5
-    LIFT = 6
-    SWEEP = 7
-
-    @property
-    def label(self) -> str:
-        """The name in files: ``print``, ``travel``, ``arc``, ``pivot``, ``overprint``, ``wait``, ``lift``, ``sweep``."""
-        return self.name.lower()
-
-    @classmethod
-    def from_label(cls, label: str) -> "MoveKind":
-        """The kind a file names; ValueError for a name that is none."""
-        try:
-            return cls[label.upper()]
-        except KeyError:
-            raise ValueError(f"unknown motion '{label}'") from None
-
-
-@dataclass(frozen=True)
-class Pose:
-    """Base pose, arm angle and nozzle height: the robot's configuration between moves."""
-
-    x: float
-    y: float
-    theta: float
-    phi: float
-    z: float
-
-    @property
-    def base(self) -> np.ndarray:
-        return np.array([self.x, self.y])
-
-
-@dataclass(frozen=True, eq=False)
-class State:
-    """Robot state at a set of u values; every field an array of the same length."""
-
-    x: np.ndarray
-    y: np.ndarray
-    theta: np.ndarray
-    phi: np.ndarray
-    z: np.ndarray
-    nozzle_x: np.ndarray
-    nozzle_y: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
-class Rates:
-    """Derivatives per unit of u: signed base speed, turn rate, arm rate, z rate, nozzle speed, filament."""
-
-    v: np.ndarray
-    omega: np.ndarray
-    phi: np.ndarray
-    z: np.ndarray
-    nozzle: np.ndarray
-    feed: np.ndarray
+from .move import MoveKind, Rates, State
 
 
 def _unit(angle):
     return np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+def _tip(base: np.ndarray, reach: float, alpha) -> np.ndarray:
+    """Nozzles (n, 2) of an arm of ``reach`` jointed at ``base`` (n, 2 or 1, 2) pointing along ``alpha`` (world)."""
+    return base + reach * _unit(alpha)
+
+
+def _root(nozzle: np.ndarray, reach: float, alpha) -> np.ndarray:
+    """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm along ``alpha``: :func:`_tip` undone."""
+    return nozzle - reach * _unit(alpha)
+
+
+def _held_tip(base: np.ndarray, reach: float, angle: float) -> np.ndarray:
+    """The nozzle (2,) of a robot holding still with its arm along ``angle`` (world)."""
+    return base + reach * np.array([math.cos(angle), math.sin(angle)])
 
 
 def _const(value, n):
@@ -131,6 +79,9 @@ class PrintLine:
     extruding: bool = True
     _grid: tuple = field(default=(), repr=False)
 
+    unit: ClassVar[str] = "mm"
+    in_place: ClassVar[bool] = False
+
     def __post_init__(self):
         u = np.linspace(0.0, self.length, HEADING_GRID)
         raw = self._base_direction_raw(u)
@@ -138,6 +89,11 @@ class PrintLine:
         theta = np.unwrap(raw, period=math.pi)
         theta += math.pi * np.round((self.theta_hint - theta[0]) / math.pi)
         object.__setattr__(self, "_grid", (u, theta))
+
+    @property
+    def rates_vary(self) -> bool:
+        """An arm blending from one direction to another turns the base as it goes."""
+        return self.alpha0 != self.alpha1
 
     def _base_velocity(self, u):
         u = np.asarray(u, dtype=np.float64)
@@ -161,7 +117,7 @@ class PrintLine:
         d = np.array([math.cos(self.direction), math.sin(self.direction)])
         nozzle = self.start[None, :] + u[:, None] * d[None, :]
         alpha = self.alpha0 + (self.alpha1 - self.alpha0) * u / self.length
-        base = nozzle - self.reach * _unit(alpha)
+        base = _root(nozzle, self.reach, alpha)
         theta = self._theta(u)
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
 
@@ -204,6 +160,10 @@ class PrintArc:
     kind: MoveKind = MoveKind.PRINT
     extruding: bool = True
 
+    unit: ClassVar[str] = "mm"
+    in_place: ClassVar[bool] = False
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.sweep) * self.radius
@@ -228,7 +188,7 @@ class PrintArc:
         psi = self.psi0 + self.sign * u / self.radius
         nozzle = self.centre[None, :] + self.radius * _unit(psi)
         alpha = self.alpha_at(u)
-        base = nozzle - self.reach * _unit(alpha)
+        base = _root(nozzle, self.reach, alpha)
         theta = self.theta0 + self.sign * u / self.radius
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
 
@@ -254,6 +214,10 @@ class ArcAround:
     kind: MoveKind = MoveKind.ARC
     extruding: bool = False
 
+    unit: ClassVar[str] = "rad"
+    in_place: ClassVar[bool] = False
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.sweep)
@@ -265,7 +229,7 @@ class ArcAround:
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
         alpha = self.alpha0 + self.sign * u
-        base = self.vertex[None, :] - self.reach * _unit(alpha)
+        base = _root(self.vertex[None, :], self.reach, alpha)
         theta = self.theta0 + self.sign * u
         n = len(u)
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, n), _const(self.vertex[0], n), _const(self.vertex[1], n))
@@ -301,6 +265,10 @@ class Pivot:
     extruding: bool = False
     feed_per_mm: float = 0.0
 
+    unit: ClassVar[str] = "rad"
+    in_place: ClassVar[bool] = True
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.turn)
@@ -314,7 +282,7 @@ class Pivot:
         n = len(u)
         theta = self.theta0 + self.sign * u
         phi = self.phi0 - self.sign * u if self.compensate else _const(self.phi0, n)
-        nozzle = self.base[None, :] + self.reach * _unit(theta + phi)
+        nozzle = _tip(self.base[None, :], self.reach, theta + phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), theta, phi, _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
 
     def rates(self, u) -> Rates:
@@ -339,6 +307,10 @@ class Drive:
     kind: MoveKind = MoveKind.TRAVEL
     extruding: bool = False
 
+    unit: ClassVar[str] = "mm"
+    in_place: ClassVar[bool] = False
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.distance)
@@ -349,7 +321,7 @@ class Drive:
         step = math.copysign(1.0, self.distance)
         heading = np.array([math.cos(self.theta), math.sin(self.theta)])
         base = self.base[None, :] + step * u[:, None] * heading[None, :]
-        nozzle = base + self.reach * _unit(_const(self.theta + self.phi, n))
+        nozzle = _tip(base, self.reach, _const(self.theta + self.phi, n))
         return State(base[:, 0], base[:, 1], _const(self.theta, n), _const(self.phi, n), _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
 
     def rates(self, u) -> Rates:
@@ -372,6 +344,10 @@ class Lift:
     kind: MoveKind = MoveKind.LIFT
     extruding: bool = False
 
+    unit: ClassVar[str] = "mm"
+    in_place: ClassVar[bool] = False
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.z1 - self.z0)
@@ -380,7 +356,7 @@ class Lift:
         u = np.asarray(u, dtype=np.float64)
         n = len(u)
         z = self.z0 + math.copysign(1.0, self.z1 - self.z0) * u
-        nozzle = self.base + self.reach * np.array([math.cos(self.theta + self.phi), math.sin(self.theta + self.phi)])
+        nozzle = _held_tip(self.base, self.reach, self.theta + self.phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), _const(self.phi, n), z,
                      _const(nozzle[0], n), _const(nozzle[1], n))
 
@@ -405,6 +381,10 @@ class ArmTurn:
     kind: MoveKind = MoveKind.TRAVEL
     extruding: bool = False
 
+    unit: ClassVar[str] = "rad"
+    in_place: ClassVar[bool] = True
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return abs(self.turn)
@@ -413,7 +393,7 @@ class ArmTurn:
         u = np.asarray(u, dtype=np.float64)
         n = len(u)
         phi = self.phi0 + math.copysign(1.0, self.turn) * u
-        nozzle = self.base[None, :] + self.reach * _unit(self.theta + phi)
+        nozzle = _tip(self.base[None, :], self.reach, self.theta + phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), phi, _const(self.z, n),
                      nozzle[:, 0], nozzle[:, 1])
 
@@ -437,46 +417,20 @@ class Wait:
     kind: MoveKind = MoveKind.WAIT
     extruding: bool = False
 
+    unit: ClassVar[str] = "s"
+    in_place: ClassVar[bool] = False
+    rates_vary: ClassVar[bool] = False
+
     @property
     def length(self) -> float:
         return self.duration
 
     def state(self, u) -> State:
         n = len(np.asarray(u))
-        nozzle = self.base + self.reach * np.array([math.cos(self.theta + self.phi), math.sin(self.theta + self.phi)])
+        nozzle = _held_tip(self.base, self.reach, self.theta + self.phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), _const(self.phi, n),
                      _const(self.z, n), _const(nozzle[0], n), _const(nozzle[1], n))
 
     def rates(self, u) -> Rates:
         zero = np.zeros(len(np.asarray(u)))
         return Rates(zero, zero, zero, zero, zero, zero)
-
-
-Move = PrintLine | PrintArc | ArcAround | Pivot | Drive | Lift | ArmTurn | Wait
-
-
-def on_layer(move: Move, layer: int, rise: float) -> Move:
-    """The same move on another layer, ``rise`` mm higher: a layer that repeats the one below in plan repeats its
-    moves. Nothing a move works out when made depends on its layer or height, so the copy keeps it."""
-    moved = copy.copy(move)
-    object.__setattr__(moved, "layer", layer)
-    for name in ("z", "z0", "z1"):
-        if hasattr(moved, name):
-            object.__setattr__(moved, name, getattr(move, name) + rise)
-    return moved
-
-
-def pose_at(move: Move, u: float) -> Pose:
-    """The configuration ``move`` puts the robot in at ``u`` along it."""
-    s = move.state(np.array([u]))
-    return Pose(float(s.x[0]), float(s.y[0]), float(s.theta[0]), float(s.phi[0]), float(s.z[0]))
-
-
-def pose_after(move: Move) -> Pose:
-    """The configuration a move ends in."""
-    return pose_at(move, move.length)
-
-
-def entry_pose(moves: Sequence[Move]) -> Pose:
-    """The configuration a list of moves starts from."""
-    return pose_at(moves[0], 0.0)

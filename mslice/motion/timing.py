@@ -34,7 +34,7 @@ from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROF
 from ..errors import MsliceError
 from ..pool import in_pieces, map_in_order
 from ..profile import Profile
-from .moves import Move, PrintLine, Wait
+from .move import Move
 
 
 @dataclass(frozen=True)
@@ -202,7 +202,7 @@ def _limit(value: float, rate: np.ndarray) -> np.ndarray:
 
 def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
     """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
-    grid = np.linspace(0.0, move.length, RATE_GRID) if isinstance(move, PrintLine) else np.zeros(1)
+    grid = np.linspace(0.0, move.length, RATE_GRID) if move.rates_vary else np.zeros(1)
     v, a, j = _span_limits(move, limits, grid[None, :], scale)
     return float(v[0]), float(a[0]), float(j[0])
 
@@ -253,9 +253,9 @@ def hold(duration: float) -> Profile1D:
 
 def plan_profile(move: Move, limits: Limits) -> Profile1D:
     """The fastest rest-to-rest profile for ``move`` that keeps every limit."""
-    if isinstance(move, Wait):
-        return hold(move.duration)
-    varying = isinstance(move, PrintLine) and move.alpha0 != move.alpha1
+    if move.unit == "s":
+        return hold(move.length)
+    varying = move.rates_vary
     scale = 1.0
     for _ in range(SLOWDOWN_TRIES):
         profile = _segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
@@ -270,7 +270,7 @@ def plan_profile(move: Move, limits: Limits) -> Profile1D:
 class Trajectory:
     """One robot's motion sampled on the shared clock; every field an (n,) array.
 
-    ``motion`` holds :class:`~mslice.motion.moves.MoveKind` codes; ``move``
+    ``motion`` holds :class:`~mslice.motion.move.MoveKind` codes; ``move``
     the index of the move each sample belongs to.
     """
 

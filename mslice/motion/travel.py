@@ -19,11 +19,12 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point
 
-from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE, TURN_CHECK_STEP
+from ..constants import ANGLE_BISECTION, NO_TURN, SAME_POINT, SHORTEST_PIECE, TURN_CHECK_STEP
 from ..errors import MsliceError
 from ..geometry import frame_to_floor, nearest_branch, segment_segment, wrap_angle
-from ..robot.kinematics import DiffDriveArm
-from .moves import ArcAround, ArmTurn, Drive, Lift, Move, MoveKind, Pivot, Pose
+from ..robot.kinematics import Kinematics
+from .move import Move, MoveKind, Pose
+from .moves import ArmTurn, Drive, Lift, Pivot
 from .path import PrintSettingsForMotion
 
 
@@ -86,7 +87,7 @@ def free_path(start: np.ndarray, goal: np.ndarray, blocked) -> list[np.ndarray]:
     return path[::-1]
 
 
-def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: Kinematics, settings: PrintSettingsForMotion,
                  retract: bool, shade=None) -> list[Move]:
     """Lift (retracting), drive through free floor, turn arm and base into ``target``, lower (priming).
 
@@ -233,11 +234,11 @@ dots are tested against the shade: under half a dot."""
 def states_along(move: Move):
     """The move's states every SHADE_STEP along it (turns every SHADE_STEP / 1000 rad), both ends included: where
     its pattern dots are looked at."""
-    step = SHADE_STEP / 1000.0 if isinstance(move, (Pivot, ArmTurn, ArcAround)) else SHADE_STEP
+    step = SHADE_STEP / 1000.0 if move.unit == "rad" else SHADE_STEP
     return move.state(np.linspace(0.0, move.length, max(2, int(math.ceil(move.length / step)) + 1)))
 
 
-def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) -> int:
+def unseen(moves, kin: Kinematics, settings: PrintSettingsForMotion, shade) -> int:
     """How many of the pattern dots' positions, at poses every SHADE_STEP along ``moves``, the camera cannot see
     well: off the projected image, on ``shade``, or behind the arm (in plan view, conservatively: the arm's strip
     crosses the line from the camera to the dot)."""
@@ -260,7 +261,7 @@ def unseen(moves, kin: DiffDriveArm, settings: PrintSettingsForMotion, shade) ->
     return hits
 
 
-def arm_in_sight(kin: DiffDriveArm, phi: np.ndarray, camera_at, dots) -> int:
+def arm_in_sight(kin: Kinematics, phi: np.ndarray, camera_at, dots) -> int:
     """How many (arm angle, dot) pairs have the arm's strip across the line from the camera (``camera_at``, robot
     frame) to the dot, in plan view: conservatively, the arm hides the dot."""
     arcs = _hiding_arcs(tuple(map(float, kin.pivot)), float(kin.reach), float(kin.arm_width),
@@ -307,7 +308,7 @@ def _hiding_arcs(pivot: tuple, reach: float, width: float, camera_at: tuple, dot
             lo = grid[order[k]] + (2 * math.pi if order[k] < first else 0.0)
             hi = lo + 2 * math.pi / ARC_GRID
             inside = bool(hidden[order[k]])
-            while hi - lo > 1e-12:
+            while hi - lo > ANGLE_BISECTION:
                 mid = 0.5 * (lo + hi)
                 if bool(hides(np.array([mid]), dot)[0]) == inside:
                     lo = mid
@@ -320,7 +321,7 @@ def _hiding_arcs(pivot: tuple, reach: float, width: float, camera_at: tuple, dot
     return np.array(arcs, dtype=np.float64).reshape(-1, 2)
 
 
-def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def park_moves(layer: int, here: Pose, home: Pose, blocked, kin: Kinematics, settings: PrintSettingsForMotion,
                shade=None) -> list[Move]:
     """The trip home from ``here``, ending with the arm at its home angle (none if already there).
 

@@ -28,14 +28,14 @@ from ..fleet.junctions import FleetShape
 from ..fleet.partition import Partition, partition
 from ..fleet.schedule import AddedWait, Schedule, schedule
 from ..fleet.separation import Shapes
-from ..motion.moves import MoveKind, Pose
+from ..motion.move import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, Trajectory, sample, time_all
 from ..pool import meanwhile, side_by_side
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
-from ..robot.kinematics import DiffDriveArm, kinematics_for
+from ..robot.kinematics import Kinematics, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, check_idle, fill_homes, home_pose, part_outline
@@ -104,7 +104,7 @@ class _Setup:
     """What every try of one compile shares: the robot, the motion settings and limits, the robots' homes and the
     shapes the partition and the scheduler keep apart."""
 
-    kin: DiffDriveArm
+    kin: Kinematics
     settings: PrintSettingsForMotion
     limits: Limits
     pattern: PatternParams

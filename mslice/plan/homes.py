@@ -9,14 +9,15 @@ from typing import Sequence
 import numpy as np
 import shapely
 
+from ..constants import SAME_POINT
 from ..errors import MsliceError
 from ..fleet.partition import Partition
 from ..geometry import closed, frame_to_floor
-from ..motion.moves import Pose
+from ..motion.move import Pose
 from ..motion.travel import arm_in_sight
 from ..profile import Profile
 from ..projector.pattern import PatternParams
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 
 
@@ -33,7 +34,7 @@ HOME_TURNS = 16
 """Headings, evenly round, at which a chosen home keeps the robot's pattern on the image."""
 
 
-def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline, kin: DiffDriveArm,
+def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline, kin: Kinematics,
                pattern: PatternParams, safety: float) -> list[tuple[float, float, float]]:
     """``homes`` (x, y, theta), and for the robots up to ``count`` beyond them homes of their own, one by one: the
     place on the projected floor (every HOME_STEP mm) farthest from every home before it where the robot stands
@@ -46,7 +47,7 @@ def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline,
         return homes
     floor = shapely.polygons(pattern.image_on_floor())
     (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
-    xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, HOME_STEP), np.arange(y0, y1 + 1e-9, HOME_STEP))
+    xs, ys = np.meshgrid(np.arange(x0, x1 + SAME_POINT, HOME_STEP), np.arange(y0, y1 + SAME_POINT, HOME_STEP))
     x, y = xs.ravel(), ys.ravel()
     cx, cy = shapely.get_coordinates(shapely.centroid(outline))[0]
     theta = np.arctan2(cy - y, cx - x)
@@ -78,7 +79,7 @@ def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline,
     return homes
 
 
-def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: float, camera_at=(), dots=()) -> Pose:
+def home_pose(x: float, y: float, theta: float, outline, kin: Kinematics, z: float, camera_at=(), dots=()) -> Pose:
     """A robot's home with its arm across the heading, out of its camera's sight of its pattern (``camera_at`` and
     ``dots`` in the robot frame) and on the side away from the part (``outline``), so that a robot standing at home
     sees its pattern and reaches no nearer the work than its base does."""
@@ -92,7 +93,7 @@ def home_pose(x: float, y: float, theta: float, outline, kin: DiffDriveArm, z: f
     return Pose(x, y, theta, min(sides, key=rank), z)
 
 
-def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Profile,
+def check_fleet(homes: Sequence[Pose], outline, kin: Kinematics, profile: Profile,
                 pattern: PatternParams, bead_width: float) -> None:
     """Refuse homes inside or against the part (``outline``), overlapping each other, or whose patterns leave
     the image, and a part the robots cannot work around within the projected floor."""
@@ -126,7 +127,7 @@ def check_fleet(homes: Sequence[Pose], outline, kin: DiffDriveArm, profile: Prof
                                   f"distance {profile.fleet.safety_distance:g} mm")
 
 
-def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: DiffDriveArm, safety: float,
+def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: Kinematics, safety: float,
                dots: np.ndarray | None = None, dot_radius: float = 0.0) -> None:
     """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach, or whose
     pattern (``dots`` in its frame) falls there."""

@@ -20,10 +20,10 @@ from ..fleet.partition import partition
 from ..geometry import closed, vertex_turns
 from ..motion.corners import sweep_left_out
 from ..motion.loops import loop_moves
-from ..motion.moves import MoveKind, Pose
+from ..motion.move import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, time_all, time_moves
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_at
 
 
@@ -46,7 +46,7 @@ def least_work(walls: Sequence[LayerWalls], limits: Limits) -> float:
     return total
 
 
-def loop_times(kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
+def loop_times(kin: Kinematics, settings: PrintSettingsForMotion, limits: Limits,
                known: dict | None = None, from_corner: bool = True) -> TimeProfile:
     """Time profiles of loops for the partition: planned and timed as one robot prints them whole (``known``: the
     moves' profiles planned before, see :func:`~mslice.motion.timing.time_moves`).
@@ -115,7 +115,7 @@ def _along(loop: Loop, timed: TimedMoves) -> tuple[np.ndarray, np.ndarray]:
     return s * (loop.length / s[-1]), t
 
 
-def single_robot_key(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion,
+def single_robot_key(walls: Sequence[LayerWalls], kin: Kinematics, settings: PrintSettingsForMotion,
                      limits: Limits, home: Pose) -> str:
     """A digest of everything :func:`single_robot_time` depends on (and of the mslice that plans it), so that a
     stored time is reused only for the same walls, robot, settings, limits and home."""
@@ -129,7 +129,7 @@ def single_robot_key(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: P
     return digest.hexdigest()
 
 
-def single_robot_time(walls: Sequence[LayerWalls], kin: DiffDriveArm, settings: PrintSettingsForMotion, limits: Limits,
+def single_robot_time(walls: Sequence[LayerWalls], kin: Kinematics, settings: PrintSettingsForMotion, limits: Limits,
                       home: Pose, jobs: int = 1, known: dict | None = None) -> float:
     """How long one robot alone would take: the reference for the speedup (its moves timed on up to ``jobs``
     processes, reusing the profiles ``known``)."""

@@ -1,5 +1,5 @@
-"""The robot: a differential-drive base with a revolute arm, its kinematics and its shapes for checks between robots."""
+"""The robot: what every robot kind answers (its kinematics and its shapes for checks), one module per kind."""
 
-from .kinematics import DiffDriveArm, kinematics_for
+from .kinematics import KINDS, Kinematics, kinematics_for
 
-__all__ = ["DiffDriveArm", "kinematics_for"]
+__all__ = ["KINDS", "Kinematics", "kinematics_for"]

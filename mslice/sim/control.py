@@ -33,6 +33,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..constants import SINGULAR
 from ..camera.model import Camera, on_floor
 from ..profile import Profile
 
@@ -197,7 +198,7 @@ class Controller:
                 r[2] += t * e
         if not sideways:
             det = a[0] * a[5] - a[2] * a[2]
-            if abs(det) < 1e-12:
+            if abs(det) < SINGULAR:
                 return (0.0, 0.0, 0.0)
             return ((a[5] * r[0] - a[2] * r[2]) / det, 0.0, (a[0] * r[2] - a[2] * r[0]) / det)
         return _solve3(a, r)
@@ -247,7 +248,7 @@ def _solve3(a: list[float], r: list[float]) -> tuple[float, float, float]:
     c01 = a02 * a12 - a01 * a22
     c02 = a01 * a12 - a02 * a11
     det = a00 * c00 + a01 * c01 + a02 * c02
-    if abs(det) < 1e-12:
+    if abs(det) < SINGULAR:
         return (0.0, 0.0, 0.0)
     c11 = a00 * a22 - a02 * a02
     c12 = a01 * a02 - a00 * a12

@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 import shapely
 
+from ..constants import SAME_POINT, SINGULAR, SPAN_FLOOR
 from ..geometry import cumulative, point_at
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
@@ -104,7 +105,7 @@ def lay_beads(robot: int, t: np.ndarray, x: np.ndarray, y: np.ndarray, feed: np.
     table[list(heights)] = list(heights.values())
     known = layer[index]
     height = table[np.where(known < len(table) - 1, known, len(table) - 1)]
-    width = np.minimum(np.nan_to_num(bead_width_for(area, np.maximum(height, 1e-9)), nan=0.0, posinf=np.inf),
+    width = np.minimum(np.nan_to_num(bead_width_for(area, np.maximum(height, SAME_POINT)), nan=0.0, posinf=np.inf),
                        WIDEST_BEAD * bead_width)
     return Beads(start, end, width, layer[index].astype(np.int64), np.full(len(index), robot, dtype=np.int64))
 
@@ -143,10 +144,10 @@ def stations(lw: LayerWalls, bead_width: float, spacing: float, walls: int, span
             s = np.arange(0.0, total, spacing)
         else:
             centre = shapely.LinearRing(loop.points).project(shapely.Point(near))
-            s = centre + np.arange(-span[0], span[1] + 1e-9, spacing)
+            s = centre + np.arange(-span[0], span[1] + SAME_POINT, spacing)
         here = point_at(loop.points, s)
         tangent = point_at(loop.points, s + 0.5) - point_at(loop.points, s - 0.5)
-        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), SPAN_FLOOR)
         normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
         edge = here - 0.5 * bead_width * normal
         if near is None:
@@ -177,10 +178,10 @@ def crossings(st: Stations, beads: Beads) -> tuple[np.ndarray, np.ndarray, np.nd
     a, b = beads.start[bead], beads.end[bead]
     d = b - a
     cross = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
-    safe = np.where(np.abs(cross) > 1e-12, cross, 1e-12)
+    safe = np.where(np.abs(cross) > SINGULAR, cross, SINGULAR)
     offset = a - p
     along = (offset[:, 0] * d[:, 1] - offset[:, 1] * d[:, 0]) / safe
-    length = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    length = np.maximum(np.linalg.norm(d, axis=1), SPAN_FLOOR)
     sine = np.maximum(np.abs(cross) / length, STEEPEST)
     half = 0.5 * beads.width[bead] / sine
     return station, beads.robot[bead], along - half, along + half

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 import shapely
 
+from ..constants import SAME_TIME
 from ..motion.timing import Trajectory
 from ..projector.pattern import Track, dots_on_floor
 from ..slicing.walls import LayerWalls
@@ -127,7 +128,7 @@ def tracking_losses(run: SimRun, settle: float) -> tuple[list[dict], int]:
     edges = np.diff(np.concatenate([[0], lost.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     period = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 0.0
-    long = (stops - starts) * period >= LOST_FOR - 1e-9
+    long = (stops - starts) * period >= LOST_FOR - SAME_TIME
     return ([{"t": round(float(run.t[a]), 3), "duration": round(float((b - a) * period), 3),
               "x": round(float(run.x[a]), 3), "y": round(float(run.y[a]), 3), "layer": int(run.layer[a])}
              for a, b in zip(starts[long], stops[long])], int((~long).sum()))

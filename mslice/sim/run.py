@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import SAME_TIME
 from ..camera.model import camera_for, dots_in_view
 from ..motion.timing import Trajectory
 from ..profile import Profile
@@ -132,7 +133,7 @@ def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track],
         ys.append(pose[1])
         ths.append(pose[2])
         seen = None
-        while phase + frame * frame_period + latency <= k * period + 1e-9:
+        while phase + frame * frame_period + latency <= k * period + SAME_TIME:
             row = frame % BLOCK
             if row == 0:
                 noise = (rng.standard_normal((BLOCK, count, 2)) * profile.camera.pixel_noise).tolist()

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import FLOOR_GUARD, NO_TURN
 from ..camera.model import Camera, sees
 from ..profile import Profile
 from ..projector.homography import Homography
@@ -81,7 +82,7 @@ def drive(pose: tuple[float, float, float], now: tuple[float, float], target: tu
         v = 0.5 * (left + right)
         omega = (right - left) / (2 * wheels.half_track)
         turn = omega * span
-        if abs(turn) < 1e-9:
+        if abs(turn) < NO_TURN:
             x += v * span * math.cos(theta + 0.5 * turn)
             y += v * span * math.sin(theta + 0.5 * turn)
         else:
@@ -115,7 +116,7 @@ class Projected:
 
     def at(self, t: float) -> list[list[float]]:
         """The dots on the floor while the projector shows time ``t`` (s, its clock)."""
-        frame = min(max(int(math.floor(t * self.frame_rate + 1e-9)), 0), len(self.dots) - 1)
+        frame = min(max(int(math.floor(t * self.frame_rate + FLOOR_GUARD)), 0), len(self.dots) - 1)
         return self.dots[frame].tolist()
 
 

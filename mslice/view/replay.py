@@ -17,7 +17,7 @@ import numpy as np
 
 from ..check import pair_gaps
 from ..motion.timing import Trajectory
-from ..robot.kinematics import DiffDriveArm
+from ..robot.kinematics import Kinematics
 
 STEP = 0.5
 """Seconds between the rows kept of a schedule for display (besides those at every change)."""
@@ -170,7 +170,7 @@ def binned_least(t: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarr
     return out
 
 
-def replay(trajectories: Sequence[Trajectory], kinematics: DiffDriveArm, safety: float, dots: np.ndarray,
+def replay(trajectories: Sequence[Trajectory], kinematics: Kinematics, safety: float, dots: np.ndarray,
            dot_size: float, floor: np.ndarray, step: float = STEP) -> Replay:
     """The replay of a plan: every robot's thinned schedule and the gaps between every pair of robots."""
     makespan = max((float(t.t[-1]) for t in trajectories if len(t.t)), default=0.0)
