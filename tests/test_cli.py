@@ -530,12 +530,13 @@ def test_split_refuses_a_plan_no_way_of_which_passes_the_checker_and_writes_noth
     and leaves the job as it was."""
     from mslice.check.report import CheckReport, Violation
     from mslice.plan import compile as stages
+    from mslice.robot import RobotId
 
     calls = []
 
     def refuse(*args, **kwargs):
         calls.append(1)
-        return CheckReport((Violation(1, 1, float(len(calls)), 10.0, 20.0, 3.5, "mm", "planted"),), {1: 7}, 100)
+        return CheckReport((Violation(1, RobotId(0), float(len(calls)), 10.0, 20.0, 3.5, "mm", "planted"),), {1: 7}, 100)
 
     monkeypatch.setattr(stages, "check_plan", refuse)
     job = tmp_path / "box.job"

@@ -15,7 +15,7 @@ from shapely.geometry import MultiPolygon, box
 
 from mslice.check import pair_gaps
 from mslice.errors import MsliceError
-from mslice.robot import kinematics_for
+from mslice.robot import RobotId, kinematics_for
 from mslice.fleet import Block
 from mslice.motion import Pose
 from mslice.motion import ArmTurn, Drive, MoveKind
@@ -298,7 +298,7 @@ def test_more_robots_than_work_still_give_a_valid_plan():
     assert 1 <= len(busy) < 4
     idle = [r for r in plan.robots if r.print_length == 0]
     for robot in idle:
-        home = PROTOTYPE.fleet.homes[robot.robot - 1]
+        home = PROTOTYPE.fleet.homes[robot.robot]
         assert robot.trajectory.x[-1] == pytest.approx(home[0]) and robot.trajectory.y[-1] == pytest.approx(home[1])
 
 
@@ -693,7 +693,7 @@ def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monk
     def refuse_once(*args, **kwargs):
         verdict = real(*args, **kwargs)
         if not verdicts:
-            verdict = CheckReport((Violation(1, 2, 12.0, 10.0, 20.0, 3.5, "mm", "planted"),), {1: 1}, verdict.samples)
+            verdict = CheckReport((Violation(1, RobotId(1), 12.0, 10.0, 20.0, 3.5, "mm", "planted"),), {1: 1}, verdict.samples)
         verdicts.append(verdict)
         return verdict
 

@@ -20,6 +20,7 @@ from mslice.io.readback import read_plan
 from mslice.io.sim import SIM_NAMES, read_sim_run
 from mslice.profile import load_profile, profile_from_dict
 from mslice.projector.pattern import Track, pattern_params
+from mslice.robot import RobotId
 from mslice.robot.kinematics import kinematics_for
 from mslice.sim import Controller, control_settings, flow_table, simulate_plan, simulate_robot
 from mslice.sim import deposit, metrics
@@ -110,7 +111,7 @@ def test_a_pattern_in_the_same_colour_misleads_the_tracker(stored):
     errors = {}
     for name, colours in (("own", [[255, 0, 0], [0, 255, 255]]), ("shared", [[255, 0, 0], [255, 0, 0]])):
         profile = profile_from_dict(stored.job["profile"], "job", {"projector.pattern_colours": colours})
-        result = simulate_robot(1, [schedule, schedule], [track, decoy], profile)
+        result = simulate_robot(RobotId(0), [schedule, schedule], [track, decoy], profile)
         errors[name] = metrics.trajectory_error(result, schedule)["unaligned"]["median"]
     assert errors["own"] < 0.6
     assert errors["shared"] > 3.0
@@ -377,7 +378,7 @@ def test_a_job_without_a_plan_is_refused(tmp_path):
 
 
 
-def _still(robot: int, x: float, y: float, theta: float, phi: float, rows: int, kin):
+def _still(robot: RobotId, x: float, y: float, theta: float, phi: float, rows: int, kin):
     """A simulated run of ``rows`` motor updates standing at (x, y, theta), the arm at ``phi``."""
     from mslice.sim.run import SimRun
 
@@ -397,11 +398,11 @@ def test_the_simulated_robots_gap_is_measured_where_they_truly_are():
     from mslice.sim import metrics
 
     kin = kinematics_for(load_profile("prototype").robot)
-    one = _still(1, 0.0, 0.0, 0.0, math.pi / 2, 90, kin)
-    two = _still(2, 600.0, 0.0, math.pi, math.pi / 2, 30, kin)
+    one = _still(RobotId(0), 0.0, 0.0, 0.0, math.pi / 2, 90, kin)
+    two = _still(RobotId(1), 600.0, 0.0, math.pi, math.pi / 2, 30, kin)
     pairs = metrics.robots_apart([one, two], kin)
     assert pairs == [{"robots": [1, 2], "least": pytest.approx(390.0), "t": 0.0, "x": 300.0, "y": 0.0}]
-    three = dataclasses.replace(two, robot=3, x=np.linspace(600.0, 260.0, 30), nozzle_x=np.linspace(600.0, 260.0, 30))
+    three = dataclasses.replace(two, robot=RobotId(2), x=np.linspace(600.0, 260.0, 30), nozzle_x=np.linspace(600.0, 260.0, 30))
     three = dataclasses.replace(three, nozzle_x=kin.nozzle(three.x, three.y, three.theta, np.full(30, math.pi / 2))[:, 0],
                                 nozzle_y=kin.nozzle(three.x, three.y, three.theta, np.full(30, math.pi / 2))[:, 1])
     least = metrics.robots_apart([one, three], kin)[0]

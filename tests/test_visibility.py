@@ -68,7 +68,7 @@ def test_a_pattern_moved_under_a_wall_is_caught_at_that_frame(tiny_plan):
     report = check_plan(stored.trajectories, stored.walls, stored.params(), [moved], pattern)
     on_wall = [v for v in report.violations if v.invariant == 9 and "falls on printed material" in v.detail]
     assert on_wall, [str(v) for v in report.violations]
-    assert all(v.robot == 1 and f"at frame {frame} " in v.detail for v in on_wall)
+    assert all(v.robot.number == 1 and f"at frame {frame} " in v.detail for v in on_wall)
     # The dot at the pattern's centre (dot 0) lands on the bead, 0.5 mm wide: it overlaps by its radius, 6 mm,
     # plus half the bead.
     centre = [v for v in on_wall if " dot 0 " in v.detail]
@@ -105,7 +105,7 @@ def test_another_robots_arm_across_the_line_of_sight_is_caught():
     out = _visibility([_standing(-600.0, 0.0, -math.pi / 2, math.pi), _standing(-870.0, 230.0, math.pi, math.pi / 2)])
     hidden = [v for v in out.violations if "hidden from its camera by robot 2's arm" in v.detail]
     assert hidden, [str(v) for v in out.violations]
-    assert all(v.robot == 1 and "at frame 0 " in v.detail for v in hidden)
+    assert all(v.robot.number == 1 and "at frame 0 " in v.detail for v in hidden)
     # Only the dots whose lines of sight pass under the arm (those at y > 10 mm where they cross it): dot 4, at
     # (-910, 40), whose line of sight crosses the arm's strip 39 mm up, under its top at 65 mm.
     assert _dots(v.detail for v in hidden) == {4}
@@ -149,7 +149,7 @@ def test_a_bead_narrower_than_any_sampling_hides_the_dot_beyond_it(monkeypatch):
 
     robots = [_standing(0.0, 0.0, 0.0, math.pi / 2, seconds=2.5), _bead(-50.0, 50.0, -262.5, 10.0)]
     out = _visibility(robots)
-    hidden = [v for v in out.violations if v.robot == 1 and "printed material" in v.detail]
+    hidden = [v for v in out.violations if v.robot.number == 1 and "printed material" in v.detail]
     assert [(_dots([v.detail]), v.t, v.amount) for v in hidden] == [({3}, pytest.approx(0.4), pytest.approx(0.5))]
     mine = {(v.robot, v.detail, v.t, v.amount) for v in out.violations}
     monkeypatch.setattr(visibility, "FRAMES", 3)
@@ -158,7 +158,7 @@ def test_a_bead_narrower_than_any_sampling_hides_the_dot_beyond_it(monkeypatch):
     assert again.counts == out.counts
     # A bead 8 mm high there is under the line (9.04 mm): nothing hidden.
     low = _visibility([robots[0], _bead(-50.0, 50.0, -262.5, 8.0)])
-    assert not [v for v in low.violations if v.robot == 1 and "printed material" in v.detail]
+    assert not [v for v in low.violations if v.robot.number == 1 and "printed material" in v.detail]
 
 
 def test_the_own_arm_swung_to_the_camera_side_hides_the_pattern():

@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 from ..motion.timing import Trajectory
 from ..pool import map_in_order
 from ..projector.pattern import PatternParams, Track
+from ..robot.identity import RobotId, fleet
 from ..slicing.walls import LayerWalls
 from .feed import check_feed, check_total
 from .lag import check_lag
@@ -46,48 +47,48 @@ class _Plan:
     """s. How late any robot may run (0: on time): the lag part checks separation and layer order then."""
 
 
-def _visibility(plan: _Plan, out: Collector, robot: int | None) -> None:
+def _visibility(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     if plan.tracks is not None and plan.pattern is not None and plan.params.sight is not None:
         check_visibility(out, plan.trajectories, plan.tracks, plan.params.kinematics, plan.pattern, plan.params.sight,
                          plan.material)
 
 
-def _patterns(plan: _Plan, out: Collector, robot: int | None) -> None:
+def _patterns(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     if plan.tracks is not None and plan.pattern is not None:
         check_patterns(out, plan.trajectories, plan.tracks, plan.params, plan.pattern)
 
 
-def _robot(plan: _Plan, out: Collector, robot: int | None) -> None:
-    traj = plan.trajectories[robot - 1]
+def _robot(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
+    traj = plan.trajectories[robot]
     check_path(out, robot, traj, plan.walls, plan.params)
     check_limits(out, robot, traj, plan.params)
     check_sideways(out, robot, traj)
     check_feed(out, robot, traj, plan.walls, plan.params)
 
 
-def _total(plan: _Plan, out: Collector, robot: int | None) -> None:
+def _total(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     check_total(out, plan.trajectories, plan.walls, plan.params)
 
 
-def _separation(plan: _Plan, out: Collector, robot: int | None) -> None:
-    for first in range(len(plan.trajectories)):
-        for second in range(first + 1, len(plan.trajectories)):
-            check_separation(out, first + 1, second + 1, plan.trajectories[first], plan.trajectories[second],
-                             plan.params)
+def _separation(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
+    robots = fleet(len(plan.trajectories))
+    for first in robots:
+        for second in robots[first + 1:]:
+            check_separation(out, first, second, plan.trajectories[first], plan.trajectories[second], plan.params)
 
 
-def _material(plan: _Plan, out: Collector, robot: int | None) -> None:
-    for number, traj in enumerate(plan.trajectories, start=1):
-        check_clearance(out, number, traj, plan.material, plan.params)
-        check_through(out, number, traj, plan.material, plan.params)
+def _material(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
+    for each, traj in zip(fleet(len(plan.trajectories)), plan.trajectories):
+        check_clearance(out, each, traj, plan.material, plan.params)
+        check_through(out, each, traj, plan.material, plan.params)
 
 
-def _lag(plan: _Plan, out: Collector, robot: int | None) -> None:
+def _lag(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     if plan.lag > 0:
         check_lag(out, plan.trajectories, plan.params, plan.lag)
 
 
-PARTS: dict[str, Callable[[_Plan, Collector, int | None], None]] = {
+PARTS: dict[str, Callable[[_Plan, Collector, RobotId | None], None]] = {
     "visibility": _visibility, "patterns": _patterns, "robot": _robot, "total": _total, "separation": _separation,
     "material": _material, "lag": _lag}
 """The checker's independent parts by name, each run whole in one process (``robot``: one robot's path, limits and
@@ -95,13 +96,13 @@ feed; the others cover every robot at once). Every invariant is checked in exact
 the report is the same however they are spread."""
 
 
-def parts(robots: int) -> list[tuple[str, int | None]]:
+def parts(robots: int) -> list[tuple[str, RobotId | None]]:
     """The parts to run for a plan of ``robots`` robots, visibility (the longest) first."""
-    return [("visibility", None), ("patterns", None)] + [("robot", r) for r in range(1, robots + 1)] + [
+    return [("visibility", None), ("patterns", None)] + [("robot", r) for r in fleet(robots)] + [
         ("total", None), ("separation", None), ("material", None), ("lag", None)]
 
 
-def _part(plan: _Plan, part: tuple[str, int | None]) -> Collector:
+def _part(plan: _Plan, part: tuple[str, RobotId | None]) -> Collector:
     name, robot = part
     out = Collector()
     PARTS[name](plan, out, robot)
@@ -129,7 +130,7 @@ def check_calibration_run(trajectory: Trajectory, params: CheckParams) -> CheckR
     """Invariants 3 and 4 on a calibration run's motion: it prints nothing and is driven alone, so the others do
     not apply."""
     out = Collector()
-    check_limits(out, 1, trajectory, params)
-    check_sideways(out, 1, trajectory)
+    check_limits(out, RobotId(0), trajectory, params)
+    check_sideways(out, RobotId(0), trajectory)
     out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
     return CheckReport(tuple(out.violations), dict(out.counts), len(trajectory.t))

@@ -14,13 +14,14 @@ import numpy as np
 from ..constants import CHECK_FLOOR, CHECK_SLACK, DIVISOR_FLOOR, FEED_SHARE, FEED_SLACK, FILAMENT_SHARE, TRAPEZOID_ALLOWANCE
 from ..motion.move import MoveKind
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId
 from ..slicing.bead import bead_area, filament_length, filament_per_mm
 from ..slicing.walls import LayerWalls
 from .path import left_out_filament
 from .report import CheckParams, Collector
 
 
-def check_feed(out: Collector, robot: int, traj: Trajectory, walls: Sequence[LayerWalls], params: CheckParams) -> None:
+def check_feed(out: Collector, robot: RobotId, traj: Trajectory, walls: Sequence[LayerWalls], params: CheckParams) -> None:
     """Invariant 5, sample by sample: feed proportional to nozzle speed while extruding, none while travelling."""
     width = params.bead_width
     extruding = traj.extruding.astype(bool)
@@ -68,7 +69,7 @@ def check_total(out: Collector, trajectories: Sequence[Trajectory], walls: Seque
         last = trajectories[0]
         end = np.zeros(len(last.t), dtype=bool)
         end[-1] = True
-        out.add(5, 1, last, end, abs(pushed - designed), "mm of filament",
+        out.add(5, RobotId(0), last, end, abs(pushed - designed), "mm of filament",
                 f"total filament {pushed:.1f} mm differs from the design's {designed:.1f} mm")
 
 

@@ -25,22 +25,24 @@ import shapely
 
 from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId, fleet
 from .report import CheckParams, Collector
 from .separation import held_poses
 
 
 def check_lag(out: Collector, trajectories: Sequence[Trajectory], params: CheckParams, lag: float) -> None:
     """Separation and layer order with every robot up to ``lag`` s behind its schedule (see the module)."""
-    for first in range(len(trajectories)):
-        for second in range(first + 1, len(trajectories)):
-            _separation(out, first + 1, second + 1, trajectories[first], trajectories[second], params, lag)
-    for lower in range(len(trajectories)):
-        for upper in range(len(trajectories)):
+    robots = fleet(len(trajectories))
+    for first in robots:
+        for second in robots[first + 1:]:
+            _separation(out, first, second, trajectories[first], trajectories[second], params, lag)
+    for lower in robots:
+        for upper in robots:
             if lower != upper:
-                _layer_order(out, lower + 1, upper + 1, trajectories[lower], trajectories[upper], params, lag)
+                _layer_order(out, lower, upper, trajectories[lower], trajectories[upper], params, lag)
 
 
-def _separation(out: Collector, first: int, second: int, one: Trajectory, other: Trajectory, params: CheckParams,
+def _separation(out: Collector, first: RobotId, second: RobotId, one: Trajectory, other: Trajectory, params: CheckParams,
                 lag: float) -> None:
     """The least gap between the two robots' shapes over every offset of their clocks within ``lag``, sample by
     sample of the longer schedule."""
@@ -65,11 +67,11 @@ def _separation(out: Collector, first: int, second: int, one: Trajectory, other:
         least = np.minimum(least, gap)
     shortfall = params.safety_distance - least
     out.add(6, first, longer, shortfall > CHECK_SLACK, shortfall, "mm",
-            f"robots {first} and {second} closer than the safety distance when one runs up to {lag:g} s behind "
+            f"robots {first.number} and {second.number} closer than the safety distance when one runs up to {lag:g} s behind "
             "the other")
 
 
-def _layer_order(out: Collector, lower: int, upper: int, below: Trajectory, above: Trajectory, params: CheckParams,
+def _layer_order(out: Collector, lower: RobotId, upper: RobotId, below: Trajectory, above: Trajectory, params: CheckParams,
                  lag: float) -> None:
     """Robot ``upper``'s beads over robot ``lower``'s of the layer below, laid less than ``lag`` after them."""
     half = 0.5 * params.bead_width
@@ -93,5 +95,5 @@ def _layer_order(out: Collector, lower: int, upper: int, below: Trajectory, abov
     mask[laying[sample[short]]] = True
     np.maximum.at(excess, laying[sample[short]], lag - after[short])
     # Were the lower robot that late, its nozzle would then pass under the bead laid over its own: invariant 8.
-    out.add(8, upper, above, mask, excess, "s", f"robot {upper} lays a bead over robot {lower}'s of the layer below "
-            f"less than {lag:g} s after it (robot {lower} up to {lag:g} s late would print under it)")
+    out.add(8, upper, above, mask, excess, "s", f"{upper.name} lays a bead over {lower.name}'s of the layer below "
+            f"less than {lag:g} s after it ({lower.name} up to {lag:g} s late would print under it)")

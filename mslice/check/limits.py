@@ -11,6 +11,7 @@ import numpy as np
 
 from ..constants import CHECK_FLOOR, CHECK_SLACK, SIDEWAYS_SLACK
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId
 from .report import CheckParams, Collector
 
 
@@ -20,7 +21,7 @@ def _rate(values, t):
     return np.diff(values) / np.where(dt > 0, dt, np.inf), dt
 
 
-def check_limits(out: Collector, robot: int, traj: Trajectory, params: CheckParams) -> None:
+def check_limits(out: Collector, robot: RobotId, traj: Trajectory, params: CheckParams) -> None:
     """Invariant 3: every limit of the base, the wheels, the arm and the z axis, from the samples."""
     lim, kin = params.limits, params.kinematics
     eps = CHECK_SLACK
@@ -71,7 +72,7 @@ def check_limits(out: Collector, robot: int, traj: Trajectory, params: CheckPara
             np.maximum(-traj.z, traj.z - params.z_travel), "mm", "nozzle height outside the z travel")
 
 
-def check_sideways(out: Collector, robot: int, traj: Trajectory) -> None:
+def check_sideways(out: Collector, robot: RobotId, traj: Trajectory) -> None:
     """Invariant 4: the base moves only along its heading."""
     if len(traj.t) < 2:
         return

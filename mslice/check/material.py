@@ -17,6 +17,7 @@ import shapely
 
 from ..constants import CHECK_SLACK
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId
 from .report import CheckParams, Collector
 
 
@@ -166,7 +167,7 @@ def near_material(material: Material, x, y, t, distance):
     return sample[keep], piece[keep], gap[keep]
 
 
-def check_clearance(out: Collector, robot: int, traj: Trajectory, material: Material, params: CheckParams) -> None:
+def check_clearance(out: Collector, robot: RobotId, traj: Trajectory, material: Material, params: CheckParams) -> None:
     """Invariant 2: the base, grown by the clearance, keeps half a bead from material printed before that instant."""
     kin = params.kinematics
     need = kin.base_radius + kin.clearance + 0.5 * params.bead_width
@@ -202,7 +203,7 @@ def _footprint_gap(material: Material, x: np.ndarray, y: np.ndarray) -> np.ndarr
     return nearest - material.footprint_slack
 
 
-def check_through(out: Collector, robot: int, traj: Trajectory, material: Material, params: CheckParams) -> None:
+def check_through(out: Collector, robot: RobotId, traj: Trajectory, material: Material, params: CheckParams) -> None:
     """Invariant 8: the nozzle never passes through printed material standing higher than its tip."""
     if len(material.pieces) == 0:
         return

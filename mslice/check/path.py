@@ -18,12 +18,13 @@ from ..constants import CHECK_SLACK, FLOOR_GUARD, NOZZLE_AGREEMENT
 from ..geometry import closed
 from ..motion.move import MoveKind
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId
 from ..slicing.bead import filament_per_mm
 from ..slicing.walls import LayerWalls
 from .report import CheckParams, Collector, mask, spread
 
 
-def check_path(out: Collector, robot: int, traj: Trajectory, walls: Sequence[LayerWalls], params: CheckParams) -> None:
+def check_path(out: Collector, robot: RobotId, traj: Trajectory, walls: Sequence[LayerWalls], params: CheckParams) -> None:
     """Invariant 1: the nozzle columns agree with the kinematics, extruding happens on the wall path at the layer's
     height, and a fixed-arm sweep holds its base and arm still."""
     kin = params.kinematics

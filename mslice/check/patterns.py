@@ -11,6 +11,7 @@ from ..constants import PATTERN_FLOOR_SLACK, PATTERN_HEADING_SLACK, PATTERN_PIXE
 from ..geometry import wrap_angle
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
+from ..robot.identity import fleet
 from ..robot.kinematics import Kinematics
 from .report import CheckParams, Collector
 
@@ -23,7 +24,7 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
     """Invariant 7: tracks follow the schedules; dots stay in the image and off every robot."""
     kin = params.kinematics
     frames = frame_count(max(t.duration for t in trajectories), pattern.frame_rate)
-    for robot, (traj, track) in enumerate(zip(trajectories, tracks), start=1):
+    for robot, traj, track in zip(fleet(len(tracks)), trajectories, tracks):
         if len(track.t) != frames:
             out.add_one(7, robot, track.t[-1], track.x[-1], track.y[-1], abs(frames - len(track.t)), "frames",
                         f"the pattern track has {len(track.t)} frames, the plan {frames} at {pattern.frame_rate:g} Hz",
@@ -58,7 +59,7 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, patt
         x, y, theta = base_pose_at(traj, t)
         phi = np.interp(np.clip(t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
         poses.append((x, y, theta, phi))
-    for robot, track in enumerate(tracks, start=1):
+    for robot, track in zip(fleet(len(tracks)), tracks):
         part = track.part(rows)
         if len(part.t) == 0:
             continue
@@ -72,12 +73,12 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, patt
             u, v = pixels[i]
             out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
                         f"a pattern dot leaves the projected image (at pixel {u:.1f}, {v:.1f})", len(bad))
-        for other, pose in enumerate(poses, start=1):
+        for other, pose in zip(fleet(len(poses)), poses):
             depth = radius - kin.body_distance(flat, tuple(np.repeat(a, count) for a in pose))
             covered = np.flatnonzero(depth > 0)
             if len(covered):
                 i = covered[0]
-                whose = "its own" if other == robot else f"robot {other}'s"
+                whose = "its own" if other == robot else f"{other.name}'s"
                 out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], depth[i], "mm",
                             f"a pattern dot falls on {whose} body", len(covered))
 

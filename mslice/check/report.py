@@ -9,6 +9,7 @@ import numpy as np
 from ..camera.model import Camera, camera_for
 from ..motion.timing import Limits, Trajectory
 from ..profile import Profile
+from ..robot.identity import RobotId
 from ..robot.kinematics import Kinematics, kinematics_for
 
 INVARIANTS = {
@@ -94,7 +95,7 @@ class Violation:
     """One breach of an invariant: where, when and by how much."""
 
     invariant: int
-    robot: int
+    robot: RobotId
     t: float
     x: float
     y: float
@@ -103,7 +104,7 @@ class Violation:
     detail: str
 
     def __str__(self) -> str:
-        return (f"invariant {self.invariant} ({INVARIANTS[self.invariant]}) fails for robot {self.robot} at "
+        return (f"invariant {self.invariant} ({INVARIANTS[self.invariant]}) fails for {self.robot.name} at "
                 f"t = {self.t:.2f} s, ({self.x:.1f}, {self.y:.1f}) mm: {self.detail} by {self.amount:.4g} {self.unit}")
 
 

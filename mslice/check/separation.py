@@ -11,6 +11,7 @@ import numpy as np
 
 from ..constants import CHECK_SLACK
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId
 from ..robot.kinematics import Kinematics
 from .report import CheckParams, Collector
 
@@ -29,26 +30,26 @@ def pair_gaps(one: Trajectory, other: Trajectory, kinematics: Kinematics) -> tup
                                                                                held_poses(other, rows))
 
 
-def closest_approach(trajectories: Sequence[Trajectory], pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]
-                     ) -> dict | None:
-    """The least gap between any two robots' shapes over the whole plan: how much, when, where, which robots; from
-    the :func:`pair_gaps` of every pair of robots (numbered from 1)."""
+def closest_approach(trajectories: Sequence[Trajectory],
+                     pairs: dict[tuple[RobotId, RobotId], tuple[np.ndarray, np.ndarray]]) -> dict | None:
+    """The least gap between any two robots' shapes over the whole plan: how much, when, where, which robots (by
+    number); from the :func:`pair_gaps` of every pair of robots."""
     best = None
     for (first, second), (t, gap) in sorted(pairs.items()):
         i = int(np.argmin(gap))
         if best is None or gap[i] < best["gap"]:
-            x, y, _, _ = held_poses(trajectories[first - 1], np.array([i]))
-            best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first, second],
+            x, y, _, _ = held_poses(trajectories[first], np.array([i]))
+            best = {"gap": round(float(gap[i]), 3), "t": round(float(t[i]), 3), "robots": [first.number, second.number],
                     "at": [round(float(x[0]), 3), round(float(y[0]), 3)]}
     return best
 
 
-def check_separation(out: Collector, first: int, second: int, one: Trajectory, other: Trajectory,
+def check_separation(out: Collector, first: RobotId, second: RobotId, one: Trajectory, other: Trajectory,
                      params: CheckParams) -> None:
     """Invariant 6 for one pair of robots, sample by sample of the shared clock."""
     _, gap = pair_gaps(one, other, params.kinematics)
     shortfall = params.safety_distance - gap
     longer = one if len(one.t) >= len(other.t) else other
     rows = shortfall > CHECK_SLACK
-    out.add(6, first, longer, rows, shortfall, "mm", f"robots {first} and {second} closer than the safety distance")
+    out.add(6, first, longer, rows, shortfall, "mm", f"robots {first.number} and {second.number} closer than the safety distance")
 

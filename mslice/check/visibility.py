@@ -22,6 +22,7 @@ from ..camera.model import Camera
 from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, sight_stretch
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
+from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import Kinematics
 from .material import Material, maybe_within, near_material
 from .report import Collector, Sight
@@ -45,9 +46,9 @@ class _Findings:
     def __init__(self):
         self.found: dict[tuple[int, int, str], list] = {}
 
-    def add(self, robot: int, track: Track, dots: np.ndarray, k: int, frame: int, amount: float, unit: str, what: str,
+    def add(self, robot: RobotId, track: Track, dots: np.ndarray, k: int, frame: int, amount: float, unit: str, what: str,
             count: int) -> None:
-        """Dot ``k`` of ``robot`` (from 0) fails for ``what`` at ``count`` frames, first at row ``frame`` of
+        """Dot ``k`` (from 0) of ``robot`` fails for ``what`` at ``count`` frames, first at row ``frame`` of
         ``track``."""
         key = (robot, int(k), what)
         if key in self.found:
@@ -58,7 +59,7 @@ class _Findings:
 
     def report(self, out: Collector) -> None:
         for (robot, k, what), (t, x, y, amount, unit, frame, count) in self.found.items():
-            out.add_one(9, robot + 1, t, x, y, amount, unit, f"at frame {frame} dot {k} of the pattern {what}", count)
+            out.add_one(9, robot, t, x, y, amount, unit, f"at frame {frame} dot {k} of the pattern {what}", count)
 
 
 def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], kin: Kinematics,
@@ -75,14 +76,14 @@ def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks:
             x, y, theta = base_pose_at(traj, held)
             poses.append((x, y, theta, np.interp(held, traj.t, traj.phi), np.interp(held, traj.t, traj.z)))
         now = _Frames(t, poses)
-        for robot, track in enumerate(tracks):
+        for robot, track in zip(fleet(len(tracks)), tracks):
             part = track.part(rows)
             if len(part.t):
                 _one_robot(found, robot, part, now, kin, pattern, sight, material)
     found.report(out)
 
 
-def _one_robot(out: _Findings, robot: int, track: Track, now: _Frames, kin: Kinematics, pattern: PatternParams,
+def _one_robot(out: _Findings, robot: RobotId, track: Track, now: _Frames, kin: Kinematics, pattern: PatternParams,
                sight: Sight, material: Material) -> None:
     count = len(track.t)
     x, y, theta, _, _ = (a[:count] for a in now.poses[robot])
@@ -123,7 +124,7 @@ def _project(camera: Camera, local: np.ndarray) -> np.ndarray:
     return pixels.reshape(local.shape)
 
 
-def _report(out: _Findings, robot: int, track: Track, dots: np.ndarray, bad: np.ndarray, amount: np.ndarray,
+def _report(out: _Findings, robot: RobotId, track: Track, dots: np.ndarray, bad: np.ndarray, amount: np.ndarray,
             unit: str, what: str) -> None:
     """Each dot that ``bad`` flags at some frame, at its first such frame."""
     for k in np.flatnonzero(bad.any(axis=0)):
@@ -187,7 +188,7 @@ def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _
     count = len(track.t)
     # Below the bodies' top: the same stretch of each line whichever robot's body is measured against it.
     below_top = [sight_stretch(camera, height, dots[:, k], 0.0, sight.body_height) for k in range(dots.shape[1])]
-    for other, (x, y, theta, phi, z) in enumerate(now.poses):
+    for other, (x, y, theta, phi, z) in zip(fleet(len(now.poses)), now.poses):
         x, y, theta, phi, z = (a[:count] for a in (x, y, theta, phi, z))
         centre = np.column_stack([x, y])
         joint, nozzle = kin.arm_segments(x, y, theta, phi)
@@ -199,6 +200,6 @@ def _hidden_by_robots(out: _Findings, robot, track, dots, camera, height, now: _
             for depth, shape in ((base, "base"), (arm, "arm")):
                 hit = np.flatnonzero(depth > 0)
                 if len(hit):
-                    whose = f"its own robot's {shape}" if other == robot else f"robot {other + 1}'s {shape}"
+                    whose = f"its own robot's {shape}" if other == robot else f"{other.name}'s {shape}"
                     out.add(robot, track, dots, k, int(hit[0]), float(depth[hit[0]]), "mm",
                             f"is hidden from its camera by {whose}", len(hit))

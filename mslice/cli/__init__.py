@@ -327,12 +327,13 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) 
     from ..io.jobdir import pattern_job_files
     from ..io.readback import read_plan
     from ..plan.patterns import plan_patterns
+    from ..robot.identity import RobotId
 
     progress("reading schedules", 0, 1)
     stored = read_plan(jobdir, tracks=False, jobs=jobs)
     progress("checking the patterns", 0, 1)
-    patterns = plan_patterns(stored.trajectories, [entry["robot"] for entry in stored.job["robots"]], stored.walls,
-                             stored.profile, stored.params(), jobs)
+    robots = [RobotId.numbered(entry["robot"]) for entry in stored.job["robots"]]
+    patterns = plan_patterns(stored.trajectories, robots, stored.walls, stored.profile, stored.params(), jobs)
     if not patterns.report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
                           f"{patterns.report.violations[0]}")

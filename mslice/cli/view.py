@@ -41,7 +41,7 @@ def view_command(jobdir, output, run_check, quiet):
         progress("checking invariants", 0, 1)
         report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern, cores())
         check = report.summary()
-        check["findings"] = [{"invariant": v.invariant, "robot": v.robot, "t": v.t, "x": v.x, "y": v.y,
+        check["findings"] = [{"invariant": v.invariant, "robot": v.robot.number, "t": v.t, "x": v.x, "y": v.y,
                               "text": str(v)} for v in report.violations]
     progress("thinning the schedules", 0, 1)
     shown = replay(stored.trajectories, stored.params().kinematics, stored.profile.fleet.safety_distance,

@@ -37,6 +37,7 @@ from ..constants import SAME_TIME
 from ..errors import MsliceError
 from ..motion.move import Pose
 from ..motion.timing import TimedMoves
+from ..robot.identity import RobotId
 from .blocks import Block
 from .order import resting_order, step_order
 from .separation import HORIZON, Shapes, delay_for
@@ -56,12 +57,17 @@ LOOK_AHEAD = 2
 class AddedWait:
     """A wait the scheduler added: which robot, when it starts, how long, where the robot stands, why."""
 
-    robot: int
+    robot: RobotId
     t: float
     duration: float
     x: float
     y: float
     reason: str
+
+
+def _numbers(robots) -> str:
+    """``1, 3``: the robots' numbers for a message."""
+    return ", ".join(str(r.number) for r in robots)
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,13 +89,13 @@ class Dependency(NamedTuple):
 
 @dataclass(frozen=True, order=True)
 class _Ready:
-    """A robot's next block that may be placed: from when, and the robots it waits for (robot numbers, from 1)."""
+    """A robot's next block that may be placed: from when, and the robots it waits for."""
 
     earliest: float
     robot: int
-    below: tuple[int, ...]
+    below: tuple[RobotId, ...]
     """Waited for by layer order."""
-    beside: tuple[int, ...]
+    beside: tuple[RobotId, ...]
     """Kept in step with."""
 
 
@@ -224,13 +230,13 @@ class _Scheduler:
         layer = self.blocks[r][b].moves[0].layer
         if candidate.earliest > robot.end + SAME_TIME:
             below, beside = candidate.below, candidate.beside
-            reason = (f"layer order: layer {layer} rests on robot {', '.join(map(str, below))}'s work in the layer below"
-                      if below else f"in step with robot{'s' if len(beside) > 1 else ''} {', '.join(map(str, beside))} "
+            reason = (f"layer order: layer {layer} rests on robot {_numbers(below)}'s work in the layer below"
+                      if below else f"in step with robot{'s' if len(beside) > 1 else ''} {_numbers(beside)} "
                       "on the loop they share: they start printing the pass together")
-            self.added.append(AddedWait(r + 1, robot.end, candidate.earliest - robot.end, x, y, reason))
+            self.added.append(AddedWait(RobotId(r), robot.end, candidate.earliest - robot.end, x, y, reason))
         if delay > 0:
-            self.added.append(AddedWait(r + 1, candidate.earliest, delay, x, y,
-                                        f"robot {other + 1} would otherwise come within the safety distance "
+            self.added.append(AddedWait(RobotId(r), candidate.earliest, delay, x, y,
+                                        f"{RobotId(other).name} would otherwise come within the safety distance "
                                         "(or a pattern onto the other robot)" if other >= 0 else
                                         "held back: going on sooner led it where it could neither hold nor go on"))
         start = candidate.earliest + delay
@@ -279,7 +285,7 @@ class _Scheduler:
                 end = fleet[q].block_start[other + 1] if in_step and upto[q] > other + 1 else fleet[q].block_end[other]
                 if end + shift > start + SAME_TIME:
                     start = end + shift
-                    whom.add(q + 1)
+                    whom.add(RobotId(q))
         if block.opens_layer and block.position >= 2:
             lag = block.position - 2
             for q in range(len(fleet)):
@@ -289,5 +295,5 @@ class _Scheduler:
                     return None
                 if fleet[q].layer_end.get(lag, 0.0) > start + SAME_TIME:
                     start = fleet[q].layer_end[lag]
-                    waited.add(q + 1)
+                    waited.add(RobotId(q))
         return _Ready(start, r, tuple(sorted(waited)), tuple(sorted(beside - waited)))

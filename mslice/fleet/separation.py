@@ -21,6 +21,7 @@ import numpy as np
 from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..errors import MsliceError
 from ..motion.timing import TimedMoves
+from ..robot.identity import RobotId
 from ..robot.kinematics import Kinematics
 from .timeline import Timeline, poses_at
 
@@ -125,10 +126,10 @@ def delay_for(r: int, block: TimedMoves, earliest: float, fleet: Sequence[Timeli
         batch = min(4 * batch, BATCH)
     kin = shapes.kinematics
     x, y = mine.pose[:2]
-    first = met if met != r else first
+    me, other = RobotId(r), RobotId(met if met != r else first)
     raise MsliceError(
-        f"robots {r + 1} and {first + 1} cannot be kept {shapes.safety:g} mm apart: no wait of robot {r + 1} at "
-        f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears robot {first + 1}'s way (base radius "
+        f"robots {me.number} and {other.number} cannot be kept {shapes.safety:g} mm apart: no wait of {me.name} at "
+        f"({x:.1f}, {y:.1f}) mm (t = {earliest:.1f} s) clears {other.name}'s way (base radius "
         f"{kin.base_radius:g} mm, reach {kin.reach:g} mm); try fewer robots or other --homes"
     )
 

@@ -181,8 +181,8 @@ def _robot_files(files: dict, works: dict, robot: RobotPlan, colour, lw: LayerWa
                  title: str, jobs: int) -> dict:
     """Add one robot's schedule and pattern track to ``files``, and the works that make its G-code and (given the
     layer ``lw`` to draw) previews to ``works``; its entry in job.json."""
-    name = f"robot{robot.robot}"
-    entry = {"robot": robot.robot, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
+    name = f"robot{robot.robot.number}"
+    entry = {"robot": robot.robot.number, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
              "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
     files[entry["schedule"]] = schedule_csv(robot.trajectory, jobs)

@@ -26,6 +26,7 @@ from matplotlib.path import Path as MplPath
 
 from ..geometry import closed
 from ..motion.move import MoveKind
+from ..robot.identity import RobotId, fleet
 from ..slicing.walls import LayerWalls
 
 WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
@@ -162,7 +163,7 @@ def _draw_polygons(ax, shape, **style) -> None:
         ax.add_patch(PathPatch(MplPath(np.vstack(rings), codes), **style))
 
 
-def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
+def robot_layer_view(traj, lw: LayerWalls, robot: RobotId, title: str) -> bytes:
     """One layer of one robot: nozzle path, base path, and where it pivots and arcs around corners."""
     figure = new_figure(10.0, 8.0)
     ax = figure.add_subplot()
@@ -186,11 +187,11 @@ def robot_layer_view(traj, lw: LayerWalls, robot: int, title: str) -> bytes:
             ax.plot(x[where], y[where], marker, color=colour, markersize=2 if kind == MoveKind.ARC else 4,
                     linestyle="none", label=f"base during {kind.label}")
     floor_axes(ax)
-    ax.set_title(f"{title}: robot {robot}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
+    ax.set_title(f"{title}: {robot.name}, layer {lw.layer.index} at z = {lw.layer.z:.2f} mm")
     return png(figure)
 
 
-def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
+def robot_timeline(traj, layer: int, robot: RobotId, title: str) -> bytes:
     """Speed, turn rate, arm angle and filament feed over time while one robot prints one layer."""
     figure = new_figure(10.0, 9.0)
     rows = np.flatnonzero(traj.layer == layer)
@@ -207,7 +208,7 @@ def robot_timeline(traj, layer: int, robot: int, title: str) -> bytes:
         ax.set_ylabel(label, fontsize="small")
         ax.grid(True, linewidth=0.3)
     axes[-1].set_xlabel("time on the shared clock (s)")
-    axes[0].set_title(f"{title}: robot {robot}, layer {layer}")
+    axes[0].set_title(f"{title}: {robot.name}, layer {layer}")
     return png(figure)
 
 
@@ -221,12 +222,12 @@ def fleet_layer_view(trajectories, lw: LayerWalls, junctions, colours, title: st
     figure = new_figure(10.0, 8.0)
     ax = figure.add_subplot()
     draw_outline(ax, lw)
-    for robot, (traj, colour) in enumerate(zip(trajectories, colours), start=1):
+    for robot, traj, colour in zip(fleet(len(trajectories)), trajectories, colours):
         rows = traj.layer == lw.layer.index
         printing = rows & traj.extruding.astype(bool)
         ax.plot(traj.x[rows], traj.y[rows], color=hex_colour(colour), linewidth=0.5, alpha=0.35)
         ax.plot(np.where(printing, traj.nozzle_x, np.nan), np.where(printing, traj.nozzle_y, np.nan), color=hex_colour(colour),
-                linewidth=1.6, label=f"robot {robot}")
+                linewidth=1.6, label=robot.name)
     here = [j for j in junctions if j.layer == lw.layer.index]
     if here:
         ax.plot([j.x for j in here], [j.y for j in here], "kx", markersize=8, label="junctions")
@@ -245,7 +246,8 @@ def fleet_timeline(trajectories, title: str) -> bytes:
     figure = new_figure(12.0, 1.2 + 0.8 * len(trajectories))
     ax = figure.add_subplot()
     labelled = set()
-    for robot, traj in enumerate(trajectories, start=1):
+    robots = fleet(len(trajectories))
+    for robot, traj in zip(robots, trajectories):
         if len(traj.t) < 2:
             continue
         change = np.flatnonzero(np.diff(traj.motion)) + 1
@@ -254,11 +256,11 @@ def fleet_timeline(trajectories, title: str) -> bytes:
         for kind in MoveKind:
             runs = [(traj.t[a] / 3600, (traj.t[b] - traj.t[a]) / 3600) for a, b in zip(starts, ends) if traj.motion[a] == kind]
             if runs:
-                ax.broken_barh(runs, (robot - 0.4, 0.8), facecolors=MOTION_COLOURS[kind], linewidth=0,
+                ax.broken_barh(runs, (robot.number - 0.4, 0.8), facecolors=MOTION_COLOURS[kind], linewidth=0,
                                label=None if kind in labelled else kind.label)
                 labelled.add(kind)
     ax.legend(loc="upper center", ncol=len(labelled), fontsize="small", bbox_to_anchor=(0.5, 1.25))
-    ax.set_yticks(range(1, len(trajectories) + 1), [f"robot {r}" for r in range(1, len(trajectories) + 1)])
+    ax.set_yticks([r.number for r in robots], [r.name for r in robots])
     ax.set_xlabel("time on the shared clock (h)")
     ax.set_title(f"{title}: what each robot does", pad=40)
     figure.tight_layout()
@@ -270,7 +272,7 @@ def separation_view(pairs, safety: float, title: str) -> bytes:
     figure = new_figure(12.0, 5.0)
     ax = figure.add_subplot()
     for (first, second), (t, gap) in pairs.items():
-        ax.plot(t / 3600, gap, linewidth=0.6, label=f"robots {first} and {second}")
+        ax.plot(t / 3600, gap, linewidth=0.6, label=f"robots {first.number} and {second.number}")
     ax.axhline(safety, color="#d62728", linewidth=1.0, linestyle="--", label=f"safety distance {safety:g} mm")
     ax.set_ylim(0.0, None)
     ax.set_xlabel("time on the shared clock (h)")

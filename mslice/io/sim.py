@@ -15,6 +15,7 @@ from ..sim.metrics import planned_base
 from ..sim.run import SimRun, motor_updates
 from ..sim.simulate import Simulation
 from ..slicing.walls import LayerWalls
+from ..robot.identity import RobotId
 from ..errors import MsliceError
 from .csvtext import csv_writer, fixed, labelled
 from .files import Content, dumps_json
@@ -254,7 +255,7 @@ def error_picture(sim: Simulation, schedules: Sequence[Trajectory], title: str, 
                                                        sim.report["robots"]):
         step = max(len(run.t) // 20000, 1)
         base = np.linalg.norm(np.column_stack([run.x, run.y]) - planned_base(run, schedule), axis=1)
-        top.plot(run.t[::step] / scale, deviation[::step], color=hex_colour(colour), lw=0.6, label=f"robot {run.robot}")
+        top.plot(run.t[::step] / scale, deviation[::step], color=hex_colour(colour), lw=0.6, label=run.robot.name)
         bottom.plot(run.t[::step] / scale, base[::step], color=hex_colour(colour), lw=0.6)
         for loss in entry["tracking"]["list"]:
             top.axvline(loss["t"] / scale, color="red", lw=0.4, alpha=0.5)
@@ -297,12 +298,12 @@ def worst_picture(sim: Simulation, schedules: Sequence[Trajectory], worst: dict,
     """The simulated nozzle and base paths over the planned ones, around the worst deviation of the print."""
     figure = new_figure(11.0, 5.5)
     near, wide = figure.add_subplot(1, 2, 1), figure.add_subplot(1, 2, 2)
-    robot = worst["robot"]
-    run, schedule = sim.runs[robot - 1], schedules[robot - 1]
+    robot = RobotId.numbered(worst["robot"])
+    run, schedule = sim.runs[robot], schedules[robot]
     window = (worst["t"] - 30.0, worst["t"] + 30.0)
     rows = (run.t >= window[0]) & (run.t <= window[1])
     plan_rows = (schedule.t >= window[0]) & (schedule.t <= window[1])
-    colour = hex_colour(colours[robot - 1])
+    colour = hex_colour(colours[robot])
     for ax, span in ((near, 5.0), (wide, 250.0)):
         ax.plot(schedule.nozzle_x[plan_rows], schedule.nozzle_y[plan_rows], color="black", lw=1.0, label="planned nozzle")
         ax.plot(run.nozzle_x[rows], run.nozzle_y[rows], color=colour, lw=1.0, ls="--", label="simulated nozzle")
@@ -313,7 +314,7 @@ def worst_picture(sim: Simulation, schedules: Sequence[Trajectory], worst: dict,
         floor_axes(ax)
         ax.set_xlim(worst["x"] - span, worst["x"] + span)
         ax.set_ylim(worst["y"] - span, worst["y"] + span)
-    near.set_title(f"worst: {worst['deviation']:.2f} mm, robot {robot}, layer {worst['layer']}, t = {worst['t']:.0f} s",
+    near.set_title(f"worst: {worst['deviation']:.2f} mm, {robot.name}, layer {worst['layer']}, t = {worst['t']:.0f} s",
                    fontsize=9)
     wide.set_title(f"{title}: 60 s around it", fontsize=9)
     figure.tight_layout()

@@ -42,7 +42,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
     for k, (robot, colour) in enumerate(zip(replay.robots, colours)):
         packed = {name: {"type": dtype, "data": _packed(getattr(robot, name), dtype)} for name, dtype in ROBOT_ARRAYS}
         packed["runs"] = {"type": "f8", "data": _packed(robot.runs.ravel(), "f8")}
-        entry = {"robot": robot.robot, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed}
+        entry = {"robot": robot.robot.number, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed}
         if k < len(simulated):
             entry["sim"] = {name: {"type": dtype, "data": _packed(getattr(simulated[k], name), dtype)}
                             for name, dtype in SIM_ARRAYS}
@@ -53,7 +53,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         "arm_width": replay.arm_width, "pivot": list(replay.pivot), "dots": replay.dots.round(3).tolist(),
         "dot_size": replay.dot_size, "floor": replay.floor.round(3).tolist(),
         "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},
-        "gaps": [{"pair": list(pair), "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
+        "gaps": [{"pair": [r.number for r in pair], "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
                  for pair, gap in replay.gaps.items()],
         "robots": robots, "waits": waits, "junctions": junctions, "check": check, "simulation": simulation,
     }

@@ -35,6 +35,7 @@ from ..pool import meanwhile, side_by_side
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
+from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import Kinematics, kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
@@ -50,7 +51,7 @@ IMAGE_MARGIN = 1.0
 class RobotPlan:
     """One robot's timed moves and its sampled schedule."""
 
-    robot: int
+    robot: RobotId
     timed: TimedMoves
     trajectory: Trajectory
     track: Track | None = None
@@ -229,8 +230,8 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
     """Every robot's schedule sampled (and rounded by ``quantize``), with its pattern track; the checker's verdict on
     them, and the parameters it checked with."""
     plans = []
-    for robot, robot_timed in enumerate(sched.timed, start=1):
-        report(f"robot {robot}: sampling", 0, 1)
+    for robot, robot_timed in zip(fleet(len(sched.timed)), sched.timed):
+        report(f"{robot.name}: sampling", 0, 1)
         trajectory = sample(robot_timed, 1.0 / profile.robot.sample_rate, profile.print.pressure_advance, jobs)
         plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
     makespan = max(r.trajectory.duration for r in plans)
@@ -272,11 +273,11 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
 
 
 def _chosen(homes: Sequence[tuple[float, float, float]], before: int) -> str:
-    """The note of the homes :func:`fill_homes` chose for robots ``before + 1`` on."""
+    """The note of the homes :func:`fill_homes` chose for the robots after the first ``before``."""
     if not homes:
         return ""
-    places = ", ".join(f"robot {before + k}: ({x:.0f}, {y:.0f}) mm, {math.degrees(theta):.0f} deg"
-                       for k, (x, y, theta) in enumerate(homes, start=1))
+    places = ", ".join(f"{RobotId(before + k).name}: ({x:.0f}, {y:.0f}) mm, {math.degrees(theta):.0f} deg"
+                       for k, (x, y, theta) in enumerate(homes))
     return (f"[fleet] homes gives {before} pose(s); the other robots start and park where mslice chose, clear of the "
             f"part and of each other ({places}); --homes sets them")
 

@@ -17,6 +17,7 @@ from ..motion.move import Pose
 from ..motion.travel import arm_in_sight
 from ..profile import Profile
 from ..projector.pattern import PatternParams
+from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 
@@ -71,7 +72,7 @@ def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline,
             room = np.ones(len(x), dtype=bool)
         if not room.any():
             raise MsliceError(f"[fleet] homes lists {given} poses for {count} robots, and the projected floor has no "
-                              f"room for robot {len(homes) + 1}'s home where it may turn clear of the part's band and "
+                              f"room for {RobotId(len(homes)).name}'s home where it may turn clear of the part's band and "
                               f"of the other homes ({len(homes) - given} found): give one pose per robot (--homes "
                               "'X,Y,DEG;...') or use fewer robots")
         best = int(np.argmax(np.where(room, far, -np.inf)))
@@ -104,8 +105,8 @@ def check_fleet(homes: Sequence[Pose], outline, kin: Kinematics, profile: Profil
         raise MsliceError(f"the fleet cannot fit around the part: bases working its walls reach to ({x:.1f}, {y:.1f}) mm, "
                           "outside the projected floor; move the part (--at) or the projector")
     need = kin.keep_out + 0.5 * bead_width
-    for k, home in enumerate(homes, start=1):
-        where = f"[fleet] homes: robot {k}'s home ({home.x:.1f}, {home.y:.1f}) mm"
+    for k, home in zip(fleet(len(homes)), homes):
+        where = f"[fleet] homes: {k.name}'s home ({home.x:.1f}, {home.y:.1f}) mm"
         point = shapely.points(home.x, home.y)
         if shapely.contains(outline, point):
             raise MsliceError(f"{where} lies inside the part")
@@ -117,12 +118,13 @@ def check_fleet(homes: Sequence[Pose], outline, kin: Kinematics, profile: Profil
         width, height = pattern.resolution
         if ((pixels < 0) | (pixels > [width, height])).any():
             raise MsliceError(f"{where} puts its pattern outside the projected image")
-    for a in range(len(homes)):
-        for b in range(a + 1, len(homes)):
+    robots = fleet(len(homes))
+    for a in robots:
+        for b in robots[a + 1:]:
             one, other = homes[a], homes[b]
             gap = float(kin.gap(*(tuple(np.array([v]) for v in (h.x, h.y, h.theta, h.phi)) for h in (one, other)))[0])
             if gap < profile.fleet.safety_distance:
-                raise MsliceError(f"[fleet] homes: robots {a + 1} and {b + 1} at ({one.x:.1f}, {one.y:.1f}) and "
+                raise MsliceError(f"[fleet] homes: robots {a.number} and {b.number} at ({one.x:.1f}, {one.y:.1f}) and "
                                   f"({other.x:.1f}, {other.y:.1f}) mm are {gap:.1f} mm apart, less than the safety "
                                   f"distance {profile.fleet.safety_distance:g} mm")
 
@@ -131,13 +133,13 @@ def check_idle(split: Partition, homes: Sequence[Pose], outline, kin: Kinematics
                dots: np.ndarray | None = None, dot_radius: float = 0.0) -> None:
     """Refuse a robot with nothing to do whose home lies where the working robots' bases and arms reach, or whose
     pattern (``dots`` in its frame) falls there."""
-    idle = [r for r in range(split.robots) if not any(layer[r] for layer in split.work)]
+    idle = [r for r in fleet(split.robots) if not any(layer[r] for layer in split.work)]
     if not idle:
         return
     band = shapely.buffer(outline, kin.reach + kin.base_radius)
     for r in idle:
         home = homes[r]
-        where = f"[fleet] homes: robot {r + 1} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm"
+        where = f"[fleet] homes: {r.name} has nothing to do, and at its home ({home.x:.1f}, {home.y:.1f}) mm"
         joint, nozzle = kin.arm_segments([home.x], [home.y], [home.theta], [home.phi])
         body = shapely.union(shapely.buffer(shapely.points(home.x, home.y), kin.base_radius),
                              shapely.buffer(shapely.linestrings([joint[0], nozzle[0]]), 0.5 * kin.arm_width))

@@ -16,6 +16,7 @@ from ..check.report import CheckParams, CheckReport
 from ..motion.timing import Trajectory
 from ..profile import Profile
 from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
+from ..robot.identity import RobotId
 from ..slicing.walls import LayerWalls
 
 
@@ -34,15 +35,15 @@ class Patterns:
         return int(max(len(t.t) for t in self.tracks))
 
 
-def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[int], walls: Sequence[LayerWalls],
+def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[RobotId], walls: Sequence[LayerWalls],
                   profile: Profile, params: CheckParams, jobs: int = 1) -> Patterns:
-    """The pattern tracks of robots ``robots`` (numbers, from 1) with schedules ``trajectories``, from t = 0 to the
+    """The pattern tracks of ``robots`` with schedules ``trajectories``, from t = 0 to the
     plan's end at the projector's frame rate, and the check of the plan with them."""
     pattern = pattern_params(profile)
     makespan = max(t.duration for t in trajectories)
     rate = pattern.frame_rate
     tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan, jobs) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
-    every = robot_colours(max(robots), profile.projector.pattern_colours)
-    colours = tuple(every[robot - 1] for robot in robots)
+    every = robot_colours(max(robots).number, profile.projector.pattern_colours)
+    colours = tuple(every[robot] for robot in robots)
     return Patterns(pattern, tracks, colours, rate, report)

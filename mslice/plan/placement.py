@@ -25,6 +25,7 @@ from ..geometry import frame_to_floor
 from ..motion.travel import states_along
 from ..profile import Profile
 from ..projector.pattern import PatternParams, dot_layout
+from ..robot.identity import fleet
 from ..robot.kinematics import kinematics_for
 
 STEP = 30.0
@@ -49,7 +50,7 @@ class PatternOffImage(MsliceError):
 def patterns_on_image(blocks, pattern: PatternParams) -> None:
     """Refuse moves that take a robot's pattern off the projected image (invariant 7): where the bases go, which
     no timing changes, so found before any scheduling."""
-    for robot, robot_blocks in enumerate(blocks, start=1):
+    for robot, robot_blocks in zip(fleet(len(blocks)), blocks):
         for move in (m for block in robot_blocks for m in block.moves):
             state = states_along(move)
             centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
@@ -62,7 +63,7 @@ def patterns_on_image(blocks, pattern: PatternParams) -> None:
                 when = f"layer {move.layer}" if move.layer >= 0 else "parking"
                 raise PatternOffImage(
                     [(float(state.x[base]), float(state.y[base]), float(state.theta[base]))],
-                    f"{when}: robot {robot}'s pattern would leave the projected image by "
+                    f"{when}: {robot.name}'s pattern would leave the projected image by "
                     f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
                     f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
                     f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")

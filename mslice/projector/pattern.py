@@ -46,11 +46,12 @@ def robot_colours(robots: int, chosen: Sequence[Sequence[int]] = ()) -> list[tup
             raise MsliceError(f"[projector] pattern_colours gives {len(chosen)} colour(s) for {robots} robots: give one "
                               "per robot, or none")
         return [tuple(int(c) for c in colour) for colour in chosen[:robots]]
-    return [_spread_colour(robot, robots) for robot in range(1, robots + 1)]
+    return [_spread_colour(robot, robots) for robot in range(robots)]
 
 
 def _spread_colour(robot: int, robots: int) -> tuple[int, int, int]:
-    hue = ((robot - 1) / max(robots, 2)) % 1.0
+    """The colour of the robot at place ``robot`` (from 0) of ``robots``: hues spread round the wheel."""
+    hue = (robot / max(robots, 2)) % 1.0
     r, g, b = colorsys.hsv_to_rgb(hue, 1.0, 1.0)
     return round(255 * r), round(255 * g), round(255 * b)
 

@@ -51,7 +51,8 @@ there either."""
 
 @dataclass(frozen=True, eq=False)
 class Beads:
-    """Straight pieces of bead: start and end (n, 2), width (n,) mm, layer (n,), robot (n,)."""
+    """Straight pieces of bead: start and end (n, 2), width (n,) mm, layer (n,), robot (n,: its number, as job.json's
+    junctions name it)."""
 
     start: np.ndarray
     end: np.ndarray
@@ -76,7 +77,7 @@ def bead_width_for(area: np.ndarray, height: np.ndarray) -> np.ndarray:
     return np.where(flat >= height, flat, np.sqrt(np.maximum(area, 0.0) * 4.0 / math.pi))
 
 
-def lay_beads(robot: int, t: np.ndarray, x: np.ndarray, y: np.ndarray, feed: np.ndarray, extruding: np.ndarray,
+def lay_beads(number: int, t: np.ndarray, x: np.ndarray, y: np.ndarray, feed: np.ndarray, extruding: np.ndarray,
               layer: np.ndarray, heights: dict[int, float], filament_diameter: float, bead_width: float,
               nozzle_diameter: float) -> Beads:
     """The beads a nozzle lays moving through (x, y) at times t while the extruder feeds ``feed`` (mm/s of
@@ -107,7 +108,7 @@ def lay_beads(robot: int, t: np.ndarray, x: np.ndarray, y: np.ndarray, feed: np.
     height = table[np.where(known < len(table) - 1, known, len(table) - 1)]
     width = np.minimum(np.nan_to_num(bead_width_for(area, np.maximum(height, SAME_POINT)), nan=0.0, posinf=np.inf),
                        WIDEST_BEAD * bead_width)
-    return Beads(start, end, width, layer[index].astype(np.int64), np.full(len(index), robot, dtype=np.int64))
+    return Beads(start, end, width, layer[index].astype(np.int64), np.full(len(index), number, dtype=np.int64))
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,6 +11,7 @@ import shapely
 from ..constants import SAME_TIME
 from ..motion.timing import Trajectory
 from ..projector.pattern import Track, dots_on_floor
+from ..robot.identity import fleet
 from ..slicing.walls import LayerWalls
 from .control import LOST
 from .run import SimRun
@@ -163,7 +164,7 @@ def robots_apart(runs: Sequence[SimRun], kinematics) -> list[dict]:
                 gap = kinematics.gap(one, other)
                 k = int(np.argmin(gap))
                 if best is None or gap[k] < best["least"]:
-                    best = {"robots": [runs[a].robot, runs[b].robot], "least": float(gap[k]),
+                    best = {"robots": [runs[a].robot.number, runs[b].robot.number], "least": float(gap[k]),
                             "t": int(part[k]) * period, "x": 0.5 * float(one[0][k] + other[0][k]),
                             "y": 0.5 * float(one[1][k] + other[1][k])}
             pairs.append(best)
@@ -175,10 +176,11 @@ def patterns_apart(tracks: Sequence[Track], layout: np.ndarray, dot_size: float)
     print (as the projector draws them), and when: only the colour filter tells a camera whose dots are whose, so
     patterns that come close are where a robot may read another's."""
     pairs = []
-    for a in range(len(tracks)):
-        for b in range(a + 1, len(tracks)):
+    robots = fleet(len(tracks))
+    for a in robots:
+        for b in robots[a + 1:]:
             frames = min(len(tracks[a].t), len(tracks[b].t))
-            best = {"robots": [a + 1, b + 1], "least": math.inf, "t": 0.0}
+            best = {"robots": [a.number, b.number], "least": math.inf, "t": 0.0}
             for start in range(0, frames, APART_ROWS):
                 rows = slice(start, min(start + APART_ROWS, frames))
                 one, other = dots_on_floor(tracks[a].part(rows), layout), dots_on_floor(tracks[b].part(rows), layout)

@@ -22,6 +22,7 @@ from ..motion.timing import Trajectory
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.pattern import Track, pattern_params, robot_colours
+from ..robot.identity import RobotId
 from ..robot.kinematics import kinematics_for
 from .control import Controller, Interaction, Tracker, control_settings, flow_table
 from .world import Projected, View, Wheels, drive, passes_filter, projected, wheels_for
@@ -40,7 +41,7 @@ class SimRun:
     state: TRACKING or LOST; extruding, layer, feed (mm/s of filament): what the schedule had the extruder do.
     """
 
-    robot: int
+    robot: RobotId
     t: np.ndarray
     x: np.ndarray
     y: np.ndarray
@@ -82,17 +83,17 @@ class _Robot:
     wheels: Wheels
 
 
-def _robot(robot: int, tracks: list[Track], profile: Profile, interaction: Interaction | None,
+def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: Interaction | None,
            mode: str | None) -> _Robot:
     pattern = pattern_params(profile)
     count = len(tracks)
     colours = robot_colours(count, profile.projector.pattern_colours)
-    others = [tracks[k] for k in range(count) if k != robot - 1
-              and passes_filter(colours[robot - 1], colours[k], profile.sim.hue_window)]
+    others = [tracks[k] for k in range(count) if k != robot
+              and passes_filter(colours[robot], colours[k], profile.sim.hue_window)]
     camera = camera_for(profile.camera)
     desired = dots_in_view(camera, pattern.dots)
     return _Robot(
-        projected(tracks[robot - 1], others, pattern.layout, pattern.homography, pattern.dot_rendering,
+        projected(tracks[robot], others, pattern.layout, pattern.homography, pattern.dot_rendering,
                   pattern.frame_rate),
         View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots),
         Controller(control_settings(profile, mode), desired, flow_table(camera, interaction)),
@@ -104,14 +105,14 @@ def motor_updates(duration: float, period: float) -> int:
     return int(math.floor(duration / period)) + 1
 
 
-def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
+def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Track], profile: Profile, *,
                    interaction: Interaction | None = None, mode: str | None = None, seed: int = 0,
                    progress: Progress = quiet) -> SimRun:
-    """Simulate robot ``robot`` (from 1) of a plan: ``schedules`` and pattern ``tracks`` of every robot, in order
+    """Simulate ``robot`` of a plan: ``schedules`` and pattern ``tracks`` of every robot, in order
     (the others' patterns matter only where its colour filter lets them through). A robot that strays
     ``sim.give_up`` from its plan has failed the print there: its run stops."""
-    rng = np.random.default_rng([seed, robot])
-    schedule = schedules[robot - 1]
+    rng = np.random.default_rng([seed, robot.number])
+    schedule = schedules[robot]
     r = _robot(robot, tracks, profile, interaction, mode)
     frame_period, latency = 1.0 / profile.camera.frame_rate, profile.camera.latency
     phase = float(rng.uniform(0.0, frame_period))
@@ -154,10 +155,10 @@ def simulate_robot(robot: int, schedules: list[Trajectory], tracks: list[Track],
         states.append(r.controller.state)
         if k % BLOCK == 0:
             slips = (r.wheels.slip + rng.standard_normal((BLOCK, 2)) * r.wheels.slip_noise).tolist()
-            progress(f"simulating robot {robot}", k, ticks)
+            progress(f"simulating {robot.name}", k, ticks)
         pose, rims = drive(pose, rims, (r.wheels.quantised(left), r.wheels.quantised(right)), r.wheels,
                            slips[k % BLOCK])
-    progress(f"simulating robot {robot}", ticks, ticks)
+    progress(f"simulating {robot.name}", ticks, ticks)
     n = len(xs)
     xs, ys, ths, commands, clock = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 2), clock[:n]
     nozzle = kinematics_for(profile.robot).nozzle(xs, ys, ths, _at(schedule, clock, "phi"))

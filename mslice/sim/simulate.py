@@ -16,6 +16,7 @@ from ..pool import map_in_order
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.pattern import Track, pattern_params
+from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import kinematics_for
 from ..slicing.walls import LayerWalls
 from . import deposit, metrics
@@ -47,14 +48,14 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
     """Simulate every robot (on up to ``jobs`` processes; the same result whatever their number) and measure the
     print against the plan: ``junctions`` as job.json's ``plan.junctions`` gives them."""
     mode = mode or profile.sim.control_mode
-    robots = list(range(1, len(schedules) + 1))
+    robots = fleet(len(schedules))
     workers = min(jobs, len(robots))
     told = progress if workers <= 1 else quiet
 
-    def one(robot: int) -> tuple[SimRun, np.ndarray]:
+    def one(robot: RobotId) -> tuple[SimRun, np.ndarray]:
         run = simulate_robot(robot, schedules, tracks, profile, interaction=interaction, mode=mode, seed=seed,
                              progress=told)
-        return run, metrics.nozzle_deviation(run, schedules[robot - 1], walls)
+        return run, metrics.nozzle_deviation(run, schedules[robot], walls)
 
     if workers > 1:
         progress(f"simulating {len(robots)} robots on {workers} processes", 0, 1)
@@ -69,9 +70,9 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
         return deposit.lay_beads(robot, t, x, y, feed, extruding, layer, heights, p.filament_diameter, p.bead_width,
                                  p.nozzle_diameter)
 
-    planned = deposit.join([beads(k + 1, s.t, s.nozzle_x, s.nozzle_y, s.feed, s.extruding, s.layer)
-                            for k, s in enumerate(schedules)])
-    laid = deposit.join([beads(r.robot, r.t, r.nozzle_x, r.nozzle_y, r.feed, r.extruding, r.layer) for r in runs])
+    planned = deposit.join([beads(robot.number, s.t, s.nozzle_x, s.nozzle_y, s.feed, s.extruding, s.layer)
+                            for robot, s in zip(robots, schedules)])
+    laid = deposit.join([beads(r.robot.number, r.t, r.nozzle_x, r.nozzle_y, r.feed, r.extruding, r.layer) for r in runs])
     settle = profile.camera.latency + 2.0 / profile.camera.frame_rate
     dots = len(pattern_params(profile).dots)
     per_robot = [_robot_report(run, schedule, deviation, settle, dots, profile.sim.motor_rate)
@@ -106,7 +107,7 @@ def _robot_report(run: SimRun, schedule: Trajectory, deviation: np.ndarray, sett
     losses, dropouts = metrics.tracking_losses(run, settle)
     out_of_view = ((run.in_view < dots) & (run.t >= settle)).sum() / motor_rate
     return {
-        "robot": run.robot, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
+        "robot": run.robot.number, "print_time": round(schedule.duration, 3), "clock_offset": run.clock_offset,
         "stopped": ({"t": float(run.t[-1]), "x": float(run.x[-1]), "y": float(run.y[-1])}
                     if run.stopped and len(run.t) else None),
         "trajectory_error": metrics.trajectory_error(run, schedule),

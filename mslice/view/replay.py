@@ -17,6 +17,7 @@ import numpy as np
 
 from ..check import pair_gaps
 from ..motion.timing import Trajectory
+from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import Kinematics
 
 STEP = 0.5
@@ -38,7 +39,7 @@ class RobotReplay:
     motion code) of every stretch of one motion kind at the schedule's full rate.
     """
 
-    robot: int
+    robot: RobotId
     t: np.ndarray
     x: np.ndarray
     y: np.ndarray
@@ -62,8 +63,8 @@ class Replay:
     robots: tuple[RobotReplay, ...]
     makespan: float
     gap_t: np.ndarray
-    gaps: dict[tuple[int, int], np.ndarray]
-    """Least gap (mm) between the shapes of each pair of robots (numbered from 1) at gap_t."""
+    gaps: dict[tuple[RobotId, RobotId], np.ndarray]
+    """Least gap (mm) between the shapes of each pair of robots at gap_t."""
     safety: float
     base_radius: float
     reach: float
@@ -144,7 +145,7 @@ def motion_runs(traj: Trajectory) -> np.ndarray:
     return np.column_stack([traj.t[starts], traj.t[ends], traj.motion[starts]]).astype(np.float64)
 
 
-def robot_replay(robot: int, traj: Trajectory, step: float = STEP) -> RobotReplay:
+def robot_replay(robot: RobotId, traj: Trajectory, step: float = STEP) -> RobotReplay:
     """``traj`` thinned for display, with the nozzle's speed over the floor."""
     rows = kept_rows(traj, step)
     dt = np.diff(traj.t)
@@ -176,11 +177,12 @@ def replay(trajectories: Sequence[Trajectory], kinematics: Kinematics, safety: f
     makespan = max((float(t.t[-1]) for t in trajectories if len(t.t)), default=0.0)
     gap_t = np.arange(0.0, makespan + GAP_STEP, GAP_STEP)
     gaps = {}
-    for a in range(len(trajectories)):
-        for b in range(a + 1, len(trajectories)):
+    robots = fleet(len(trajectories))
+    for a in robots:
+        for b in robots[a + 1:]:
             t, gap = pair_gaps(trajectories[a], trajectories[b], kinematics)
-            gaps[(a + 1, b + 1)] = binned_least(t, gap, gap_t)
-    return Replay(tuple(robot_replay(r, traj, step) for r, traj in enumerate(trajectories, start=1)), makespan, gap_t,
+            gaps[(a, b)] = binned_least(t, gap, gap_t)
+    return Replay(tuple(robot_replay(r, traj, step) for r, traj in zip(robots, trajectories)), makespan, gap_t,
                   gaps, safety, kinematics.base_radius, kinematics.reach, kinematics.arm_width,
                   tuple(float(v) for v in kinematics.pivot), np.asarray(dots, dtype=np.float64), dot_size,
                   np.asarray(floor, dtype=np.float64))
