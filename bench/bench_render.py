@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from mslice.pool import cores  # noqa: E402
 from mslice.profile import load_profile  # noqa: E402
-from mslice.io.video import write_video  # noqa: E402
+from mslice.io.render.video import write_video  # noqa: E402
 from mslice.projector import Track, pattern_params, robot_colours  # noqa: E402
 
 TARGET = 50.0

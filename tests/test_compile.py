@@ -148,7 +148,7 @@ def fixed_arm_plan():
 
 
 def test_fixed_arm_sweeps_the_inner_corner_round_and_declares_it(fixed_arm_plan):
-    from mslice.io.summary import robot_summary
+    from mslice.io.formats.job import robot_summary
 
     walls, plan = fixed_arm_plan
     robot = plan.robots[0]
@@ -562,7 +562,7 @@ def gcode_arcs(text):
 
 
 def test_robot_gcode_writes_curved_printing_as_arcs(fixed_arm_plan):
-    from mslice.io.gcode import robot_gcode
+    from mslice.io.formats.gcode import robot_gcode
 
     disc = shapely.Point(0, 0).buffer(150, quad_segs=64)
     plan = compiled(walls_of(disc, layers=1))

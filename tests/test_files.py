@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from conftest import EXAMPLES, FAST, PROGRESS, invoke
-from mslice.io.csvtext import csv_text, fixed, labelled, shortest
+from mslice.io.formats.csvtext import csv_text, fixed, labelled, shortest
 
 
 def contents(folder: Path) -> dict[str, bytes]:

@@ -144,3 +144,17 @@ def test_every_tolerance_is_named():
                 if "e-" in text.lower():
                     bare.append(f"{path.relative_to(ROOT)}:{node.lineno} {text}")
     assert bare == []
+
+
+def test_io_keeps_formats_rendering_and_the_job_directory_apart():
+    """A file format knows no picture and no job directory, a renderer no file format: only ``jobdir`` and
+    ``readback`` compose them."""
+    roles = {"formats": ("formats", "files"), "render": ("render", "files")}
+    crossed = []
+    for role, allowed in roles.items():
+        for path in sorted((PACKAGE / "io" / role).glob("*.py")):
+            for name, line in _imports(path):
+                parts = name.split(".")
+                if len(parts) > 2 and parts[1] == "io" and parts[2] not in allowed:
+                    crossed.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
+    assert crossed == []

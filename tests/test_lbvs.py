@@ -13,7 +13,7 @@ import shapely
 
 from mslice.camera import camera_for, sees
 from mslice.geometry import floor_to_frame
-from mslice.io.lbvs import read_model, read_recording, read_run, recording_bytes
+from mslice.io.formats.recordings import read_model, read_recording, read_run, recording_bytes
 from mslice.lbvs import poses_at
 from mslice.lbvs.run import view_points
 from mslice.projector.homography import homography_for

@@ -213,10 +213,10 @@ def test_segments_that_ffmpeg_cannot_join_leave_nothing_written_and_say_why(tmp_
     the video, its segments nor any other file of the same write is left behind."""
     import subprocess
 
-    import mslice.io.video as video
+    import mslice.io.render.video as video
     from mslice.errors import MsliceError
     from mslice.io import write_files
-    from mslice.io.video import video_writer
+    from mslice.io.render.video import video_writer
     from mslice.projector import Track, pattern_params, robot_colours
 
     monkeypatch.setattr(video, "SEGMENT", 10)
@@ -268,8 +268,8 @@ def test_a_long_video_encodes_in_segments_joined_as_one_the_same_on_any_workers(
     and the file the same byte for byte on one worker or two."""
     import imageio_ffmpeg
 
-    import mslice.io.video as video
-    from mslice.io.video import write_video
+    import mslice.io.render.video as video
+    from mslice.io.render.video import write_video
     from mslice.projector import pattern_params, robot_colours
 
     monkeypatch.setattr(video, "SEGMENT", 25)
@@ -309,9 +309,9 @@ def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it
     same byte for byte as with every frame copied into the pipe from one set of planes."""
     import sys
 
-    import mslice.io.video as video
+    import mslice.io.render.video as video
     import mslice.projector.frames as frames
-    from mslice.io.video import write_video
+    from mslice.io.render.video import write_video
     from mslice.projector import pattern_params, robot_colours
 
     pattern = pattern_params(load_profile("prototype"))
@@ -331,7 +331,7 @@ def test_frames_handed_to_the_pipe_encode_the_same_file_as_frames_copied_into_it
 
 def test_a_video_ffmpeg_cannot_write_is_refused_with_what_ffmpeg_said(tmp_path):
     """ffmpeg failing (here: no folder to write into) is an OSError naming what ffmpeg said, not a broken pipe."""
-    from mslice.io.video import write_video
+    from mslice.io.render.video import write_video
     from mslice.projector import pattern_params, robot_colours
 
     pattern = pattern_params(load_profile("prototype"))
@@ -347,7 +347,7 @@ def test_an_image_of_odd_size_is_padded_with_black_its_dots_where_they_are_drawn
     their places (no rescaling)."""
     import imageio_ffmpeg
 
-    from mslice.io.video import write_video
+    from mslice.io.render.video import write_video
     from mslice.projector import Track, robot_colours
     from mslice.projector.homography import Homography
 

@@ -18,7 +18,7 @@ from hypothesis import given, strategies as st
 from conftest import PROGRESS, invoke
 from test_mutations import EXAMPLES, cell_damage, damage_cell, damage_json, damage_rows, json_damage, row_damage
 
-from mslice.io.lbvs import npz_bytes
+from mslice.io.formats.recordings import npz_bytes
 
 
 def refused(result, *fragments: str) -> str:

@@ -17,7 +17,7 @@ from shapely.geometry import box
 from mslice.camera.model import camera_for, dots_in_view, on_floor
 from mslice.cli import main
 from mslice.io.readback import read_plan
-from mslice.io.sim import SIM_NAMES, read_sim_run
+from mslice.io.formats.simulation import SIM_NAMES, read_sim_run
 from mslice.profile import load_profile, profile_from_dict
 from mslice.projector.pattern import Track, pattern_params
 from mslice.robot import RobotId

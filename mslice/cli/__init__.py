@@ -178,7 +178,7 @@ def slice_command(model, profile_name, output, layer_height, first_layer_height,
     """
     from ..io.files import write_job_dir
     from ..io.jobdir import job_files, previous_files
-    from ..io.meshfile import read_mesh
+    from ..io.formats.mesh import read_mesh
     from ..pool import cores
     from ..profile import load_profile
     from ..slicing.job import slice_model
@@ -256,7 +256,7 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     from ..io.files import write_job_dir
     from ..io.jobdir import plan_job_files
     from ..io.readback import read_job
-    from ..io.schedules import SCHEDULE_RESOLUTION, quantize
+    from ..io.formats.schedules import SCHEDULE_RESOLUTION, quantize
     from ..plan.compile import compile_plan
     from ..pool import cores
     from ..profile import profile_from_dict
@@ -458,7 +458,7 @@ def _toml_value(value) -> str:
     return str(value)
 
 
-from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above)
+from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above
 from .check import check_command  # noqa: E402
 from .simulate import simulate_command  # noqa: E402
 from .view import view_command  # noqa: E402

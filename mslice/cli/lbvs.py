@@ -51,8 +51,8 @@ def plan_command(profile_name, output, style, duration, seed, dots, at_text, set
     from ..check.report import check_params
     from ..io.files import write_job_dir
     from ..io.jobdir import calibration_files
-    from ..io.lbvs import run_files
-    from ..io.schedules import SCHEDULE_RESOLUTION, quantize
+    from ..io.formats.recordings import run_files
+    from ..io.formats.schedules import SCHEDULE_RESOLUTION, quantize
     from ..lbvs.run import calibration_run
     from ..motion.move import Pose
     from ..motion.timing import Limits
@@ -108,8 +108,8 @@ def synth_command(rundir, output, max_dots, seed, settings, frames_dir, quiet):
     """
     from ..camera.model import camera_for
     from ..io.files import write_files
-    from ..io.lbvs import read_run, recording_bytes
-    from ..io.summary import profile_entry
+    from ..io.formats.recordings import read_run, recording_bytes
+    from ..io.formats.job import profile_entry
     from ..lbvs.recording import EDGE_MARGIN, Imperfections, synthesize
     from ..profile import profile_from_dict
     from ..robot.kinematics import kinematics_for
@@ -148,7 +148,7 @@ def _frames(camera, run, dots, radius: float, profile, kin, progress) -> dict[st
     from PIL import Image
 
     from ..camera.render import render_frame
-    from ..io.lbvs import velocity_log_csv
+    from ..io.formats.recordings import velocity_log_csv
     from ..lbvs.run import poses_at
 
     exposed = np.arange(0.0, run.duration + SAME_TIME, 1.0 / profile.camera.frame_rate)
@@ -188,7 +188,7 @@ def track_command(video, log_path, profile_name, output, frame_rate, start, max_
     import numpy as np
 
     from ..io.files import write_file
-    from ..io.lbvs import read_frames, read_velocity_log, recording_bytes, video_rate
+    from ..io.formats.recordings import read_frames, read_velocity_log, recording_bytes, video_rate
     from ..lbvs.recording import tracked
     from ..lbvs.track import SMALLEST_BLOB, track_frames
     from ..profile import load_profile
@@ -254,7 +254,7 @@ def train_command(recording, output, seed, epochs, fit, delay, profile_name, set
 
     from ..camera.model import camera_for
     from ..io.files import write_file
-    from ..io.lbvs import model_bytes, read_recording, truth_profile
+    from ..io.formats.recordings import model_bytes, read_recording, truth_profile
     from ..lbvs.learn import TrainSettings, column_errors, train, truth_errors
     from ..lbvs.lens import profile_figures
     from ..profile import load_profile
@@ -344,8 +344,8 @@ def show_command(model_path, output, at_text, fit, profile_name):
 
     from ..camera.model import camera_for
     from ..io.files import write_file
-    from ..io.lbvs import read_model, truth_profile
-    from ..io.lbvs_picture import field_picture
+    from ..io.formats.recordings import read_model, truth_profile
+    from ..io.render.field import field_picture
     from ..profile import load_profile
 
     model = read_model(model_path)

@@ -33,9 +33,10 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     $ mslice simulate examples/sword.job --mode paper --set camera.latency=0.5
     """
     from ..io.files import write_job_dir
-    from ..io.lbvs import read_model
-    from ..io.readback import planned_profile, read_plan
-    from ..io.sim import sim_job_files
+    from ..io.formats.recordings import read_model
+    from ..io.formats.job import planned_profile
+    from ..io.readback import read_plan
+    from ..io.jobdir import sim_job_files
     from ..pool import cores
     from ..profile import profile_from_dict
     from ..projector import robot_colours

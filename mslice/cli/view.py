@@ -25,9 +25,9 @@ def view_command(jobdir, output, run_check, quiet):
     from ..check.checker import check_plan
     from ..io.files import write_file
     from ..io.readback import read_plan
-    from ..io.sim import read_simulation
+    from ..io.formats.simulation import read_simulation
     from ..pool import cores
-    from ..io.view import view_data, view_page
+    from ..io.render.page import view_data, view_page
     from ..projector import pattern_params, robot_colours
     from ..view import replay, simulated_replay
 

@@ -171,3 +171,21 @@ def input_bytes(path: Path, what: str) -> bytes:
         raise MsliceError(f"{path}: is a directory, not an mslice {what}") from None
     except OSError as exc:
         raise MsliceError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def load_json(path: Path, what: str, missing: str) -> Any:
+    """A JSON file of ours, parsed; numbers that are not finite (NaN, Infinity) are refused, as mslice never writes
+    them. Errors name the file."""
+    def refuse_constant(name):
+        raise ValueError(f"{name} is not a number mslice writes")
+
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=refuse_constant)
+    except FileNotFoundError:
+        raise MsliceError(missing) from None
+    except IsADirectoryError:
+        raise MsliceError(f"{path}: is a directory, not {what}") from None
+    except OSError as exc:
+        raise MsliceError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise MsliceError(f"{path}: not valid {what}: {exc}") from None

@@ -3,7 +3,7 @@
 What the commands write (docs/job-format.md, docs/plan-format.md):
 
 - ``job.json``: what was made, from what, with which resolved profile
-  (:mod:`mslice.io.summary`).
+  (:mod:`mslice.io.formats.job`).
 - ``walls.json``: every layer's outline and wall loops, so that later stages
   (``mslice split``) work from the sliced walls without slicing again.
 - per robot the schedule, pattern track and G-code, and the pictures.
@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import shapely
 
+from .. import __version__
 from ..check.separation import closest_approach, pair_gaps
 from ..errors import MsliceError
 from ..plan.compile import Plan, RobotPlan
@@ -33,15 +34,18 @@ from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
 from ..projector.frames import contact_sheet
+from ..motion.timing import Trajectory
 from ..projector.pattern import robot_colours
+from ..sim.simulate import Simulation
 from ..slicing.job import SliceJob
 from ..slicing.walls import LayerWalls
-from .csvtext import row_groups, shortest
 from .files import Content, dumps_json, plain_name
-from .gcode import robot_gcode, walls_gcode
-from .schedules import schedule_csv, track_csv
-from .summary import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
-from .video import video_writer
+from .formats.csvtext import row_groups, shortest
+from .formats.gcode import robot_gcode, walls_gcode
+from .formats.job import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
+from .formats.schedules import schedule_csv, track_csv
+from .formats.simulation import SIM_FORMAT, sim_csv
+from .render.video import video_writer
 
 
 def walls_document(walls: Sequence[LayerWalls], bead_width: float) -> bytes:
@@ -100,7 +104,7 @@ def job_files(job: SliceJob, *, previews: bool = True, preview_layer: int | None
              functools.partial(walls_document, job.walls, p.bead_width)]
     pictures = []
     if previews and job.walls:
-        from . import preview  # matplotlib loads (0.4 s) only where pictures are drawn, before the workers fork
+        from .render import preview  # matplotlib loads (0.4 s) only where pictures are drawn, before the workers fork
 
         title = job.source_name
         index = _preview_index(job.walls, preview_layer)
@@ -137,7 +141,7 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
     title = job["source"]["file"]
     colours = robot_colours(len(plan.robots), profile.projector.pattern_colours)
     if previews:
-        from . import preview  # matplotlib loads before the workers fork, once
+        from .render import preview  # matplotlib loads before the workers fork, once
     works: dict[str, Callable[[], Any]] = {}
     robots = [_robot_files(files, works, robot, colour, walls[index] if previews else None, profile, title, jobs)
               for robot, colour in zip(plan.robots, colours)]
@@ -189,7 +193,7 @@ def _robot_files(files: dict, works: dict, robot: RobotPlan, colour, lw: LayerWa
     files[entry["pattern"]] = track_csv(robot.track, jobs)
     works[entry["gcode"]] = functools.partial(_gcode_bytes, robot, profile, title)
     if lw is not None:
-        from . import preview
+        from .render import preview
 
         entry["previews"] = [f"{name}_layer.png", f"{name}_timeline.png"]
         works[entry["previews"][0]] = functools.partial(preview.robot_layer_view, robot.trajectory, lw, robot.robot,
@@ -211,7 +215,7 @@ def _gaps(plan: Plan, title: str | None) -> tuple[dict | None, bytes | None]:
     closest = closest_approach([r.trajectory for r in plan.robots], pairs)
     if title is None or len(plan.robots) < 2:
         return closest, None
-    from . import preview
+    from .render import preview
 
     return closest, preview.separation_view(pairs, plan.params.safety_distance, title)
 
@@ -251,3 +255,34 @@ def calibration_files(pattern: CalibrationPattern, resolution: tuple[int, int]) 
     lines += [f"{i},{fx:.4f},{fy:.4f},{u:.4f},{v:.4f},{r},{g},{b}"
               for i, ((fx, fy), (u, v), (r, g, b)) in enumerate(zip(pattern.floor, pattern.pixels, pattern.colours.tolist()))]
     return ("\n".join(lines) + "\n").encode("ascii"), buffer.getvalue()
+def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],
+                  settings: dict, model: str | None, colours, jobs: int = 1) -> dict[str, Content]:
+    """The files ``mslice simulate`` writes into a planned job, and job.json updated (``job`` is changed to
+    match). ``settings``: the profile sections the world ran with; ``model``: the interaction model's file;
+    ``jobs``: processes that format the runs' CSV files."""
+    from .render import simulation as simulation_pictures  # matplotlib loads only where pictures are drawn
+
+    files: dict[str, Content] = {}
+    names = []
+    for entry, run, deviation in zip(job["robots"], sim.runs, sim.deviations):
+        name = f"robot{entry['robot']}.sim.csv"
+        files[name] = sim_csv(run, deviation, jobs)
+        names.append(name)
+    title = job["source"]["file"]
+    files["sim_error.png"] = simulation_pictures.error_picture(sim, schedules, title, colours)
+    worst = simulation_pictures.worst_deviation(sim)
+    if worst is not None:
+        files["sim_layer.png"] = simulation_pictures.layer_picture(sim, walls, worst["layer"], title)
+        files["sim_worst.png"] = simulation_pictures.worst_picture(sim, schedules, worst, title, colours)
+    pictures = sorted(n for n in ("sim_error.png", "sim_layer.png", "sim_worst.png") if n in files)
+    document = {"format": SIM_FORMAT, "version": 1, "mslice_version": __version__, "job": title,
+                "interaction": model or "camera", "settings": settings, **sim.report,
+                "files": {"runs": names, "pictures": pictures}}
+    files["sim.json"] = dumps_json(document)
+    job["simulation"] = {"report": "sim.json", "mode": sim.report["mode"], "seed": sim.report["seed"],
+                         "runs": names, "pictures": pictures}
+    job["files"] = sorted(set(job.get("files", [])) | set(files) | {"job.json"})
+    files["job.json"] = dumps_json(job)
+    return files
+
+

@@ -1,16 +1,15 @@
 """Reading a job directory back, as input: files mslice wrote earlier may have been copied, edited or cut short.
 
-job.json is checked field by field (:mod:`mslice.io.schema`), walls.json
+job.json is checked field by field (:mod:`mslice.io.formats.job`), walls.json
 value by value and against the digest the slice recorded of it, and every
 robot's schedule and pattern track row by row as a controller would read
-them (:mod:`mslice.io.schedules`), then against what job.json says of them.
+them (:mod:`mslice.io.formats.schedules`), then against what job.json says of them.
 Every refusal is one line naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,30 +27,12 @@ from ..profile import Profile, profile_from_dict
 from ..projector.pattern import Track
 from ..slicing.layers import Layer
 from ..slicing.walls import LayerWalls, Loop
-from .schedules import SCHEDULE_RESOLUTION, read_schedule, read_track
-from .schema import validate_job
-from .summary import FORMAT_VERSION, JOB_FORMAT, WALLS_FORMAT, declared_overlap_of
+from .files import load_json
+from .formats.job import FORMAT_VERSION, JOB_FORMAT, WALLS_FORMAT, declared_overlap_of, planned_profile, validate_job
+from .formats.schedules import SCHEDULE_RESOLUTION, read_schedule, read_track
 
 TIME_SLACK = 1e-3
 """s. How far a schedule's end may be from the print time job.json gives it (written to 1e-3 s)."""
-
-
-def load_json(path: Path, what: str, missing: str) -> Any:
-    """A JSON file of ours, parsed; numbers that are not finite (NaN, Infinity) are refused, as mslice never writes
-    them. Errors name the file."""
-    def refuse_constant(name):
-        raise ValueError(f"{name} is not a number mslice writes")
-
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=refuse_constant)
-    except FileNotFoundError:
-        raise MsliceError(missing) from None
-    except IsADirectoryError:
-        raise MsliceError(f"{path}: is a directory, not {what}") from None
-    except OSError as exc:
-        raise MsliceError(f"{path}: cannot read {what}: {exc.strerror}") from None
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise MsliceError(f"{path}: not valid {what}: {exc}") from None
 
 
 def _document(path: Path, fmt: str, what: str, missing: str) -> dict:
@@ -191,14 +172,6 @@ class StoredPlan:
         """The checker's parameters for this plan: its profile, the precision its schedules are written with, and
         the junctions and edge-pass gaps job.json declares."""
         return check_params(self.profile, self.bead_width, SCHEDULE_RESOLUTION, declared_overlap_of(self.job["plan"]))
-
-
-def planned_profile(job: dict) -> dict:
-    """The resolved profile a plan was made with, as job.json keeps it: the job's, with the pattern drawn where the
-    plan placed it (``plan.pattern_offset``)."""
-    data = dict(job["profile"])
-    data["projector"] = {**data["projector"], "pattern_offset": job["plan"]["pattern_offset"]}
-    return data
 
 
 PARALLEL_ROWS = 200_000

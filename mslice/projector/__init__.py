@@ -1,5 +1,5 @@
 """The ceiling projector: the floor-to-pixel homography, every robot's servo pattern on the shared clock, the
-calibration pattern, and the frames of the video the projector plays (encoded by :mod:`mslice.io.video`)."""
+calibration pattern, and the frames of the video the projector plays (encoded by :mod:`mslice.io.render.video`)."""
 
 from .calibration import CalibrationPattern, calibration_pattern, render_dots
 from .frames import contact_sheet

@@ -4,7 +4,7 @@ Frames are the projector's resolution: black, each robot's dots in its own
 colour, anti-aliased discs at their sub-pixel centres. Frame 0 (t = 0) is
 lit white around the dots, a start marker that the robots' clocks sync to.
 :class:`Canvas` keeps a frame as the encoder takes it (YUV 4:2:0 planes) and
-redraws only where dots were or are; :mod:`mslice.io.video` encodes them.
+redraws only where dots were or are; :mod:`mslice.io.render.video` encodes them.
 """
 
 from __future__ import annotations

@@ -9,13 +9,13 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
-from ..constants import LARGEST_VALUE
-from ..errors import MsliceError
-from ..motion.move import MoveKind
-from ..motion.timing import Trajectory
-from ..projector.pattern import Track
+from ...constants import LARGEST_VALUE
+from ...errors import MsliceError
+from ...motion.move import MoveKind
+from ...motion.timing import Trajectory
+from ...projector.pattern import Track
 from .csvtext import csv_writer, fixed, labelled
-from .files import input_bytes
+from ..files import input_bytes
 
 LABELS = [kind.label for kind in MoveKind]
 """The ``motion`` column's names, by code."""

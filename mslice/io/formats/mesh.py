@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MsliceError
-from ..slicing.mesh import MeshData
+from ...errors import MsliceError
+from ...slicing.mesh import MeshData
 
 FORMATS = {".stl": "stl", ".obj": "obj", ".ply": "ply", ".3mf": "3mf"}
 

@@ -15,8 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ..view import Replay, SimulatedReplay
-from .schedules import LABELS
+from ...motion.move import MoveKind
+from ...view import Replay, SimulatedReplay
 
 
 def _packed(values: np.ndarray, dtype: str) -> str:
@@ -49,7 +49,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         robots.append(entry)
     return {
         "format": "mslice.view", "version": 1, "title": title, "makespan": replay.makespan,
-        "motions": list(LABELS), "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
+        "motions": [kind.label for kind in MoveKind], "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
         "arm_width": replay.arm_width, "pivot": list(replay.pivot), "dots": replay.dots.round(3).tolist(),
         "dot_size": replay.dot_size, "floor": replay.floor.round(3).tolist(),
         "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},

@@ -6,8 +6,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..constants import SPAN_FLOOR
-from ..lbvs.learn import truth_errors_at
+from ...constants import SPAN_FLOOR
+from ...lbvs.learn import truth_errors_at
 from .preview import png
 
 ARROWS = (17, 13)

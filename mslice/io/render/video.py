@@ -15,11 +15,11 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
-from ..pool import stream_in_order
-from ..progress import Progress
-from ..projector.frames import Canvas, dot_stamp, frame_pixels, render
-from ..projector.homography import Homography
-from ..projector.pattern import Track
+from ...pool import stream_in_order
+from ...progress import Progress
+from ...projector.frames import Canvas, dot_stamp, frame_pixels, render
+from ...projector.homography import Homography
+from ...projector.pattern import Track
 
 SEGMENT = 9000
 """About how many frames each separately encoded segment holds (five minutes at 30 fps): the frames are split

@@ -8,7 +8,7 @@ from typing import BinaryIO, Callable, Sequence
 
 import numpy as np
 
-from ..pool import write_in_order
+from ...pool import write_in_order
 
 EXACT = 2.0**52
 """Scaled values below this are whole numbers exactly in a double; a column with larger ones is formatted by

@@ -17,21 +17,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ..constants import NO_TURN
-from .. import __version__
-from ..errors import MsliceError
-from ..lbvs.recording import Recording
-from ..lbvs.run import CalibrationRun
-from ..lbvs.track import opencv
-from ..lbvs.learn import COVERAGE_CELLS, FITS, HIDDEN, InteractionModel, Mlp, Planar, Scales
-from ..lbvs.lens import NAMES as LENS_NAMES, LensFit
-from ..motion.timing import Trajectory
-from ..profile import Profile, profile_from_dict
-from ..settings import LENS_MODELS
-from .files import input_bytes
-from .readback import load_json
+from ...constants import NO_TURN
+from ... import __version__
+from ...errors import MsliceError
+from ...lbvs.recording import Recording
+from ...lbvs.run import CalibrationRun
+from ...lbvs.track import opencv
+from ...lbvs.learn import COVERAGE_CELLS, FITS, HIDDEN, InteractionModel, Mlp, Planar, Scales
+from ...lbvs.lens import NAMES as LENS_NAMES, LensFit
+from ...motion.timing import Trajectory
+from ...profile import Profile, profile_from_dict
+from ...settings import LENS_MODELS
+from ..files import input_bytes
+from ..files import load_json
 from .schedules import csv_finite, csv_numbers, csv_rows, first_bad, read_schedule, schedule_csv
-from .summary import profile_entry
+from .job import profile_entry
 
 RECORDING_FORMAT = "mslice.lbvs.recording"
 MODEL_FORMAT = "mslice.lbvs.model"

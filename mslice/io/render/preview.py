@@ -24,10 +24,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 
-from ..geometry import closed
-from ..motion.move import MoveKind
-from ..robot.identity import RobotId, fleet
-from ..slicing.walls import LayerWalls
+from ...geometry import closed
+from ...motion.move import MoveKind
+from ...robot.identity import RobotId, fleet
+from ...slicing.walls import LayerWalls
 
 WALL_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 

@@ -12,17 +12,17 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from .. import __version__
-from ..geometry import closed, vertex_turns
-from ..motion.move import MoveKind
-from ..motion.moves import Pivot, PrintArc
-from ..profile import Profile
-from ..slicing.bead import filament_per_mm
-from ..slicing.walls import LayerWalls
+from ... import __version__
+from ...geometry import closed, vertex_turns
+from ...motion.move import MoveKind
+from ...motion.moves import Pivot, PrintArc
+from ...profile import Profile
+from ...slicing.bead import filament_per_mm
+from ...slicing.walls import LayerWalls
 from .csvtext import fixed, row_groups
 
 if TYPE_CHECKING:
-    from ..plan.compile import RobotPlan
+    from ...plan.compile import RobotPlan
 
 @dataclass(frozen=True)
 class GcodeStats:
