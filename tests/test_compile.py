@@ -685,3 +685,21 @@ def test_an_open_path_ends_with_the_arm_turned_and_the_heading_steady(side):
     # The base ends reach * (1 - cos EXIT_TURN) nearer the wall than at a right angle.
     assert abs(end.y[-1]) == pytest.approx(kin.reach * math.cos(EXIT_TURN), abs=1e-6)
     assert abs(end.x[-1] - 30.0) == pytest.approx(kin.reach * math.sin(EXIT_TURN), abs=1e-6)
+
+
+def test_a_moves_profile_key_holds_every_field_but_its_layer_and_height():
+    """The key the speed profiles are cached by is derived from the move whole: any other field changed, another
+    key; on another layer at another height, the same (but for the first layer, whose print speed is its own)."""
+    import dataclasses
+
+    from mslice.motion import PrintLine, profile_key
+    from mslice.motion.move import on_layer
+
+    line = PrintLine(3, np.array([0.0, 0.0]), 0.0, 50.0, 1.5, 1.7, 200.0, 1.2, 0.03, 0.0)
+    assert profile_key(on_layer(line, 7, 2.0)) == profile_key(line)
+    assert profile_key(on_layer(line, 0, -1.0)) != profile_key(line)
+    changed = {"start": np.array([0.0, 1.0]), "direction": 0.1, "length": 40.0, "alpha0": 1.4, "alpha1": 1.6,
+               "reach": 190.0, "feed_per_mm": 0.04, "theta_hint": 0.2, "extruding": False}
+    assert {f.name for f in dataclasses.fields(line)} - set(changed) == {"layer", "z", "kind", "_grid"}
+    for name, value in changed.items():
+        assert profile_key(dataclasses.replace(line, **{name: value})) != profile_key(line), name

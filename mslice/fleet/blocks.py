@@ -8,6 +8,7 @@ wait for another.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Sequence
@@ -15,7 +16,7 @@ from typing import Sequence
 from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
 from ..motion.footprint import TRAVEL_MARGIN, Footprint
 from ..motion.loops import reach_and_print
-from ..motion.move import Move, MoveKind, Pose, on_layer, pose_after
+from ..motion.move import Move, MoveKind, Pose, frozen_key, on_layer, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
 from ..pool import map_in_order
@@ -116,11 +117,12 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
 
 
 def _repeat_key(path: Path, layer, here: Pose, generation: int, printed: bool) -> tuple:
-    """What travelling to ``path`` and printing it depend on but the layer's index and height: the path, the
-    robot's pose (its height from the layer's, to 1 nm), whether the layer is the first and how thick, the footprint
-    (``generation``: the layer that last changed it) and whether the robot retracts on the way."""
-    return (path.points.tobytes(), path.closed, path.side, path.overlap, layer.index == 0, layer.height,
-            here.x, here.y, here.theta, here.phi, round(here.z - layer.z, 9), generation, printed)
+    """What travelling to ``path`` and printing it depend on but the layer's index and height: the whole path (every
+    field but its layer), the robot's pose (its height from the layer's, to 1 nm), whether the layer is the first and
+    how thick, the footprint (``generation``: the layer that last changed it) and whether the robot retracts on the
+    way."""
+    pose = dataclasses.replace(here, z=round(here.z - layer.z, 9))
+    return (frozen_key(path, skip=("layer",)), layer.index == 0, layer.height, frozen_key(pose), generation, printed)
 
 
 def _at_corners(moves: Sequence[Move]) -> list[tuple[Move, ...]]:

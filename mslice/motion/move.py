@@ -10,6 +10,7 @@ that one speed planner serves every primitive (:mod:`mslice.motion.moves`).
 from __future__ import annotations
 
 import enum
+import dataclasses
 from dataclasses import dataclass, replace
 from typing import ClassVar, Protocol, Sequence
 
@@ -130,3 +131,17 @@ def pose_after(move: Move) -> Pose:
 def entry_pose(moves: Sequence[Move]) -> Pose:
     """The configuration a list of moves starts from."""
     return pose_at(moves[0], 0.0)
+
+
+def frozen_key(value, skip: tuple[str, ...] = ()) -> tuple:
+    """A hashable key of a frozen input, derived from it whole: its type and every field but those named in ``skip``
+    (at any depth) and private ones, arrays by their bytes, nested dataclasses by their own key. A cache keyed so
+    cannot miss a field added later."""
+    if dataclasses.is_dataclass(value):
+        return (type(value).__name__,) + tuple(frozen_key(getattr(value, f.name), skip) for f in dataclasses.fields(value)
+                                               if f.name not in skip and not f.name.startswith("_"))
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, (tuple, list)):
+        return tuple(frozen_key(v, skip) for v in value)
+    return value

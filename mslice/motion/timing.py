@@ -34,7 +34,7 @@ from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROF
 from ..errors import MsliceError
 from ..pool import in_pieces, map_in_order
 from ..profile import Profile
-from .move import Move
+from .move import Move, frozen_key
 
 
 @dataclass(frozen=True)
@@ -345,14 +345,9 @@ def _plan_profiles(moves: Sequence[Move], limits: Limits) -> list[Profile1D]:
 
 
 def profile_key(move: Move) -> tuple:
-    """What a move's profile depends on: its kind and every field but its layer and height (no rate depends on
-    them), and whether it is on the first layer (whose print speed has its own cap)."""
-    values = [type(move).__name__, move.layer == 0]
-    for f in dataclasses.fields(move):
-        if f.name not in ("layer", "z") and not f.name.startswith("_"):
-            value = getattr(move, f.name)
-            values.append(value.tobytes() if isinstance(value, np.ndarray) else value)
-    return tuple(values)
+    """What a move's profile depends on: the whole move but its layer and height (no rate depends on them), and
+    whether it is on the first layer (whose print speed has its own cap)."""
+    return (move.layer == 0, frozen_key(move, skip=("layer", "z")))
 
 
 def _one_after_another(moves: Sequence[Move], profiles: Sequence[Profile1D]) -> TimedMoves:

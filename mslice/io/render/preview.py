@@ -45,6 +45,15 @@ def png(figure: Figure) -> bytes:
     return buffer.getvalue()
 
 
+def _by_height(figure, ax, segments, heights, width: float) -> None:
+    """Draw ``segments`` coloured by the height of their layer's top, with the colour bar."""
+    if segments:
+        lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=width)
+        ax.add_collection(lines)
+        figure.colorbar(lines, ax=ax, label="layer top z (mm)")
+        ax.autoscale()
+
+
 def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
     """All wall loops from above, coloured by layer height."""
     figure = new_figure()
@@ -54,11 +63,7 @@ def top_view(walls: Sequence[LayerWalls], title: str) -> bytes:
         for loop in lw.loops:
             segments.append(closed(loop.points))
             heights.append(lw.layer.z)
-    if segments:
-        lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=0.6)
-        ax.add_collection(lines)
-        figure.colorbar(lines, ax=ax, label="layer top z (mm)")
-        ax.autoscale()
+    _by_height(figure, ax, segments, heights, 0.6)
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
@@ -86,11 +91,7 @@ def angle_view(walls: Sequence[LayerWalls], title: str, azimuth: float = np.radi
             v = depth * se + z * ce
             segments.append(np.column_stack([u, v]))
             heights.append(lw.layer.z)
-    if segments:
-        lines = LineCollection(segments, array=np.asarray(heights), cmap="viridis", linewidths=0.5)
-        ax.add_collection(lines)
-        figure.colorbar(lines, ax=ax, label="layer top z (mm)")
-        ax.autoscale()
+    _by_height(figure, ax, segments, heights, 0.5)
     ax.set_aspect("equal")
     ax.set_axis_off()
     note = f", z drawn x{stretch:.1f}" if stretch > 1.0 else ""
