@@ -635,6 +635,8 @@ def test_the_pattern_drawn_nearer_the_base_prints_the_ring_and_every_later_comma
     (job / "job.json").write_text(json.dumps(document))
     checked = run("check", job)
     assert checked.exit_code == 1, checked.output
+    assert "invariant 7 (patterns on the shared clock, in the image, off the robots) fails for robot 1" in checked.output
+    assert "pattern frame 0 is not where the schedule's pose puts it on the floor by 29.99 mm" in checked.output
 
 
 def test_a_robot_the_homes_leave_out_gets_a_home_and_split_says_where(tmp_path):

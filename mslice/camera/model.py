@@ -145,6 +145,15 @@ def sees(camera: Camera, points: np.ndarray, radius: float = 0.0, body_height: f
     return pixels, visible
 
 
+def dot_across(camera: Camera, points: np.ndarray, radius: float) -> np.ndarray:
+    """The pixels a floor dot of ``radius`` at each point (..., 2) of the robot frame spans along the robot's x:
+    the margin by which a dot is inside the image to be seen whole (invariant 9)."""
+    flat = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    ahead = camera.project(on_floor(flat + [radius, 0.0]))[0]
+    behind = camera.project(on_floor(flat - [radius, 0.0]))[0]
+    return np.linalg.norm(ahead - behind, axis=1).reshape(np.shape(points)[:-1])
+
+
 def visible_dots(camera: Camera, pose, dots: np.ndarray, body: tuple[float, float] = (0.0, 0.0), margin: float = 0.0,
                  view: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which of the floor ``dots`` (n, 2) the camera sees from the robot at ``pose`` (x, y, theta), past its

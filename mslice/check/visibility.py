@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from ..camera.model import Camera
+from ..camera.model import Camera, dot_across
 from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, sight_stretch
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
@@ -94,9 +94,8 @@ def _one_robot(out: _Findings, robot: RobotId, track: Track, now: _Frames, kin: 
     # In the image, with a dot's diameter to spare.
     local = _in_robot_frame(dots, x, y, theta)
     pixels = _project(sight.camera, local)
-    across = np.linalg.norm(_project(sight.camera, local + [radius, 0.0]) - _project(sight.camera, local - [radius, 0.0]),
-                            axis=-1)
-    room = sight.camera.in_image(pixels.reshape(-1, 2), across.reshape(-1)).reshape(count, -1)
+    room = sight.camera.in_image(pixels.reshape(-1, 2), dot_across(sight.camera, local, radius).reshape(-1))
+    room = room.reshape(count, -1)
     _report(out, robot, track, dots, room < 0, -room, "px", "is not in its camera's image with a dot's diameter to spare")
     # On printed material.
     for k in range(dots.shape[1]):

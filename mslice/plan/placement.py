@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ..camera.model import camera_for, sees
+from ..camera.model import camera_for, dot_across, sees
 from ..errors import MsliceError
 from ..geometry import frame_to_floor
 from ..motion.travel import states_along
@@ -99,8 +99,7 @@ def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
         if np.linalg.norm(dots, axis=1).min() < clear:
             continue
         pixels, seen = sees(camera, dots, kin.base_radius, robot.body_height)
-        across = np.linalg.norm(sees(camera, dots + [radius, 0.0])[0] - sees(camera, dots - [radius, 0.0])[0], axis=1)
-        if seen.all() and (camera.in_image(pixels, across) >= 0).all():
+        if seen.all() and (camera.in_image(pixels, dot_across(camera, dots, radius)) >= 0).all():
             found.append(offset)
         if len(found) > MOST:
             break
