@@ -9,13 +9,12 @@ that one speed planner serves every primitive (:mod:`mslice.motion.moves`).
 
 from __future__ import annotations
 
-import enum
 import dataclasses
+import enum
 from dataclasses import dataclass, replace
 from typing import ClassVar, Protocol, Sequence
 
 import numpy as np
-
 
 
 class MoveKind(enum.IntEnum):
