@@ -121,7 +121,7 @@ def test_a_robot_kind_is_named_only_in_its_module_and_the_table_of_kinds():
     kind = next(f for f in dataclasses.fields(RobotSettings) if f.name == "kind")
     assert tuple(kind.metadata["choices"]) == tuple(KINDS)
     for builder in KINDS.values():
-        module = Path(builder.__code__.co_filename)
+        module = ROOT.joinpath(*builder.__module__.split(".")).with_suffix(".py")
         cls = builder.__annotations__["return"]
         named = [p.relative_to(ROOT).as_posix() for p in _modules() if p != module and re.search(rf"\b{cls}\b", p.read_text())]
         assert named == [], f"{cls} named outside {module.name}: {named}"
