@@ -36,7 +36,7 @@ from ..errors import MsliceError
 from ..geometry import wrap_angle
 from ..slicing.walls import LayerWalls, Loop
 from .move import Move, MoveKind
-from .moves import Lift, PrintArc, PrintLine
+from .moves import Lift
 
 GAP = 0.75
 """Wall left out (bead widths) at the joint end of an edge's passes above a group's first layer, at a right angle."""
@@ -155,37 +155,16 @@ def _split(run: Sequence[Move], at: float) -> tuple[list[Move], list[Move]]:
         elif done >= at - SAME_POINT:
             after.append(move)
         else:
-            one, two = _split_move(move, at - done)
+            one, two = move.split(at - done)
             before.append(one)
             after.append(two)
         done += move.length
     return before, after
 
 
-def _split_move(move: PrintLine | PrintArc, at: float) -> tuple[Move, Move]:
-    if isinstance(move, PrintLine):
-        alpha = move.alpha0 + (move.alpha1 - move.alpha0) * at / move.length
-        theta = float(move.state(np.array([at])).theta[0])
-        start = move.start + at * np.array([math.cos(move.direction), math.sin(move.direction)])
-        return (dataclasses.replace(move, length=at, alpha1=alpha),
-                dataclasses.replace(move, start=start, length=move.length - at, alpha0=alpha, theta_hint=theta))
-    turned = move.sign * at / move.radius
-    return (dataclasses.replace(move, sweep=turned),
-            dataclasses.replace(move, psi0=move.psi0 + turned, sweep=move.sweep - turned, theta0=move.theta0 + turned))
-
-
 def _reversed(run: Sequence[Move]) -> list[Move]:
     """The same stretch of wall the other way: the base retraces its track in reverse, the arm as it was."""
-    out: list[Move] = []
-    for move in reversed(run):
-        if isinstance(move, PrintLine):
-            theta = float(move.state(np.array([move.length])).theta[0])
-            out.append(dataclasses.replace(move, start=move.end, direction=move.direction + math.pi,
-                                           alpha0=move.alpha1, alpha1=move.alpha0, theta_hint=theta))
-        else:
-            out.append(dataclasses.replace(move, psi0=move.psi0 + move.sweep, sweep=-move.sweep,
-                                           offset=move.offset + move.sign * math.pi, theta0=move.theta0 + move.sweep))
-    return out
+    return [move.reversed() for move in reversed(run)]
 
 
 def _on(move: Move, layer: PassLayer) -> Move:

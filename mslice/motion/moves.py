@@ -29,7 +29,7 @@ column says the robot is doing.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
 import numpy as np
@@ -137,6 +137,20 @@ class PrintLine:
     def end(self) -> np.ndarray:
         return self.start + self.length * np.array([math.cos(self.direction), math.sin(self.direction)])
 
+    def split(self, at: float) -> tuple["PrintLine", "PrintLine"]:
+        """The line cut ``at`` mm along it: the two lines that print it in turn."""
+        alpha = self.alpha0 + (self.alpha1 - self.alpha0) * at / self.length
+        theta = float(self.state(np.array([at])).theta[0])
+        start = self.start + at * np.array([math.cos(self.direction), math.sin(self.direction)])
+        return (replace(self, length=at, alpha1=alpha),
+                replace(self, start=start, length=self.length - at, alpha0=alpha, theta_hint=theta))
+
+    def reversed(self) -> "PrintLine":
+        """The same line printed the other way, the base retracing its track, the arm as it was."""
+        theta = float(self.state(np.array([self.length])).theta[0])
+        return replace(self, start=self.end, direction=self.direction + math.pi, alpha0=self.alpha1,
+                       alpha1=self.alpha0, theta_hint=theta)
+
 
 @dataclass(frozen=True, eq=False)
 class PrintArc:
@@ -191,6 +205,17 @@ class PrintArc:
         base = _root(nozzle, self.reach, alpha)
         theta = self.theta0 + self.sign * u / self.radius
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
+
+    def split(self, at: float) -> tuple["PrintArc", "PrintArc"]:
+        """The arc cut ``at`` mm along it: the two arcs that print it in turn."""
+        turned = self.sign * at / self.radius
+        return (replace(self, sweep=turned),
+                replace(self, psi0=self.psi0 + turned, sweep=self.sweep - turned, theta0=self.theta0 + turned))
+
+    def reversed(self) -> "PrintArc":
+        """The same arc printed the other way, the whole robot turning back about its centre, the arm as it was."""
+        return replace(self, psi0=self.psi0 + self.sweep, sweep=-self.sweep, offset=self.offset + self.sign * math.pi,
+                       theta0=self.theta0 + self.sweep)
 
     def rates(self, u) -> Rates:
         n = len(np.asarray(u))
