@@ -27,6 +27,7 @@ import shapely
 from .. import __version__
 from ..check.separation import closest_approach, pair_gaps
 from ..errors import MsliceError
+from ..motion.timing import Trajectory
 from ..plan.compile import Plan, RobotPlan
 from ..plan.patterns import Patterns
 from ..pool import side_by_side
@@ -34,7 +35,6 @@ from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
 from ..projector.frames import contact_sheet
-from ..motion.timing import Trajectory
 from ..projector.pattern import robot_colours
 from ..sim.simulate import Simulation
 from ..slicing.job import SliceJob

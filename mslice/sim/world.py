@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import FLOOR_GUARD, NO_TURN
 from ..camera.model import Camera, sees
+from ..constants import FLOOR_GUARD, NO_TURN
 from ..profile import Profile
 from ..projector.homography import Homography
 from ..projector.pattern import Track, dots_on_floor, drawn

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...constants import NO_TURN
 from ... import __version__
+from ...constants import NO_TURN
 from ...errors import MsliceError
 from ...lbvs.recording import Recording
 from ...lbvs.run import CalibrationRun
