@@ -69,12 +69,17 @@ class PrintSettings:
 
 @dataclass(frozen=True)
 class RobotSettings:
-    """The printing robot: differential-drive base, revolute arm, lead-screw z axis."""
+    """The printing robot: a base (differential drive or mecanum), revolute arm, lead-screw z axis."""
 
-    kind: str = _key("diff-drive-arm", "", "Kinematics of the robot.", choices=("diff-drive-arm",))
+    kind: str = _key("diff-drive-arm", "", (
+        "Kinematics of the robot: diff-drive-arm (two wheels: drives along its heading, turns in place) or omni "
+        "(four mecanum wheels: moves in any direction whatever its heading)."
+    ), choices=("diff-drive-arm", "omni"))
     base_radius: float = _key(105.0, "mm", "Radius of the base's disc footprint.", above=0.0, max=5000.0)
     clearance: float = _key(15.0, "mm", "Gap the base keeps from printed material.", min=0.0, max=1000.0)
-    wheel_separation: float = _key(160.0, "mm", "Distance between the two drive wheels.", above=0.0, max=5000.0)
+    wheel_separation: float = _key(160.0, "mm", "Distance between the left and right drive wheels.", above=0.0, max=5000.0)
+    wheel_base: float = _key(160.0, "mm", "Distance between the front and rear axles of an omni base's four wheels "
+                             "(unused by diff-drive-arm).", above=0.0, max=5000.0)
     arm_pivot: tuple[float, float] = _key((0.0, 0.0), "mm", "Arm joint position [x, y] in the robot frame (x forward).")
     arm_reach: float = _key(200.0, "mm", "Horizontal distance from the arm joint to the nozzle.", above=0.0, max=10000.0)
     arm_width: float = _key(40.0, "mm", "Width of the arm from joint to nozzle, for checks between robots.", min=0.0, max=1000.0)

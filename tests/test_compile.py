@@ -13,6 +13,7 @@ from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from mslice.check import design_filament, total_filament
 from mslice.errors import MsliceError
+from mslice.robot import kinematics_for
 from mslice.plan import compile_plan
 from mslice.profile import load_profile
 from mslice.slicing import Layer
@@ -347,7 +348,7 @@ def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
     # the base's heading turns fastest near one end, which caps the speed of the whole line at 1.6 mm/s.
     line = PrintLine(layer=1, start=np.array([0.0, 0.0]), direction=0.0, length=125.0, alpha0=math.pi / 2,
                      alpha1=math.pi / 4, reach=REACH, z=0.8, feed_per_mm=0.03, theta_hint=0.0)
-    limits = Limits.from_profile(PROTOTYPE)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
     worst = move_limits(line, limits)
     assert worst[0] == pytest.approx(1.625, abs=0.01)
     profile = plan_profile(line, limits)
@@ -410,7 +411,7 @@ def test_travel_to_the_neighbouring_wall_sidesteps_instead_of_facing_it():
     here, target = Pose(0.0, 599.5, math.pi, math.pi / 2, 1.4), Pose(0.0, 598.5, math.pi, math.pi / 2, 0.4)
     blind = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0, arc_tolerance=0.025)
     rated = dataclasses.replace(blind, drive_speed=PROTOTYPE.robot.max_speed, turn_speed=PROTOTYPE.robot.max_angular_speed)
-    limits = Limits.from_profile(PROTOTYPE)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
     facing, stepping = (travel_moves(3, here, target, None, kin, s, retract=True) for s in (blind, rated))
     assert sum(m.length for m in facing if isinstance(m, Pivot)) > 3.0
     assert sum(m.length for m in stepping if isinstance(m, Pivot)) < 0.2
@@ -641,7 +642,7 @@ def _driving(x0, x1, y, theta, seconds=20.0, dt=0.02):
     phi = np.full(n, math.pi / 2)
     nozzle = np.column_stack([x + REACH * np.cos(theta + phi), y + REACH * np.sin(theta + phi)])
     zeros = np.zeros(n)
-    return Trajectory(t=t, x=x, y=np.full(n, y), theta=np.full(n, theta), v=np.full(n, (x1 - x0) / seconds), omega=zeros,
+    return Trajectory(t=t, x=x, y=np.full(n, y), theta=np.full(n, theta), v=np.full(n, (x1 - x0) / seconds), v_side=zeros, omega=zeros,
                       phi=phi, z=np.full(n, 5.0), nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1], feed=zeros,
                       extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, MoveKind.TRAVEL, dtype=np.int8),
                       move=np.zeros(n, dtype=np.int64))

@@ -58,7 +58,7 @@ def test_the_least_work_of_a_box_is_its_corners_turned_and_no_plan_beats_it(shar
     from mslice.plan import least_work
 
     walls, plan = shared_box
-    limits = Limits.from_profile(FAST)
+    limits = Limits.from_profile(FAST, kinematics_for(FAST.robot))
     loop = walls[1].loops[0]
     assert loop.length / limits.print_speed == pytest.approx(2 * (699.5 + 399.5) / 20.0, rel=1e-3)
     first = walls[0].loops[0].length / limits.first_layer_speed
@@ -90,7 +90,7 @@ def test_the_least_work_never_exceeds_a_loop_printed_edge_by_edge(radii, turn_ra
     corners = np.column_stack([np.cos(angles), np.sin(angles)]) * np.asarray(radii)[:, None]
     walls = walls_of(shapely.Polygon(corners), layers=2)
     assume(all(lw.loops for lw in walls))
-    limits = dataclasses.replace(Limits.from_profile(FAST), max_angular_speed=turn_rate)
+    limits = dataclasses.replace(Limits.from_profile(FAST, kinematics_for(FAST.robot)), max_angular_speed=turn_rate)
     bound = least_work(walls, limits)
     plain = length = turning = 0.0
     for lw in walls:
@@ -209,7 +209,7 @@ def test_directions_alternate_and_robots_end_a_layer_where_they_start_the_next(s
 def _crossing():
     """Robot 1 drives west to east through the origin; robot 2 south to north through it, at the same time: their
     blocks, timed moves and homes."""
-    limits = Limits.from_profile(PROTOTYPE)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
     east = Drive(0, np.array([-900.0, 0.0]), 0.0, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
     north = Drive(0, np.array([0.0, -900.0]), 0.5 * math.pi, 1800.0, 0.5 * math.pi, KIN.reach, 5.0)
     homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, -900.0, 0.5 * math.pi, 0.5 * math.pi, 5.0)]
@@ -411,7 +411,7 @@ def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
                                       arc_tolerance=0.025, drive_speed=PROTOTYPE.robot.max_speed,
                                       turn_speed=PROTOTYPE.robot.max_angular_speed)
     blocks, _ = plan_moves(walls, split.work, KIN, settings, poses)
-    limits = Limits.from_profile(PROTOTYPE)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
     for r, robot_blocks in enumerate(blocks):
         paths = split.work[0][r]
         hops = [b for b in robot_blocks[1:] if b.moves[0].kind == MoveKind.LIFT and any(m.extruding for m in b.moves)]
@@ -451,7 +451,7 @@ def test_a_wait_asked_for_by_backtracking_is_kept_and_blames_no_robot():
     from mslice.fleet.separation import delay_for
     from mslice.fleet.timeline import Timeline
 
-    limits = Limits.from_profile(PROTOTYPE)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
     east = Drive(0, np.array([-900.0, 0.0]), 0.0, 100.0, 0.5 * math.pi, KIN.reach, 5.0)
     still = Drive(0, np.array([0.0, 1500.0]), 0.0, 10.0, 0.5 * math.pi, KIN.reach, 5.0)
     homes = [Pose(-900.0, 0.0, 0.0, 0.5 * math.pi, 5.0), Pose(0.0, 1500.0, 0.0, 0.5 * math.pi, 5.0)]
@@ -582,7 +582,7 @@ def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
 
     _, plan = shared_box
     moves = [r.timed.moves for r in plan.robots]
-    limits = Limits.from_profile(FAST)
+    limits = Limits.from_profile(FAST, kinematics_for(FAST.robot))
     known: dict = {}
     alone = time_all(moves, limits, 1, known)
     shapes = {profile_key(m) for robot in moves for m in robot}
@@ -672,7 +672,7 @@ def test_where_a_loop_seam_sits_among_its_corners_does_not_move_the_junctions():
     settings = motion_settings(PROTOTYPE, W, pattern_params(PROTOTYPE))
     fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
     homes = [np.array(h[:2]) for h in PROTOTYPE.fleet.homes[:2]]
-    splits = [partition(w, 2, loop_times(KIN, settings, Limits.from_profile(PROTOTYPE)), fleet, homes)
+    splits = [partition(w, 2, loop_times(KIN, settings, Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))), fleet, homes)
               for w in (walls, turned)]
     junctions = [np.array([(j.layer, j.x, j.y) for j in split.junctions]) for split in splits]
     assert len(junctions[0]) == 2 * 2 * 3

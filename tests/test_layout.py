@@ -12,7 +12,7 @@ PACKAGE = ROOT / "mslice"
 SHARED = ("errors", "constants", "geometry", "progress", "pool", "settings", "profile")
 """Modules every stage may use, each only those before it."""
 
-STAGES = ("slicing", "robot", "motion", "fleet", "projector", "camera", "check", "plan", "lbvs", "view", "sim", "io", "cli")
+STAGES = ("slicing", "motion", "robot", "fleet", "projector", "camera", "check", "plan", "lbvs", "view", "sim", "io", "cli")
 """The pipeline's packages in order: each imports only from those before it (and the shared modules)."""
 
 DATA = ("profiles",)

@@ -17,7 +17,7 @@ from shapely.geometry import box
 from mslice.camera.model import camera_for, dots_in_view, on_floor
 from mslice.cli import main
 from mslice.io.readback import read_plan
-from mslice.io.formats.simulation import SIM_NAMES, read_sim_run
+from mslice.io.formats.simulation import read_sim_run, sim_names
 from mslice.profile import load_profile, profile_from_dict
 from mslice.projector.pattern import Track, pattern_params
 from mslice.robot import RobotId
@@ -176,7 +176,7 @@ def test_the_controller_reads_a_planted_pose_error_from_the_dots():
     camera = camera_for(profile.camera)
     dots = pattern_params(profile).dots
     desired = dots_in_view(camera, dots)
-    controller = Controller(control_settings(profile), desired, flow_table(camera))
+    controller = Controller(control_settings(profile, kinematics_for(profile.robot)), desired, flow_table(camera))
     for dx, dy, dtheta in ((2.0, 0.0, 0.0), (0.0, 1.5, 0.0), (0.0, 0.0, 0.004), (1.0, -0.8, -0.003)):
         # The robot stands off its plan by (dx, dy, dtheta) in its own frame: the dots, fixed on the floor where the
         # plan puts them, appear shifted as if the base had moved that much.
@@ -288,7 +288,7 @@ def test_the_replay_shows_the_simulated_robots_over_the_plan(box_job, tmp_path):
     page = tmp_path / "replay.html"
     result = invoke("view", box_job, "-o", page, "-q")
     assert result.exit_code == 0, result.output
-    columns = read_sim_run(box_job / "robot1.sim.csv", 30.0)
+    columns = read_sim_run(box_job / "robot1.sim.csv", 30.0, ("v", "omega"))
     times = [5.0, 0.4 * columns["t"][-1], 0.9 * columns["t"][-1]]
     probe = probe_page(page, "probe=" + ",".join(f"{t:.3f}" for t in times))
     assert probe["errors"] == []
@@ -308,7 +308,7 @@ def test_a_simulated_run_on_disk_is_checked_before_it_is_shown(box_job, tmp_path
     try:
         lines = kept.decode().splitlines()
         fields = lines[100].split(",")
-        fields[SIM_NAMES.index("state")] = "dreaming"
+        fields[sim_names(("v", "omega")).index("state")] = "dreaming"
         lines[100] = ",".join(fields)
         path.write_text("\n".join(lines) + "\n")
         result = invoke("view", box_job, "-o", tmp_path / "page.html", "-q")
@@ -386,7 +386,7 @@ def _still(robot: RobotId, x: float, y: float, theta: float, phi: float, rows: i
     full = lambda value: np.full(rows, float(value))  # noqa: E731
     whole = lambda value: np.full(rows, value, dtype=np.int64)  # noqa: E731
     return SimRun(robot=robot, t=np.arange(rows) / 30.0, x=full(x), y=full(y), theta=full(theta),
-                  nozzle_x=full(nozzle[0]), nozzle_y=full(nozzle[1]), v=full(0), omega=full(0), dots=whole(5),
+                  nozzle_x=full(nozzle[0]), nozzle_y=full(nozzle[1]), v=full(0), v_side=full(0), omega=full(0), dots=whole(5),
                   in_view=whole(5), error=full(0), state=np.zeros(rows, dtype=np.int8), extruding=np.zeros(rows, np.int8),
                   layer=whole(0), feed=full(0), clock_offset=0.0)
 

@@ -81,7 +81,7 @@ def _standing(x, y, theta, phi, seconds=2.0, rate=10.0):
     kin = kinematics_for(load_profile("prototype").robot)
     nozzle = kin.nozzle([x], [y], [theta], [phi])[0]
     full = lambda value: np.full(n, float(value))  # noqa: E731
-    return Trajectory(t=np.arange(n) / rate, x=full(x), y=full(y), theta=full(theta), v=full(0), omega=full(0),
+    return Trajectory(t=np.arange(n) / rate, x=full(x), y=full(y), theta=full(theta), v=full(0), v_side=full(0), omega=full(0),
                       phi=full(phi), z=full(5.0), nozzle_x=full(nozzle[0]), nozzle_y=full(nozzle[1]), feed=full(0),
                       extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1), motion=np.full(n, int(MoveKind.WAIT),
                       dtype=np.int8), move=np.zeros(n, dtype=np.int64))
@@ -134,7 +134,7 @@ def _bead(x0, x1, y, z, seconds=0.5, rate=10.0, after=2.0):
     x = np.concatenate([np.linspace(x0, x1, n), np.full(m - n, x1)])
     full = lambda value: np.full(m, float(value))  # noqa: E731
     extruding = (np.arange(m) < n).astype(np.int8)
-    return Trajectory(t=np.arange(m) / rate, x=full(900), y=full(700), theta=full(0), v=full(0), omega=full(0),
+    return Trajectory(t=np.arange(m) / rate, x=full(900), y=full(700), theta=full(0), v=full(0), v_side=full(0), omega=full(0),
                       phi=full(0), z=full(z), nozzle_x=x, nozzle_y=full(y), feed=full(0), extruding=extruding,
                       layer=np.zeros(m, dtype=np.int64), motion=np.full(m, int(MoveKind.PRINT), dtype=np.int8),
                       move=np.zeros(m, dtype=np.int64))
@@ -208,7 +208,7 @@ def test_the_footprint_never_clears_a_point_that_printed_material_is_near(seed, 
     nozzle = np.cumsum(step * np.column_stack([np.cos(angle), np.sin(angle)]), axis=0) + rng.uniform(-500, 500, 2)
     extruding = (rng.random(n) < 0.8).astype(np.int8)
     zeros = np.zeros(n)
-    traj = Trajectory(t=np.arange(n) * 0.1, x=zeros, y=zeros, theta=zeros, v=zeros, omega=zeros, phi=zeros,
+    traj = Trajectory(t=np.arange(n) * 0.1, x=zeros, y=zeros, theta=zeros, v=zeros, v_side=zeros, omega=zeros, phi=zeros,
                       z=np.repeat(np.arange(4) * 0.4, n // 4), nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1], feed=zeros,
                       extruding=extruding, layer=np.zeros(n, dtype=np.int64), motion=np.zeros(n, dtype=np.int8),
                       move=np.zeros(n, dtype=np.int64))

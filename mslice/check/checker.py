@@ -62,7 +62,7 @@ def _robot(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     traj = plan.trajectories[robot]
     check_path(out, robot, traj, plan.walls, plan.params)
     check_limits(out, robot, traj, plan.params)
-    check_sideways(out, robot, traj)
+    check_sideways(out, robot, traj, plan.params.kinematics)
     check_feed(out, robot, traj, plan.walls, plan.params)
 
 
@@ -131,6 +131,6 @@ def check_calibration_run(trajectory: Trajectory, params: CheckParams) -> CheckR
     not apply."""
     out = Collector()
     check_limits(out, RobotId(0), trajectory, params)
-    check_sideways(out, RobotId(0), trajectory)
+    check_sideways(out, RobotId(0), trajectory, params.kinematics)
     out.violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
     return CheckReport(tuple(out.violations), dict(out.counts), len(trajectory.t))

@@ -12,7 +12,7 @@ from ..geometry import wrap_angle
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
 from ..robot.identity import fleet
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 FRAME_CHUNK = 100_000

@@ -10,7 +10,8 @@ from ..camera.model import Camera, camera_for
 from ..motion.timing import Limits, Trajectory
 from ..profile import Profile
 from ..robot.identity import RobotId
-from ..robot.kinematics import Kinematics, kinematics_for
+from ..motion.kinematics import Kinematics
+from ..robot.kinematics import kinematics_for
 
 INVARIANTS = {
     1: "nozzle on the wall path",
@@ -65,9 +66,10 @@ def check_params(profile: Profile, bead_width: float, resolution: dict | None = 
                  overlap: dict | None = None) -> CheckParams:
     """The checker's view of a profile; ``resolution``: rounding step of each schedule column as written;
     ``overlap``: wall length printed twice at junctions, per layer index (see :func:`declared_overlap`)."""
+    kin = kinematics_for(profile.robot)
     return CheckParams(
-        kinematics=kinematics_for(profile.robot),
-        limits=Limits.from_profile(profile),
+        kinematics=kin,
+        limits=Limits.from_profile(profile, kin),
         bead_width=bead_width,
         filament_diameter=profile.print.filament_diameter,
         path_tolerance=profile.print.path_tolerance,

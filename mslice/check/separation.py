@@ -12,7 +12,7 @@ import numpy as np
 from ..constants import CHECK_SLACK
 from ..motion.timing import Trajectory
 from ..robot.identity import RobotId
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 

@@ -23,7 +23,7 @@ from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, 
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
 from ..robot.identity import RobotId, fleet
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from .material import Material, maybe_within, near_material
 from .report import Collector, Sight
 

@@ -75,7 +75,7 @@ def plan_command(profile_name, output, style, duration, seed, dots, at_text, set
     phi = 0.5 * math.pi if kin.phi_min <= 0.5 * math.pi <= kin.phi_max else 0.5 * (kin.phi_min + kin.phi_max)
     start = Pose(at[0], at[1], math.radians(at[2]) if len(at) == 3 else 0.0, phi, profile.print.z_hop)
     progress("planning the calibration run", 0, 1)
-    run = calibration_run(Limits.from_profile(profile), kin, camera_for(profile.camera), floor, start, style=style,
+    run = calibration_run(Limits.from_profile(profile, kin), kin, camera_for(profile.camera), floor, start, style=style,
                           duration=duration, seed=seed, sample_rate=profile.robot.sample_rate)
     quantize(run.trajectory)
     report = check_calibration_run(run.trajectory, check_params(profile, profile.print.bead_width, SCHEDULE_RESOLUTION))

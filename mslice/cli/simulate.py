@@ -36,6 +36,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     from ..io.formats.recordings import read_model
     from ..io.formats.job import planned_profile
     from ..io.readback import read_plan
+    from ..io.formats.schedules import profile_twist
     from ..io.jobdir import sim_job_files
     from ..pool import cores
     from ..profile import profile_from_dict
@@ -70,7 +71,7 @@ def simulate_command(jobdir, mode, settings, model, seed, jobs, quiet):
     world["projector"] = {key.partition(".")[2]: resolved["projector"][key.partition(".")[2]] for key in WORLD_KEYS}
     earlier = stored.job.get("simulation", {})
     files = sim_job_files(stored.job, sim, stored.trajectories, stored.walls, world,
-                          model.name if model else None, colours, jobs or cores())
+                          model.name if model else None, colours, profile_twist(profile), jobs or cores())
     write_job_dir(jobdir, files, replaced=earlier.get("runs", []) + earlier.get("pictures", []))
     r = sim.report
     for robot in r["robots"]:

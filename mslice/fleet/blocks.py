@@ -20,7 +20,7 @@ from ..motion.move import Move, MoveKind, Pose, frozen_key, on_layer, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
 from ..pool import map_in_order
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls
 

@@ -18,7 +18,7 @@ import shapely
 
 from ..constants import APART_SAMPLES, DIVISOR_FLOOR, SHORTEST_PIECE
 from ..geometry import closed, point_at
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from .islands import Island
 
 

@@ -22,7 +22,7 @@ from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..errors import MsliceError
 from ..motion.timing import TimedMoves
 from ..robot.identity import RobotId
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from .timeline import Timeline, poses_at
 
 SCAN_STEP = 0.25

@@ -43,7 +43,7 @@ from .files import Content, dumps_json, plain_name
 from .formats.csvtext import row_groups, shortest
 from .formats.gcode import robot_gcode, walls_gcode
 from .formats.job import FORMAT_VERSION, WALLS_FORMAT, fleet_summary, job_report, profile_entry, robot_summary
-from .formats.schedules import schedule_csv, track_csv
+from .formats.schedules import profile_twist, schedule_csv, track_csv
 from .formats.simulation import SIM_FORMAT, sim_csv
 from .render.video import video_writer
 
@@ -189,7 +189,7 @@ def _robot_files(files: dict, works: dict, robot: RobotPlan, colour, lw: LayerWa
     entry = {"robot": robot.robot.number, "schedule": f"{name}.schedule.csv", "gcode": f"{name}.gcode",
              "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
-    files[entry["schedule"]] = schedule_csv(robot.trajectory, jobs)
+    files[entry["schedule"]] = schedule_csv(robot.trajectory, profile_twist(profile), jobs)
     files[entry["pattern"]] = track_csv(robot.track, jobs)
     works[entry["gcode"]] = functools.partial(_gcode_bytes, robot, profile, title)
     if lw is not None:
@@ -256,17 +256,17 @@ def calibration_files(pattern: CalibrationPattern, resolution: tuple[int, int]) 
               for i, ((fx, fy), (u, v), (r, g, b)) in enumerate(zip(pattern.floor, pattern.pixels, pattern.colours.tolist()))]
     return ("\n".join(lines) + "\n").encode("ascii"), buffer.getvalue()
 def sim_job_files(job: dict, sim: Simulation, schedules: Sequence[Trajectory], walls: Sequence[LayerWalls],
-                  settings: dict, model: str | None, colours, jobs: int = 1) -> dict[str, Content]:
+                  settings: dict, model: str | None, colours, twist: Sequence[str], jobs: int = 1) -> dict[str, Content]:
     """The files ``mslice simulate`` writes into a planned job, and job.json updated (``job`` is changed to
     match). ``settings``: the profile sections the world ran with; ``model``: the interaction model's file;
-    ``jobs``: processes that format the runs' CSV files."""
+    ``twist``: the robot kind's twist components; ``jobs``: processes that format the runs' CSV files."""
     from .render import simulation as simulation_pictures  # matplotlib loads only where pictures are drawn
 
     files: dict[str, Content] = {}
     names = []
     for entry, run, deviation in zip(job["robots"], sim.runs, sim.deviations):
         name = f"robot{entry['robot']}.sim.csv"
-        files[name] = sim_csv(run, deviation, jobs)
+        files[name] = sim_csv(run, deviation, twist, jobs)
         names.append(name)
     title = job["source"]["file"]
     files["sim_error.png"] = simulation_pictures.error_picture(sim, schedules, title, colours)

@@ -29,7 +29,7 @@ from ..slicing.layers import Layer
 from ..slicing.walls import LayerWalls, Loop
 from .files import load_json
 from .formats.job import FORMAT_VERSION, JOB_FORMAT, WALLS_FORMAT, declared_overlap_of, planned_profile, validate_job
-from .formats.schedules import SCHEDULE_RESOLUTION, read_schedule, read_track
+from .formats.schedules import SCHEDULE_RESOLUTION, profile_twist, read_schedule, read_track
 
 TIME_SLACK = 1e-3
 """s. How far a schedule's end may be from the print time job.json gives it (written to 1e-3 s)."""
@@ -199,7 +199,7 @@ def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
         if kind == "pattern":
             return read_track(jobdir / entry["pattern"], profile.projector.frame_rate)
         path = jobdir / entry["schedule"]
-        traj = read_schedule(path, profile.robot.sample_rate)
+        traj = read_schedule(path, profile.robot.sample_rate, profile_twist(profile))
         if len(traj.t) != entry["samples"] or abs(traj.duration - entry["print_time"]) > TIME_SLACK:
             raise MsliceError(f"{path}: holds {len(traj.t)} rows ending at {traj.duration:.3f} s, but job.json gives robot "
                               f"{entry['robot']} {entry['samples']} rows and {entry['print_time']:.3f} s: the file was "

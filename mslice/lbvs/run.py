@@ -29,9 +29,9 @@ from ..constants import RATE_FLOOR, SAME_POINT, SPAN_FLOOR
 from ..camera.model import Camera
 from ..errors import MsliceError
 from ..geometry import frame_to_floor
+from ..motion.kinematics import Kinematics, drive_speeds
 from ..motion.move import MoveKind, Pose
 from ..motion.timing import Limits, Trajectory
-from ..robot.kinematics import Kinematics
 
 STYLES = ("mixed", "paper")
 """Calibration run styles (see the module)."""
@@ -109,8 +109,9 @@ def calibration_run(limits: Limits, kin: Kinematics, camera: Camera, floor, star
                           "camera sees is outside the projected floor")
     rng = np.random.default_rng(seed)
     v_top = SPEED_SHARE * min(limits.max_speed, limits.max_wheel_speed)
-    w_top = SPEED_SHARE * min(limits.max_angular_speed, limits.max_wheel_speed / limits.half_track)
-    pool = _commands(style, v_top, w_top, SPEED_SHARE * limits.max_wheel_speed, limits.half_track)
+    lever = max(abs(turn) for _, _, turn in limits.drives)
+    w_top = SPEED_SHARE * min(limits.max_angular_speed, limits.max_wheel_speed / lever)
+    pool = _commands(style, v_top, w_top, SPEED_SHARE * limits.max_wheel_speed, limits.drives)
     dt = 1.0 / sample_rate
     state = np.array([start.x, start.y, start.theta])
     now = np.zeros(2)
@@ -146,7 +147,7 @@ def calibration_run(limits: Limits, kin: Kinematics, camera: Camera, floor, star
     return CalibrationRun(style, np.array(commands), np.array(reached), _trajectory(pose, v, w, dt, start, kin))
 
 
-def _commands(style: str, v_top: float, w_top: float, wheel: float, half_track: float) -> np.ndarray:
+def _commands(style: str, v_top: float, w_top: float, wheel: float, drives) -> np.ndarray:
     """The pool of commands (n, 2) a style draws from, each within the wheel speed."""
     levels = np.array(SPEED_LEVELS)
     if style == "paper":
@@ -156,7 +157,7 @@ def _commands(style: str, v_top: float, w_top: float, wheel: float, half_track: 
     pool = np.array([[sv * a * v_top, sw * b * w_top] for a in levels for b in levels for sv in (1.0, -1.0)
                      for sw in (1.0, -1.0)])
     # Scale each down along its own direction where the wheels could not keep it.
-    need = (np.abs(pool[:, 0]) + half_track * np.abs(pool[:, 1])) / wheel
+    need = np.abs(drive_speeds(drives, pool[:, 0], np.zeros(len(pool)), pool[:, 1])).max(axis=0) / wheel
     return pool / np.maximum(need, 1.0)[:, None]
 
 
@@ -220,8 +221,8 @@ def _trajectory(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, start
     phi = np.full(n, start.phi)
     nozzle = kin.nozzle(pose[:, 0], pose[:, 1], pose[:, 2], phi)
     moving = np.where(np.abs(v) > SAME_POINT, MoveKind.TRAVEL, np.where(np.abs(w) > RATE_FLOOR, MoveKind.PIVOT, MoveKind.WAIT))
-    return Trajectory(t=np.arange(n) * dt, x=pose[:, 0].copy(), y=pose[:, 1].copy(), theta=pose[:, 2].copy(), v=v, omega=w,
-                      phi=phi, z=np.full(n, start.z), nozzle_x=nozzle[:, 0].copy(), nozzle_y=nozzle[:, 1].copy(),
+    return Trajectory(t=np.arange(n) * dt, x=pose[:, 0].copy(), y=pose[:, 1].copy(), theta=pose[:, 2].copy(), v=v,
+                      v_side=np.zeros(n), omega=w, phi=phi, z=np.full(n, start.z), nozzle_x=nozzle[:, 0].copy(), nozzle_y=nozzle[:, 1].copy(),
                       feed=np.zeros(n), extruding=np.zeros(n, dtype=np.int8), layer=np.full(n, -1, dtype=np.int64),
                       motion=moving.astype(np.int8), move=np.zeros(n, dtype=np.int64))
 

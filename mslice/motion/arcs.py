@@ -17,7 +17,7 @@ import shapely
 
 from ..constants import ARC_CLEARANCE_SAMPLES, SAME_POINT, STRAIGHT_TURN
 from ..geometry import nearest_branch, wrap_angle
-from .heading import choose_heading
+from .kinematics import Kinematics
 from .lines import DEVIATIONS, arc_clear
 from .moves import PrintArc
 
@@ -140,9 +140,9 @@ def print_arc(layer, points, start, end, side, direction, alpha_before, kin, z, 
     return None
 
 
-def turned(arc: PrintArc, theta: float, phi_preferred: float) -> PrintArc:
-    """The arc with the starting heading that keeps the arm near ``phi_preferred`` and the turn from ``theta`` short."""
+def turned(arc: PrintArc, kin: Kinematics, theta: float, phi_preferred: float) -> PrintArc:
+    """The arc with the starting heading the robot kind takes for it, coming from ``theta``."""
     b = arc.base_velocity()
-    heading = choose_heading(math.atan2(b[1], b[0]), float(arc.alpha_at(0.0)), phi_preferred, theta)
+    heading = kin.heading(math.atan2(b[1], b[0]), float(arc.alpha_at(0.0)), phi_preferred, theta)
     return dataclasses.replace(arc, theta0=heading)
 

@@ -23,12 +23,11 @@ import numpy as np
 
 from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE
 from ..errors import MsliceError
-from ..robot.kinematics import Kinematics
+from .kinematics import Kinematics
 from .arcs import arc_run
-from .heading import choose_heading
 from .lines import line_clear
 from .move import Move, MoveKind
-from .moves import ArcAround, Pivot, PrintLine
+from .moves import ArcAround, Pivot
 from .path import Path, PrintSettingsForMotion
 
 
@@ -122,10 +121,9 @@ def overprint(layer, vertex, direction, length, alpha, kin, z, feed, theta, pass
     if length <= SHORTEST_PIECE:
         return []
     back = vertex - length * np.array([math.cos(direction), math.sin(direction)])
-    out = PrintLine(layer=layer, start=vertex, direction=direction + math.pi, length=length, alpha0=alpha, alpha1=alpha,
-                    reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind=MoveKind.OVERPRINT)
-    home = PrintLine(layer=layer, start=back, direction=direction, length=length, alpha0=alpha, alpha1=alpha,
-                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind=MoveKind.OVERPRINT)
+    held = alpha - theta
+    out = kin.line(layer, vertex, direction + math.pi, length, alpha, alpha, z, feed, theta, held, MoveKind.OVERPRINT)
+    home = kin.line(layer, back, direction, length, alpha, alpha, z, feed, theta, held, MoveKind.OVERPRINT)
     if blocked is not None and not line_clear((back, length, alpha, alpha), direction, kin, blocked):
         return []
     heading = float(out.state(np.array([0.0])).theta[0])
@@ -147,7 +145,7 @@ def vertex_moves(layer: int, vertex: np.ndarray, alpha_in: float, alpha_out: flo
         return []
     sign = 1.0 if sweep > 0 else -1.0
     # The base circles the vertex along its heading, forward or backward, the arm across it.
-    heading = choose_heading(alpha_in - sign * math.pi / 2, alpha_in, phi_preferred, theta)
+    heading = kin.heading(alpha_in - sign * math.pi / 2, alpha_in, phi_preferred, theta)
     return turn_in_place(layer, vertex, alpha_in, theta, heading, kin, z) + [
         ArcAround(layer, vertex.copy(), alpha_in, sweep, kin.reach, z, heading)]
 

@@ -1,4 +1,4 @@
-"""Straight pieces of wall: which way the arm points along them, and the print lines that lay them.
+"""Straight pieces of wall: which way the arm points along them, cut into the print lines that lay them.
 
 Along a straight piece the arm direction alpha is at a right angle to the
 wall, turned by up to 60 deg (DEVIATIONS) where that keeps the base clear of
@@ -14,10 +14,8 @@ import math
 import numpy as np
 import shapely
 
-from ..constants import TURN_CHECK_STEP, CLEARANCE_SAMPLES, NO_TURN, SAME_POINT, STRAIGHT_TURN
+from ..constants import TURN_CHECK_STEP, CLEARANCE_SAMPLES, NO_TURN, SAME_POINT
 from ..errors import MsliceError
-from .heading import choose_heading
-from .moves import PrintLine
 
 BLEND_FRACTIONS = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.08)
 """Shares of a wall piece over which alpha may blend towards a corner's bisector, longest first."""
@@ -82,16 +80,3 @@ def line_clear(piece, direction, kin, blocked) -> bool:
     nozzle = start[None, :] + u[:, None] * np.array([math.cos(direction), math.sin(direction)])[None, :]
     base = kin.base_for(nozzle, alpha0 + (alpha1 - alpha0) * u / length)
     return not shapely.contains_xy(blocked, base[:, 0], base[:, 1]).any()
-
-
-def print_line(layer, start, direction, length, alpha0, alpha1, kin, z, feed, theta, phi_preferred) -> PrintLine:
-    """A print line whose starting heading keeps the arm angle near ``phi_preferred`` and the turn from ``theta`` short."""
-    line = PrintLine(layer=layer, start=start, direction=direction, length=length, alpha0=alpha0, alpha1=alpha1,
-                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=theta)
-    first = float(line.state(np.array([0.0])).theta[0])
-    best = choose_heading(first, alpha0, phi_preferred, theta)
-    if abs(best - first) < STRAIGHT_TURN:
-        return line
-    return PrintLine(layer=layer, start=start, direction=direction, length=length, alpha0=alpha0, alpha1=alpha1,
-                     reach=kin.reach, z=z, feed_per_mm=feed, theta_hint=best)
-

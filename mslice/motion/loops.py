@@ -21,13 +21,13 @@ import numpy as np
 from ..constants import NO_TURN, PHI_SPAN_SAMPLES, SAME_POINT
 from ..errors import MsliceError
 from ..geometry import nearest_branch, wrap_angle
-from ..robot.kinematics import Kinematics
+from .kinematics import Kinematics
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls, Loop
 from .arcs import arc_run, print_arc, turned
 from .corners import bisectors, overprint, overprinted, sweep_corners, turn_in_place, vertex_moves
 from .heading import turning
-from .lines import DEVIATIONS, edge_pieces, print_line
+from .lines import DEVIATIONS, edge_pieces
 from .move import Move, MoveKind, Pose, entry_pose, pose_after
 from .moves import Pivot
 from .path import Path, PrintSettingsForMotion, whole
@@ -256,7 +256,7 @@ class _Laying:
             return None
         vertex = path.points[e]
         self._reach_vertex(vertex, float(arc.alpha_at(0.0)))
-        arc = turned(arc, self.theta, self.preferred)
+        arc = turned(arc, self.kin, self.theta, self.preferred)
         if self.moves:
             self._add(turn_in_place(path.layer, vertex, float(arc.alpha_at(0.0)), self.theta, arc.theta0, self.kin, self.z))
         self._add([arc])
@@ -290,8 +290,8 @@ class _Laying:
             pieces = edge_pieces(*lay, end_alpha, self.alpha, kin, self.blocked)
         self._reach_vertex(path.points[e], pieces[0][2])
         for start, piece, alpha0, alpha1 in pieces:
-            line = print_line(path.layer, start, direction, piece, alpha0, alpha1, kin, self.z, edges.feed, self.theta,
-                              self.preferred)
+            line = kin.line(path.layer, start, direction, piece, alpha0, alpha1, self.z, edges.feed, self.theta,
+                            self.preferred)
             if self.moves:
                 self._add(turn_in_place(path.layer, start, alpha0, self.theta,
                                         float(line.state(np.array([0.0])).theta[0]), kin, self.z))

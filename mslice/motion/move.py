@@ -73,7 +73,8 @@ class State:
 
 @dataclass(frozen=True, eq=False)
 class Rates:
-    """Derivatives per unit of u: signed base speed, turn rate, arm rate, z rate, nozzle speed, filament."""
+    """Derivatives per unit of u: signed base speed along the heading, turn rate, arm rate, z rate, nozzle speed,
+    filament, and the base's speed to the left of its heading (zero for every move a differential drive makes)."""
 
     v: np.ndarray
     omega: np.ndarray
@@ -81,6 +82,7 @@ class Rates:
     z: np.ndarray
     nozzle: np.ndarray
     feed: np.ndarray
+    side: np.ndarray
 
 
 class Move(Protocol):

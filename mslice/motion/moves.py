@@ -131,7 +131,7 @@ class PrintLine:
         lo, hi = np.clip(u - eps, 0, self.length), np.clip(u + eps, 0, self.length)
         omega = (self._theta(hi) - self._theta(lo)) / np.maximum(hi - lo, RATE_FLOOR)
         alpha_rate = (self.alpha1 - self.alpha0) / self.length
-        return Rates(v, omega, alpha_rate - omega, np.zeros(n), np.ones(n), _const(self.feed_per_mm, n))
+        return Rates(v, omega, alpha_rate - omega, np.zeros(n), np.ones(n), _const(self.feed_per_mm, n), np.zeros(n))
 
     @property
     def end(self) -> np.ndarray:
@@ -221,8 +221,9 @@ class PrintArc:
         n = len(np.asarray(u))
         b = self.base_velocity()
         v = b[0] * math.cos(self.theta0) + b[1] * math.sin(self.theta0)
+        side = b[1] * math.cos(self.theta0) - b[0] * math.sin(self.theta0)
         return Rates(_const(v, n), _const(self.sign / self.radius, n), np.zeros(n), np.zeros(n), np.ones(n),
-                     _const(self.feed_per_mm, n))
+                     _const(self.feed_per_mm, n), _const(side, n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,7 +266,9 @@ class ArcAround:
         heading = np.array([math.cos(self.theta0), math.sin(self.theta0)])
         tangent = self.sign * self.reach * np.array([math.sin(self.alpha0), -math.cos(self.alpha0)])
         v = float(np.dot(heading, tangent))
-        return Rates(_const(v, n), _const(self.sign, n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+        side = float(np.dot([-heading[1], heading[0]], tangent))
+        return Rates(_const(v, n), _const(self.sign, n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                     _const(side, n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -315,7 +318,8 @@ class Pivot:
         arm = -self.sign if self.compensate else 0.0
         nozzle = 0.0 if self.compensate else self.reach
         feed = nozzle * self.feed_per_mm if self.extruding else 0.0
-        return Rates(np.zeros(n), _const(self.sign, n), _const(arm, n), np.zeros(n), _const(nozzle, n), _const(feed, n))
+        return Rates(np.zeros(n), _const(self.sign, n), _const(arm, n), np.zeros(n), _const(nozzle, n), _const(feed, n),
+                     np.zeros(n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -351,7 +355,8 @@ class Drive:
 
     def rates(self, u) -> Rates:
         n = len(np.asarray(u))
-        return Rates(_const(math.copysign(1.0, self.distance), n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n))
+        return Rates(_const(math.copysign(1.0, self.distance), n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n),
+                     np.zeros(n), np.zeros(n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -389,7 +394,7 @@ class Lift:
         n = len(np.asarray(u))
         feed = self.filament / self.length if self.length > 0 else 0.0
         return Rates(np.zeros(n), np.zeros(n), np.zeros(n), _const(math.copysign(1.0, self.z1 - self.z0), n), np.zeros(n),
-                     _const(feed, n))
+                     _const(feed, n), np.zeros(n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -425,7 +430,7 @@ class ArmTurn:
     def rates(self, u) -> Rates:
         n = len(np.asarray(u))
         return Rates(np.zeros(n), np.zeros(n), _const(math.copysign(1.0, self.turn), n), np.zeros(n), _const(self.reach, n),
-                     np.zeros(n))
+                     np.zeros(n), np.zeros(n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -458,4 +463,4 @@ class Wait:
 
     def rates(self, u) -> Rates:
         zero = np.zeros(len(np.asarray(u)))
-        return Rates(zero, zero, zero, zero, zero, zero)
+        return Rates(zero, zero, zero, zero, zero, zero, zero)

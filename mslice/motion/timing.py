@@ -34,6 +34,7 @@ from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROF
 from ..errors import MsliceError
 from ..pool import in_pieces, map_in_order
 from ..profile import Profile
+from .kinematics import Kinematics, drive_speeds
 from .move import Move, frozen_key
 
 
@@ -48,7 +49,9 @@ class Limits:
     max_jerk: float
     max_angular_jerk: float
     max_wheel_speed: float
-    half_track: float
+    drives: tuple[tuple[float, float, float], ...]
+    """The robot kind's drives (:attr:`~mslice.motion.kinematics.Kinematics.drives`), whose speeds max_wheel_speed
+    holds."""
     max_arm_rate: float
     max_arm_accel: float
     max_z_speed: float
@@ -58,10 +61,11 @@ class Limits:
     first_layer_speed: float
 
     @classmethod
-    def from_profile(cls, profile: Profile) -> "Limits":
+    def from_profile(cls, profile: Profile, kin: Kinematics) -> "Limits":
+        """The profile's limits, for the drives of the robot kind ``kin``."""
         r, p = profile.robot, profile.print
         return cls(r.max_speed, r.max_angular_speed, r.max_accel, r.max_angular_accel, r.max_jerk, r.max_angular_jerk,
-                   r.max_wheel_speed, 0.5 * r.wheel_separation, r.max_arm_rate, r.max_arm_accel, r.max_z_speed,
+                   r.max_wheel_speed, kin.drives, r.max_arm_rate, r.max_arm_accel, r.max_z_speed,
                    r.max_z_accel, p.travel_speed, p.print_speed, p.first_layer_speed)
 
 
@@ -211,8 +215,9 @@ def _span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Largest speed, acceleration and jerk of u over each row of u values in ``grid`` (rates at their worst there)."""
     r = move.rates(grid.ravel())
-    v, w, arm, z, nozzle = (np.abs(x).reshape(grid.shape).max(axis=1) for x in (r.v, r.omega, r.phi, r.z, r.nozzle))
-    wheel = (np.abs(r.v) + limits.half_track * np.abs(r.omega)).reshape(grid.shape).max(axis=1)
+    v, w, arm, z, nozzle = (np.abs(x).reshape(grid.shape).max(axis=1)
+                            for x in (np.hypot(r.v, r.side), r.omega, r.phi, r.z, r.nozzle))
+    wheel = np.abs(drive_speeds(limits.drives, r.v, r.side, r.omega)).max(axis=0).reshape(grid.shape).max(axis=1)
     if move.extruding:
         cap = limits.first_layer_speed if move.layer == 0 else limits.print_speed
     else:
@@ -233,16 +238,17 @@ def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
     tau = np.linspace(0.0, profile.duration, max(PROFILE_CHECK_POINTS, int(profile.duration / PROFILE_CHECK_STEP) + 1))
     u, du, _ = profile.at(tau)
     r = move.rates(u)
-    v, w, arm = r.v * du, r.omega * du, r.phi * du
+    v, side, w, arm = r.v * du, r.side * du, r.omega * du, r.phi * du
     dt = tau[1] - tau[0] if len(tau) > 1 else 1.0
     checks = [
-        (np.abs(v), limits.max_speed), (np.abs(w), limits.max_angular_speed), (np.abs(arm), limits.max_arm_rate),
-        (np.abs(v) + limits.half_track * np.abs(w), limits.max_wheel_speed),
-        (np.abs(np.diff(v)) / dt, limits.max_accel), (np.abs(np.diff(w)) / dt, limits.max_angular_accel),
+        (np.hypot(v, side), limits.max_speed), (np.abs(w), limits.max_angular_speed), (np.abs(arm), limits.max_arm_rate),
+        (np.abs(drive_speeds(limits.drives, v, side, w)).max(axis=0), limits.max_wheel_speed),
+        (np.hypot(np.diff(v), np.diff(side)) / dt, limits.max_accel), (np.abs(np.diff(w)) / dt, limits.max_angular_accel),
         (np.abs(np.diff(arm)) / dt, limits.max_arm_accel),
     ]
     if len(tau) > 2:
-        checks += [(np.abs(np.diff(v, 2)) / dt**2, limits.max_jerk), (np.abs(np.diff(w, 2)) / dt**2, limits.max_angular_jerk)]
+        checks += [(np.hypot(np.diff(v, 2), np.diff(side, 2)) / dt**2, limits.max_jerk),
+                   (np.abs(np.diff(w, 2)) / dt**2, limits.max_angular_jerk)]
     return any(float(values.max(initial=0.0)) > LIMIT_MARGIN * limit for values, limit in checks)
 
 
@@ -279,6 +285,7 @@ class Trajectory:
     y: np.ndarray
     theta: np.ndarray
     v: np.ndarray
+    v_side: np.ndarray
     omega: np.ndarray
     phi: np.ndarray
     z: np.ndarray
@@ -379,7 +386,8 @@ def state_at(timed: TimedMoves, t: np.ndarray, pressure_advance: float = 0.0) ->
     """The robot's state at increasing times ``t`` (held at its last pose after the end)."""
     index = np.clip(np.searchsorted(timed.starts, t, side="right") - 1, 0, max(len(timed.moves) - 1, 0))
     n = len(t)
-    columns = {name: np.zeros(n) for name in ("x", "y", "theta", "v", "omega", "phi", "z", "nozzle_x", "nozzle_y", "feed")}
+    columns = {name: np.zeros(n) for name in ("x", "y", "theta", "v", "v_side", "omega", "phi", "z", "nozzle_x",
+                                              "nozzle_y", "feed")}
     extruding = np.zeros(n, dtype=np.int8)
     layer = np.full(n, -1, dtype=np.int64)
     motion = np.zeros(n, dtype=np.int8)
@@ -393,6 +401,7 @@ def state_at(timed: TimedMoves, t: np.ndarray, pressure_advance: float = 0.0) ->
         for name in ("x", "y", "theta", "phi", "z", "nozzle_x", "nozzle_y"):
             columns[name][rows] = getattr(state, name)
         columns["v"][rows] = rates.v * du
+        columns["v_side"][rows] = rates.side * du
         columns["omega"][rows] = rates.omega * du
         columns["feed"][rows] = rates.feed * (du + pressure_advance * ddu if move.extruding else du)
         extruding[rows] = 1 if move.extruding else 0

@@ -22,7 +22,7 @@ from shapely.geometry import LineString, Point
 from ..constants import ANGLE_BISECTION, NO_TURN, SAME_POINT, SHORTEST_PIECE, TURN_CHECK_STEP
 from ..errors import MsliceError
 from ..geometry import frame_to_floor, nearest_branch, segment_segment, wrap_angle
-from ..robot.kinematics import Kinematics
+from .kinematics import Kinematics
 from .move import Move, MoveKind, Pose
 from .moves import ArmTurn, Drive, Lift, Pivot
 from .path import PrintSettingsForMotion
@@ -105,6 +105,41 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: Kinematics,
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > SAME_POINT]
+    slides = slid(layer, legs, theta, phi, high, kin, settings, shade)
+    if slides is not None:
+        moves += slides
+    else:
+        theta = _driven(moves, layer, legs, here, target, high, blocked, kin, settings, shade)
+    # End exactly on the target's own heading and arm angle, so that both stay continuous.
+    if abs(target.theta - theta) > NO_TURN:
+        moves.append(Pivot(layer, target.base, theta, target.theta - theta, phi, kin.reach, high, compensate=False,
+                           kind=MoveKind.TRAVEL))
+        theta = target.theta
+    if abs(target.phi - phi) > NO_TURN:
+        moves.append(ArmTurn(layer, target.base, theta, phi, target.phi - phi, kin.reach, high))
+    if target.z < high:
+        moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
+    return moves
+
+
+def slid(layer: int, legs, theta: float, phi: float, z: float, kin: Kinematics, settings: PrintSettingsForMotion,
+         shade=None) -> list[Move] | None:
+    """The legs slid, heading and arm held, where the robot kind can and the pattern dots stay off ``shade``; else
+    None."""
+    slides = []
+    for a, b in legs:
+        move = kin.slide(layer, a, b, theta, phi, z)
+        if move is None or not drive_clear(a, b, theta, settings, shade):
+            return None
+        slides.append(move)
+    return slides
+
+
+def _driven(moves: list[Move], layer: int, legs, here: Pose, target: Pose, z: float, blocked, kin: Kinematics,
+            settings: PrintSettingsForMotion, shade) -> float:
+    """Drive the legs along the heading, turning in place to face each (or sidestepping to a goal beside the base);
+    the moves go to ``moves``, the heading they end in is returned."""
+    theta, phi = here.theta, here.phi
     drives = sidestep(here.base, theta, target.base, target.theta, blocked, settings, shade) if len(legs) == 1 else None
     if drives is None:
         drives, heading = [], theta
@@ -116,20 +151,11 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: Kinematics,
             drives.append((a, heading, float(np.linalg.norm(leg)) * (1.0 if forward else -1.0)))
     for a, heading, distance in drives:
         if abs(heading - theta) > NO_TURN:
-            moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, high, compensate=False, kind=MoveKind.TRAVEL))
+            moves.append(Pivot(layer, a, theta, heading - theta, phi, kin.reach, z, compensate=False, kind=MoveKind.TRAVEL))
             theta = heading
         if abs(distance) > SAME_POINT:
-            moves.append(Drive(layer, a, heading, distance, phi, kin.reach, high))
-    # End exactly on the target's own heading and arm angle, so that both stay continuous.
-    if abs(target.theta - theta) > NO_TURN:
-        moves.append(Pivot(layer, target.base, theta, target.theta - theta, phi, kin.reach, high, compensate=False,
-                           kind=MoveKind.TRAVEL))
-        theta = target.theta
-    if abs(target.phi - phi) > NO_TURN:
-        moves.append(ArmTurn(layer, target.base, theta, phi, target.phi - phi, kin.reach, high))
-    if target.z < high:
-        moves.append(Lift(layer, target.base, theta, target.phi, kin.reach, high, target.z, retraction))
-    return moves
+            moves.append(Drive(layer, a, heading, distance, phi, kin.reach, z))
+    return theta
 
 
 MOVE_OVERHEAD = 1.0

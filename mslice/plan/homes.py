@@ -18,7 +18,7 @@ from ..motion.travel import arm_in_sight
 from ..profile import Profile
 from ..projector.pattern import PatternParams
 from ..robot.identity import RobotId, fleet
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 
 

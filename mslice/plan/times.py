@@ -23,7 +23,7 @@ from ..motion.loops import loop_moves
 from ..motion.move import MoveKind, Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, TimedMoves, time_all, time_moves
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_at
 
 

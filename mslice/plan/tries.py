@@ -25,7 +25,7 @@ from ..motion.timing import Limits, time_all
 from ..pool import side_by_side
 from ..progress import Progress
 from ..projector.pattern import PatternParams
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 from .homes import check_idle
 from .placement import PatternOffImage, patterns_on_image

@@ -1,7 +1,7 @@
-"""The robot: which robot of the fleet (its identity), what every robot kind answers (its kinematics and its shapes
-for checks), one module per kind."""
+"""The robots: which robot of the fleet (its identity), the table of robot kinds, one module per kind answering
+:class:`~mslice.motion.kinematics.Kinematics`."""
 
 from .identity import RobotId, fleet
-from .kinematics import KINDS, Kinematics, kinematics_for
+from .kinematics import KINDS, kinematics_for
 
-__all__ = ["RobotId", "fleet", "KINDS", "Kinematics", "kinematics_for"]
+__all__ = ["RobotId", "fleet", "KINDS", "kinematics_for"]

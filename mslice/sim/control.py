@@ -3,8 +3,9 @@
 In: the blobs the camera's colour filter finds in each frame (pixels), the
 schedule's base speeds at the robot's clock, and an interaction matrix model
 ``L_e(u)`` (learned by ``mslice lbvs learn``, or the camera's own). Out: the
-rim speeds of the two wheels. The arm, the lead screw and the extruder are not
-its business: they run open-loop from the schedule on the same clock.
+base's twist ``[v, v_side, omega]``, which the robot kind's drives turn into
+wheel speeds. The arm, the lead screw and the extruder are not its business:
+they run open-loop from the schedule on the same clock.
 
 The error is ``e = u - u*``, stacked over the tracked dots, where ``u*`` is
 where the camera sees each dot when the robot keeps to its plan; the pose
@@ -16,12 +17,13 @@ would make that flow). Two modes:
   steering on any ``min_dots`` dots (the rotation mode). Without the
   constraints: one gain, no caps, and the whole pattern needed; with part of it
   lost the last command is held, as the paper saw its robot do.
-- ``feedforward``: the schedule's ``[v, omega]`` corrected by a tracking law
-  on the pose error ``-d``, now with a sideways column beside ``L_e``'s (with
-  the pattern beside the base, sideways error is what moves the nozzle off
-  the wall, and ``L_e`` alone cannot see it), low-pass filtered
+- ``feedforward``: the schedule's twist corrected by a tracking law on the
+  pose error ``-d``, now with a sideways column beside ``L_e``'s (with the
+  pattern beside the base, sideways error is what moves the nozzle off the
+  wall, and ``L_e`` alone cannot see it), low-pass filtered
   (``error_filter``) against pixel noise; with the pattern lost, the
-  schedule's speeds alone.
+  schedule's speeds alone. A base that can move sideways corrects sideways
+  error sideways; a differential drive steers it out.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import numpy as np
 
 from ..constants import SINGULAR
 from ..camera.model import Camera, on_floor
+from ..motion.kinematics import Kinematics, twist_columns
 from ..profile import Profile
 
 Interaction = Callable[[np.ndarray], np.ndarray]
@@ -59,17 +62,18 @@ class ControlSettings:
     min_dots: int
     max_speed: float
     max_turn: float
-    half_track: float
+    sideways: bool
+    """Whether the robot kind's drives move the base sideways."""
     smoothing: float
     """Share of a new frame's pose error taken into the feedforward mode's filtered one (from ``error_filter``)."""
 
 
-def control_settings(profile: Profile, mode: str | None = None) -> ControlSettings:
-    """The controller of the profile's robot; ``mode`` overrides ``sim.control_mode``."""
+def control_settings(profile: Profile, kin: Kinematics, mode: str | None = None) -> ControlSettings:
+    """The controller of the profile's robot, of kind ``kin``; ``mode`` overrides ``sim.control_mode``."""
     s, r = profile.sim, profile.robot
     smoothing = 1.0 - math.exp(-1.0 / (profile.camera.frame_rate * s.error_filter)) if s.error_filter > 0 else 1.0
     return ControlSettings(mode or s.control_mode, s.gain, s.gain_near, s.near_error, bool(s.constraints), s.min_dots,
-                           r.max_speed, r.max_angular_speed, 0.5 * r.wheel_separation, smoothing)
+                           r.max_speed, r.max_angular_speed, "v_side" in twist_columns(kin), smoothing)
 
 
 class FlowTable:
@@ -164,13 +168,13 @@ class Tracker:
 
 
 class Controller:
-    """The law: tracked dots and the schedule's speeds in, wheel rim speeds (mm/s) out."""
+    """The law: tracked dots and the schedule's twist in, the base's twist out."""
 
     def __init__(self, settings: ControlSettings, desired: np.ndarray, flow: FlowTable):
         self.settings = settings
         self.desired = [tuple(map(float, d)) for d in desired]
         self.flow = flow
-        self.last = (0.0, 0.0)
+        self.last = (0.0, 0.0, 0.0)
         self.state = TRACKING
         self.error = 0.0
         self.correction = (0.0, 0.0, 0.0)
@@ -203,10 +207,10 @@ class Controller:
             return ((a[5] * r[0] - a[2] * r[2]) / det, 0.0, (a[0] * r[2] - a[2] * r[0]) / det)
         return _solve3(a, r)
 
-    def command(self, tracked: list[tuple[int, float, float]] | None, planned: tuple[float, float]
-                ) -> tuple[float, float]:
-        """The rim speeds (left, right) for a new frame's tracked dots (None: no new frame; the last frame's
-        correction holds) and the schedule's [v, omega] now."""
+    def command(self, tracked: list[tuple[int, float, float]] | None, planned: tuple[float, float, float]
+                ) -> tuple[float, float, float]:
+        """The twist [v, v_side, omega] for a new frame's tracked dots (None: no new frame; the last frame's
+        correction holds) and the schedule's twist now."""
         s = self.settings
         if tracked is not None:
             needed = s.min_dots if (s.constraints or s.mode == "feedforward") else 1
@@ -220,24 +224,28 @@ class Controller:
                 else:
                     self.correction = new
         if s.mode == "feedforward":
-            v, omega = planned
+            v, side, omega = planned
             if self.state == TRACKING:
-                # The plan's pose relative to the robot's is minus the motion that made the error. The sideways
-                # term turns with the direction of travel and the heading term does not, so the law corrects
-                # driving forwards and backwards alike.
+                # The plan's pose relative to the robot's is minus the motion that made the error. A differential
+                # drive steers sideways error out: that term turns with the direction of travel and the heading
+                # term does not, so the law corrects driving forwards and backwards alike.
                 ex, ey, eth = (-c for c in self.correction)
-                v = v * math.cos(eth) + s.gain * ex
-                omega = omega + s.gain * math.sin(eth) + s.gain * s.gain / (4 * s.max_speed ** 2) * planned[0] * ey
+                if s.sideways:
+                    v, side = v + s.gain * ex, side + s.gain * ey
+                    omega = omega + s.gain * math.sin(eth)
+                else:
+                    v = v * math.cos(eth) + s.gain * ex
+                    omega = omega + s.gain * math.sin(eth) + s.gain * s.gain / (4 * s.max_speed ** 2) * planned[0] * ey
         elif self.state == LOST:
-            v, omega = (0.0, 0.0) if s.constraints else self.last
+            v, side, omega = (0.0, 0.0, 0.0) if s.constraints else self.last
         else:
             gain = s.gain_near if s.constraints and self.error < s.near_error else s.gain
-            v, omega = -gain * self.correction[0], -gain * self.correction[2]
+            v, side, omega = -gain * self.correction[0], -gain * self.correction[1], -gain * self.correction[2]
             if s.constraints:
                 v = max(-s.max_speed, min(s.max_speed, v))
                 omega = max(-s.max_turn, min(s.max_turn, omega))
-        self.last = (v, omega)
-        return v - omega * s.half_track, v + omega * s.half_track
+        self.last = (v, side, omega)
+        return self.last
 
 
 def _solve3(a: list[float], r: list[float]) -> tuple[float, float, float]:

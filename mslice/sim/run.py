@@ -18,6 +18,7 @@ import numpy as np
 
 from ..constants import SAME_TIME
 from ..camera.model import camera_for, dots_in_view
+from ..motion.kinematics import TWIST, Kinematics, rim
 from ..motion.timing import Trajectory
 from ..profile import Profile
 from ..progress import Progress, quiet
@@ -35,8 +36,8 @@ BLOCK = 4096
 class SimRun:
     """One robot's simulated print, a row per motor update; every field an (n,) array.
 
-    t (s, true time); x, y (mm), theta (rad): the true base pose; nozzle_x, nozzle_y (mm): the true nozzle; v (mm/s),
-    omega (rad/s): the commanded base speeds; dots: dots tracked in the newest frame; in_view: dots of its pattern in
+    t (s, true time); x, y (mm), theta (rad): the true base pose; nozzle_x, nozzle_y (mm): the true nozzle; v, v_side
+    (mm/s), omega (rad/s): the commanded twist; dots: dots tracked in the newest frame; in_view: dots of its pattern in
     that frame's view, tracked or dropped; error (px): their RMS error;
     state: TRACKING or LOST; extruding, layer, feed (mm/s of filament): what the schedule had the extruder do.
     """
@@ -49,6 +50,7 @@ class SimRun:
     nozzle_x: np.ndarray
     nozzle_y: np.ndarray
     v: np.ndarray
+    v_side: np.ndarray
     omega: np.ndarray
     dots: np.ndarray
     in_view: np.ndarray
@@ -81,6 +83,7 @@ class _Robot:
     controller: Controller
     tracker: Tracker
     wheels: Wheels
+    kinematics: Kinematics
 
 
 def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: Interaction | None,
@@ -92,12 +95,13 @@ def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: I
               and passes_filter(colours[robot], colours[k], profile.sim.hue_window)]
     camera = camera_for(profile.camera)
     desired = dots_in_view(camera, pattern.dots)
+    kin = kinematics_for(profile.robot)
     return _Robot(
         projected(tracks[robot], others, pattern.layout, pattern.homography, pattern.dot_rendering,
                   pattern.frame_rate),
         View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots),
-        Controller(control_settings(profile, mode), desired, flow_table(camera, interaction)),
-        Tracker(desired, profile.sim.track_gate), wheels_for(profile))
+        Controller(control_settings(profile, kin, mode), desired, flow_table(camera, interaction)),
+        Tracker(desired, profile.sim.track_gate), wheels_for(profile), kin)
 
 
 def motor_updates(duration: float, period: float) -> int:
@@ -120,11 +124,12 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
     period = r.wheels.period
     ticks = motor_updates(schedule.duration, period)
     clock = np.arange(ticks) * period + offset
-    planned = np.column_stack([_at(schedule, clock, "v"), _at(schedule, clock, "omega")]).tolist()
+    planned = np.column_stack([_at(schedule, clock, name) for name in TWIST]).tolist()
+    drives = r.kinematics.drives
     where = np.column_stack([_at(schedule, clock - offset, "x"), _at(schedule, clock - offset, "y")]).tolist()
     give_up = profile.sim.give_up ** 2
     xs, ys, ths, commands, dots, views, errors, states = [], [], [], [], [], [], [], []
-    pose, rims = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0])), (0.0, 0.0)
+    pose, rims = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0])), (0.0,) * len(drives)
     count = r.shown.dots.shape[1]
     frame = tracked = in_view = 0
     for k in range(ticks):
@@ -147,23 +152,23 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
             seen = r.tracker.assign(blobs, exposed + offset)
             tracked = len(seen)
             frame += 1
-        left, right = r.controller.command(seen, planned[k])
-        commands.append(r.controller.last)
+        twist = r.controller.command(seen, planned[k])
+        commands.append(twist)
         dots.append(tracked)
         views.append(in_view)
         errors.append(r.controller.error)
         states.append(r.controller.state)
         if k % BLOCK == 0:
-            slips = (r.wheels.slip + rng.standard_normal((BLOCK, 2)) * r.wheels.slip_noise).tolist()
+            slips = (r.wheels.slip + rng.standard_normal((BLOCK, len(drives))) * r.wheels.slip_noise).tolist()
             progress(f"simulating {robot.name}", k, ticks)
-        pose, rims = drive(pose, rims, (r.wheels.quantised(left), r.wheels.quantised(right)), r.wheels,
+        pose, rims = drive(pose, rims, tuple(r.wheels.quantised(rim(row, twist)) for row in drives), r.wheels,
                            slips[k % BLOCK])
     progress(f"simulating {robot.name}", ticks, ticks)
     n = len(xs)
-    xs, ys, ths, commands, clock = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 2), clock[:n]
-    nozzle = kinematics_for(profile.robot).nozzle(xs, ys, ths, _at(schedule, clock, "phi"))
+    xs, ys, ths, commands, clock = np.array(xs), np.array(ys), np.array(ths), np.array(commands).reshape(-1, 3), clock[:n]
+    nozzle = r.kinematics.nozzle(xs, ys, ths, _at(schedule, clock, "phi"))
     return SimRun(robot=robot, t=clock - offset, x=xs, y=ys, theta=ths, nozzle_x=nozzle[:, 0], nozzle_y=nozzle[:, 1],
-                  v=commands[:, 0], omega=commands[:, 1], dots=np.array(dots, dtype=np.int64),
+                  v=commands[:, 0], v_side=commands[:, 1], omega=commands[:, 2], dots=np.array(dots, dtype=np.int64),
                   in_view=np.array(views, dtype=np.int64), error=np.array(errors),
                   state=np.array(states, dtype=np.int8), extruding=_held(schedule, clock, "extruding"),
                   layer=_held(schedule, clock, "layer"), feed=_at(schedule, clock, "feed"), clock_offset=offset,

@@ -11,15 +11,17 @@ from __future__ import annotations
 import colorsys
 import math
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..camera.model import Camera, sees
 from ..constants import FLOOR_GUARD, NO_TURN
+from ..motion.kinematics import Kinematics
 from ..profile import Profile
 from ..projector.homography import Homography
 from ..projector.pattern import Track, dots_on_floor, drawn
+from ..robot.kinematics import kinematics_for
 
 RPM = 2 * math.pi / 60
 """rad/s per rpm."""
@@ -27,17 +29,18 @@ RPM = 2 * math.pi / 60
 
 @dataclass(frozen=True)
 class Wheels:
-    """The drive as it really is: wheel speed quantum and top speed, acceleration, true radius and separation, slip.
+    """The drive as it really is: wheel speed quantum and top speed, acceleration, true radius and geometry, slip.
 
-    Speeds are of the wheel's rim over the floor (mm/s) as the robot believes them; ``scale`` is the true rim speed
-    per believed one (the radius error), ``half_track`` the true half wheel separation.
+    Speeds are of each wheel's rim over the floor (mm/s) as the robot believes them; ``scale`` is the true rim speed
+    per believed one (the radius error), ``true`` the robot kind with its true wheel geometry, whose forward
+    kinematics move the base.
     """
 
     step: float
     top: float
     accel: float
     scale: float
-    half_track: float
+    true: Kinematics
     slip: float
     slip_noise: float
     period: float
@@ -50,18 +53,22 @@ class Wheels:
 
 
 def wheels_for(profile: Profile) -> Wheels:
-    """The true drive of the profile's robot."""
+    """The true drive of the profile's robot: its wheels ``sim.track_error`` further apart (side to side and, for a
+    four-wheeled base, front to back) than the profile says."""
     s, r = profile.sim, profile.robot
+    true = replace(r, wheel_separation=r.wheel_separation * (1.0 + s.track_error),
+                   wheel_base=r.wheel_base * (1.0 + s.track_error))
     return Wheels(step=s.speed_step * RPM * s.wheel_radius, top=s.top_wheel_speed, accel=s.wheel_accel,
-                  scale=1.0 + s.wheel_radius_error, half_track=0.5 * r.wheel_separation * (1.0 + s.track_error), slip=s.slip, slip_noise=s.slip_noise,
+                  scale=1.0 + s.wheel_radius_error, true=kinematics_for(true), slip=s.slip, slip_noise=s.slip_noise,
                   period=1.0 / s.motor_rate)
 
 
-def drive(pose: tuple[float, float, float], now: tuple[float, float], target: tuple[float, float], wheels: Wheels,
-          slips: tuple[float, float]) -> tuple[tuple[float, float, float], tuple[float, float]]:
-    """One motor period: the wheels' rim speeds (believed mm/s) ramp from ``now`` to ``target`` at the acceleration
-    limit, then hold; the floor moves under them at their true speed less ``slips``. Returns the pose at the
-    period's end and the rim speeds reached. Each piece is integrated as an exact arc at its mean speeds."""
+def drive(pose: tuple[float, float, float], now: tuple[float, ...], target: tuple[float, ...], wheels: Wheels,
+          slips: tuple[float, ...]) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+    """One motor period: each wheel's rim speed (believed mm/s) ramps from ``now`` to ``target`` at the acceleration
+    limit, then holds; the floor moves under them at their true speed less ``slips``. Returns the pose at the
+    period's end and the rim speeds reached. Each piece is integrated exactly at its mean twist (constant in the
+    base's frame: an arc, slid along for a base that moves sideways)."""
     x, y, theta = pose
     period, accel = wheels.period, wheels.accel
     reached = []
@@ -74,23 +81,23 @@ def drive(pose: tuple[float, float, float], now: tuple[float, float], target: tu
         ramp = max(ramp, abs(end - n) / accel)
     means = [(n + e) / 2 if ramp > 0 else e for n, e in zip(now, reached)]
     pieces = ((ramp, means), (period - ramp, reached))
-    for span, (left, right) in pieces:
+    for span, rims in pieces:
         if span <= 0:
             continue
-        left *= wheels.scale * (1.0 - slips[0])
-        right *= wheels.scale * (1.0 - slips[1])
-        v = 0.5 * (left + right)
-        omega = (right - left) / (2 * wheels.half_track)
+        v, side, omega = wheels.true.twist(tuple(rim * (wheels.scale * (1.0 - slip)) for rim, slip in zip(rims, slips)))
         turn = omega * span
         if abs(turn) < NO_TURN:
-            x += v * span * math.cos(theta + 0.5 * turn)
-            y += v * span * math.sin(theta + 0.5 * turn)
+            c, s = math.cos(theta + 0.5 * turn), math.sin(theta + 0.5 * turn)
+            x += v * span * c - side * span * s
+            y += v * span * s + side * span * c
         else:
-            radius = v / omega
-            x += radius * (math.sin(theta + turn) - math.sin(theta))
-            y -= radius * (math.cos(theta + turn) - math.cos(theta))
+            sin_change = math.sin(theta + turn) - math.sin(theta)
+            cos_change = math.cos(theta + turn) - math.cos(theta)
+            radius, across = v / omega, side / omega
+            x += radius * sin_change + across * cos_change
+            y -= radius * cos_change - across * sin_change
         theta += turn
-    return (x, y, theta), (reached[0], reached[1])
+    return (x, y, theta), tuple(reached)
 
 
 def hue(colour) -> float:

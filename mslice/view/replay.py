@@ -18,7 +18,7 @@ import numpy as np
 from ..check import pair_gaps
 from ..motion.timing import Trajectory
 from ..robot.identity import RobotId, fleet
-from ..robot.kinematics import Kinematics
+from ..motion.kinematics import Kinematics
 
 STEP = 0.5
 """Seconds between the rows kept of a schedule for display (besides those at every change)."""

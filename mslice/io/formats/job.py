@@ -20,7 +20,6 @@ from ...check.report import declared_overlap
 from ...errors import MsliceError
 from ...motion.corners import sweep_left_out
 from ...motion.move import MoveKind
-from ...motion.moves import Drive
 from ...plan.compile import Plan, RobotPlan
 from ...profile import Profile
 from ...slicing.bead import bead_area, filament_area, filament_length
@@ -140,7 +139,7 @@ def robot_summary(plan: RobotPlan, profile: Profile) -> dict:
     return {
         "print_time": round(traj.duration, 3),
         "print_length": round(plan.print_length, 3),
-        "travel_length": round(float(sum(m.length for m in plan.timed.moves if isinstance(m, Drive))), 3),
+        "travel_length": round(float(sum(m.length for m in plan.timed.moves if m.kind == MoveKind.TRAVEL and m.unit == "mm")), 3),
         "filament_length": round(filament, 3),
         "volume": round(filament * area, 3),
         "mass": round(filament * area * profile.print.filament_density / 1000.0, 3),

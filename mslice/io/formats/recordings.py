@@ -30,7 +30,7 @@ from ...profile import Profile, profile_from_dict
 from ...settings import LENS_MODELS
 from ..files import input_bytes
 from ..files import load_json
-from .schedules import csv_finite, csv_numbers, csv_rows, first_bad, read_schedule, schedule_csv
+from .schedules import csv_finite, csv_numbers, csv_rows, first_bad, profile_twist, read_schedule, schedule_csv
 from .job import profile_entry
 
 RECORDING_FORMAT = "mslice.lbvs.recording"
@@ -297,7 +297,7 @@ def run_files(run: CalibrationRun, profile: Profile, seed: int, dots: int, dot_r
     """The calibration run's folder: its schedule, run.json and the dot pattern for the projector (``dots`` dots
     of ``dot_radius`` mm on the floor)."""
     out = io.BytesIO()
-    schedule_csv(run.trajectory)(out)
+    schedule_csv(run.trajectory, profile_twist(profile))(out)
     doc = {"format": RUN_FORMAT, "version": LBVS_VERSION, "mslice_version": __version__, "style": run.style,
            "seed": seed, "duration": round(run.duration, 6), "dots": dots, "dot_radius": round(dot_radius, 4),
            "commands": [{"v": round(float(v), 6), "omega": round(float(w), 7), "reached": round(float(t), 6)}
@@ -323,7 +323,7 @@ def read_run(folder: Path) -> tuple[Profile, Trajectory, np.ndarray, dict]:
     radius = doc.get("dot_radius")
     if not (isinstance(radius, (int, float)) and not isinstance(radius, bool) and 0 < radius < 1000):
         raise MsliceError(f"{folder / RUN_JSON}: dot_radius is {radius!r}, not a size in mm")
-    run = read_schedule(folder / RUN_SCHEDULE, profile.robot.sample_rate)
+    run = read_schedule(folder / RUN_SCHEDULE, profile.robot.sample_rate, profile_twist(profile))
     return profile, run, read_dots(folder / (RUN_PATTERN + ".csv")), doc
 
 

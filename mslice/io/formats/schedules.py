@@ -11,9 +11,12 @@ import numpy as np
 
 from ...constants import LARGEST_VALUE
 from ...errors import MsliceError
+from ...motion.kinematics import twist_columns
 from ...motion.move import MoveKind
 from ...motion.timing import Trajectory
+from ...profile import Profile
 from ...projector.pattern import Track
+from ...robot.kinematics import kinematics_for
 from .csvtext import csv_writer, fixed, labelled
 from ..files import input_bytes
 
@@ -21,14 +24,24 @@ LABELS = [kind.label for kind in MoveKind]
 """The ``motion`` column's names, by code."""
 
 
-SCHEDULE_COLUMNS = (
-    ("t", 6), ("x", 5), ("y", 5), ("theta", 7), ("v", 5), ("omega", 7), ("phi", 7), ("z", 5),
-    ("nozzle_x", 5), ("nozzle_y", 5), ("feed", 6),
-)
-"""Numeric schedule columns and the decimals each is written with."""
+DIGITS = {"t": 6, "x": 5, "y": 5, "theta": 7, "v": 5, "v_side": 5, "omega": 7, "phi": 7, "z": 5, "nozzle_x": 5,
+          "nozzle_y": 5, "feed": 6}
+"""Every numeric schedule column and the decimals it is written with."""
 
 
-SCHEDULE_RESOLUTION = {name: 10.0**-digits for name, digits in SCHEDULE_COLUMNS}
+def schedule_columns(twist: Sequence[str]) -> tuple[tuple[str, int], ...]:
+    """The numeric columns of a schedule for a robot kind driven by the twist components ``twist`` (its
+    :func:`~mslice.motion.kinematics.twist_columns`), with their decimals."""
+    return tuple((name, DIGITS[name]) for name in ("t", "x", "y", "theta", *twist, "phi", "z", "nozzle_x", "nozzle_y",
+                                                   "feed"))
+
+
+def profile_twist(profile: Profile) -> tuple[str, ...]:
+    """The velocity columns of the schedules of the robot kind ``profile`` names."""
+    return twist_columns(kinematics_for(profile.robot))
+
+
+SCHEDULE_RESOLUTION = {name: 10.0**-digits for name, digits in DIGITS.items()}
 """Rounding step of each written column, for the checker."""
 
 
@@ -37,33 +50,35 @@ def quantize(traj: Trajectory) -> Trajectory:
 
     Rounds the arrays in place (a long schedule is too large to copy) and returns the same trajectory.
     """
-    for name, digits in SCHEDULE_COLUMNS:
+    for name, digits in DIGITS.items():
         column = getattr(traj, name)
         np.round(column, digits, out=column)
         column += 0.0
     return traj
 
 
-SCHEDULE_NAMES = tuple(name for name, _ in SCHEDULE_COLUMNS) + ("extruding", "layer", "motion")
-"""The schedule's columns in order, as its header row names them."""
+def schedule_names(twist: Sequence[str]) -> tuple[str, ...]:
+    """The schedule's columns in order, as its header row names them."""
+    return tuple(name for name, _ in schedule_columns(twist)) + ("extruding", "layer", "motion")
 
 
-def schedule_csv(traj: Trajectory, jobs: int = 1) -> Callable[[BinaryIO], None]:
-    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock, formatted in blocks on up
-    to ``jobs`` processes."""
+def schedule_csv(traj: Trajectory, twist: Sequence[str], jobs: int = 1) -> Callable[[BinaryIO], None]:
+    """``robotN.schedule.csv``: a header row, then one row per sample of the shared clock, the base's velocity as
+    the twist components ``twist``, formatted in blocks on up to ``jobs`` processes."""
+    columns = schedule_columns(twist)
 
     def cells(rows: slice) -> list[np.ndarray]:
-        return [fixed(getattr(traj, name)[rows], digits) for name, digits in SCHEDULE_COLUMNS] + \
+        return [fixed(getattr(traj, name)[rows], digits) for name, digits in columns] + \
             [fixed(traj.extruding[rows], 0), fixed(traj.layer[rows], 0), labelled(traj.motion[rows], LABELS)]
 
-    return csv_writer(SCHEDULE_NAMES, len(traj.t), cells, jobs)
+    return csv_writer(schedule_names(twist), len(traj.t), cells, jobs)
 
 
 TICK_SLACK = 1e-6
 """s. How far a row's time may be from its tick: times are written to 1e-6 s."""
 
 
-def read_schedule(path: Path, sample_rate: float) -> Trajectory:
+def read_schedule(path: Path, sample_rate: float, twist: Sequence[str]) -> Trajectory:
     """Read ``robotN.schedule.csv`` back as a controller would, refusing what it could not run.
 
     The header must be exactly the documented one; every row has every column,
@@ -71,13 +86,15 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
     from -1 up, ``motion`` one of the documented kinds, and the rows stand on
     the tick of ``sample_rate`` (row k at k / sample_rate s) with none missing
     or repeated, the last at the schedule's end, at most a tick after the one
-    before. A refusal names the file, the line and what is wrong.
+    before. The velocity columns are the twist components ``twist`` of the robot kind; the others are zero. A
+    refusal names the file, the line and what is wrong.
     """
-    table = _table(path, SCHEDULE_NAMES, "schedule")
+    columns, names = schedule_columns(twist), schedule_names(twist)
+    table = _table(path, names, "schedule")
     rows = table.rows
-    count = len(SCHEDULE_COLUMNS)
-    numbers = csv_numbers(path, rows, SCHEDULE_NAMES, count + 2)
-    csv_finite(path, numbers, SCHEDULE_NAMES)
+    count = len(columns)
+    numbers = csv_numbers(path, rows, names, count + 2)
+    csv_finite(path, numbers, names)
     extruding, layer = numbers[:, count], numbers[:, count + 1]
     first_bad(path, (extruding != 0) & (extruding != 1), lambda i: f"extruding is {extruding[i]:g}, not 0 or 1")
     first_bad(path, (layer != np.round(layer)) | (layer < -1), lambda i: f"layer is {layer[i]:g}, not a whole number "
@@ -96,9 +113,10 @@ def read_schedule(path: Path, sample_rate: float) -> Trajectory:
                                      "is missing or repeated before it" if i < len(t) - 1 else
                                      f"t = {t[i]:.6f} s does not end the schedule (the row before is at {t[i - 1]:.6f} s)"))
     motion = np.array([MoveKind.from_label(label) for label in LABELS], dtype=np.int8)[codes]
-    columns = {name: numbers[:, i].copy() for i, (name, _) in enumerate(SCHEDULE_COLUMNS)}
+    values = {name: np.zeros(len(t)) for name in DIGITS}
+    values.update((name, numbers[:, i].copy()) for i, (name, _) in enumerate(columns))
     return Trajectory(extruding=extruding.astype(np.int8), layer=layer.astype(np.int64), motion=motion,
-                      move=np.zeros(len(t), dtype=np.int64), **columns)
+                      move=np.zeros(len(t), dtype=np.int64), **values)
 
 
 def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:

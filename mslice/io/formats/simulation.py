@@ -16,43 +16,57 @@ from ...sim.run import SimRun, motor_updates
 from ..files import load_json
 from .csvtext import csv_writer, fixed, labelled
 from .job import Field, planned_profile
-from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad
+from .schedules import TICK_SLACK, csv_finite, csv_numbers, csv_rows, first_bad, profile_twist
 
 SIM_FORMAT = "mslice.sim"
 """``sim.json``'s format name."""
 
-SIM_COLUMNS = (("t", 6), ("x", 4), ("y", 4), ("theta", 6), ("nozzle_x", 4), ("nozzle_y", 4), ("v", 4),
-               ("omega", 6), ("error", 3), ("deviation", 4))
-"""Numeric columns of ``robotN.sim.csv`` and the decimals each is written with."""
+SIM_DIGITS = {"t": 6, "x": 4, "y": 4, "theta": 6, "nozzle_x": 4, "nozzle_y": 4, "v": 4, "v_side": 4, "omega": 6,
+              "error": 3, "deviation": 4}
+"""Every numeric column of ``robotN.sim.csv`` and the decimals it is written with."""
 
-SIM_NAMES = tuple(name for name, _ in SIM_COLUMNS) + ("dots", "in_view", "state", "extruding", "layer")
-"""The columns of ``robotN.sim.csv`` in order, as its header names them."""
+
+def sim_columns(twist: Sequence[str]) -> tuple[tuple[str, int], ...]:
+    """The numeric columns of a simulated run of a robot kind commanded by the twist components ``twist``, with their
+    decimals."""
+    return tuple((name, SIM_DIGITS[name]) for name in ("t", "x", "y", "theta", "nozzle_x", "nozzle_y", *twist, "error",
+                                                       "deviation"))
+
+
+def sim_names(twist: Sequence[str]) -> tuple[str, ...]:
+    """The columns of ``robotN.sim.csv`` in order, as its header names them."""
+    return tuple(name for name, _ in sim_columns(twist)) + ("dots", "in_view", "state", "extruding", "layer")
+
 
 STATES = ("tracking", "lost")
 """The ``state`` column's words, by the controller's state code."""
 
 
-def sim_csv(run: SimRun, deviation: np.ndarray, jobs: int = 1) -> Callable[[BinaryIO], None]:
-    """``robotN.sim.csv``: a header, then a row per motor update; ``deviation`` empty where the schedule does not
-    extrude. Formatted in blocks on up to ``jobs`` processes, never whole in memory."""
+def sim_csv(run: SimRun, deviation: np.ndarray, twist: Sequence[str], jobs: int = 1) -> Callable[[BinaryIO], None]:
+    """``robotN.sim.csv``: a header, then a row per motor update, the commanded twist as the components ``twist``;
+    ``deviation`` empty where the schedule does not extrude. Formatted in blocks on up to ``jobs`` processes, never
+    whole in memory."""
+    columns = sim_columns(twist)
 
     def cells(rows: slice) -> list[np.ndarray]:
         return [fixed(deviation[rows] if name == "deviation" else getattr(run, name)[rows], digits)
-                for name, digits in SIM_COLUMNS] + \
+                for name, digits in columns] + \
             [fixed(run.dots[rows], 0), fixed(run.in_view[rows], 0), labelled(run.state[rows], STATES),
              fixed(run.extruding[rows], 0), fixed(run.layer[rows], 0)]
 
-    return csv_writer(SIM_NAMES, len(run.t), cells, jobs)
+    return csv_writer(sim_names(twist), len(run.t), cells, jobs)
 
 
-def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
+def read_sim_run(path: Path, motor_rate: float, twist: Sequence[str]) -> dict[str, np.ndarray]:
     """Read ``robotN.sim.csv`` back, refusing what ``mslice simulate`` would not have written: the documented
     header, every value a finite number, ``deviation`` a distance where ``extruding`` is 1 and empty elsewhere,
     whole non-negative dot counts, a known state, ``extruding`` 0 or 1, ``layer`` from -1 up, rows on the motor
-    clock. The columns by name, ``state`` as its code; ``deviation`` NaN where empty."""
-    rows = csv_rows(path, SIM_NAMES, "simulated run")
-    numeric = [k for k, name in enumerate(SIM_NAMES) if name not in ("deviation", "state")]
-    names = [SIM_NAMES[k] for k in numeric]
+    clock, the commanded twist as the components ``twist``. The columns by name, ``state`` as its code;
+    ``deviation`` NaN where empty."""
+    header = sim_names(twist)
+    rows = csv_rows(path, header, "simulated run")
+    numeric = [k for k, name in enumerate(header) if name not in ("deviation", "state")]
+    names = [header[k] for k in numeric]
     try:
         numbers = np.loadtxt(rows, delimiter=",", usecols=numeric, comments=None, ndmin=2)
     except ValueError:
@@ -60,7 +74,7 @@ def read_sim_run(path: Path, motor_rate: float) -> dict[str, np.ndarray]:
         raise
     csv_finite(path, numbers, names)
     columns = {name: numbers[:, k] for k, name in enumerate(names)}
-    words = np.loadtxt(rows, delimiter=",", usecols=[SIM_NAMES.index("deviation"), SIM_NAMES.index("state")],
+    words = np.loadtxt(rows, delimiter=",", usecols=[header.index("deviation"), header.index("state")],
                        dtype=str, comments=None, ndmin=2)
     columns["deviation"] = _deviations(path, words[:, 0])
     labels, codes = np.unique(words[:, 1], return_inverse=True)
@@ -137,7 +151,7 @@ def read_simulation(jobdir: Path, job: dict, schedules: Sequence[Trajectory]) ->
                                        f"{schedule.duration:g} s: the simulation is of another plan")
         offset = entry["clock_offset"].number(-0.5 / world.camera.frame_rate - PRINT_TIME_SLACK,
                                               0.5 / world.camera.frame_rate + PRINT_TIME_SLACK)
-        run = read_sim_run(jobdir / name, world.sim.motor_rate)
+        run = read_sim_run(jobdir / name, world.sim.motor_rate, profile_twist(world))
         _matches_schedule(jobdir / name, run, schedule, offset, world)
         _ends_as_reported(jobdir / name, run, entry["stopped"], schedule, world.sim.motor_rate)
         runs.append(run)
