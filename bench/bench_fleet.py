@@ -1,20 +1,23 @@
 """The fleet planner on the parts a new user tries: planned or refused, makespan, speedup and bound, for N = 1 to 4.
 
-    python bench/bench_fleet.py [--keep DIR] [--robots N] [--only NAME ...] [--jobs J] [--timeout S]
+    python bench/bench_fleet.py [--keep DIR] [--robots N] [--only NAME ...] [--profiles NAME ...] [--jobs J]
+                                [--timeout S]
 
 Parts: the bundled sword (0.4 mm layers), the sword at twice its size
 (`--scale 2`, 1.6 m long), and the outlines of `examples/make_examples.py`
 PARTS (a T, a plus sign, a U, a comb, a six-point star, an E and a 0.8 m ring,
-2 mm walls 10 mm tall at 1 mm layers), each sliced with the prototype profile
-and split by `mslice split --robots N` in a child process (its wall time and
-peak memory measured). The checker runs in every split, invariants 1 to 9;
+2 mm walls 10 mm tall at 1 mm layers), each sliced with each profile named
+(`prototype`, the differential drive, and `omni`, the same robot on a
+mecanum base, unless `--profiles` says otherwise) and split by
+`mslice split --robots N` in a child process (its wall time and peak memory
+measured). The checker runs in every split, invariants 1 to 9;
 a plan that fails it is refused. For each: planned or refused (the refusal's
 last line), where the plan draws the pattern (its offset from the base),
 makespan, speedup over one robot, the split's own lower bound (a proof: the
 walls' least work over N) and the makespan's ratio to it, the base's half turns (its pivots' total turn
 over pi), the split's time and peak memory.
 
-Targets (issue 32): every part one robot can reach planned with one robot;
+Targets (issue 32, for the prototype): every part one robot can reach planned with one robot;
 every refusal within 30 s; sword speedup >= 1.85 / 2.4 / 2.9 for N = 2 / 3 /
 4; the single-robot sword <= 14.8 h; every makespan <= 1.15 of its bound;
 the four-robot sword split <= 3 min and < 2 GB.
@@ -78,6 +81,8 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     parser.add_argument("--robots", type=int, default=4, help="largest fleet tried")
     parser.add_argument("--only", nargs="+", help="these parts only (sword, 'sword x2', T, plus, U, comb, star, E, ring)")
+    parser.add_argument("--profiles", nargs="+", default=["prototype", "omni"],
+                        help="profiles each part is sliced with [default: prototype omni]")
     parser.add_argument("--jobs", type=int, help="worker processes of each split [default: every core]")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds a split may take before it is stopped")
     args = parser.parse_args()
@@ -86,11 +91,14 @@ def main() -> int:
     mslice = [sys.executable, "-m", "mslice"]
     workers = ["--jobs", str(args.jobs)] if args.jobs else []
     rows, verdicts = [], []
-    for name, mesh, options in jobs_to_run(work, args.only):
-        slug = name.replace(" ", "")
+    for (name, mesh, options), profile in ((part, profile) for part in jobs_to_run(work, args.only)
+                                           for profile in args.profiles):
+        slug = f"{name.replace(' ', '')}-{profile}"
         sliced = work / f"{slug}.sliced"
         shutil.rmtree(sliced, ignore_errors=True)
-        subprocess.run(mslice + ["slice", str(mesh), "-o", str(sliced), "-q", "--no-previews"] + options, check=True)
+        subprocess.run(mslice + ["slice", str(mesh), "-o", str(sliced), "-q", "--no-previews", "--profile", profile]
+                       + options, check=True)
+        reference = profile == "prototype"
         single = None
         for robots in range(1, args.robots + 1):
             job = work / f"{slug}-{robots}.job"
@@ -104,10 +112,11 @@ def main() -> int:
                 plan = json.loads((job / "job.json").read_text())["plan"]
             if plan is None:
                 reason = (log.read_text().strip().splitlines() or ["(no message)"])[-1]
-                rows.append(f"| {name} | {robots} | refused: {reason} | | | | | | | {seconds:.0f} | {peak:.0f} |")
-                verdicts.append((f"{name}, N = {robots}: refusal within {REFUSAL_S:.0f} s", seconds <= REFUSAL_S,
-                                 f"{seconds:.0f} s"))
-                if robots == 1 and name not in UNREACHABLE:
+                rows.append(f"| {name} | {profile} | {robots} | refused: {reason} | | | | | | | {seconds:.0f} | "
+                            f"{peak:.0f} |")
+                verdicts.append((f"{name}, {profile}, N = {robots}: refusal within {REFUSAL_S:.0f} s",
+                                 seconds <= REFUSAL_S, f"{seconds:.0f} s"))
+                if robots == 1 and name not in UNREACHABLE and reference:
                     verdicts.append((f"{name} planned with one robot", False, "refused"))
                 continue
             makespan, bound = plan["makespan"], plan["lower_bound"]
@@ -115,24 +124,25 @@ def main() -> int:
             speedup = single / makespan if single else plan["speedup"]
             turns = half_turns(job)
             x, y = plan["pattern_offset"]
-            rows.append(f"| {name} | {robots} | planned | ({x:g}, {y:g}) | {makespan / 3600:.2f} | {speedup:.2f} | "
-                        f"{bound / 3600:.2f} | {makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | {peak:.0f} |")
-            verdicts.append((f"{name}, N = {robots}: makespan over its lower bound <= {OVER_BOUND}",
+            rows.append(f"| {name} | {profile} | {robots} | planned | ({x:g}, {y:g}) | {makespan / 3600:.2f} | "
+                        f"{speedup:.2f} | {bound / 3600:.2f} | {makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | "
+                        f"{peak:.0f} |")
+            verdicts.append((f"{name}, {profile}, N = {robots}: makespan over its lower bound <= {OVER_BOUND}",
                              makespan / bound <= OVER_BOUND, f"{makespan / bound:.3f}"))
-            if name == "sword" and robots in SWORD_SPEEDUP:
+            if reference and name == "sword" and robots in SWORD_SPEEDUP:
                 verdicts.append((f"sword speedup, N = {robots} >= {SWORD_SPEEDUP[robots]}",
                                  speedup >= SWORD_SPEEDUP[robots], f"{speedup:.2f}"))
-            if name == "sword" and robots == 1:
+            if reference and name == "sword" and robots == 1:
                 verdicts.append((f"single-robot sword <= {SINGLE_SWORD_H} h", makespan / 3600 <= SINGLE_SWORD_H,
                                  f"{makespan / 3600:.2f} h"))
-            if name == "sword" and robots == 4:
+            if reference and name == "sword" and robots == 4:
                 verdicts.append((f"four-robot sword split <= {SPLIT4_S:.0f} s, < {SPLIT4_MB:.0f} MB",
                                  seconds <= SPLIT4_S and peak < SPLIT4_MB, f"{seconds:.0f} s, {peak:.0f} MB"))
             if not args.keep:
                 shutil.rmtree(job)
-    print("\n| part | N | plan | pattern at (mm) | makespan (h) | speedup | lower bound (h) | ratio | half turns | "
-          "split (s) | peak (MB) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| part | profile | N | plan | pattern at (mm) | makespan (h) | speedup | lower bound (h) | ratio | "
+          "half turns | split (s) | peak (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print_verdicts(verdicts)
     if args.keep is None:

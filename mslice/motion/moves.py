@@ -38,18 +38,26 @@ from ..constants import HEADING_GRID, RATE_FLOOR, RATE_STEP, SAME_POINT
 from .move import MoveKind, Rates, State
 
 
-def _unit(angle):
+def unit_vectors(angle):
+    """Unit vectors (n, 2) along the angles (world)."""
     return np.column_stack([np.cos(angle), np.sin(angle)])
 
 
-def _tip(base: np.ndarray, reach: float, alpha) -> np.ndarray:
+def line_base_velocity(direction: float, reach: float, rate: float, alpha) -> np.ndarray:
+    """Base velocities (n, 2) per mm of nozzle along a straight wall at ``direction``, the arm direction ``alpha``
+    turning ``rate`` rad per mm: what :func:`arm_root` of a line gives, differentiated."""
+    d = np.array([math.cos(direction), math.sin(direction)])
+    return d[None, :] + reach * rate * np.column_stack([np.sin(alpha), -np.cos(alpha)])
+
+
+def arm_tip(base: np.ndarray, reach: float, alpha) -> np.ndarray:
     """Nozzles (n, 2) of an arm of ``reach`` jointed at ``base`` (n, 2 or 1, 2) pointing along ``alpha`` (world)."""
-    return base + reach * _unit(alpha)
+    return base + reach * unit_vectors(alpha)
 
 
-def _root(nozzle: np.ndarray, reach: float, alpha) -> np.ndarray:
-    """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm along ``alpha``: :func:`_tip` undone."""
-    return nozzle - reach * _unit(alpha)
+def arm_root(nozzle: np.ndarray, reach: float, alpha) -> np.ndarray:
+    """Base centres (n, 2) that put the nozzle at ``nozzle`` with the arm along ``alpha``: :func:`arm_tip` undone."""
+    return nozzle - reach * unit_vectors(alpha)
 
 
 def _held_tip(base: np.ndarray, reach: float, angle: float) -> np.ndarray:
@@ -98,9 +106,7 @@ class PrintLine:
     def _base_velocity(self, u):
         u = np.asarray(u, dtype=np.float64)
         rate = (self.alpha1 - self.alpha0) / self.length
-        alpha = self.alpha0 + rate * u
-        d = np.array([math.cos(self.direction), math.sin(self.direction)])
-        return d[None, :] + self.reach * rate * np.column_stack([np.sin(alpha), -np.cos(alpha)])
+        return line_base_velocity(self.direction, self.reach, rate, self.alpha0 + rate * u)
 
     def _base_direction_raw(self, u):
         b = self._base_velocity(u)
@@ -117,7 +123,7 @@ class PrintLine:
         d = np.array([math.cos(self.direction), math.sin(self.direction)])
         nozzle = self.start[None, :] + u[:, None] * d[None, :]
         alpha = self.alpha0 + (self.alpha1 - self.alpha0) * u / self.length
-        base = _root(nozzle, self.reach, alpha)
+        base = arm_root(nozzle, self.reach, alpha)
         theta = self._theta(u)
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
 
@@ -200,9 +206,9 @@ class PrintArc:
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
         psi = self.psi0 + self.sign * u / self.radius
-        nozzle = self.centre[None, :] + self.radius * _unit(psi)
+        nozzle = self.centre[None, :] + self.radius * unit_vectors(psi)
         alpha = self.alpha_at(u)
-        base = _root(nozzle, self.reach, alpha)
+        base = arm_root(nozzle, self.reach, alpha)
         theta = self.theta0 + self.sign * u / self.radius
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, len(u)), nozzle[:, 0], nozzle[:, 1])
 
@@ -255,7 +261,7 @@ class ArcAround:
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
         alpha = self.alpha0 + self.sign * u
-        base = _root(self.vertex[None, :], self.reach, alpha)
+        base = arm_root(self.vertex[None, :], self.reach, alpha)
         theta = self.theta0 + self.sign * u
         n = len(u)
         return State(base[:, 0], base[:, 1], theta, alpha - theta, _const(self.z, n), _const(self.vertex[0], n), _const(self.vertex[1], n))
@@ -310,7 +316,7 @@ class Pivot:
         n = len(u)
         theta = self.theta0 + self.sign * u
         phi = self.phi0 - self.sign * u if self.compensate else _const(self.phi0, n)
-        nozzle = _tip(self.base[None, :], self.reach, theta + phi)
+        nozzle = arm_tip(self.base[None, :], self.reach, theta + phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), theta, phi, _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
 
     def rates(self, u) -> Rates:
@@ -350,7 +356,7 @@ class Drive:
         step = math.copysign(1.0, self.distance)
         heading = np.array([math.cos(self.theta), math.sin(self.theta)])
         base = self.base[None, :] + step * u[:, None] * heading[None, :]
-        nozzle = _tip(base, self.reach, _const(self.theta + self.phi, n))
+        nozzle = arm_tip(base, self.reach, _const(self.theta + self.phi, n))
         return State(base[:, 0], base[:, 1], _const(self.theta, n), _const(self.phi, n), _const(self.z, n), nozzle[:, 0], nozzle[:, 1])
 
     def rates(self, u) -> Rates:
@@ -423,7 +429,7 @@ class ArmTurn:
         u = np.asarray(u, dtype=np.float64)
         n = len(u)
         phi = self.phi0 + math.copysign(1.0, self.turn) * u
-        nozzle = _tip(self.base[None, :], self.reach, self.theta + phi)
+        nozzle = arm_tip(self.base[None, :], self.reach, self.theta + phi)
         return State(_const(self.base[0], n), _const(self.base[1], n), _const(self.theta, n), phi, _const(self.z, n),
                      nozzle[:, 0], nozzle[:, 1])
 

@@ -1,12 +1,14 @@
 """Travel: from where the robot is to where it prints next, the nozzle lifted, through free floor.
 
-The nozzle lifts (retracting), the base drives a shortest path through free
+The nozzle lifts (retracting), the base takes a shortest path through free
 floor (outside all printed material grown by the base radius and clearance),
-turning in place between legs, and the nozzle lowers again (priming); a goal
-beside the base, to be reached at about its heading, is sidestepped to
-(drive, turn a little, drive slanted, turn back) rather than faced. Every
-leg is driven forwards or backwards, whichever turns least while keeping
-the robot's pattern dots in the projected image.
+and the nozzle lowers again (priming). A robot kind that can slide
+(:meth:`~mslice.motion.kinematics.Kinematics.slide`) slides every leg
+holding its heading. One that cannot drives each leg, turning in place
+between legs; a goal beside the base, to be reached at about its heading,
+is sidestepped to (drive, turn a little, drive slanted, turn back) rather
+than faced. Every leg is driven forwards or backwards, whichever turns
+least while keeping the robot's pattern dots in the projected image.
 """
 
 from __future__ import annotations

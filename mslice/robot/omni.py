@@ -19,6 +19,7 @@ import numpy as np
 
 from ..geometry import nearest_branch
 from ..motion.move import MoveKind, Rates, State
+from ..motion.moves import arm_root, arm_tip, line_base_velocity, unit_vectors
 from ..profile import RobotSettings
 from .shapes import DiscArm, disc_arm_fields
 
@@ -66,10 +67,6 @@ class OmniArm(DiscArm):
         return Slide(layer, start, math.atan2(step[1], step[0]), float(np.hypot(*step)), theta, phi, self.reach, z)
 
 
-def _unit(angle) -> np.ndarray:
-    return np.column_stack([np.cos(angle), np.sin(angle)])
-
-
 def _twist(b: np.ndarray, theta) -> tuple[np.ndarray, np.ndarray]:
     """Base velocities (n, 2, world) as speed along the heading and to its left."""
     c, s = np.cos(theta), np.sin(theta)
@@ -107,9 +104,9 @@ class HeldLine:
 
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
-        nozzle = self.start[None, :] + u[:, None] * _unit(self.direction)
+        nozzle = self.start[None, :] + u[:, None] * unit_vectors(self.direction)
         alpha = self._alpha(u)
-        base = nozzle - self.reach * _unit(alpha)
+        base = arm_root(nozzle, self.reach, alpha)
         n = len(u)
         return State(base[:, 0], base[:, 1], self.theta0 + alpha - self.alpha0, np.full(n, self.alpha0 - self.theta0),
                      np.full(n, float(self.z)), nozzle[:, 0], nozzle[:, 1])
@@ -119,7 +116,7 @@ class HeldLine:
         n = len(u)
         rate = (self.alpha1 - self.alpha0) / self.length
         alpha = self._alpha(u)
-        b = _unit(self.direction) + self.reach * rate * np.column_stack([np.sin(alpha), -np.cos(alpha)])
+        b = line_base_velocity(self.direction, self.reach, rate, alpha)
         v, side = _twist(b, self.theta0 + alpha - self.alpha0)
         return Rates(v, np.full(n, rate), np.zeros(n), np.zeros(n), np.ones(n), np.full(n, self.feed_per_mm), side)
 
@@ -167,8 +164,8 @@ class Slide:
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
         n = len(u)
-        base = self.base[None, :] + u[:, None] * _unit(self.direction)
-        nozzle = base + self.reach * _unit(np.full(n, self.theta + self.phi))
+        base = self.base[None, :] + u[:, None] * unit_vectors(self.direction)
+        nozzle = arm_tip(base, self.reach, np.full(n, self.theta + self.phi))
         return State(base[:, 0], base[:, 1], np.full(n, float(self.theta)), np.full(n, float(self.phi)),
                      np.full(n, float(self.z)), nozzle[:, 0], nozzle[:, 1])
 
