@@ -9,10 +9,10 @@ import numpy as np
 
 from ..constants import PATTERN_FLOOR_SLACK, PATTERN_HEADING_SLACK, PATTERN_PIXEL_SLACK
 from ..geometry import wrap_angle
+from ..motion.kinematics import Kinematics
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
 from ..robot.identity import fleet
-from ..motion.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 FRAME_CHUNK = 100_000

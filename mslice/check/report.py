@@ -7,10 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera.model import Camera, camera_for
+from ..motion.kinematics import Kinematics
 from ..motion.timing import Limits, Trajectory
 from ..profile import Profile
 from ..robot.identity import RobotId
-from ..motion.kinematics import Kinematics
 from ..robot.kinematics import kinematics_for
 
 INVARIANTS = {

@@ -10,9 +10,9 @@ from typing import Sequence
 import numpy as np
 
 from ..constants import CHECK_SLACK
+from ..motion.kinematics import Kinematics
 from ..motion.timing import Trajectory
 from ..robot.identity import RobotId
-from ..motion.kinematics import Kinematics
 from .report import CheckParams, Collector
 
 

@@ -20,10 +20,10 @@ import shapely
 
 from ..camera.model import Camera, dot_across
 from ..geometry import frame_to_floor, lengths, point_segment, segment_segment, sight_stretch
+from ..motion.kinematics import Kinematics
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor
 from ..robot.identity import RobotId, fleet
-from ..motion.kinematics import Kinematics
 from .material import Material, maybe_within, near_material
 from .report import Collector, Sight
 

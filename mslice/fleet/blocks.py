@@ -15,12 +15,12 @@ from typing import Sequence
 
 from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
 from ..motion.footprint import TRAVEL_MARGIN, Footprint
+from ..motion.kinematics import Kinematics
 from ..motion.loops import reach_and_print
 from ..motion.move import Move, MoveKind, Pose, frozen_key, on_layer, pose_after
 from ..motion.path import Path, PrintSettingsForMotion
 from ..motion.travel import park_moves
 from ..pool import map_in_order
-from ..motion.kinematics import Kinematics
 from ..slicing.bead import bead_area
 from ..slicing.walls import LayerWalls
 

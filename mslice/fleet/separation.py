@@ -20,9 +20,9 @@ import numpy as np
 
 from ..constants import CHECK_SLACK, FLOOR_GUARD
 from ..errors import MsliceError
+from ..motion.kinematics import Kinematics
 from ..motion.timing import TimedMoves
 from ..robot.identity import RobotId
-from ..motion.kinematics import Kinematics
 from .timeline import Timeline, poses_at
 
 SCAN_STEP = 0.25

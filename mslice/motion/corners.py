@@ -23,8 +23,8 @@ import numpy as np
 
 from ..constants import NO_TURN, SAME_POINT, SHORTEST_PIECE
 from ..errors import MsliceError
-from .kinematics import Kinematics
 from .arcs import arc_run
+from .kinematics import Kinematics
 from .lines import line_clear
 from .move import Move, MoveKind
 from .moves import ArcAround, Pivot

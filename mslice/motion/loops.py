@@ -21,16 +21,16 @@ import numpy as np
 from ..constants import NO_TURN, PHI_SPAN_SAMPLES, SAME_POINT
 from ..errors import MsliceError
 from ..geometry import nearest_branch, wrap_angle
-from .kinematics import Kinematics
 from ..slicing.bead import bead_area
-from ..slicing.walls import LayerWalls, Loop
+from ..slicing.walls import LayerWalls
 from .arcs import arc_run, print_arc, turned
 from .corners import bisectors, overprint, overprinted, sweep_corners, turn_in_place, vertex_moves
 from .heading import turning
+from .kinematics import Kinematics
 from .lines import DEVIATIONS, edge_pieces
 from .move import Move, MoveKind, Pose, entry_pose, pose_after
 from .moves import Pivot
-from .path import Path, PrintSettingsForMotion, whole
+from .path import Path, PrintSettingsForMotion
 from .travel import travel_moves, unseen
 
 EXIT_TURN = math.radians(10.0)
@@ -46,10 +46,11 @@ ENTRY_TURN = 0.1
 """Turning (rad) on the way to an open path above which starting it with the arm turned is tried too."""
 
 
-def loop_moves(loop: Loop | Path, z: float, height: float, kin: Kinematics, settings: PrintSettingsForMotion,
+def loop_moves(path: Path, z: float, height: float, kin: Kinematics, settings: PrintSettingsForMotion,
                theta_hint: float, phi_hint: float, blocked=None, backwards: bool = False,
                entry_alpha: float | None = None, shade=None) -> list[Move]:
-    """The moves that print one loop (or one robot's arc of a loop), with the arm's angles inside its range.
+    """The moves that print one path (a whole loop, :func:`~mslice.motion.path.whole`, or one robot's arc of a
+    loop), with the arm's angles inside its range.
 
     See :func:`_loop_moves` (``backwards``: the base drives the path in
     reverse, the arm on its other side); this shifts the arm angle by whole
@@ -58,7 +59,6 @@ def loop_moves(loop: Loop | Path, z: float, height: float, kin: Kinematics, sett
     ``shade``: where the pattern dots may not go; the base turns round to drive
     on the other way where that keeps them off it.
     """
-    path = whole(loop) if isinstance(loop, Loop) else loop
     moves = _loop_moves(path, z, height, kin, settings, theta_hint, phi_hint, blocked, backwards=backwards,
                         entry_alpha=entry_alpha, shade=shade)
     low, high = _phi_span(moves)

@@ -97,6 +97,11 @@ class Move(Protocol):
     """The robot turns on the spot, its base or its arm: the whole length is turning."""
 
     @property
+    def circle(self) -> tuple[tuple[float, float], bool] | None:
+        """The circle the nozzle runs on (its centre, and whether anticlockwise), for a G-code arc; None where it
+        runs straight or stands still."""
+
+    @property
     def length(self) -> float:
         """The range of u."""
 

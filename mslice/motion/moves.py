@@ -89,6 +89,7 @@ class PrintLine:
 
     unit: ClassVar[str] = "mm"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
 
     def __post_init__(self):
         u = np.linspace(0.0, self.length, HEADING_GRID)
@@ -192,6 +193,11 @@ class PrintArc:
     def sign(self) -> float:
         return 1.0 if self.sweep >= 0 else -1.0
 
+    @property
+    def circle(self) -> tuple[tuple[float, float], bool]:
+        """The nozzle runs on the arc's circle: its centre, and whether anticlockwise."""
+        return (float(self.centre[0]), float(self.centre[1])), self.sweep > 0
+
     def alpha_at(self, u) -> np.ndarray:
         psi = self.psi0 + self.sign * np.asarray(u, dtype=np.float64) / self.radius
         return psi + self.sign * math.pi / 2 + self.offset
@@ -248,6 +254,7 @@ class ArcAround:
 
     unit: ClassVar[str] = "rad"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property
@@ -311,6 +318,12 @@ class Pivot:
     def sign(self) -> float:
         return 1.0 if self.turn >= 0 else -1.0
 
+    @property
+    def circle(self) -> tuple[tuple[float, float], bool] | None:
+        """Without compensation the nozzle swings on a circle round the base (centre, anticlockwise?); with it,
+        it stands still."""
+        return None if self.compensate else ((float(self.base[0]), float(self.base[1])), self.turn > 0)
+
     def state(self, u) -> State:
         u = np.asarray(u, dtype=np.float64)
         n = len(u)
@@ -344,6 +357,7 @@ class Drive:
 
     unit: ClassVar[str] = "mm"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property
@@ -382,6 +396,7 @@ class Lift:
 
     unit: ClassVar[str] = "mm"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property
@@ -419,6 +434,7 @@ class ArmTurn:
 
     unit: ClassVar[str] = "rad"
     in_place: ClassVar[bool] = True
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property
@@ -455,6 +471,7 @@ class Wait:
 
     unit: ClassVar[str] = "s"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property

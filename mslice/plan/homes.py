@@ -13,12 +13,12 @@ from ..constants import SAME_POINT
 from ..errors import MsliceError
 from ..fleet.partition import Partition
 from ..geometry import closed, frame_to_floor
+from ..motion.kinematics import Kinematics
 from ..motion.move import Pose
 from ..motion.travel import arm_in_sight
 from ..profile import Profile
 from ..projector.pattern import PatternParams
 from ..robot.identity import RobotId, fleet
-from ..motion.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 
 

@@ -19,11 +19,11 @@ from ..fleet.islands import TimeProfile
 from ..fleet.partition import partition
 from ..geometry import closed, vertex_turns
 from ..motion.corners import sweep_left_out
+from ..motion.kinematics import Kinematics
 from ..motion.loops import loop_moves
 from ..motion.move import MoveKind, Pose
-from ..motion.path import PrintSettingsForMotion
+from ..motion.path import PrintSettingsForMotion, whole
 from ..motion.timing import Limits, TimedMoves, time_all, time_moves
-from ..motion.kinematics import Kinematics
 from ..slicing.walls import CORNER_ANGLE, LayerWalls, Loop, best_corner, start_at
 
 
@@ -65,7 +65,7 @@ def loop_times(kin: Kinematics, settings: PrintSettingsForMotion, limits: Limits
         if key not in cache:
             origin = corner_origin(loop) if from_corner else loop.points[0]
             turned = dataclasses.replace(loop, points=start_at(loop.points, origin, 0.0))
-            moves = loop_moves(turned, 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
+            moves = loop_moves(whole(turned), 1.0, 1.0, kin, settings, 0.0, (-0.5 if loop.hole else 0.5) * math.pi)
             s, t = _along(turned, time_moves(moves, limits, known))
             if np.linalg.norm(origin - loop.points[0]) > SAME_POINT:
                 s, t = _from_seam(s, t, float(shapely.line_locate_point(shapely.linearrings(closed(loop.points)),

@@ -19,13 +19,13 @@ from ..fleet.junctions import FleetShape
 from ..fleet.partition import Partition, partition
 from ..fleet.schedule import Schedule, schedule
 from ..fleet.separation import Shapes
+from ..motion.kinematics import Kinematics
 from ..motion.move import Pose
 from ..motion.path import PrintSettingsForMotion
 from ..motion.timing import Limits, time_all
 from ..pool import side_by_side
 from ..progress import Progress
 from ..projector.pattern import PatternParams
-from ..motion.kinematics import Kinematics
 from ..slicing.walls import LayerWalls
 from .homes import check_idle
 from .placement import PatternOffImage, patterns_on_image

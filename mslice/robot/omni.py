@@ -93,6 +93,7 @@ class HeldLine:
 
     unit: ClassVar[str] = "mm"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
 
     @property
     def rates_vary(self) -> bool:
@@ -155,6 +156,7 @@ class Slide:
 
     unit: ClassVar[str] = "mm"
     in_place: ClassVar[bool] = False
+    circle: ClassVar[None] = None
     rates_vary: ClassVar[bool] = False
 
     @property

@@ -16,9 +16,9 @@ from typing import Sequence
 import numpy as np
 
 from ..check import pair_gaps
+from ..motion.kinematics import Kinematics
 from ..motion.timing import Trajectory
 from ..robot.identity import RobotId, fleet
-from ..motion.kinematics import Kinematics
 
 STEP = 0.5
 """Seconds between the rows kept of a schedule for display (besides those at every change)."""

@@ -15,7 +15,6 @@ import numpy as np
 from ... import __version__
 from ...geometry import closed, vertex_turns
 from ...motion.move import MoveKind
-from ...motion.moves import Pivot, PrintArc
 from ...profile import Profile
 from ...slicing.bead import filament_per_mm
 from ...slicing.walls import LayerWalls
@@ -143,15 +142,6 @@ def _duration(seconds: float) -> str:
     return " ".join(parts)
 
 
-def _circle(move) -> tuple[tuple[float, float], bool] | None:
-    """Centre and sense (counterclockwise?) of the circle an extruding move's nozzle runs on; None for a line."""
-    if isinstance(move, PrintArc):
-        return (float(move.centre[0]), float(move.centre[1])), move.sweep > 0
-    if isinstance(move, Pivot):
-        return (float(move.base[0]), float(move.base[1])), move.turn > 0
-    return None
-
-
 def robot_gcode(plan: "RobotPlan", profile: Profile, *, source_name: str) -> str:
     """One robot's nozzle path in floor coordinates, with its base pose and arm angle in ``;BASE`` comments.
 
@@ -194,7 +184,7 @@ def robot_gcode(plan: "RobotPlan", profile: Profile, *, source_name: str) -> str
             e = move.length * float(rates.feed[0])
             nozzle_speed = speed * float(rates.nozzle[0])
             target = f"X{end.nozzle_x[0]:.3f} Y{end.nozzle_y[0]:.3f} Z{end.z[0]:.3f}"
-            curve = _circle(move)
+            curve = move.circle
             if curve is None:
                 lines.append(f"G1 {target} E{e:.5f} F{nozzle_speed:.1f} {tail}")
             else:
