@@ -1,4 +1,4 @@
-"""The projector: homography fitted from measured corners, and the calibration pattern."""
+"""The projector: homography fitted from measured corners or a survey of many points, and the calibration pattern."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from mslice.cli import main
 from mslice.errors import MsliceError
 from mslice.profile import load_profile
 from mslice.projector import Homography, calibration_pattern, fit_homography, homography_for
+from mslice.projector.homography import fit_points
 
 RESOLUTION = (800, 600)
 
@@ -56,6 +57,82 @@ def test_projector_fit_command():
     assert "one pixel covers" in result.stdout
     bad = CliRunner().invoke(main, ["projector", "fit", "--corners", "0,0;1,1"])
     assert bad.exit_code == 2 and "expected four corners" in bad.output
+
+
+TRUE = fit_homography([(-1220, 910), (1220, 910), (1220, -910), (-1220, -910)], RESOLUTION)
+"""The prototype's projector, as a survey would measure it."""
+
+
+def _survey(seed: int, noise: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Twelve pixels on a 4 x 3 grid reaching the image's edges, their floor points read off a tape with
+    ``noise`` mm of error."""
+    u, v = np.meshgrid(np.linspace(8, 792, 4), np.linspace(8, 592, 3))
+    pixels = np.column_stack([u.ravel(), v.ravel()])
+    return TRUE.to_floor(pixels) + np.random.default_rng(seed).normal(0.0, noise, pixels.shape), pixels
+
+
+def _edges() -> np.ndarray:
+    """Pixels along the image's four edges: where a neighbouring tile takes over."""
+    along, down = np.linspace(0, 800, 81), np.linspace(0, 600, 61)
+    return np.vstack([np.column_stack([along, np.zeros(81)]), np.column_stack([along, np.full(81, 600.0)]),
+                      np.column_stack([np.zeros(61), down]), np.column_stack([np.full(61, 800.0), down])])
+
+
+def test_a_survey_of_twelve_points_fits_the_seams_within_the_tapes_error():
+    """0.5 mm of tape error on each of 12 points: the fit puts the image's edges 0.34 mm (RMS) from the truth, and
+    says what the survey's scatter was (0.44 mm, the noise it can see after the fit's eight unknowns)."""
+    floor, pixels = _survey(0)
+    fit = fit_points(floor, pixels)
+    assert fit.outliers == ()
+    off = np.linalg.norm(fit.homography.to_floor(_edges()) - TRUE.to_floor(_edges()), axis=1)
+    assert math.sqrt((off ** 2).mean()) == pytest.approx(0.338, abs=0.001) and off.max() < 0.75
+    assert fit.scatter == pytest.approx(0.439, abs=0.001)
+    # Every point's residual, in mm and in pixels, and against the fit of the others.
+    assert fit.floor_error == pytest.approx(np.linalg.norm(fit.homography.to_floor(pixels) - floor, axis=1))
+    assert fit.pixel_error == pytest.approx(fit.floor_error / 3.04, rel=0.02)
+    assert (fit.held_out > fit.floor_error).all()
+    # Exact points give the projection exactly.
+    exact = fit_points(TRUE.to_floor(pixels), pixels)
+    assert np.abs(exact.homography.to_pixels(TRUE.to_floor(_edges())) - _edges()).max() < 1e-6
+
+
+def test_a_misread_point_is_named_and_left_out():
+    """One floor point read 20 mm off: judged by the fit of the other eleven it lies 19 mm away, 45 times their
+    scatter; left out, the fit is as good as without it."""
+    floor, pixels = _survey(0)
+    floor[7] += [12.0, 16.0]
+    fit = fit_points(floor, pixels)
+    assert fit.outliers == (7,)
+    assert fit.held_out[7] == pytest.approx(19.1, abs=0.1)
+    off = np.linalg.norm(fit.homography.to_floor(_edges()) - TRUE.to_floor(_edges()), axis=1)
+    assert math.sqrt((off ** 2).mean()) < 0.4
+
+
+def test_the_fit_command_prints_every_residual_and_names_the_outlier(tmp_path):
+    floor, pixels = _survey(0)
+    floor[7] += [12.0, 16.0]
+    survey = tmp_path / "survey.csv"
+    survey.write_text("x,y,u,v\n" + "".join(f"{x:.2f},{y:.2f},{u:g},{v:g}\n" for (x, y), (u, v) in zip(floor, pixels)))
+    result = CliRunner().invoke(main, ["projector", "fit", "--points", str(survey)])
+    assert result.exit_code == 0, result.output
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("homography = [[0.327")
+    assert lines[2].startswith("# fitted to 11 of 12 points: floor error 0.4")
+    rows = [line.split() for line in lines[4:]]
+    assert [int(r[1]) for r in rows] == list(range(2, 14))
+    assert rows[7][-3:] == ["outlier,", "left", "out"] and float(rows[7][6]) == pytest.approx(19.1, abs=0.1)
+    assert f"{survey} line 9: the floor point" in result.stderr and "recovered: fitted to the other 11" in result.stderr
+    # Too few points, points on one line, a pixel off the image, a cell that is no number: one line each, exit 1.
+    for text, message in (("x,y,u,v\n0,0,0,0\n1,0,1,0\n0,1,0,1\n", "at least 4 measured points, got 3"),
+                          ("x,y,u,v\n" + "".join(f"{k},0,{k},0\n" for k in range(6)), "do not define a projection"),
+                          ("x,y,u,v\n0,0,900,0\n", "line 2: pixel (900, 0) is outside the 800 x 600 image"),
+                          ("x,y,u,v\n0,0,1,one\n", "line 2: v is 'one', not a number")):
+        survey.write_text(text)
+        refused = CliRunner().invoke(main, ["projector", "fit", "--points", str(survey)])
+        assert refused.exit_code == 1 and message in refused.output, refused.output
+        assert len(refused.output.strip().splitlines()) == 1
+    both = CliRunner().invoke(main, ["projector", "fit", "--points", str(survey), "--corners", "0,0;1,0;1,1;0,1"])
+    assert both.exit_code == 2
 
 
 def test_calibration_pattern_dots_are_where_the_file_says(tmp_path):

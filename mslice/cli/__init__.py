@@ -342,39 +342,6 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) 
                      f"{patterns.frame_rate:g} Hz")
 
 
-@main.group("projector")
-def projector_group():
-    """The ceiling projector: the floor-to-pixel mapping."""
-
-
-@projector_group.command("fit")
-@click.option("-p", "--profile", "profile_name", default="prototype", show_default=True, help="Profile with the projector.")
-@click.option("--corners", metavar="X,Y;X,Y;X,Y;X,Y", help="Measured floor positions (mm) of the image corners: "
-              "top-left, top-right, bottom-right, bottom-left [default: the profile's floor_corners].")
-@reports_errors
-def projector_fit(profile_name, corners):
-    """Fit the homography from the floor positions of the image's four corners; print it and the pixel size.
-
-    \b
-    $ mslice projector fit --corners "-1220,910;1220,910;1220,-910;-1220,-910"
-    """
-    from ..profile import load_profile
-    from ..projector.homography import fit_homography
-
-    profile = load_profile(profile_name)
-    if corners is None:
-        points = profile.projector.floor_corners
-    else:
-        points = [_numbers(part.strip(), (2,), "four X,Y corners in mm separated by ';'") for part in corners.split(";")]
-        if len(points) != 4:
-            raise click.BadParameter(f"expected four corners, got {len(points)}", param_hint="--corners")
-    homography = fit_homography(points, profile.projector.resolution)
-    smallest, mean, largest = homography.pixel_size(profile.projector.resolution)
-    rows = ", ".join("[" + ", ".join(f"{v:.10g}" for v in row) + "]" for row in homography.matrix)
-    click.echo(f"homography = [{rows}]")
-    click.echo(f"# one pixel covers {mean:.3f} mm of floor ({smallest:.3f} to {largest:.3f} mm over the image)")
-
-
 @main.command("calib-pattern")
 @click.option("-p", "--profile", "profile_name", default="prototype", show_default=True, help="Profile with the projector.")
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("calibration"), show_default=True,
@@ -460,10 +427,12 @@ def _toml_value(value) -> str:
 
 from .lbvs import lbvs_group  # noqa: E402  (the group's commands use the helpers above
 from .check import check_command  # noqa: E402
+from .projector import projector_group  # noqa: E402
 from .simulate import simulate_command  # noqa: E402
 from .view import view_command  # noqa: E402
 
 main.add_command(lbvs_group)
+main.add_command(projector_group)
 main.add_command(check_command)
 main.add_command(view_command)
 main.add_command(simulate_command)

@@ -2,13 +2,16 @@
 
 The homography comes from the profile, either as a 3x3 matrix or from the
 floor positions of the image's four corners (top-left, top-right,
-bottom-right, bottom-left), which a person can measure with a tape. Pixel
+bottom-right, bottom-left), which a person can measure with a tape. More
+measured points than four (:func:`fit_points`) give a least-squares fit, each
+point's residual, and the points that disagree with the others named. Pixel
 (0, 0) is the top-left corner of the top-left pixel; pixel centres sit at
 half-integers.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +74,153 @@ def fit_homography(floor_corners, resolution: tuple[int, int]) -> Homography:
         raise MsliceError("the four floor corners do not define a projection")
     _check_orientation(floor)
     return Homography(matrix)
+
+
+OUTLIER_SIGMAS = 6.0
+"""A measured point this many times the others' scatter from where their fit puts it is an outlier: a tape read
+wrong, not noise (with 12 points and 0.5 mm noise, 1 clean survey in 100 loses a point; a 20 mm misreading is
+found 97 times in 100, a 5 mm one 96)."""
+
+SCATTER_FLOOR = 0.05
+"""mm. The least scatter a survey is taken to have: a fit through exact points does not call every point an
+outlier."""
+
+REFINE_STEPS = 30
+"""Gauss-Newton steps at most that refine a fit's floor error from its linear start."""
+
+REFINE_DONE = 1e-12
+"""A Gauss-Newton step smaller than this share of the parameters ends the refinement."""
+
+JACOBIAN_STEP = 1e-7
+"""Share of a parameter (of at least JACOBIAN_FLOOR) the refinement's finite differences move it by."""
+
+JACOBIAN_FLOOR = 1e-3
+"""The least parameter size a finite-difference step is a share of (the parameters are of order 1 or more in
+normalised units; some are near 0)."""
+
+LEAST_POINTS = 4
+"""Points that fix a homography (eight unknowns, two equations each)."""
+
+REDUNDANT_POINTS = 6
+"""Points a fit needs before one of them can be judged by the others."""
+
+
+@dataclass(frozen=True, eq=False)
+class PointFit:
+    """A homography fitted to measured floor points of known pixels, and how well each point agrees with it.
+
+    floor_error (mm), pixel_error (px): each point's distance from where the fit puts it, in the floor and in the
+    image; held_out (mm): its distance from where the fit of the other points puts it (NaN with too few points to
+    tell); outliers: the points left out of the fit, in the order they were found.
+    """
+
+    homography: Homography
+    floor_error: np.ndarray
+    pixel_error: np.ndarray
+    held_out: np.ndarray
+    outliers: tuple[int, ...]
+
+    @property
+    def scatter(self) -> float:
+        """The kept points' floor error, root mean square over the equations left once the fit's eight are taken
+        (mm): what the measurements' noise is."""
+        kept = np.delete(self.floor_error, list(self.outliers))
+        spare = 2 * len(kept) - 8
+        return float(math.sqrt((kept ** 2).sum() / spare)) if spare > 0 else 0.0
+
+
+def fit_points(floor, pixels) -> PointFit:
+    """The homography that best puts the pixels (n, 2) on their measured floor points (n, 2, mm), n >= 4.
+
+    The floor points are what was measured (a tape's error), the pixels exact (the projector lit them), so the fit
+    minimises the floor distance: a linear (normalised DLT) start, refined by Gauss-Newton. With six or more
+    points each is also judged by the fit of the others; the worst, while it lies OUTLIER_SIGMAS times their
+    scatter away, is left out and the rest fitted again.
+    """
+    floor = np.asarray(floor, dtype=np.float64).reshape(-1, 2)
+    pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    if len(floor) < LEAST_POINTS:
+        raise MsliceError(f"a homography needs at least {LEAST_POINTS} measured points, got {len(floor)}")
+    keep = list(range(len(floor)))
+    outliers: list[int] = []
+    while len(keep) >= REDUNDANT_POINTS:
+        worst = max(((_held_out(floor, pixels, keep, i), i) for i in keep), key=lambda found: found[0][0])
+        (score, _), i = worst
+        if score <= OUTLIER_SIGMAS:
+            break
+        outliers.append(i)
+        keep.remove(i)
+    inverse = _floor_fit(pixels[keep], floor[keep])
+    matrix = np.linalg.inv(inverse)
+    homography = Homography(matrix / matrix[2, 2])
+    floor_error = np.linalg.norm(_mapped(inverse, pixels) - floor, axis=1)
+    pixel_error = np.linalg.norm(homography.to_pixels(floor) - pixels, axis=1)
+    held_out = np.full(len(floor), np.nan)
+    if len(keep) >= REDUNDANT_POINTS - 1:
+        for i in range(len(floor)):
+            held_out[i] = _held_out(floor, pixels, keep, i)[1]
+    return PointFit(homography, floor_error, pixel_error, held_out, tuple(outliers))
+
+
+def _held_out(floor: np.ndarray, pixels: np.ndarray, keep: list[int], i: int) -> tuple[float, float]:
+    """Point ``i`` against the fit of the others of ``keep``: its distance (mm) over their scatter, and the
+    distance."""
+    rest = [j for j in keep if j != i]
+    inverse = _floor_fit(pixels[rest], floor[rest])
+    residual = _mapped(inverse, pixels[rest]) - floor[rest]
+    spare = 2 * len(rest) - 8
+    scatter = math.sqrt((residual ** 2).sum() / spare) if spare > 0 else 0.0
+    off = float(np.linalg.norm(_mapped(inverse, pixels[i:i + 1])[0] - floor[i]))
+    return off / max(scatter, SCATTER_FLOOR), off
+
+
+def _mapped(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    h = np.column_stack([points, np.ones(len(points))]) @ matrix.T
+    return h[:, :2] / h[:, 2:3]
+
+
+def _normaliser(points: np.ndarray) -> np.ndarray:
+    """The similarity that centres the points on the origin at a mean distance of sqrt(2) (Hartley's)."""
+    centre = points.mean(axis=0)
+    spread = float(np.linalg.norm(points - centre, axis=1).mean())
+    if spread <= 0:
+        raise MsliceError("the measured points all lie on one spot")
+    k = math.sqrt(2) / spread
+    return np.array([[k, 0.0, -k * centre[0]], [0.0, k, -k * centre[1]], [0.0, 0.0, 1.0]])
+
+
+def _floor_fit(pixels: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """The pixel-to-floor homography of least floor error (3, 3; its last entry 1)."""
+    into, out = _normaliser(pixels), _normaliser(floor)
+    a, b = _mapped(into, pixels), _mapped(out, floor)
+    rows = []
+    for (x, y), (u, v) in zip(a, b):
+        rows.append([x, y, 1, 0, 0, 0, -u * x, -u * y, -u])
+        rows.append([0, 0, 0, x, y, 1, -v * x, -v * y, -v])
+    _, s, vt = np.linalg.svd(np.array(rows))
+    if s[7] < HOMOGRAPHY_RANK * s[0]:
+        raise MsliceError("the measured points do not define a projection (too many of them lie on one line)")
+    start = np.linalg.inv(out) @ vt[-1].reshape(3, 3) @ into
+    if abs(start[2, 2]) < SINGULAR:
+        raise MsliceError("the measured points do not define a projection")
+    params = (start / start[2, 2]).ravel()[:8]
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        return (_mapped(np.append(p, 1.0).reshape(3, 3), pixels) - floor).ravel()
+
+    for _ in range(REFINE_STEPS):
+        r = residual(params)
+        jacobian = np.empty((len(r), 8))
+        for k in range(8):
+            step = JACOBIAN_STEP * max(abs(params[k]), JACOBIAN_FLOOR)
+            moved = params.copy()
+            moved[k] += step
+            jacobian[:, k] = (residual(moved) - r) / step
+        change = np.linalg.lstsq(jacobian, -r, rcond=None)[0]
+        params = params + change
+        if np.abs(change).max() <= REFINE_DONE * max(1.0, float(np.abs(params).max())):
+            break
+    return np.append(params, 1.0).reshape(3, 3)
 
 
 def _check_orientation(floor: np.ndarray) -> None:
