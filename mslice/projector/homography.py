@@ -78,8 +78,8 @@ def fit_homography(floor_corners, resolution: tuple[int, int]) -> Homography:
 
 OUTLIER_SIGMAS = 6.0
 """A measured point this many times the others' scatter from where their fit puts it is an outlier: a tape read
-wrong, not noise (with 12 points and 0.5 mm noise, 1 clean survey in 100 loses a point; a 20 mm misreading is
-found 97 times in 100, a 5 mm one 96)."""
+wrong, not noise (with 12 points and 0.5 mm noise, 2 clean surveys in 100 lose a point and a 20 mm misreading is
+named alone in 96: bench/bench_survey.py)."""
 
 SCATTER_FLOOR = 0.05
 """mm. The least scatter a survey is taken to have: a fit through exact points does not call every point an
