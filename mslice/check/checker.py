@@ -12,6 +12,7 @@ robots running late, 6 and layer order :mod:`~mslice.check.lag`.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -45,12 +46,14 @@ class _Plan:
     material: Material
     lag: float = 0.0
     """s. How late any robot may run (0: on time): the lag part checks separation and layer order then."""
+    verdict_only: bool = False
+    """Whether a part may stop at its first violations: the plan is to be kept or dropped, not reported on."""
 
 
 def _visibility(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
     if plan.tracks is not None and plan.pattern is not None and plan.params.sight is not None:
         check_visibility(out, plan.trajectories, plan.tracks, plan.params.kinematics, plan.pattern, plan.params.sight,
-                         plan.material)
+                         plan.material, until_found=plan.verdict_only)
 
 
 def _patterns(plan: _Plan, out: Collector, robot: RobotId | None) -> None:
@@ -96,8 +99,12 @@ feed; the others cover every robot at once). Every invariant is checked in exact
 the report is the same however they are spread."""
 
 
+PATTERN_PARTS = 2
+"""The parts :func:`parts` lists first: the pattern's (invariants 9 and 7)."""
+
+
 def parts(robots: int) -> list[tuple[str, RobotId | None]]:
-    """The parts to run for a plan of ``robots`` robots, visibility (the longest) first."""
+    """The parts to run for a plan of ``robots`` robots, visibility (the longest) first, then the pattern's other."""
     return [("visibility", None), ("patterns", None)] + [("robot", r) for r in fleet(robots)] + [
         ("total", None), ("separation", None), ("material", None), ("lag", None)]
 
@@ -111,12 +118,29 @@ def _part(plan: _Plan, part: tuple[str, RobotId | None]) -> Collector:
 
 def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
                tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None,
-               jobs: int = 1, lag: float = 0.0) -> CheckReport:
+               jobs: int = 1, lag: float = 0.0, verdict_only: bool = False) -> CheckReport:
     """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
     tracks; with ``lag``, separation and layer order also with any robot up to that late (:mod:`.lag`); on up to
-    ``jobs`` processes, with the same report whatever their number."""
-    plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories), lag)
-    found = map_in_order(functools.partial(_part, plan), parts(len(trajectories)), jobs)
+    ``jobs`` processes, with the same report whatever their number.
+
+    ``verdict_only``: only whether the plan passes matters (a try to be dropped if it fails). The pattern's parts
+    run first, and stop at the first frames that fail; a plan they fail is not checked further, and its report
+    holds only what they found (``partial``). A plan that passes gets the whole report, as without it.
+    """
+    plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories), lag,
+                 verdict_only)
+    todo = parts(len(trajectories))
+    found = []
+    if verdict_only:
+        found = map_in_order(functools.partial(_part, plan), todo[:PATTERN_PARTS], jobs)
+        if any(part.violations for part in found):
+            return dataclasses.replace(_merged(found, trajectories), partial=True)
+        todo = todo[PATTERN_PARTS:]
+    return _merged(found + map_in_order(functools.partial(_part, plan), todo, jobs), trajectories)
+
+
+def _merged(found: Sequence[Collector], trajectories: Sequence[Trajectory]) -> CheckReport:
+    """One report of the parts' findings, in order of invariant, robot and time."""
     violations, counts = [], {}
     for part in found:
         violations += part.violations

@@ -117,6 +117,8 @@ class CheckReport:
     violations: tuple[Violation, ...]
     counts: dict = field(default_factory=dict)
     samples: int = 0
+    partial: bool = False
+    """Whether the check stopped at its first failures (a try's verdict, never a plan's report)."""
 
     @property
     def ok(self) -> bool:

@@ -63,8 +63,9 @@ class _Findings:
 
 
 def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks: Sequence[Track], kin: Kinematics,
-                     pattern: PatternParams, sight: Sight, material: Material) -> None:
-    """Invariant 9 for every robot and frame (see the module)."""
+                     pattern: PatternParams, sight: Sight, material: Material, until_found: bool = False) -> None:
+    """Invariant 9 for every robot and frame (see the module); ``until_found``: only up to the first block of
+    FRAMES frames that fails."""
     found = _Findings()
     frames = max(len(track.t) for track in tracks)
     for start in range(0, frames, FRAMES):
@@ -80,6 +81,8 @@ def check_visibility(out: Collector, trajectories: Sequence[Trajectory], tracks:
             part = track.part(rows)
             if len(part.t):
                 _one_robot(found, robot, part, now, kin, pattern, sight, material)
+        if until_found and found.found:
+            break
     found.report(out)
 
 
