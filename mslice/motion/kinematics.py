@@ -90,7 +90,6 @@ class Kinematics(Protocol):
         """How far robot ``one``'s pattern dots stay off robot ``other``'s shape, pose by pose."""
 
 
-
 TWIST = ("v", "v_side", "omega")
 """The base's twist components, as :attr:`Kinematics.drives` orders them and the schedule names them."""
 
