@@ -236,13 +236,14 @@ def test_the_checkers_parts_are_named_in_one_table():
 
 
 def test_a_try_is_dropped_at_the_pattern_s_first_failure_and_a_passing_plan_is_checked_whole(tiny_plan):
-    """The placement search keeps or drops a try: with verdict_only the pattern's parts run first and stop at the
-    first frames that fail, and the rest is not checked (the report says it is partial); a plan that passes them
-    is checked whole, the same report as without."""
+    """The placement search keeps or drops a try: with verdict_only the visibility part stops at the first frames
+    that fail (the report says it is partial), and with pattern_first the pattern's parts run first and the rest
+    not at all where they fail; a plan that passes is checked whole, the same report as without."""
     stored = read_plan(tiny_plan)
     pattern = pattern_params(stored.profile)
     clean = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern)
-    judged = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern, verdict_only=True)
+    judged = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern, verdict_only=True,
+                        pattern_first=True)
     assert clean.ok and judged.ok and not judged.partial and judged.samples == clean.samples
     track = stored.tracks[0]
     frame = int(0.9 * len(track.t))
@@ -252,8 +253,10 @@ def test_a_try_is_dropped_at_the_pattern_s_first_failure_and_a_passing_plan_is_c
     # A second fault the pattern's parts do not look at: the schedule claims a base speed over max_speed.
     fast = dataclasses.replace(stored.trajectories[0], v=stored.trajectories[0].v + 100.0)
     whole = check_plan([fast], stored.walls, stored.params(), [moved], pattern)
-    first = check_plan([fast], stored.walls, stored.params(), [moved], pattern, verdict_only=True)
+    verdict = check_plan([fast], stored.walls, stored.params(), [moved], pattern, verdict_only=True)
+    first = check_plan([fast], stored.walls, stored.params(), [moved], pattern, verdict_only=True, pattern_first=True)
     # The moved track also leaves the pose the schedule gives (invariant 7): both of the pattern's parts found it.
     assert set(whole.counts) == {3, 7, 9} and not whole.partial
+    assert set(verdict.counts) == {3, 7, 9} and verdict.partial
     assert first.partial and set(first.counts) == {7, 9}
     assert [str(v) for v in first.violations] == [str(v) for v in whole.violations if v.invariant != 3]

@@ -118,25 +118,27 @@ def _part(plan: _Plan, part: tuple[str, RobotId | None]) -> Collector:
 
 def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], params: CheckParams,
                tracks: Sequence[Track] | None = None, pattern: PatternParams | None = None,
-               jobs: int = 1, lag: float = 0.0, verdict_only: bool = False) -> CheckReport:
+               jobs: int = 1, lag: float = 0.0, verdict_only: bool = False, pattern_first: bool = False) -> CheckReport:
     """Verify invariants 1-6 and 8 on the sampled trajectories of all robots, and 7 and 9 given their pattern
     tracks; with ``lag``, separation and layer order also with any robot up to that late (:mod:`.lag`); on up to
     ``jobs`` processes, with the same report whatever their number.
 
-    ``verdict_only``: only whether the plan passes matters (a try to be dropped if it fails). The pattern's parts
-    run first, and stop at the first frames that fail; a plan they fail is not checked further, and its report
-    holds only what they found (``partial``). A plan that passes gets the whole report, as without it.
+    ``verdict_only``: a plan that fails will be dropped or refused, not written, so the visibility part may stop at
+    the first block of frames that fails (the report is then ``partial``); ``pattern_first`` besides: the pattern's
+    parts run before the others, which run only where they pass. A plan that passes gets the whole report either
+    way.
     """
     plan = _Plan(list(trajectories), list(walls), params, tracks, pattern, printed_material(trajectories), lag,
                  verdict_only)
     todo = parts(len(trajectories))
     found = []
-    if verdict_only:
+    if verdict_only and pattern_first:
         found = map_in_order(functools.partial(_part, plan), todo[:PATTERN_PARTS], jobs)
         if any(part.violations for part in found):
             return dataclasses.replace(_merged(found, trajectories), partial=True)
         todo = todo[PATTERN_PARTS:]
-    return _merged(found + map_in_order(functools.partial(_part, plan), todo, jobs), trajectories)
+    report = _merged(found + map_in_order(functools.partial(_part, plan), todo, jobs), trajectories)
+    return dataclasses.replace(report, partial=verdict_only and 9 in report.counts)
 
 
 def _merged(found: Sequence[Collector], trajectories: Sequence[Trajectory]) -> CheckReport:

@@ -118,7 +118,7 @@ class CheckReport:
     counts: dict = field(default_factory=dict)
     samples: int = 0
     partial: bool = False
-    """Whether the check stopped at its first failures (a try's verdict, never a plan's report)."""
+    """Whether the check stopped at its first failures (a try's verdict: a plan that passes is checked whole)."""
 
     @property
     def ok(self) -> bool:

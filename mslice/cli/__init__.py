@@ -282,8 +282,10 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
         progress.message(f"recovered: {placed}scheduled {plan.scheduled_as}")
     if not plan.report.ok:
         count = sum(plan.report.counts.values())
+        tally = (f"the check stopped at the first failures, {count} failing samples by then"
+                 if plan.report.partial else f"{count} failing samples in all")
         raise MsliceError(f"{jobdir}: refusing to write a plan that fails the checker: {plan.report.violations[0]} "
-                          f"({count} failing samples in all)")
+                          f"({tally})")
     progress("writing files", 0, 1)
     files = plan_job_files(job, walls, plan, profile, slice_files, previews=not no_previews, preview_layer=preview_layer,
                            jobs=jobs or cores())

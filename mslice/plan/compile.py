@@ -127,9 +127,10 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
             continue
         placed = dataclasses.replace(profile, projector=dataclasses.replace(profile.projector, pattern_offset=offset))
         try:
-            # Once a placement has been checked whole, another is only kept or dropped: its check may stop early.
+            # With other placements to try, a placement's check may stop at the pattern's first failures; after the
+            # profile's own, a placement is only kept or dropped, so the pattern's invariants are checked first.
             plan = _plan_placed(walls, bead_width, placed, robots, homes, quantize, resolution, report, jobs,
-                                known_single, verdict_only=first is not None)
+                                known_single, verdict_only=len(offsets) > 1, pattern_first=first is not None)
         except PatternOffImage as exc:
             plan, failure = None, str(exc)
             off_at += exc.poses
@@ -160,9 +161,10 @@ def compile_plan(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
 def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,
                  homes: Sequence[tuple[float, float, float]] | None,
                  quantize: Callable[[Trajectory], Trajectory] | None, resolution: dict | None, report: Progress,
-                 jobs: int, known_single: tuple[str, float] | None, verdict_only: bool = False) -> Plan:
-    """:func:`compile_plan` with the pattern where ``profile`` puts it; ``verdict_only``: a failing plan's report
-    may be partial (see :func:`~mslice.check.checker.check_plan`)."""
+                 jobs: int, known_single: tuple[str, float] | None, verdict_only: bool = False,
+                 pattern_first: bool = False) -> Plan:
+    """:func:`compile_plan` with the pattern where ``profile`` puts it; ``verdict_only``, ``pattern_first``: a failing
+    plan's report may be partial (see :func:`~mslice.check.checker.check_plan`)."""
     setup = _setup(walls, bead_width, profile, robots, homes)
     key = single_robot_key(walls, setup.kin, setup.settings, setup.limits, setup.poses[0]) if robots > 1 else ""
     fresh = robots > 1 and (known_single is None or known_single[0] != key)
@@ -184,7 +186,7 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                     raise
                 break
             plans, verdict, params = _checked(walls, split, sched, left_out, setup, profile, bead_width, resolution,
-                                              quantize, report, jobs, verdict_only)
+                                              quantize, report, jobs, verdict_only, pattern_first)
             if verdict.ok or robots == 1:
                 refused = None
                 break
@@ -208,7 +210,8 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
 def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],
              setup: Setup, profile: Profile, bead_width: float, resolution: dict | None,
              quantize: Callable[[Trajectory], Trajectory] | None, report: Progress,
-             jobs: int, verdict_only: bool = False) -> tuple[list[RobotPlan], CheckReport, CheckParams]:
+             jobs: int, verdict_only: bool = False, pattern_first: bool = False
+             ) -> tuple[list[RobotPlan], CheckReport, CheckParams]:
     """Every robot's schedule sampled (and rounded by ``quantize``), with its pattern track; the checker's verdict on
     them, and the parameters it checked with."""
     plans = []
@@ -223,7 +226,7 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs,
-                         verdict_only=verdict_only)
+                         verdict_only=verdict_only, pattern_first=pattern_first)
     return plans, verdict, params
 
 
