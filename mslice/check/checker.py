@@ -99,12 +99,12 @@ feed; the others cover every robot at once). Every invariant is checked in exact
 the report is the same however they are spread."""
 
 
-PATTERN_PARTS = 2
-"""The parts :func:`parts` lists first: the pattern's (invariants 9 and 7)."""
+PATTERN_PARTS = ("visibility", "patterns")
+"""The pattern's parts (invariants 9 and 7), which a try that is only kept or dropped runs first."""
 
 
 def parts(robots: int) -> list[tuple[str, RobotId | None]]:
-    """The parts to run for a plan of ``robots`` robots, visibility (the longest) first, then the pattern's other."""
+    """The parts to run for a plan of ``robots`` robots, visibility (the longest) first."""
     return [("visibility", None), ("patterns", None)] + [("robot", r) for r in fleet(robots)] + [
         ("total", None), ("separation", None), ("material", None), ("lag", None)]
 
@@ -133,10 +133,10 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
     todo = parts(len(trajectories))
     found = []
     if verdict_only and pattern_first:
-        found = map_in_order(functools.partial(_part, plan), todo[:PATTERN_PARTS], jobs)
+        found = map_in_order(functools.partial(_part, plan), [p for p in todo if p[0] in PATTERN_PARTS], jobs)
         if any(part.violations for part in found):
             return dataclasses.replace(_merged(found, trajectories), partial=True)
-        todo = todo[PATTERN_PARTS:]
+        todo = [p for p in todo if p[0] not in PATTERN_PARTS]
     report = _merged(found + map_in_order(functools.partial(_part, plan), todo, jobs), trajectories)
     return dataclasses.replace(report, partial=verdict_only and 9 in report.counts)
 

@@ -107,7 +107,7 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: Kinematics,
     except MsliceError as exc:
         raise MsliceError(f"layer {layer}: {exc}" if layer >= 0 else f"parking: {exc}") from None
     legs = [(a, b) for a, b in zip(path, path[1:]) if float(np.linalg.norm(b - a)) > SAME_POINT]
-    slides = slid(layer, legs, theta, phi, high, kin, settings, shade)
+    slides = slid(layer, legs, theta, target.theta, phi, high, kin, settings, shade)
     if slides is not None:
         moves += slides
     else:
@@ -124,16 +124,18 @@ def travel_moves(layer: int, here: Pose, target: Pose, blocked, kin: Kinematics,
     return moves
 
 
-def slid(layer: int, legs, theta: float, phi: float, z: float, kin: Kinematics, settings: PrintSettingsForMotion,
-         shade=None) -> list[Move] | None:
-    """The legs slid, heading and arm held, where the robot kind can and the pattern dots stay off ``shade``; else
-    None."""
+def slid(layer: int, legs, theta: float, last: float, phi: float, z: float, kin: Kinematics,
+         settings: PrintSettingsForMotion, shade=None) -> list[Move] | None:
+    """The legs slid, heading and arm held, where the robot kind can, the pattern dots stay off ``shade`` and the
+    turn to ``last`` at the end keeps them in the image; else None (the legs are then driven)."""
     slides = []
     for a, b in legs:
         move = kin.slide(layer, a, b, theta, phi, z)
         if move is None or not drive_clear(a, b, theta, settings, shade):
             return None
         slides.append(move)
+    if legs and not pattern_clear(legs[-1][1], theta, last, settings, shade):
+        return None
     return slides
 
 
