@@ -11,6 +11,7 @@ CORNER_MODES = ("compensate", "fixed-arm")
 LENS_MODELS = ("pinhole", "radtan", "fisheye")
 DOT_RENDERINGS = ("anti-aliased", "whole-pixel")
 CONTROL_MODES = ("feedforward", "paper")
+PAPER_ERRORS = ("flow", "offset")
 
 
 def _key(default, unit: str, doc: str, *, min=None, max=None, above=None, choices=None):
@@ -173,14 +174,24 @@ class SimSettings:
     control_mode: str = _key("feedforward", "", "Controller: feedforward (the schedule's speeds fed forward, the "
                              "pattern's error fed back) or paper (the paper's law, feedback alone).",
                              choices=CONTROL_MODES)
-    gain: float = _key(2.0, "1/s", "Feedback gain lambda on the error the pattern shows (feedforward mode; the paper "
-                       "mode's gain far from the pattern).", above=0.0, max=100.0)
-    gain_near: float = _key(1.0, "1/s", "The paper mode's gain near the pattern (its split lambda).", above=0.0,
-                            max=100.0)
+    paper_error: str = _key("flow", "", "The paper mode's error e: flow (the dots' optical flow from the previous "
+                            "frame to the current one, the paper's law for a moving pattern) or offset (the dots' "
+                            "offset from where they should be seen).", choices=PAPER_ERRORS)
+    gain: float = _key(2.0, "1/s", "Feedback gain on the pose error the pattern shows (feedforward mode).",
+                       above=0.0, max=100.0)
+    gain_far: float = _key(5.9, "1/s", "The paper mode's gain lambda far from the pattern, and without its "
+                           "constraints: pi / (4 tau), 45 deg of phase margin for the loop's delay tau = 0.133 s "
+                           "(camera latency, half a camera frame, half a motor period).", above=0.0, max=100.0)
+    gain_near: float = _key(2.76, "1/s", "The paper mode's gain lambda near the pattern (its split lambda): "
+                            "1 / (e tau), the fastest that does not overshoot for that delay.", above=0.0, max=100.0)
     near_error: float = _key(20.0, "px", "RMS dot error below which the paper mode uses gain_near.", min=0.0,
                              max=10000.0)
-    constraints: int = _key(1, "", "1: the paper's control constraints (split lambda, speed caps at the robot's "
-                            "limits, the rotation mode that steers on any three dots); 0: none of them.", min=0, max=1)
+    speed_cap: float = _key(25.0, "mm/s", "The paper mode's cap on the base's speed (the paper's constraint: "
+                            "0.025 m/s).", above=0.0, max=10000.0)
+    turn_cap: float = _key(0.05, "rad/s", "The paper mode's cap on the base's turning rate (the paper's "
+                           "constraint).", above=0.0, max=100.0)
+    constraints: int = _key(1, "", "1: the paper's control constraints (split lambda, the speed caps speed_cap and "
+                            "turn_cap, the rotation mode that steers on any three dots); 0: none of them.", min=0, max=1)
     error_filter: float = _key(0.1, "s", "Time constant of the low-pass filter on the pose error the pattern shows "
                                "(feedforward mode), against pixel noise; 0 for none.", min=0.0, max=10.0)
     min_dots: int = _key(3, "", "Fewest tracked dots the controller steers on; with fewer it has lost the pattern.",

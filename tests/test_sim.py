@@ -81,15 +81,23 @@ def test_feedforward_lays_the_designed_wall(clean):
 
 
 def test_the_papers_law_lags_the_pattern(stored, clean):
-    paper = simulated(stored, mode="paper").report
-    lag = paper["robots"][0]["trajectory_error"]
-    # Pure feedback trails a moving pattern by about speed / gain: millimetres where feed-forward has tenths.
-    assert lag["ahead"]["mean"] < -3.0
-    # In time: about a second behind at the median, several seconds at worst, where feed-forward is tenths late.
-    assert lag["late"]["median"] > 0.5 and lag["late"]["max"] > 2.0
+    # On the dots' offset from their targets: pure feedback trails a moving pattern by about speed / gain,
+    # millimetres where feed-forward has tenths, and in time about the loop's time constant, tenths of a second.
+    offset = simulated(stored, mode="paper", overrides={"sim.paper_error": "offset"}).report
+    lag = offset["robots"][0]["trajectory_error"]
+    assert offset["robots"][0]["stopped"] is None
+    assert lag["ahead"]["mean"] < -2.0
+    assert lag["late"]["median"] > 0.3 and lag["late"]["max"] > 1.5
     assert lag["late"]["median"] > 5 * clean.report["robots"][0]["trajectory_error"]["late"]["median"]
-    assert lag["unaligned"]["median"] > 5 * clean.report["robots"][0]["trajectory_error"]["unaligned"]["median"]
-    assert paper["nozzle_deviation"]["p95"] > 5 * clean.report["nozzle_deviation"]["p95"]
+    assert offset["nozzle_deviation"]["p95"] > 5 * clean.report["nozzle_deviation"]["p95"]
+    # On the flow between frames, as the paper states its law for a moving pattern: it sums every frame's motion
+    # and never sees where the pattern should be, so whatever offset it picks up stays (here, reversing at the
+    # speed cap on its first travel, a centimetre) until a turn at the cap loses it altogether.
+    flow = simulated(stored, mode="paper").report
+    error = flow["robots"][0]["trajectory_error"]["unaligned"]
+    assert error["median"] > 2 * lag["unaligned"]["median"]
+    assert error["median"] > 20 * clean.report["robots"][0]["trajectory_error"]["unaligned"]["median"]
+    assert flow["nozzle_deviation"]["median"] > 5.0
 
 
 @pytest.mark.parametrize("fault, shows", [
@@ -149,19 +157,51 @@ def test_a_robot_that_strays_stops_and_says_where(box_job):
     assert report["robots"][0]["trajectory_error"]["unaligned"]["max"] == pytest.approx(100.0, abs=1.0)
 
 
-def test_the_papers_trajectory_experiment(tmp_path):
-    """The bundled rectangle (examples/trajectory_experiment.py): the paper's law strays without its constraints,
-    holds with them, and feed-forward holds to a fraction of a millimetre."""
+def test_the_papers_trajectory_experiment():
+    """The paper's rectangle (examples/trajectory_experiment.py): its law with its constraints errs as the paper
+    measured, and worse without them; feed-forward holds to a fraction of a millimetre."""
     spec = importlib.util.spec_from_file_location("experiment", EXAMPLES / "trajectory_experiment.py")
     experiment = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(experiment)
-    rows = {r["controller"]: r for r in experiment.experiment(tmp_path)}
+    rows = {r["controller"]: r["runs"] for r in experiment.experiment(seeds=3)}
     free, constrained, fed = (rows[name] for name in ("LBVS without constraints", "LBVS with constraints",
                                                       "feed-forward"))
-    assert free["ate"]["max"] > 3 * constrained["ate"]["max"] or free["stopped"] is not None
-    assert free["ate"]["rms"] > 2 * constrained["ate"]["rms"]
-    assert constrained["stopped"] is None and constrained["ate"]["rms"] < 20.0
-    assert fed["stopped"] is None and fed["ate"]["rms"] < 1.0 and fed["nozzle"]["p95"] < 0.1
+
+    def median(runs, figure):
+        return float(np.median([run["aligned"][figure] for run in runs]))
+
+    assert not any(run["stopped"] for runs in rows.values() for run in runs)
+    assert median(constrained, "median") == pytest.approx(3.12, rel=0.35)
+    assert median(constrained, "max") == pytest.approx(7.30, rel=0.35)
+    assert median(free, "median") > 1.3 * median(constrained, "median")
+    # Without its constraints the law needs the whole pattern in both frames: the dropouts leave it short of it
+    # for several seconds, holding its command; with them it steers on any three dots.
+    assert min(run["lost"] for run in free) > 10.0 and max(run["lost"] for run in constrained) < 1.0
+    assert max(run["aligned"]["max"] for run in fed) < 1.0
+
+
+def test_the_papers_law_servos_on_the_flow_between_frames():
+    """With the error the dots' flow from the previous frame, each frame changes the command by -lambda L^+ e: a
+    pattern that moves 1 mm ahead between two frames adds lambda x 1 mm/s, and a still one changes nothing."""
+    profile = load_profile("prototype", {"sim.control_mode": "paper"})
+    camera = camera_for(profile.camera)
+    dots = pattern_params(profile).dots
+    desired = dots_in_view(camera, dots)
+    controller = Controller(control_settings(profile, kinematics_for(profile.robot)), desired, flow_table(camera))
+
+    def frame(ahead: float) -> list[tuple[int, float, float]]:
+        pixels = camera.project(on_floor(dots + [ahead, 0.0]))[0]
+        return [(i, float(u), float(v)) for i, (u, v) in enumerate(pixels)]
+
+    assert controller.command(frame(0.0), (0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    v, _, omega = controller.command(frame(1.0), (0.0, 0.0, 0.0))
+    assert v == pytest.approx(profile.sim.gain_near * 1.0, rel=0.05) and abs(omega) < 1e-3
+    # The pattern still: the command holds (no new error), where the offset law would keep pushing.
+    assert controller.command(frame(1.0), (0.0, 0.0, 0.0))[0] == pytest.approx(v, abs=1e-9)
+    # A frame without a dot: the dot's flow is taken from where the others say it was.
+    again = controller.command(frame(2.0)[1:], (0.0, 0.0, 0.0))
+    assert again[0] == pytest.approx(2 * v, rel=0.05)
+    assert controller.command(frame(3.0), (0.0, 0.0, 0.0))[0] == pytest.approx(3 * v, rel=0.05)
 
 
 def test_same_seed_same_run_whatever_the_workers(stored, clean):

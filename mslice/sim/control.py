@@ -7,23 +7,33 @@ base's twist ``[v, v_side, omega]``, which the robot kind's drives turn into
 wheel speeds. The arm, the lead screw and the extruder are not its business:
 they run open-loop from the schedule on the same clock.
 
-The error is ``e = u - u*``, stacked over the tracked dots, where ``u*`` is
-where the camera sees each dot when the robot keeps to its plan; the pose
-error it shows is ``d = L_e^+ e`` (the base motion ``[distance, turn]`` that
-would make that flow). Two modes:
+Two modes:
 
-- ``paper``: ``[v, omega] = -lambda d``, lambda split by the error's size
-  (``gain`` far, ``gain_near`` near), capped at the robot's speed limits, and
-  steering on any ``min_dots`` dots (the rotation mode). Without the
-  constraints: one gain, no caps, and the whole pattern needed; with part of it
-  lost the last command is held, as the paper saw its robot do.
+- ``paper``: the paper's law, ``v_theta = -lambda L_e^+ e``, with ``e`` as
+  it states it for a moving pattern (section III-A): the dots' optical flow
+  from the previous frame to the current one, stacked over the dots seen in
+  both (``paper_error = "flow"``; a dot missed in the previous frame is given
+  the place the flow found since predicts). ``L_e^+ e`` is then the base's
+  motion against its pattern over that frame, and each frame's
+  ``-lambda L_e^+ e`` changes the command the base runs at, as a velocity
+  servo does. The constraints (section III-B): lambda split by the distance
+  to the pattern (the dots' RMS offset from ``u*``, where the camera sees
+  each dot when the robot keeps to its plan): ``gain_far`` far,
+  ``gain_near`` near; the command sent capped at ``speed_cap`` and
+  ``turn_cap``; the rotation mode, steering on any ``min_dots`` dots, and
+  stopping with fewer. Without them: ``gain_far``, no caps, and the whole
+  pattern needed in both frames; short of it the last command is held, as
+  the paper saw its robot do, and that frame's flow is lost to the law.
+  ``paper_error = "offset"`` reads ``e`` as the dots' offset ``u - u*``
+  from their targets instead, the classic law for a still target.
 - ``feedforward``: the schedule's twist corrected by a tracking law on the
-  pose error ``-d``, now with a sideways column beside ``L_e``'s (with the
-  pattern beside the base, sideways error is what moves the nozzle off the
-  wall, and ``L_e`` alone cannot see it), low-pass filtered
-  (``error_filter``) against pixel noise; with the pattern lost, the
-  schedule's speeds alone. A base that can move sideways corrects sideways
-  error sideways; a differential drive steers it out.
+  pose error ``-d``, ``d = L_e^+ (u - u*)`` the base motion that would make
+  the dots' offset from their targets, now with a sideways column beside
+  ``L_e``'s (with the pattern beside the base, sideways error is what moves
+  the nozzle off the wall, and ``L_e`` alone cannot see it), low-pass
+  filtered (``error_filter``) against pixel noise; with the pattern lost,
+  the schedule's speeds alone. A base that can move sideways corrects
+  sideways error sideways; a differential drive steers it out.
 """
 
 from __future__ import annotations
@@ -55,13 +65,18 @@ class ControlSettings:
     """The controller's settings (``[sim]``) and the robot figures it needs."""
 
     mode: str
+    paper_error: str
+    """What the paper mode's error is: ``flow`` (from the previous frame) or ``offset`` (from the targets)."""
     gain: float
+    gain_far: float
     gain_near: float
     near_error: float
     constraints: bool
     min_dots: int
     max_speed: float
-    max_turn: float
+    """The robot's top speed (the feedforward law's scale for sideways error)."""
+    speed_cap: float
+    turn_cap: float
     sideways: bool
     """Whether the robot kind's drives move the base sideways."""
     smoothing: float
@@ -70,10 +85,11 @@ class ControlSettings:
 
 def control_settings(profile: Profile, kin: Kinematics, mode: str | None = None) -> ControlSettings:
     """The controller of the profile's robot, of kind ``kin``; ``mode`` overrides ``sim.control_mode``."""
-    s, r = profile.sim, profile.robot
+    s = profile.sim
     smoothing = 1.0 - math.exp(-1.0 / (profile.camera.frame_rate * s.error_filter)) if s.error_filter > 0 else 1.0
-    return ControlSettings(mode or s.control_mode, s.gain, s.gain_near, s.near_error, bool(s.constraints), s.min_dots,
-                           r.max_speed, r.max_angular_speed, "v_side" in twist_columns(kin), smoothing)
+    return ControlSettings(mode or s.control_mode, s.paper_error, s.gain, s.gain_far, s.gain_near, s.near_error,
+                           bool(s.constraints), s.min_dots, profile.robot.max_speed, s.speed_cap, s.turn_cap,
+                           "v_side" in twist_columns(kin), smoothing)
 
 
 class FlowTable:
@@ -178,17 +194,32 @@ class Controller:
         self.state = TRACKING
         self.error = 0.0
         self.correction = (0.0, 0.0, 0.0)
+        self.previous: dict[int, tuple[float, float]] = {}
+        self.servo = (0.0, 0.0)
+        """The paper mode's command [v, omega] before its caps (the flow law's running sum)."""
 
     def pose_error(self, tracked: list[tuple[int, float, float]]) -> tuple[float, float, float]:
-        """The base motion [forward mm, sideways mm, turn rad] that would make the tracked dots' error
-        ``e = u - u*``, by least squares over them: ``L_e^+ e`` (paper mode: forward and turn only, as the paper's
-        ``L_e`` has no sideways column)."""
-        sideways = self.settings.mode == "feedforward"
+        """The base motion [forward mm, sideways mm, turn rad] that would make the tracked dots' offset
+        ``e = u - u*`` from their targets, by least squares over them: ``L_e^+ e`` (paper mode: forward and turn
+        only, as the paper's ``L_e`` has no sideways column)."""
+        return self._motion([(u, v, u - self.desired[i][0], v - self.desired[i][1]) for i, u, v in tracked],
+                            self.settings.mode == "feedforward")
+
+    def flow_motion(self, tracked: list[tuple[int, float, float]]) -> tuple[float, float]:
+        """The base's motion [forward mm, turn rad] against its pattern since the previous frame, ``L_e^+ e`` with
+        ``e`` the flow of the dots tracked in both frames (the paper's ``L_e``: forward and turn only)."""
+        prior = self.previous
+        forward, _, turn = self._motion([(u, v, u - prior[i][0], v - prior[i][1]) for i, u, v in tracked
+                                         if i in prior], False)
+        return forward, turn
+
+    def _motion(self, rows: list[tuple[float, float, float, float]], sideways: bool) -> tuple[float, float, float]:
+        """Least-squares base motion for flows (eu, ev) seen at pixels (u, v); without ``sideways``, forward and turn
+        only."""
         a = [0.0] * 6
         r = [0.0, 0.0, 0.0]
-        for i, u, v in tracked:
+        for u, v, eu, ev in rows:
             m = self.flow.at(u, v)
-            eu, ev = u - self.desired[i][0], v - self.desired[i][1]
             for row, e in ((m[0:3], eu), (m[3:6], ev)):
                 f, s, t = row if sideways else (row[0], 0.0, row[2])
                 a[0] += f * f
@@ -210,42 +241,74 @@ class Controller:
     def command(self, tracked: list[tuple[int, float, float]] | None, planned: tuple[float, float, float]
                 ) -> tuple[float, float, float]:
         """The twist [v, v_side, omega] for a new frame's tracked dots (None: no new frame; the last frame's
-        correction holds) and the schedule's twist now."""
+        command or correction holds) and the schedule's twist now."""
+        if self.settings.mode == "feedforward":
+            self.last = self._fed_forward(tracked, planned)
+        elif tracked is not None:
+            self.last = self._paper(tracked)
+        return self.last
+
+    def _measure(self, tracked: list[tuple[int, float, float]], needed: int) -> None:
+        """The state and the dots' RMS offset from their targets for a new frame."""
+        self.state = TRACKING if len(tracked) >= max(needed, 1) else LOST
+        if self.state == TRACKING:
+            self.error = math.sqrt(sum((u - self.desired[i][0]) ** 2 + (v - self.desired[i][1]) ** 2
+                                       for i, u, v in tracked) / (2 * len(tracked)))
+
+    def _fed_forward(self, tracked, planned: tuple[float, float, float]) -> tuple[float, float, float]:
         s = self.settings
         if tracked is not None:
-            needed = s.min_dots if (s.constraints or s.mode == "feedforward") else 1
-            self.state = TRACKING if len(tracked) >= max(needed, 1) else LOST
+            self._measure(tracked, s.min_dots)
             if self.state == TRACKING:
-                self.error = math.sqrt(sum((u - self.desired[i][0]) ** 2 + (v - self.desired[i][1]) ** 2
-                                           for i, u, v in tracked) / (2 * len(tracked)))
                 new = self.pose_error(tracked)
-                if s.mode == "feedforward":
-                    self.correction = tuple(c + s.smoothing * (n - c) for c, n in zip(self.correction, new))
-                else:
-                    self.correction = new
-        if s.mode == "feedforward":
-            v, side, omega = planned
-            if self.state == TRACKING:
-                # The plan's pose relative to the robot's is minus the motion that made the error. A differential
-                # drive steers sideways error out: that term turns with the direction of travel and the heading
-                # term does not, so the law corrects driving forwards and backwards alike.
-                ex, ey, eth = (-c for c in self.correction)
-                if s.sideways:
-                    v, side = v + s.gain * ex, side + s.gain * ey
-                    omega = omega + s.gain * math.sin(eth)
-                else:
-                    v = v * math.cos(eth) + s.gain * ex
-                    omega = omega + s.gain * math.sin(eth) + s.gain * s.gain / (4 * s.max_speed ** 2) * planned[0] * ey
-        elif self.state == LOST:
-            v, side, omega = (0.0, 0.0, 0.0) if s.constraints else self.last
+                self.correction = tuple(c + s.smoothing * (n - c) for c, n in zip(self.correction, new))
+        v, side, omega = planned
+        if self.state == TRACKING:
+            # The plan's pose relative to the robot's is minus the motion that made the error. A differential
+            # drive steers sideways error out: that term turns with the direction of travel and the heading
+            # term does not, so the law corrects driving forwards and backwards alike.
+            ex, ey, eth = (-c for c in self.correction)
+            if s.sideways:
+                v, side = v + s.gain * ex, side + s.gain * ey
+                omega = omega + s.gain * math.sin(eth)
+            else:
+                v = v * math.cos(eth) + s.gain * ex
+                omega = omega + s.gain * math.sin(eth) + s.gain * s.gain / (4 * s.max_speed ** 2) * planned[0] * ey
+        return (v, side, omega)
+
+    def _paper(self, tracked: list[tuple[int, float, float]]) -> tuple[float, float, float]:
+        s = self.settings
+        flow = s.paper_error == "flow"
+        if not s.constraints:
+            whole = len(tracked) == len(self.desired) and (not flow or len(self.previous) == len(self.desired))
+            self._measure(tracked if whole else [], len(self.desired))
         else:
-            gain = s.gain_near if s.constraints and self.error < s.near_error else s.gain
-            v, side, omega = -gain * self.correction[0], -gain * self.correction[1], -gain * self.correction[2]
+            self._measure([dot for dot in tracked if dot[0] in self.previous] if flow else tracked, s.min_dots)
+        if self.state == LOST:
             if s.constraints:
-                v = max(-s.max_speed, min(s.max_speed, v))
-                omega = max(-s.max_turn, min(s.max_turn, omega))
-        self.last = (v, side, omega)
-        return self.last
+                self.servo = (0.0, 0.0)
+        else:
+            gain = s.gain_near if s.constraints and self.error < s.near_error else s.gain_far
+            if flow:
+                forward, turn = self.flow_motion(tracked)
+                self.servo = (self.servo[0] - gain * forward, self.servo[1] - gain * turn)
+                self._predict(forward, turn)
+            else:
+                forward, _, turn = self.pose_error(tracked)
+                self.servo = (-gain * forward, -gain * turn)
+        v, omega = self.servo
+        if s.constraints:
+            v = max(-s.speed_cap, min(s.speed_cap, v))
+            omega = max(-s.turn_cap, min(s.turn_cap, omega))
+        self.previous.update({i: (u, v) for i, u, v in tracked})
+        return (v, 0.0, omega)
+
+    def _predict(self, forward: float, turn: float) -> None:
+        """Moves every dot's previous position by the flow the frame's motion makes there: a dot missed in this
+        frame keeps a previous position the next frame can take its flow from."""
+        for i, (u, v) in self.previous.items():
+            m = self.flow.at(u, v)
+            self.previous[i] = (u + m[0] * forward + m[2] * turn, v + m[3] * forward + m[5] * turn)
 
 
 def _solve3(a: list[float], r: list[float]) -> tuple[float, float, float]:
