@@ -309,10 +309,25 @@ def check_consistent(profile: Profile, origin: str) -> None:
         raise MsliceError(f"{origin}: [projector] resolution must be positive, got {list(pr.resolution)}")
     if signed_area(np.asarray(pr.floor_corners, dtype=np.float64)) == 0.0:
         raise MsliceError(f"{origin}: [projector] floor_corners enclose no area")
+    _check_tiles(pr, origin)
     if any(not 0 <= c <= 255 for colour in pr.pattern_colours for c in colour):
         raise MsliceError(f"{origin}: [projector] pattern_colours must be [r, g, b] values from 0 to 255, got "
                           f"{[list(c) for c in pr.pattern_colours]}")
     _check_camera(profile.camera, origin)
+
+
+def _check_tiles(pr, origin: str) -> None:
+    for k, corners in enumerate(pr.tiles):
+        if len(corners) != 4:
+            raise MsliceError(f"{origin}: [projector] tiles[{k}] needs 4 corners, got {len(corners)}")
+        if signed_area(np.asarray(corners, dtype=np.float64)) == 0.0:
+            raise MsliceError(f"{origin}: [projector] tiles[{k}] encloses no area")
+    if pr.tile_homographies and len(pr.tile_homographies) != len(pr.tiles):
+        raise MsliceError(f"{origin}: [projector] tile_homographies has {len(pr.tile_homographies)} matrices for "
+                          f"{len(pr.tiles)} tiles: give one per tile, or none")
+    for k, matrix in enumerate(pr.tile_homographies):
+        if len(matrix) != 3 or any(len(row) != 3 for row in matrix):
+            raise MsliceError(f"{origin}: [projector] tile_homographies[{k}] must be 3 rows of 3 numbers")
 
 
 def _check_camera(c: CameraSettings, origin: str) -> None:

@@ -132,6 +132,15 @@ class ProjectorSettings:
         "mm",
         "Floor positions [x, y] of the image corners: top-left, top-right, bottom-right, bottom-left.",
     )
+    tiles: tuple[tuple[tuple[float, float], ...], ...] = _key(
+        (), "mm", "Several projectors tiling the floor: the floor positions [x, y] of each one's image corners (top-left, "
+        "top-right, bottom-right, bottom-left), four per projector, each of this resolution and frame rate; the floor "
+        "is their union. Empty: one projector, homography or floor_corners.")
+    tile_homographies: tuple[tuple[tuple[float, float, float], ...], ...] = _key(
+        (), "", "Floor (mm) to pixel matrix of each tile, 3 rows of 3, as `mslice projector fit` prints them; empty: "
+        "each fitted to its tile's corners.")
+    tile_margin: float = _key(10.0, "px", "Least distance inside a tile's edge at which a pattern is handed over to "
+                              "the next tile, on top of the dots' own radius.", min=0.0, max=1000.0)
     dot_rendering: str = _key("anti-aliased", "", "How the video draws a dot: anti-aliased at its sub-pixel centre, or "
                               "whole-pixel (centred on the pixel its centre falls in: the pattern moves in steps of one "
                               "projector pixel).", choices=DOT_RENDERINGS)

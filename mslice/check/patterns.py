@@ -31,7 +31,13 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
                         1)
         x, y, theta = base_pose_at(traj, track.t)
         centre, heading = pattern_pose(x, y, theta, pattern.offset)
-        pixels, angle = image_pose(pattern.homography, centre, heading)
+        pixels, angle = _drawn_pose(pattern, track.tile, centre, heading)
+        unheld = np.flatnonzero((track.tile < 0) | (track.tile >= len(pattern.tiles)))
+        if len(unheld):
+            i = unheld[0]
+            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], 1.0, "frames",
+                        f"pattern frame {int(track.frame[i])} is drawn by no projector: none of the "
+                        f"{len(pattern.tiles)} holds the whole pattern", len(unheld))
         for off, slack, unit, what in (
                 (np.hypot(centre[:, 0] - track.x, centre[:, 1] - track.y), PATTERN_FLOOR_SLACK, "mm",
                  "is not where the schedule's pose puts it on the floor"),
@@ -66,13 +72,17 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, patt
         dots = dots_on_floor(part, pattern.layout)
         frames, count = dots.shape[:2]
         flat = dots.reshape(-1, 2)
-        outside, pixels = pattern.beyond_image(flat)
-        bad = np.flatnonzero(outside > 0)
+        reach, pixels = pattern.tiles.beyond(flat, pattern.dot_size)
+        tile = np.repeat(part.tile, count)
+        drawn = np.clip(tile, 0, len(pattern.tiles) - 1)
+        outside = reach[np.arange(len(flat)), drawn]
+        bad = np.flatnonzero((outside > 0) & (tile >= 0))
         if len(bad):
             i = bad[0]
-            u, v = pixels[i]
+            u, v = pixels[drawn[i], i]
+            where = f"projector {drawn[i] + 1}'s image" if len(pattern.tiles) > 1 else "the projected image"
             out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
-                        f"a pattern dot leaves the projected image (at pixel {u:.1f}, {v:.1f})", len(bad))
+                        f"a pattern dot leaves {where} (at pixel {u:.1f}, {v:.1f})", len(bad))
         for other, pose in zip(fleet(len(poses)), poses):
             depth = radius - kin.body_distance(flat, tuple(np.repeat(a, count) for a in pose))
             covered = np.flatnonzero(depth > 0)
@@ -82,3 +92,12 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, patt
                 out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], depth[i], "mm",
                             f"a pattern dot falls on {whose} body", len(covered))
 
+
+def _drawn_pose(pattern: PatternParams, tile: np.ndarray, centre: np.ndarray, heading: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The pattern's centre and heading in the image of the projector each frame is drawn by (``tile``)."""
+    pixels, angle = np.zeros_like(centre), np.zeros(len(centre))
+    for k, homography in enumerate(pattern.tiles.homographies):
+        rows = np.flatnonzero(tile == k) if len(pattern.tiles) > 1 else slice(None)
+        pixels[rows], angle[rows] = image_pose(homography, centre[rows], heading[rows])
+    return pixels, angle

@@ -362,11 +362,11 @@ def calib_pattern(profile_name, output, dots, seed, radius):
     from ..io.jobdir import calibration_files
     from ..profile import load_profile
     from ..projector.calibration import calibration_pattern
-    from ..projector.homography import homography_for
+    from ..projector.homography import tiles_for
 
     profile = load_profile(profile_name)
     resolution = profile.projector.resolution
-    pattern = calibration_pattern(homography_for(profile.projector), resolution, dots=dots, seed=seed, radius=radius)
+    pattern = calibration_pattern(tiles_for(profile.projector)[0], resolution, dots=dots, seed=seed, radius=radius)
     table, image = calibration_files(pattern, resolution)
     write_files({output.with_name(output.name + ".csv"): table, output.with_name(output.name + ".png"): image})
     click.echo(f"mslice: wrote {output}.png and {output}.csv: {dots} dots", err=True)

@@ -58,7 +58,7 @@ def plan_command(profile_name, output, style, duration, seed, dots, at_text, set
     from ..motion.timing import Limits
     from ..profile import load_profile
     from ..projector.calibration import calibration_pattern
-    from ..projector.homography import homography_for
+    from ..projector.homography import tiles_for
     from ..robot.kinematics import kinematics_for
 
     progress = Progress(quiet)
@@ -69,7 +69,7 @@ def plan_command(profile_name, output, style, duration, seed, dots, at_text, set
         raise MsliceError(f"--seed must be a whole number from 0 up, got {seed}")
     profile = load_profile(profile_name, _parse_set(settings))
     kin = kinematics_for(profile.robot)
-    homography = homography_for(profile.projector)
+    homography = tiles_for(profile.projector)[0]
     width, height = profile.projector.resolution
     floor = shapely.Polygon(homography.to_floor([[0, 0], [width, 0], [width, height], [0, height]]))
     phi = 0.5 * math.pi if kin.phi_min <= 0.5 * math.pi <= kin.phi_max else 0.5 * (kin.phi_min + kin.phi_max)

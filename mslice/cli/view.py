@@ -27,6 +27,8 @@ def view_command(jobdir, output, run_check, quiet):
     from ..io.readback import read_plan
     from ..io.formats.simulation import read_simulation
     from ..pool import cores
+    import numpy as np
+
     from ..io.render.page import view_data, view_page
     from ..projector import pattern_params, robot_colours
     from ..view import replay, simulated_replay
@@ -45,7 +47,7 @@ def view_command(jobdir, output, run_check, quiet):
                               "text": str(v)} for v in report.violations]
     progress("thinning the schedules", 0, 1)
     shown = replay(stored.trajectories, stored.params().kinematics, stored.profile.fleet.safety_distance,
-                   pattern.dots, pattern.dot_size, pattern.image_on_floor())
+                   pattern.dots, pattern.dot_size, np.array(pattern.tiles.images_on_floor()))
     count = len(stored.trajectories)
     simulated, summary = (), None
     if "simulation" in stored.job:

@@ -190,7 +190,7 @@ def _robot_files(files: dict, works: dict, robot: RobotPlan, colour, lw: LayerWa
              "pattern": f"{name}.pattern.csv", "pattern_colour": list(colour),
              **robot_summary(robot, profile)}
     files[entry["schedule"]] = schedule_csv(robot.trajectory, profile_twist(profile), jobs)
-    files[entry["pattern"]] = track_csv(robot.track, jobs)
+    files[entry["pattern"]] = track_csv(robot.track, len(profile.projector.tiles) or 1, jobs)
     works[entry["gcode"]] = functools.partial(_gcode_bytes, robot, profile, title)
     if lw is not None:
         from .render import preview
@@ -226,20 +226,28 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
     video if asked for, and job.json updated (``job`` is changed to match)."""
     pattern = patterns.pattern
     files: dict[str, Content] = {}
+    tiles = pattern.tiles.homographies
     for entry, track, colour in zip(job["robots"], patterns.tracks, patterns.colours):
-        files[entry["pattern"]] = track_csv(track, jobs)
+        files[entry["pattern"]] = track_csv(track, len(tiles), jobs)
         entry["pattern_colour"] = list(colour)
     radius = pattern.dot_radius_px
-    files["pattern_contact.png"] = contact_sheet(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
-                                                 pattern.resolution, radius, rendering=pattern.dot_rendering)
-    if video:
-        files["pattern.mp4"] = video_writer(patterns.tracks, pattern.layout, pattern.homography, patterns.colours,
-                                            pattern.resolution, patterns.frame_rate, radius, progress,
-                                            pattern.dot_rendering, jobs)
+    sheets, videos = [], []
+    for k, homography in enumerate(tiles):
+        suffix = f"_tile{k + 1}" if len(tiles) > 1 else ""
+        sheets.append(f"pattern_contact{suffix}.png")
+        files[sheets[-1]] = contact_sheet(patterns.tracks, pattern.layout, homography, patterns.colours,
+                                          pattern.resolution, radius, rendering=pattern.dot_rendering, tile=k)
+        if video:
+            videos.append(f"pattern{suffix}.mp4")
+            files[videos[-1]] = video_writer(patterns.tracks, pattern.layout, homography, patterns.colours,
+                                             pattern.resolution, patterns.frame_rate, radius, progress,
+                                             pattern.dot_rendering, jobs, tile=k)
     job["files"] = sorted(set(job.get("files", [])) | set(files))
     job["pattern"] = {"frames": patterns.frames, "frame_rate": patterns.frame_rate,
-                      "resolution": list(pattern.resolution), "video": "pattern.mp4" if video else None,
-                      "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
+                      "resolution": list(pattern.resolution), "video": videos[0] if len(tiles) == 1 and video else None,
+                      "contact_sheet": sheets[0], "start_marker": "frame 0 lit white"}
+    if len(tiles) > 1:
+        job["pattern"].update({"videos": videos, "contact_sheets": sheets, "hand_overs": list(patterns.hand_overs)})
     files["job.json"] = dumps_json(job)
     return files
 

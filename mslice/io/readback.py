@@ -197,7 +197,8 @@ def read_plan(jobdir: Path, tracks: bool = True, jobs: int = 1) -> StoredPlan:
     def read(item: tuple[str, dict]):
         kind, entry = item
         if kind == "pattern":
-            return read_track(jobdir / entry["pattern"], profile.projector.frame_rate)
+            return read_track(jobdir / entry["pattern"], profile.projector.frame_rate,
+                              len(profile.projector.tiles) or 1)
         path = jobdir / entry["schedule"]
         traj = read_schedule(path, profile.robot.sample_rate, profile_twist(profile))
         if len(traj.t) != entry["samples"] or abs(traj.duration - entry["print_time"]) > TIME_SLACK:

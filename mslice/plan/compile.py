@@ -31,7 +31,7 @@ from ..motion.timing import Limits, TimedMoves, Trajectory, sample
 from ..pool import meanwhile
 from ..profile import EDGE_PASSES_ALONE, Profile, check_consistent
 from ..progress import Progress, quiet
-from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
+from ..projector.pattern import PatternParams, Track, pattern_params, planned_track, robot_colours
 from ..robot.identity import RobotId, fleet
 from ..robot.kinematics import kinematics_for
 from ..slicing.bead import filament_area
@@ -221,8 +221,7 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
         plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
     makespan = max(r.trajectory.duration for r in plans)
     pattern = setup.pattern
-    plans = [dataclasses.replace(r, track=pattern_track(r.trajectory, pattern.homography, pattern.offset,
-                                                        profile.projector.frame_rate, makespan, jobs)) for r in plans]
+    plans = [dataclasses.replace(r, track=planned_track(r.trajectory, pattern, makespan, jobs)) for r in plans]
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
     verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs,
@@ -271,7 +270,7 @@ def _chosen(homes: Sequence[tuple[float, float, float]], before: int) -> str:
 def motion_settings(profile: Profile, bead_width: float, pattern: PatternParams) -> PrintSettingsForMotion:
     """What motion planning needs of a profile: the print's keys, and where the pattern may go on the floor."""
     p = profile.print
-    image = shapely.polygons(pattern.image_on_floor()).buffer(-0.5 * pattern.dot_size - IMAGE_MARGIN)
+    image = pattern.floor().buffer(-0.5 * pattern.dot_size - IMAGE_MARGIN)
     shapely.prepare(image)
     return PrintSettingsForMotion(bead_width=bead_width, filament_area=filament_area(p.filament_diameter),
                                   z_hop=p.z_hop, retract_length=p.retract_length,

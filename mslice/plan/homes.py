@@ -46,8 +46,8 @@ def fill_homes(homes: Sequence[tuple[float, float, float]], count: int, outline,
     given = len(homes)
     if given >= count:
         return homes
-    floor = shapely.polygons(pattern.image_on_floor())
-    (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
+    floor = pattern.floor()
+    x0, y0, x1, y1 = shapely.bounds(floor)
     xs, ys = np.meshgrid(np.arange(x0, x1 + SAME_POINT, HOME_STEP), np.arange(y0, y1 + SAME_POINT, HOME_STEP))
     x, y = xs.ravel(), ys.ravel()
     cx, cy = shapely.get_coordinates(shapely.centroid(outline))[0]
@@ -98,7 +98,7 @@ def check_fleet(homes: Sequence[Pose], outline, kin: Kinematics, profile: Profil
                 pattern: PatternParams, bead_width: float) -> None:
     """Refuse homes inside or against the part (``outline``), overlapping each other, or whose patterns leave
     the image, and a part the robots cannot work around within the projected floor."""
-    floor = shapely.polygons(pattern.image_on_floor())
+    floor = pattern.floor()
     work = shapely.buffer(outline, kin.base_radius + 0.5 * kin.reach)
     if not shapely.covers(floor, work):
         x, y = shapely.get_coordinates(shapely.difference(work, floor))[0]
@@ -114,9 +114,8 @@ def check_fleet(homes: Sequence[Pose], outline, kin: Kinematics, profile: Profil
         if gap < need:
             raise MsliceError(f"{where} is {gap:.1f} mm from the part's walls; its base needs {need:.1f} mm "
                               "(base radius + clearance + half a bead)")
-        pixels = pattern.homography.to_pixels(frame_to_floor(home.x, home.y, home.theta, pattern.dots)[0])
-        width, height = pattern.resolution
-        if ((pixels < 0) | (pixels > [width, height])).any():
+        centres = frame_to_floor(home.x, home.y, home.theta, pattern.dots)[0]
+        if (pattern.tiles.beyond(centres, 0.0)[0].max(axis=0) > 0).all():
             raise MsliceError(f"{where} puts its pattern outside the projected image")
     robots = fleet(len(homes))
     for a in robots:

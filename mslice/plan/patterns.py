@@ -11,11 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import numpy as np
+
 from ..check.checker import check_plan
 from ..check.report import CheckParams, CheckReport
 from ..motion.timing import Trajectory
 from ..profile import Profile
-from ..projector.pattern import PatternParams, Track, pattern_params, pattern_track, robot_colours
+from ..projector.pattern import PatternParams, Track, pattern_params, planned_track, robot_colours
+from ..projector.tiles import hand_overs
 from ..robot.identity import RobotId
 from ..slicing.walls import LayerWalls
 
@@ -29,6 +32,9 @@ class Patterns:
     colours: tuple[tuple[int, int, int], ...]
     frame_rate: float
     report: CheckReport
+    hand_overs: tuple[dict, ...] = ()
+    """Every hand-over of a robot's pattern from one projector to another: robot, frame, t (s), from and to (the
+    projectors, from 1), and whether the robot extrudes then."""
 
     @property
     def frames(self) -> int:
@@ -42,8 +48,17 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[RobotId],
     pattern = pattern_params(profile)
     makespan = max(t.duration for t in trajectories)
     rate = pattern.frame_rate
-    tracks = tuple(pattern_track(t, pattern.homography, pattern.offset, rate, makespan, jobs) for t in trajectories)
+    tracks = tuple(planned_track(t, pattern, makespan, jobs) for t in trajectories)
     report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
     every = robot_colours(max(robots).number, profile.projector.pattern_colours)
     colours = tuple(every[robot] for robot in robots)
-    return Patterns(pattern, tracks, colours, rate, report)
+    handed = tuple({"robot": robot.number, "frame": int(frame), "t": round(float(track.t[frame]), 6),
+                    "from": int(track.tile[frame - 1]) + 1, "to": int(track.tile[frame]) + 1,
+                    "extruding": bool(_held(traj.extruding, traj.t, float(track.t[frame])))}
+                   for robot, traj, track in zip(robots, trajectories, tracks) for frame in hand_overs(track.tile))
+    return Patterns(pattern, tracks, colours, rate, report, handed)
+
+
+def _held(values: np.ndarray, t: np.ndarray, at: float):
+    """A column that changes in steps, at time ``at``: the sample at or before it."""
+    return values[min(max(int(np.searchsorted(t, at, side="right")) - 1, 0), len(t) - 1)]

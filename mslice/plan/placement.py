@@ -58,7 +58,7 @@ def patterns_on_image(blocks, pattern: PatternParams) -> None:
             worst = int(np.argmax(beyond))
             if beyond[worst] > 0:
                 x, y = centres[worst]
-                (x0, y0), (x1, y1) = pattern.image_on_floor().min(axis=0), pattern.image_on_floor().max(axis=0)
+                x0, y0, x1, y1 = pattern.floor().bounds
                 base = worst // len(pattern.dots)
                 when = f"layer {move.layer}" if move.layer >= 0 else "parking"
                 raise PatternOffImage(

@@ -43,14 +43,22 @@ def _cover(centres: np.ndarray, stamp: np.ndarray, radius: float) -> tuple[np.nd
     return cells, np.clip(radius + 0.5 - np.hypot(offset[:, 0], offset[:, 1]), 0.0, 1.0)
 
 
+OFF_IMAGE = -1.0e6
+"""px. Where a dot another projector draws is put in this one's frame: far outside it."""
+
+
 def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homography, start: int, stop: int,
-                 rendering: str = "anti-aliased"):
-    """Pixel positions, as drawn (``rendering``: ``projector.dot_rendering``), of every robot's dots for frames
-    ``start`` to ``stop``: list of (frames, dots, 2)."""
+                 rendering: str = "anti-aliased", tile: int = 0):
+    """Pixel positions, as drawn (``rendering``: ``projector.dot_rendering``) by projector ``tile`` (whose
+    ``homography`` it is), of every robot's dots for frames ``start`` to ``stop``: list of (frames, dots, 2); the
+    frames another projector draws a robot's pattern in hold its dots far outside the image."""
     out = []
     for track in tracks:
-        floor = dots_on_floor(track.part(slice(start, stop)), layout)
-        out.append(drawn(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape), rendering))
+        part = track.part(slice(start, stop))
+        floor = dots_on_floor(part, layout)
+        pixels = drawn(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape), rendering)
+        pixels[part.tile != tile] = OFF_IMAGE
+        out.append(pixels)
     return out
 
 
@@ -163,7 +171,7 @@ def _dots_of_block(pixels, colours, stamp: np.ndarray, radius: float, width: int
         np.maximum.at(alpha, inverse.reshape(-1), share[keep])
         union = np.sort(np.concatenate([keys, mine]))
         # Not np.union1d: numpy 2's unique without an inverse hashes, ten times slower here than a sort.
-        union = union[np.concatenate([[True], union[1:] != union[:-1]])]
+        union = union[np.concatenate([[True], union[1:] != union[:-1]])] if len(union) else union
         below = np.zeros((len(union), 3))
         below[np.searchsorted(union, keys)] = rgb
         at = np.searchsorted(union, mine)
@@ -190,8 +198,8 @@ def _dots_of_block(pixels, colours, stamp: np.ndarray, radius: float, width: int
 
 def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
                   colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], dot_radius_px: float,
-                  count: int = 12, rendering: str = "anti-aliased") -> bytes:
-    """A PNG of ``count`` frames spread evenly over the print, each titled with its time."""
+                  count: int = 12, rendering: str = "anti-aliased", tile: int = 0) -> bytes:
+    """A PNG of ``count`` frames of projector ``tile`` spread evenly over the print, each titled with its time."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -205,7 +213,7 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
     FigureCanvasAgg(figure)
     for n, frame in enumerate(picks):
         ax = figure.add_subplot(rows, columns, n + 1)
-        pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1, rendering)
+        pixels = frame_pixels(tracks, layout, homography, int(frame), int(frame) + 1, rendering, tile)
         ax.imshow(render(pixels, 0, colours, resolution, stamp, frame == 0, radius), interpolation="nearest")
         t = tracks[0].t[min(frame, len(tracks[0].t) - 1)]
         ax.set_title(f"frame {frame}, t = {t / 3600:.2f} h" if t >= 3600 else f"frame {frame}, t = {t:.1f} s", fontsize=9)

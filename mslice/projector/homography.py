@@ -233,12 +233,32 @@ def _check_orientation(floor: np.ndarray) -> None:
 
 
 def homography_for(projector: ProjectorSettings) -> Homography:
-    """The profile's homography: its matrix if given, else fitted to its floor corners."""
+    """The profile's one projector's homography: its matrix if given, else fitted to its floor corners."""
     if projector.homography:
-        matrix = np.asarray(projector.homography, dtype=np.float64)
-        if matrix.shape != (3, 3):
-            raise MsliceError(f"[projector] homography must be 3 rows of 3 numbers, got shape {matrix.shape}")
-        if abs(np.linalg.det(matrix)) < SINGULAR:
-            raise MsliceError("[projector] homography is singular")
-        return Homography(matrix / matrix[2, 2] if matrix[2, 2] != 0 else matrix)
+        return _given(projector.homography, "[projector] homography")
     return fit_homography(projector.floor_corners, projector.resolution)
+
+
+def tiles_for(projector: ProjectorSettings) -> tuple[Homography, ...]:
+    """Every projector lighting the floor, in the profile's order: each tile's matrix if given, else fitted to its
+    corners; one projector where the profile gives no tiles."""
+    if not projector.tiles:
+        return (homography_for(projector),)
+    if projector.tile_homographies:
+        return tuple(_given(m, f"[projector] tile_homographies[{k}]") for k, m in enumerate(projector.tile_homographies))
+    fitted = []
+    for k, corners in enumerate(projector.tiles):
+        try:
+            fitted.append(fit_homography(corners, projector.resolution))
+        except MsliceError as error:
+            raise MsliceError(f"[projector] tiles[{k}]: {error}") from None
+    return tuple(fitted)
+
+
+def _given(rows, where: str) -> Homography:
+    matrix = np.asarray(rows, dtype=np.float64)
+    if matrix.shape != (3, 3):
+        raise MsliceError(f"{where} must be 3 rows of 3 numbers, got shape {matrix.shape}")
+    if abs(np.linalg.det(matrix)) < SINGULAR:
+        raise MsliceError(f"{where} is singular")
+    return Homography(matrix / matrix[2, 2] if matrix[2, 2] != 0 else matrix)

@@ -22,7 +22,8 @@ from ..geometry import frame_to_floor
 from ..motion.timing import Trajectory
 from ..pool import in_pieces
 from ..profile import Profile
-from .homography import Homography, homography_for
+from .homography import Homography, tiles_for
+from .tiles import Tiles
 
 
 def dot_layout(count: int, spacing: float) -> np.ndarray:
@@ -61,7 +62,8 @@ class Track:
     """A robot's pattern at each projector frame: floor pose of the pattern frame and its pixels.
 
     frame, t (s); x, y (mm), theta (rad): the pattern centre and heading on the floor;
-    u, v (px), angle (rad): the same in the projector image.
+    u, v (px), angle (rad): the same in the image of the projector drawing it; tile: that projector (from 0, in the
+    profile's order; -1 where none holds the whole pattern), all 0 with one projector.
     """
 
     frame: np.ndarray
@@ -72,6 +74,11 @@ class Track:
     u: np.ndarray
     v: np.ndarray
     angle: np.ndarray
+    tile: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.tile is None:
+            object.__setattr__(self, "tile", np.zeros(len(self.frame), dtype=np.int64))
 
     def part(self, rows: slice) -> "Track":
         """The frames ``rows`` of the track."""
@@ -130,10 +137,9 @@ def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class PatternParams:
-    """The projector and the servo pattern, in house units: what the pattern stage and invariant 7 need."""
+    """The projectors and the servo pattern, in house units: what the pattern stage and invariant 7 need."""
 
-    homography: Homography
-    resolution: tuple[int, int]
+    tiles: Tiles
     layout: np.ndarray
     offset: tuple[float, float]
     dot_size: float
@@ -141,33 +147,71 @@ class PatternParams:
     dot_rendering: str = "anti-aliased"
 
     @property
+    def homography(self) -> Homography:
+        """The first projector's homography: the one projector's, where there is one."""
+        return self.tiles.homographies[0]
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        return self.tiles.resolution
+
+    @property
     def dots(self) -> np.ndarray:
         """Dot centres (n, 2) in the robot frame (x forward)."""
         return np.asarray(self.layout) + np.asarray(self.offset)[None, :]
 
-    def image_on_floor(self) -> np.ndarray:
-        """The floor corners (4, 2) of the projected image: top-left, top-right, bottom-right, bottom-left."""
-        width, height = self.resolution
-        return self.homography.to_floor(np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]]))
+    def floor(self):
+        """The lit floor, the union of the projectors' images (a shapely geometry)."""
+        return self.tiles.floor()
 
     def beyond_image(self, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """How far (px) each dot centred at ``centres`` (n, 2, floor) reaches past the projected image's edge (<= 0:
-        inside), its radius in pixels taken from the mapping's local scale; and the centres in pixels."""
-        width, height = self.resolution
-        pixels = self.homography.to_pixels(centres)
-        scale = np.linalg.norm(self.homography.to_pixels(centres + [0.5 * self.dot_size, 0.0]) - pixels, axis=1)
-        return np.maximum.reduce([scale - pixels[:, 0], pixels[:, 0] + scale - width, scale - pixels[:, 1],
-                                  pixels[:, 1] + scale - height]), pixels
+        """How far (px) each dot centred at ``centres`` (n, 2, floor) reaches past the lit floor's edge (<= 0: inside
+        some projector's image), its radius in pixels taken from the mapping's local scale; and the centres in the
+        pixels of the projector it reaches least beyond."""
+        reach, pixels = self.tiles.beyond(centres, self.dot_size)
+        best = np.argmin(reach, axis=1)
+        rows = np.arange(len(centres))
+        return reach[rows, best], pixels[best, rows]
 
     @property
     def dot_radius_px(self) -> float:
-        """Half a dot's diameter in projector pixels, at the image's mean scale."""
+        """Half a dot's diameter in projector pixels, at the first image's mean scale."""
         return 0.5 * self.dot_size / self.homography.pixel_size(self.resolution)[1]
 
 
 def pattern_params(profile: Profile) -> PatternParams:
-    """The projector and servo pattern of a profile."""
+    """The projectors and servo pattern of a profile."""
     pr = profile.projector
-    return PatternParams(homography=homography_for(pr), resolution=tuple(pr.resolution),
+    return PatternParams(tiles=Tiles(tiles_for(pr), tuple(pr.resolution), pr.tile_margin),
                          layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
                          dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate, dot_rendering=pr.dot_rendering)
+
+
+def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, jobs: int = 1) -> Track:
+    """The pattern at every projector frame to ``duration`` (the plan's makespan), each frame drawn by the projector
+    :meth:`Tiles.assign` gives it (the one projector, where there is one)."""
+    track = pattern_track(traj, pattern.homography, pattern.offset, pattern.frame_rate, duration, jobs)
+    if len(pattern.tiles) == 1:
+        return track
+    frames = len(track.t)
+    reach = np.empty((frames, len(pattern.tiles)))
+    count = len(pattern.layout)
+    for start in range(0, frames, TILE_CHUNK):
+        part = track.part(slice(start, start + TILE_CHUNK))
+        dots = dots_on_floor(part, pattern.layout).reshape(-1, 2)
+        reach[start:start + len(part.t)] = pattern.tiles.beyond(dots, pattern.dot_size)[0].reshape(
+            len(part.t), count, -1).max(axis=1)
+    held = np.clip(np.searchsorted(traj.t, track.t, side="right") - 1, 0, len(traj.t) - 1)
+    tile = pattern.tiles.assign(reach, traj.extruding[held].astype(bool))
+    u, v, angle = track.u.copy(), track.v.copy(), track.angle.copy()
+    centre = np.column_stack([track.x, track.y])
+    for k, homography in enumerate(pattern.tiles.homographies):
+        rows = np.flatnonzero(tile == k)
+        if len(rows):
+            pixels, turned = image_pose(homography, centre[rows], track.theta[rows])
+            u[rows], v[rows], angle[rows] = pixels[:, 0], pixels[:, 1], turned
+    return Track(track.frame, track.t, track.x, track.y, track.theta, u, v, angle, tile)
+
+
+TILE_CHUNK = 100_000
+"""Frames whose dots are set against every projector's image at once (bounds the memory of long prints)."""

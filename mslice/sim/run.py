@@ -97,7 +97,7 @@ def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: I
     desired = dots_in_view(camera, pattern.dots)
     kin = kinematics_for(profile.robot)
     return _Robot(
-        projected(tracks[robot], others, pattern.layout, pattern.homography, pattern.dot_rendering,
+        projected(tracks[robot], others, pattern.layout, pattern.tiles.homographies, pattern.dot_rendering,
                   pattern.frame_rate),
         View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots),
         Controller(control_settings(profile, kin, mode), desired, flow_table(camera, interaction)),

@@ -12,6 +12,7 @@ import colorsys
 import math
 from array import array
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -127,16 +128,21 @@ class Projected:
         return self.dots[frame].tolist()
 
 
-def projected(track: Track, others: list[Track], layout: np.ndarray, homography: Homography, rendering: str,
+def projected(track: Track, others: list[Track], layout: np.ndarray, tiles: Sequence[Homography], rendering: str,
               frame_rate: float) -> Projected:
-    """Where the projector puts a robot's dots (and the ``others`` its filter passes) in every frame: the track's
-    dots mapped to pixels, placed as ``rendering`` draws them, and back onto the floor. A pattern whose plan ends
-    first stays where it ended."""
+    """Where the projectors put a robot's dots (and the ``others`` its filter passes) in every frame: the track's
+    dots mapped to the pixels of the projector (of ``tiles``) drawing them, placed as ``rendering`` draws them, and
+    back onto the floor. A pattern whose plan ends first stays where it ended."""
     frames = max([len(track.t)] + [len(o.t) for o in others])
     parts = []
     for tr in [track] + others:
         floor = dots_on_floor(tr, layout)
-        floor = homography.to_floor(drawn(homography.to_pixels(floor.reshape(-1, 2)), rendering)).reshape(floor.shape)
+        for k, homography in enumerate(tiles):
+            rows = tr.tile == k
+            if rows.any():
+                part = floor[rows]
+                floor[rows] = homography.to_floor(drawn(homography.to_pixels(part.reshape(-1, 2)),
+                                                        rendering)).reshape(part.shape)
         parts.append(np.concatenate([floor, np.repeat(floor[-1:], frames - len(floor), axis=0)]))
     return Projected(frame_rate, np.concatenate(parts, axis=1), len(layout))
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import shapely
 from shapely.geometry import Polygon
 
 from ..profile import Profile
@@ -48,7 +49,7 @@ def slice_model(
     progress("placing", 0, 1)
     solid = place(
         repaired,
-        floor=Polygon(profile.projector.floor_corners),
+        floor=lit_floor(profile),
         z_travel=profile.robot.z_travel,
         scale=scale,
         rotation=rotation,
@@ -89,3 +90,8 @@ WALL_SHAPING = ("print.bead_width", "print.layer_height", "print.first_layer_hei
 """Keys that shaped the walls when slicing: changing them needs a new slice, not a new plan."""
 
 
+def lit_floor(profile: Profile):
+    """The floor the projectors light, as the profile gives it (mm): the union of the tiles' corners, or the one
+    projector's floor corners."""
+    tiles = profile.projector.tiles
+    return shapely.union_all([Polygon(c) for c in tiles]) if tiles else Polygon(profile.projector.floor_corners)

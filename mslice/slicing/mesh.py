@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import manifold3d
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
 
 from ..constants import FLAT_VOLUME
 from ..errors import MsliceError
@@ -434,7 +433,7 @@ def placement_matrix(vertices: np.ndarray, *, scale: float, rotation: tuple[floa
 def place(
     mesh: RepairedMesh,
     *,
-    floor: Polygon,
+    floor,
     z_travel: float,
     scale: float = 1.0,
     rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -460,7 +459,7 @@ def place(
     return Solid(vertices=vertices, faces=mesh.faces, placement=matrix, manifold=solid, volume=float(solid.volume()))
 
 
-def _check_floor(vertices: np.ndarray, floor: Polygon) -> None:
+def _check_floor(vertices: np.ndarray, floor) -> None:
     low, high = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
     if floor.covers(shapely.box(*low, *high)):
         return
@@ -477,8 +476,10 @@ def _check_floor(vertices: np.ndarray, floor: Polygon) -> None:
             f"({floor_width:.1f} x {floor_depth:.1f} mm) by {over:.1f} mm"
         )
     outside = shapely.difference(footprint, floor)
-    far = max(floor.exterior.distance(shapely.points(p)) for p in shapely.get_coordinates(outside))
-    x, y = shapely.get_coordinates(outside.representative_point())[0]
+    inner = outside.representative_point()
+    far = max(floor.distance(shapely.points(p)) for p in [*shapely.get_coordinates(outside), inner.coords[0]])
+    x, y = shapely.get_coordinates(inner)[0]
+    where = "between the projectors' images" if floor.geom_type == "MultiPolygon" else "beyond the projected floor"
     raise MsliceError(
-        f"the part reaches {far:.1f} mm beyond the projected floor (near {x:.1f}, {y:.1f} mm); move it with --at X,Y"
+        f"the part reaches {far:.1f} mm {where} (near {x:.1f}, {y:.1f} mm); move it with --at X,Y"
     )

@@ -73,7 +73,7 @@ class Replay:
     dots: np.ndarray
     dot_size: float
     floor: np.ndarray
-    """The projected floor's corners (4, 2), mm."""
+    """Each projector's image corners on the floor (tiles, 4, 2), mm."""
 
 
 def kept_rows(traj: Trajectory, step: float = STEP, tolerance: float = TOLERANCE) -> np.ndarray:

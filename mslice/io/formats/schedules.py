@@ -209,20 +209,29 @@ def first_bad(path: Path, bad: np.ndarray, why) -> None:
 
 
 TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u", 4), ("v", 4), ("angle", 7))
-"""Pattern track columns and their decimals."""
+"""Pattern track columns and their decimals; with several projectors a last column, ``tile``, says which one draws
+the frame (from 0, in the profile's order)."""
+
+TILE_COLUMN = ("tile", 0)
 
 
-def track_csv(track: Track, jobs: int = 1) -> Callable[[BinaryIO], None]:
-    """``robotN.pattern.csv``: a header row, then one row per projector frame (formatted on up to ``jobs``
-    processes)."""
-    return csv_writer([name for name, _ in TRACK_COLUMNS], len(track.t),
-                      lambda rows: [fixed(getattr(track, name)[rows], digits) for name, digits in TRACK_COLUMNS], jobs)
+def _track_columns(tiles: int) -> tuple[tuple[str, int], ...]:
+    return TRACK_COLUMNS + ((TILE_COLUMN,) if tiles > 1 else ())
 
 
-def read_track(path: Path, frame_rate: float) -> Track:
+def track_csv(track: Track, tiles: int = 1, jobs: int = 1) -> Callable[[BinaryIO], None]:
+    """``robotN.pattern.csv`` of a floor lit by ``tiles`` projectors: a header row, then one row per projector frame
+    (formatted on up to ``jobs`` processes)."""
+    columns = _track_columns(tiles)
+    return csv_writer([name for name, _ in columns], len(track.t),
+                      lambda rows: [fixed(getattr(track, name)[rows], digits) for name, digits in columns], jobs)
+
+
+def read_track(path: Path, frame_rate: float, tiles: int = 1) -> Track:
     """Read ``robotN.pattern.csv`` back as a projector would: the documented header, every value finite, frames
-    numbered 0, 1, 2, ... each at frame / ``frame_rate`` s. A refusal names the file, the line and what is wrong."""
-    names = tuple(name for name, _ in TRACK_COLUMNS)
+    numbered 0, 1, 2, ... each at frame / ``frame_rate`` s, each drawn by one of the ``tiles`` projectors. A refusal
+    names the file, the line and what is wrong."""
+    names = tuple(name for name, _ in _track_columns(tiles))
     rows = csv_rows(path, names, "pattern track")
     data = csv_numbers(path, rows, names, len(names))
     csv_finite(path, data, names)
@@ -231,4 +240,10 @@ def read_track(path: Path, frame_rate: float) -> Track:
                "are missing, repeated or out of order")
     first_bad(path, np.abs(t - frame / frame_rate) > TICK_SLACK,
                lambda i: f"t = {t[i]:.6f} s, but frame {i} shows at {i / frame_rate:.6f} s ({frame_rate:g} Hz)")
+    if tiles > 1:
+        tile = data[:, -1]
+        first_bad(path, (tile != np.round(tile)) | (tile < 0) | (tile >= tiles),
+                  lambda i: f"tile {tile[i]:g}: the profile has projectors 0 to {tiles - 1}")
+        return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names) - 1)),
+                     tile.astype(np.int64))
     return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names))))

@@ -39,14 +39,14 @@ ENCODING = ["-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-
 def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homography: Homography,
                 colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int], frame_rate: float,
                 dot_radius_px: float, progress: Progress | None = None, block: int = 2000,
-                rendering: str = "anti-aliased", jobs: int = 1) -> int:
-    """Encode every frame into an MP4 at ``path``, in segments of about SEGMENT frames on up to ``jobs``
-    processes; returns the number of frames."""
+                rendering: str = "anti-aliased", jobs: int = 1, tile: int = 0) -> int:
+    """Encode every frame of projector ``tile`` (whose ``homography`` it is) into an MP4 at ``path``, in segments of
+    about SEGMENT frames on up to ``jobs`` processes; returns the number of frames."""
     frames = max(len(t.t) for t in tracks)
     count = max(1, round(frames / SEGMENT))
     bounds = [frames * k // count for k in range(count + 1)]
     spans = list(zip(bounds[:-1], bounds[1:]))
-    job = (tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering)
+    job = (tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering, tile)
     if len(spans) <= 1:
         _encode(path, job, 0, frames, progress)
         return frames
@@ -70,14 +70,14 @@ def write_video(path: str, tracks: Sequence[Track], layout: np.ndarray, homograp
 
 def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | None) -> None:
     """Frames ``start`` to ``stop`` of the video encoded into an MP4 at ``path`` (from a key frame)."""
-    tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering = job
+    tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, block, rendering, tile = job
     stamp = dot_stamp(dot_radius_px)
     planar = resolution[0] % 2 == 0 and resolution[1] % 2 == 0
     with _Encoder(path, resolution, frame_rate, planar) as encoder:
         canvas = Canvas(resolution, encoder.held + 1) if planar else None
         for first in range(start, stop, block):
             last = min(first + block, stop)
-            pixels = frame_pixels(tracks, layout, homography, first, last, rendering)
+            pixels = frame_pixels(tracks, layout, homography, first, last, rendering, tile)
             if canvas is None:
                 for k in range(last - first):
                     encoder.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
@@ -203,7 +203,7 @@ def _join(parts: Sequence[str], path: str, folder: str) -> None:
 
 def video_writer(tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px,
                  progress: Progress | None = None, rendering: str = "anti-aliased",
-                 jobs: int = 1) -> Callable[[BinaryIO], None]:
+                 jobs: int = 1, tile: int = 0) -> Callable[[BinaryIO], None]:
     """The video as a file writer for :func:`mslice.io.files.write_files`: ffmpeg writes to a path, so it goes via
     a hidden temporary beside the file being written, removed whatever happens."""
 
@@ -214,7 +214,7 @@ def video_writer(tracks, layout, homography, colours, resolution, frame_rate, do
         os.close(handle)
         try:
             write_video(temporary, tracks, layout, homography, colours, resolution, frame_rate, dot_radius_px, progress,
-                        rendering=rendering, jobs=jobs)
+                        rendering=rendering, jobs=jobs, tile=tile)
             with open(temporary, "rb") as source:
                 while chunk := source.read(1 << 20):
                     out.write(chunk)

@@ -60,7 +60,8 @@ const runStarts = Array.from(new Set(robots.flatMap((r) => r.runs.map((run) => r
 const floorCanvas = document.getElementById("floor");
 const fx = floorCanvas.getContext("2d");
 // The view frames where the robots go (bases, arms and patterns), within the projected floor.
-const xs = D.floor.map((p) => p[0]), ys = D.floor.map((p) => p[1]);
+// D.floor: each projector's image on the floor, four corners each.
+const xs = D.floor.flat().map((p) => p[0]), ys = D.floor.flat().map((p) => p[1]);
 const spread = D.base_radius + Math.max(D.reach, ...D.dots.map(([dx, dy]) => Math.hypot(dx, dy))) + 20;
 function extent(name) {
   let lo = Infinity, hi = -Infinity;
@@ -160,8 +161,11 @@ function drawFloor() {
   ctx.clearRect(0, 0, floorCanvas.width, floorCanvas.height);
   ctx.fillStyle = "#f4f4ee";
   ctx.beginPath();
-  D.floor.forEach((p, k) => (k ? ctx.lineTo(px(p[0]), py(p[1])) : ctx.moveTo(px(p[0]), py(p[1]))));
-  ctx.closePath(); ctx.fill();
+  for (const image of D.floor) {
+    image.forEach((p, k) => (k ? ctx.lineTo(px(p[0]), py(p[1])) : ctx.moveTo(px(p[0]), py(p[1]))));
+    ctx.closePath();
+  }
+  ctx.fill("nonzero");
   ctx.strokeStyle = "#bbb"; ctx.stroke();
   const layer = currentLayer(T);
   shownLayer = layer;

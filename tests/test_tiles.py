@@ -1,0 +1,135 @@
+"""Room scale: several projectors tiling the floor, each robot's pattern drawn whole by one of them and handed over
+between them where they overlap."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from shapely.geometry import box
+
+from mslice.profile import load_profile
+from mslice.projector import pattern_params
+from mslice.projector.tiles import Tiles, hand_overs
+
+from conftest import FAST, invoke, extrude, write_mesh
+
+TWO_TILES = ("projector.tiles=[[[-1220, 910], [1220, 910], [1220, -910], [-1220, -910]], "
+             "[[820, 910], [3260, 910], [3260, -910], [820, -910]]]")
+"""Two of the prototype's projectors side by side, overlapping by 400 mm around x = 1020 mm."""
+
+
+def tiles(count: int = 2) -> Tiles:
+    """``count`` copies of the prototype's projector, 10 px of hand-over margin."""
+    return Tiles(pattern_params(load_profile("prototype")).tiles.homographies * count, (800, 600), 10.0)
+
+
+def test_one_tile_draws_every_frame_it_covers():
+    reach = np.array([[-50.0], [-20.0], [-1.0]])
+    assert tiles(1).assign(reach, np.zeros(3, dtype=bool)).tolist() == [0, 0, 0]
+
+
+def test_a_hand_over_waits_for_the_robot_to_stop_extruding_within_the_overlap():
+    # The pattern leaves tile 0 at frame 8; tile 1 holds it from frame 3 on, with room from frame 4.
+    reach = np.column_stack([[-90, -80, -70, -60, -50, -40, -30, -20, 5, 20, 30],
+                             [30, 10, 5, -5, -20, -30, -40, -50, -60, -70, -80]]).astype(float)
+    extruding = np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1], dtype=bool)
+    tile = tiles().assign(reach, extruding)
+    assert tile.tolist() == [0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1]
+    assert hand_overs(tile).tolist() == [6]
+    # Extruding throughout: where the pattern is deepest inside both.
+    tile = tiles().assign(reach, np.ones(11, dtype=bool))
+    assert tile.tolist() == [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
+
+
+def test_a_frame_no_tile_holds_whole_is_drawn_by_none():
+    reach = np.column_stack([[-30, -10, 4, -10], [20, 8, 3, 40]]).astype(float)
+    assert tiles().assign(reach, np.zeros(4, dtype=bool)).tolist() == [0, 0, -1, 0]
+
+
+def test_the_room_profile_lights_four_and_a_half_by_three_and_a_half_metres():
+    room = pattern_params(load_profile("room"))
+    assert len(room.tiles) == 4
+    x0, y0, x1, y1 = room.floor().bounds
+    assert (x1 - x0, y1 - y0) == pytest.approx((4500.0, 3400.0), abs=0.01)
+    # No hole where the four meet: the overlaps (380 mm across, 240 mm down) close every seam.
+    assert room.floor().area == pytest.approx(4500.0 * 3400.0, rel=1e-6)
+    assert len(load_profile("room").fleet.homes) == 6
+
+
+@pytest.mark.parametrize("setting, says", [
+    ("projector.tile_homographies=[[[1, 0, 0], [0, 1, 0], [0, 0, 1]]]", "tile_homographies has 1 matrices for 2 tiles"),
+    ("projector.tiles=[[[0, 0], [10, 0], [10, 10]]]", "tiles[0] needs 4 corners, got 3"),
+])
+def test_a_wrong_tile_is_refused_in_one_line(tmp_path, setting, says):
+    mesh = write_mesh(tmp_path / "box.stl", extrude(box(-100, -50, 100, 50), 1.0))
+    options = ["--set", TWO_TILES] if "homographies" in setting else []
+    result = invoke("slice", mesh, "-o", tmp_path / "box.job", "-q", *options, "--set", setting)
+    assert result.exit_code == 1 and says in result.output and len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "box.job").exists()
+
+
+@pytest.fixture(scope="module")
+def seam_job(tmp_path_factory):
+    """A 1.4 m x 0.3 m box, one layer, across the seam of two projectors, printed by one robot."""
+    base = tmp_path_factory.mktemp("tiles")
+    mesh = write_mesh(base / "seam.stl", extrude(box(300, -150, 1700, 150), 1.0))
+    job = base / "seam.job"
+    result = invoke("slice", mesh, "-o", job, "-q", "--no-previews", "--layer-height", "1", "--first-layer-height",
+                    "1", "--at", "1020,0", "--set", TWO_TILES, "--set", "fleet.homes=[[-800, -500, 1.570796], [2800, 500, -1.570796]]",
+                    *FAST)
+    assert result.exit_code == 0, result.output
+    result = invoke("split", job, "-q", "--no-previews")
+    assert result.exit_code == 0, result.output
+    return job
+
+
+def test_a_pattern_crossing_a_seam_is_handed_over_whole(seam_job):
+    result = invoke("check", seam_job)
+    assert result.exit_code == 0 and "all invariants hold" in result.output, result.output
+    with open(seam_job / "robot1.pattern.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0])[-1] == "tile"
+    tile = np.array([int(r["tile"]) for r in rows])
+    x = np.array([float(r["x"]) for r in rows])
+    assert set(tile) == {0, 1}
+    # Every hand-over happens inside the 400 mm overlap, whole: one tile per frame by construction.
+    for frame in hand_overs(tile):
+        assert 820 < x[frame] < 1220
+
+
+def test_the_pattern_files_come_one_per_projector(seam_job, tmp_path):
+    result = invoke("pattern", seam_job, "-q")
+    assert result.exit_code == 0, result.output
+    job = json.loads((seam_job / "job.json").read_text())
+    assert job["pattern"]["videos"] == ["pattern_tile1.mp4", "pattern_tile2.mp4"]
+    assert job["pattern"]["contact_sheets"] == ["pattern_contact_tile1.png", "pattern_contact_tile2.png"]
+    assert all((seam_job / name).stat().st_size > 0 for name in job["pattern"]["videos"])
+    handed = job["pattern"]["hand_overs"]
+    assert handed and all(h["robot"] == 1 and {h["from"], h["to"]} == {1, 2} for h in handed)
+    assert not (seam_job / "pattern.mp4").exists()
+
+
+def test_a_track_naming_a_projector_the_profile_lacks_is_refused(seam_job, tmp_path):
+    import shutil
+
+    job = tmp_path / "bad.job"
+    shutil.copytree(seam_job, job)
+    lines = (job / "robot1.pattern.csv").read_text().splitlines()
+    lines[5] = lines[5].rsplit(",", 1)[0] + ",7"
+    (job / "robot1.pattern.csv").write_text("\n".join(lines) + "\n")
+    result = invoke("check", job)
+    assert result.exit_code == 1
+    assert "robot1.pattern.csv: line 6: tile 7: the profile has projectors 0 to 1" in result.output
+
+
+def test_a_gap_between_tiles_the_robots_need_is_refused(tmp_path):
+    mesh = write_mesh(tmp_path / "box.stl", extrude(box(300, -150, 1700, 150), 1.0))
+    gap = ("projector.tiles=[[[-1220, 910], [1220, 910], [1220, -910], [-1220, -910]], "
+           "[[1300, 910], [3740, 910], [3740, -910], [1300, -910]]]")
+    result = invoke("slice", mesh, "-o", tmp_path / "box.job", "-q", "--no-previews", "--layer-height", "1",
+                    "--first-layer-height", "1", "--at", "1260,0", "--set", gap, *FAST)
+    assert result.exit_code == 1, result.output
+    assert "the part reaches 40.0 mm between the projectors' images (near 1260.0" in result.output
