@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -133,3 +134,36 @@ def test_a_gap_between_tiles_the_robots_need_is_refused(tmp_path):
                     "--first-layer-height", "1", "--at", "1260,0", "--set", gap, *FAST)
     assert result.exit_code == 1, result.output
     assert "the part reaches 40.0 mm between the projectors' images (near 1260.0" in result.output
+
+
+def _survey(path, homography, rng, shift=(0.0, 0.0), marks=()):
+    """Twelve lit pixels measured with 0.5 mm of tape error, and ``marks`` (floor points lit by this projector too),
+    every floor reading moved by ``shift`` (a tape laid off)."""
+    pixels = rng.uniform([20, 20], [780, 580], size=(12, 2))
+    floor = homography.to_floor(pixels) + rng.normal(0.0, 0.5, (12, 2))
+    rows = [(*f, *p) for f, p in zip(floor, pixels)] + [(*m, *homography.to_pixels(np.array([m]))[0]) for m in marks]
+    path.write_text("x,y,u,v\n" + "".join(f"{x + shift[0]:.2f},{y + shift[1]:.2f},{u:.2f},{v:.2f}\n"
+                                          for x, y, u, v in rows))
+    return path
+
+
+def test_projector_fit_checks_each_overlap_and_names_a_seam_five_millimetres_off(tmp_path):
+    first, second = pattern_params(load_profile("room")).tiles.homographies[:2]
+    marks = [(0.0, 800.0), (0.0, 1400.0)]
+    rng = np.random.default_rng(0)
+    one = _survey(tmp_path / "tile1.csv", first, rng, marks=marks)
+    two = _survey(tmp_path / "tile2.csv", second, rng, marks=marks)
+    off = _survey(tmp_path / "tile2-off.csv", second, rng, shift=(5.0, 0.0), marks=marks)
+    result = invoke("projector", "fit", "-p", "room", "--points", one, "--points", two)
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("tile_homographies = [[[")
+    assert "projectors 1 and 2: 0.69" in result.output and "2 mark(s) measured under both" in result.output
+    apart = [float(m) for m in re.findall(r"drawn (\d+\.\d+) mm", result.output)]
+    assert len(apart) == 2 and max(apart) < 0.6
+    assert "warning" not in result.output
+    result = invoke("projector", "fit", "-p", "room", "--points", one, "--points", off)
+    apart = [float(m) for m in re.findall(r"drawn (\d+\.\d+) mm", result.output)]
+    assert result.exit_code == 0 and min(apart) > 4.5 and max(apart) < 5.5
+    warning = [line for line in result.output.splitlines() if line.startswith("mslice: warning:")]
+    assert len(warning) == 1 and "projectors 1 and 2 disagree where their images overlap" in warning[0]
+    assert "over the 0.3 px tolerance" in warning[0]

@@ -119,6 +119,9 @@ class PointFit:
     pixel_error: np.ndarray
     held_out: np.ndarray
     outliers: tuple[int, ...]
+    normal: np.ndarray | None = None
+    """The kept points' normal matrix (8, 8), J^T J of the pixel-to-floor fit's floor residuals in its eight
+    parameters: with the scatter, what fixes how far off the fit may put any pixel."""
 
     @property
     def scatter(self) -> float:
@@ -127,6 +130,20 @@ class PointFit:
         kept = np.delete(self.floor_error, list(self.outliers))
         spare = 2 * len(kept) - 8
         return float(math.sqrt((kept ** 2).sum() / spare)) if spare > 0 else 0.0
+
+    def floor_spread(self, pixels) -> np.ndarray:
+        """How far (mm, RMS over both axes) the fit may put each of ``pixels`` (n, 2) from where it truly lands on
+        the floor: the measurements' scatter carried through the fit (its parameters' covariance, scatter^2 times
+        the inverse normal matrix)."""
+        pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        if self.normal is None:
+            return np.zeros(len(pixels))
+        inverse = np.linalg.inv(self.homography.matrix)
+        params = (inverse / inverse[2, 2]).ravel()[:8]
+        jacobian = _parameter_jacobian(params, pixels)
+        covariance = max(self.scatter, SCATTER_FLOOR) ** 2 * np.linalg.pinv(self.normal)
+        spread = np.einsum("nij,jk,nik->n", jacobian, covariance, jacobian)
+        return np.sqrt(np.maximum(spread, 0.0))
 
 
 def fit_points(floor, pixels) -> PointFit:
@@ -151,6 +168,7 @@ def fit_points(floor, pixels) -> PointFit:
         outliers.append(i)
         keep.remove(i)
     inverse = _floor_fit(pixels[keep], floor[keep])
+    jacobian = _parameter_jacobian((inverse / inverse[2, 2]).ravel()[:8], pixels[keep]).reshape(-1, 8)
     matrix = np.linalg.inv(inverse)
     homography = Homography(matrix / matrix[2, 2])
     floor_error = np.linalg.norm(_mapped(inverse, pixels) - floor, axis=1)
@@ -159,7 +177,7 @@ def fit_points(floor, pixels) -> PointFit:
     if len(keep) >= REDUNDANT_POINTS - 1:
         for i in range(len(floor)):
             held_out[i] = _held_out(floor, pixels, keep, i)[1]
-    return PointFit(homography, floor_error, pixel_error, held_out, tuple(outliers))
+    return PointFit(homography, floor_error, pixel_error, held_out, tuple(outliers), jacobian.T @ jacobian)
 
 
 def _held_out(floor: np.ndarray, pixels: np.ndarray, keep: list[int], i: int) -> tuple[float, float]:
@@ -172,6 +190,19 @@ def _held_out(floor: np.ndarray, pixels: np.ndarray, keep: list[int], i: int) ->
     scatter = math.sqrt((residual ** 2).sum() / spare) if spare > 0 else 0.0
     off = float(np.linalg.norm(_mapped(inverse, pixels[i:i + 1])[0] - floor[i]))
     return off / max(scatter, SCATTER_FLOOR), off
+
+
+def _parameter_jacobian(params: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """How each pixel's floor point moves (n, 2, 8) with the eight parameters of the pixel-to-floor homography."""
+    h = np.column_stack([pixels, np.ones(len(pixels))])
+    g = np.append(params, 1.0).reshape(3, 3)
+    w = h @ g[2]
+    floor = (h @ g[:2].T) / w[:, None]
+    out = np.zeros((len(pixels), 2, 8))
+    for row in range(2):
+        out[:, row, 3 * row:3 * row + 3] = h / w[:, None]
+        out[:, row, 6:8] = -floor[:, row:row + 1] * h[:, :2] / w[:, None]
+    return out
 
 
 def _mapped(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
