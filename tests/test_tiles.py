@@ -167,3 +167,19 @@ def test_projector_fit_checks_each_overlap_and_names_a_seam_five_millimetres_off
     warning = [line for line in result.output.splitlines() if line.startswith("mslice: warning:")]
     assert len(warning) == 1 and "projectors 1 and 2 disagree where their images overlap" in warning[0]
     assert "over the 0.3 px tolerance" in warning[0]
+
+
+def test_the_simulation_shows_what_a_misregistered_projector_does_at_the_seam(seam_job):
+    def simulated(*settings):
+        result = invoke("simulate", seam_job, "-q", "--jobs", "1", *settings)
+        assert result.exit_code == 0, result.output
+        return json.loads((seam_job / "sim.json").read_text())
+
+    exact = simulated("--set", "sim.tile_offset=0", "--set", "sim.tile_rotation=0")
+    assert exact["seams"]["band"] == 100.0
+    assert exact["seams"]["nozzle_near"]["p95"] < 0.3 and exact["seams"]["nozzle_elsewhere"]["p95"] < 0.3
+    assert exact["walls"]["near_seams"]["stations"] > 0 and exact["walls"]["elsewhere"]["stations"] > 0
+    # Each projector drawing 5 mm off at random: the robot follows its pattern there, and the walls show it.
+    off = simulated("--set", "sim.tile_offset=5", "--set", "sim.tile_rotation=0")
+    assert off["nozzle_deviation"]["p95"] > 10 * exact["nozzle_deviation"]["p95"]
+    assert off["seams"]["nozzle_near"]["max"] > 2.0

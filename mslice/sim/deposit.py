@@ -215,10 +215,12 @@ def layer_heights(walls: Sequence[LayerWalls]) -> dict[int, float]:
     return {lw.layer.index: lw.layer.height for lw in walls}
 
 
-def wall_report(walls: Sequence[LayerWalls], planned: Beads, laid: Beads, bead_width: float, wall_count: int) -> dict:
+def wall_report(walls: Sequence[LayerWalls], planned: Beads, laid: Beads, bead_width: float, wall_count: int,
+                near=None) -> dict:
     """The wall thickness table: design, and the plan's and the simulation's mean, max, min and standard deviation
     over the stations where the plan lays the designed wall; with the stations measured and left out, and those
-    where the simulated beads leave a gap or no wall."""
+    where the simulated beads leave a gap or no wall. Given ``near`` (a shapely geometry: the band round the seams
+    between projectors), the simulation's table also for the stations in it and for those elsewhere."""
     parts = [stations(lw, bead_width, STATION_SPACING, wall_count) for lw in walls]
     parts = [p for p in parts if len(p.start)]
     if not parts:
@@ -230,17 +232,23 @@ def wall_report(walls: Sequence[LayerWalls], planned: Beads, laid: Beads, bead_w
     measured = (st.design > 0) & (np.abs(plan - st.design) <= STRAIGHT_WALL * st.design)
     design = float(np.median(st.design[measured])) if measured.any() else 0.0
 
-    def table(values: np.ndarray) -> dict:
-        values = values[measured]
+    def table(values: np.ndarray, rows: np.ndarray = measured) -> dict:
+        values = values[rows]
         if len(values) == 0:
             return {"mean": 0.0, "max": 0.0, "min": 0.0, "std": 0.0}
         return {"mean": round(float(values.mean()), 4), "max": round(float(values.max()), 4),
                 "min": round(float(values.min()), 4), "std": round(float(values.std()), 4)}
 
     ratio = sim[measured] / st.design[measured]
-    return {"design": design, "plan": table(plan), "simulated": table(sim), "stations": int(measured.sum()),
-            "left_out": int((~measured).sum()), "mean_over_design": round(float(ratio.mean()), 4) if len(ratio) else 0.0,
-            "gaps": int((gaps & measured).sum()), "no_wall": int(((sim == 0) & measured).sum())}
+    report = {"design": design, "plan": table(plan), "simulated": table(sim), "stations": int(measured.sum()),
+              "left_out": int((~measured).sum()),
+              "mean_over_design": round(float(ratio.mean()), 4) if len(ratio) else 0.0,
+              "gaps": int((gaps & measured).sum()), "no_wall": int(((sim == 0) & measured).sum())}
+    if near is not None:
+        inside = shapely.contains_xy(near, st.start[:, 0], st.start[:, 1])
+        for name, rows in (("near_seams", inside), ("elsewhere", ~inside)):
+            report[name] = {**table(sim, measured & rows), "stations": int((measured & rows).sum())}
+    return report
 
 
 def junction_report(junctions: Sequence[dict], walls: Sequence[LayerWalls], planned: Beads, laid: Beads,

@@ -190,3 +190,25 @@ def patterns_apart(tracks: Sequence[Track], layout: np.ndarray, dot_size: float)
                     best.update(least=float(apart[k]), t=float(tracks[a].t[start + k]))
             pairs.append(best)
     return pairs
+
+
+SEAM_BAND = 100.0
+"""mm. How near the overlap of two projectors' images a nozzle or a wall station counts as at a seam."""
+
+
+def seam_band(tiles):
+    """The floor within SEAM_BAND of where two projectors' images overlap (a shapely geometry), or None with one
+    projector."""
+    images = [shapely.polygons(c) for c in tiles.images_on_floor()]
+    overlaps = [shapely.intersection(a, b) for i, a in enumerate(images) for b in images[i + 1:]]
+    overlaps = [o for o in overlaps if o.area > 0]
+    if not overlaps:
+        return None
+    band = shapely.buffer(shapely.union_all(overlaps), SEAM_BAND)
+    shapely.prepare(band)
+    return band
+
+
+def near(band, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Whether each point lies in ``band``."""
+    return shapely.contains_xy(band, x, y)

@@ -26,7 +26,7 @@ from ..projector.pattern import Track, pattern_params, robot_colours
 from ..robot.identity import RobotId
 from ..robot.kinematics import kinematics_for
 from .control import Controller, Interaction, Tracker, control_settings, flow_table
-from .world import Projected, View, Wheels, drive, passes_filter, projected, wheels_for
+from .world import Projected, View, Wheels, drive, misregistrations, passes_filter, projected, wheels_for
 
 BLOCK = 4096
 """Camera frames (and motor updates) whose random draws are made together."""
@@ -87,7 +87,7 @@ class _Robot:
 
 
 def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: Interaction | None,
-           mode: str | None) -> _Robot:
+           mode: str | None, seed: int) -> _Robot:
     pattern = pattern_params(profile)
     count = len(tracks)
     colours = robot_colours(count, profile.projector.pattern_colours)
@@ -98,7 +98,8 @@ def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: I
     kin = kinematics_for(profile.robot)
     return _Robot(
         projected(tracks[robot], others, pattern.layout, pattern.tiles.homographies, pattern.dot_rendering,
-                  pattern.frame_rate),
+                  pattern.frame_rate, misregistrations(pattern.tiles.homographies, pattern.resolution,
+                                                       profile.sim.tile_offset, profile.sim.tile_rotation, seed)),
         View(camera, (profile.robot.base_radius, profile.robot.body_height), pattern.dots),
         Controller(control_settings(profile, kin, mode), desired, flow_table(camera, interaction)),
         Tracker(desired, profile.sim.track_gate), wheels_for(profile), kin)
@@ -117,7 +118,7 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
     ``sim.give_up`` from its plan has failed the print there: its run stops."""
     rng = np.random.default_rng([seed, robot.number])
     schedule = schedules[robot]
-    r = _robot(robot, tracks, profile, interaction, mode)
+    r = _robot(robot, tracks, profile, interaction, mode, seed)
     frame_period, latency = 1.0 / profile.camera.frame_rate, profile.camera.latency
     phase = float(rng.uniform(0.0, frame_period))
     offset = float(rng.uniform(-0.5, 0.5)) * frame_period

@@ -78,14 +78,20 @@ def simulate_plan(schedules: Sequence[Trajectory], tracks: Sequence[Track], wall
     per_robot = [_robot_report(run, schedule, deviation, settle, dots, profile.sim.motor_rate)
                  for run, schedule, deviation in zip(runs, schedules, deviations)]
     every = np.concatenate([d[np.isfinite(d)] for d in deviations]) if deviations else np.zeros(0)
+    band = metrics.seam_band(pattern_params(profile).tiles)
     report = {
         "mode": mode, "seed": seed, "robots": per_robot,
         "nozzle_deviation": _percentiles(every),
-        "walls": deposit.wall_report(walls, planned, laid, p.bead_width, p.walls),
+        "walls": deposit.wall_report(walls, planned, laid, p.bead_width, p.walls, band),
         "junctions": deposit.junction_report(junctions, walls, planned, laid, p.bead_width),
         "tracking_losses": sum(r["tracking"]["losses"] for r in per_robot),
         "between_robots": _between_robots(runs, tracks, profile),
     }
+    if band is not None:
+        near = [metrics.near(band, run.nozzle_x, run.nozzle_y) for run in runs]
+        report["seams"] = {"band": metrics.SEAM_BAND, "nozzle_near": _percentiles(np.concatenate(
+            [d[np.isfinite(d) & n] for d, n in zip(deviations, near)])), "nozzle_elsewhere": _percentiles(
+            np.concatenate([d[np.isfinite(d) & ~n] for d, n in zip(deviations, near)]))}
     return Simulation(runs, deviations, _rounded(report))
 
 

@@ -128,11 +128,40 @@ class Projected:
         return self.dots[frame].tolist()
 
 
+@dataclass(frozen=True)
+class Misregistration:
+    """Where one projector truly draws against its fitted homography: turned by ``turn`` (rad) about ``centre`` (its
+    image's centre on the floor, mm), then moved by ``shift`` (mm)."""
+
+    shift: tuple[float, float] = (0.0, 0.0)
+    turn: float = 0.0
+    centre: tuple[float, float] = (0.0, 0.0)
+
+    def apply(self, floor: np.ndarray) -> np.ndarray:
+        c, s = math.cos(self.turn), math.sin(self.turn)
+        d = floor - self.centre
+        return np.stack([c * d[..., 0] - s * d[..., 1], s * d[..., 0] + c * d[..., 1]], axis=-1) + self.centre + \
+            self.shift
+
+
+def misregistrations(tiles: Sequence[Homography], resolution: tuple[int, int], offset: float, rotation: float,
+                     seed: int) -> tuple[Misregistration, ...]:
+    """Each projector's misregistration, drawn from ``seed`` (``sim.tile_offset``, ``sim.tile_rotation``): none with
+    one projector, whose error moves the whole print with it."""
+    if len(tiles) < 2:
+        return (Misregistration(),)
+    rng = np.random.default_rng([seed, len(tiles)])
+    centre = np.array([[0.5 * resolution[0], 0.5 * resolution[1]]])
+    return tuple(Misregistration(tuple(map(float, rng.normal(0.0, offset, 2))), float(rng.normal(0.0, rotation)),
+                                 tuple(map(float, h.to_floor(centre)[0]))) for h in tiles)
+
+
 def projected(track: Track, others: list[Track], layout: np.ndarray, tiles: Sequence[Homography], rendering: str,
-              frame_rate: float) -> Projected:
+              frame_rate: float, wrong: Sequence[Misregistration] = ()) -> Projected:
     """Where the projectors put a robot's dots (and the ``others`` its filter passes) in every frame: the track's
-    dots mapped to the pixels of the projector (of ``tiles``) drawing them, placed as ``rendering`` draws them, and
-    back onto the floor. A pattern whose plan ends first stays where it ended."""
+    dots mapped to the pixels of the projector (of ``tiles``) drawing them, placed as ``rendering`` draws them, back
+    onto the floor, and moved by that projector's misregistration (``wrong``, one per tile). A pattern whose plan
+    ends first stays where it ended."""
     frames = max([len(track.t)] + [len(o.t) for o in others])
     parts = []
     for tr in [track] + others:
@@ -141,8 +170,9 @@ def projected(track: Track, others: list[Track], layout: np.ndarray, tiles: Sequ
             rows = tr.tile == k
             if rows.any():
                 part = floor[rows]
-                floor[rows] = homography.to_floor(drawn(homography.to_pixels(part.reshape(-1, 2)),
-                                                        rendering)).reshape(part.shape)
+                part = homography.to_floor(drawn(homography.to_pixels(part.reshape(-1, 2)), rendering)).reshape(
+                    part.shape)
+                floor[rows] = wrong[k].apply(part) if k < len(wrong) and len(tiles) > 1 else part
         parts.append(np.concatenate([floor, np.repeat(floor[-1:], frames - len(floor), axis=0)]))
     return Projected(frame_rate, np.concatenate(parts, axis=1), len(layout))
 
