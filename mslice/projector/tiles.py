@@ -70,16 +70,16 @@ class Tiles:
         for k in range(len(self)):
             stops = np.append(np.flatnonzero(~covers[:, k]), frames)
             until[:, k] = stops[np.searchsorted(stops, np.arange(frames))]
-        k = 0
-        current = int(np.argmax(until[0])) if covers[0].any() else -1
+        held = np.flatnonzero(covers.any(axis=1))
+        k, current = 0, -1
         while k < frames:
             if current < 0:
-                if covers[k].any():
-                    current = int(np.argmax(until[k]))
-                    continue
-                tile[k] = -1
-                k += 1
-                continue
+                # Frames no tile holds stay -1; the next one some tile holds takes the tile that holds it longest.
+                at = int(np.searchsorted(held, k))
+                if at == len(held):
+                    break
+                k = int(held[at])
+                current = int(np.argmax(until[k]))
             end = int(until[k, current])
             tile[k:end] = current
             if end >= frames:
