@@ -106,7 +106,9 @@ def test_the_pattern_files_come_one_per_projector(seam_job, tmp_path):
     assert result.exit_code == 0, result.output
     job = json.loads((seam_job / "job.json").read_text())
     assert job["pattern"]["videos"] == ["pattern_tile1.mp4", "pattern_tile2.mp4"]
-    assert job["pattern"]["contact_sheets"] == ["pattern_contact_tile1.png", "pattern_contact_tile2.png"]
+    # One contact sheet of the whole floor, both projectors' images on it.
+    assert job["pattern"]["contact_sheet"] == "pattern_contact.png"
+    assert (seam_job / "pattern_contact.png").read_bytes().startswith(b"\x89PNG")
     assert all((seam_job / name).stat().st_size > 0 for name in job["pattern"]["videos"])
     handed = job["pattern"]["hand_overs"]
     assert handed and all(h["robot"] == 1 and {h["from"], h["to"]} == {1, 2} for h in handed)

@@ -34,7 +34,7 @@ from ..pool import side_by_side
 from ..profile import Profile
 from ..progress import Progress, quiet
 from ..projector.calibration import CalibrationPattern, render_dots
-from ..projector.frames import contact_sheet
+from ..projector.frames import contact_sheet, floor_contact_sheet
 from ..projector.pattern import robot_colours
 from ..sim.simulate import Simulation
 from ..slicing.job import SliceJob
@@ -231,12 +231,16 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
         files[entry["pattern"]] = track_csv(track, len(tiles), jobs)
         entry["pattern_colour"] = list(colour)
     radius = pattern.dot_radius_px
-    sheets, videos = [], []
+    if len(tiles) > 1:
+        files["pattern_contact.png"] = floor_contact_sheet(patterns.tracks, pattern.layout,
+                                                           pattern.tiles.images_on_floor(), patterns.colours,
+                                                           pattern.dot_size)
+    else:
+        files["pattern_contact.png"] = contact_sheet(patterns.tracks, pattern.layout, tiles[0], patterns.colours,
+                                                     pattern.resolution, radius, rendering=pattern.dot_rendering)
+    videos = []
     for k, homography in enumerate(tiles):
         suffix = f"_tile{k + 1}" if len(tiles) > 1 else ""
-        sheets.append(f"pattern_contact{suffix}.png")
-        files[sheets[-1]] = contact_sheet(patterns.tracks, pattern.layout, homography, patterns.colours,
-                                          pattern.resolution, radius, rendering=pattern.dot_rendering, tile=k)
         if video:
             videos.append(f"pattern{suffix}.mp4")
             files[videos[-1]] = video_writer(patterns.tracks, pattern.layout, homography, patterns.colours,
@@ -245,9 +249,9 @@ def pattern_job_files(job: dict, patterns: Patterns, *, video: bool, progress: P
     job["files"] = sorted(set(job.get("files", [])) | set(files))
     job["pattern"] = {"frames": patterns.frames, "frame_rate": patterns.frame_rate,
                       "resolution": list(pattern.resolution), "video": videos[0] if len(tiles) == 1 and video else None,
-                      "contact_sheet": sheets[0], "start_marker": "frame 0 lit white"}
+                      "contact_sheet": "pattern_contact.png", "start_marker": "frame 0 lit white"}
     if len(tiles) > 1:
-        job["pattern"].update({"videos": videos, "contact_sheets": sheets, "hand_overs": list(patterns.hand_overs)})
+        job["pattern"].update({"videos": videos, "hand_overs": list(patterns.hand_overs)})
     files["job.json"] = dumps_json(job)
     return files
 

@@ -222,3 +222,45 @@ def contact_sheet(tracks: Sequence[Track], layout: np.ndarray, homography: Homog
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", metadata={"Software": "mslice"})
     return buffer.getvalue()
+
+
+def floor_contact_sheet(tracks: Sequence[Track], layout: np.ndarray, images: Sequence[np.ndarray],
+                        colours: Sequence[tuple[int, int, int]], dot_size: float, count: int = 12) -> bytes:
+    """A PNG of ``count`` frames spread evenly over the print on the whole floor lit by several projectors: each
+    projector's image (``images``: its corners on the floor) outlined and numbered, and every robot's dots in its
+    colour, each frame titled with its time and which projector draws each robot's pattern."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    frames = max(len(t.t) for t in tracks)
+    picks = np.unique(np.linspace(0, frames - 1, count).round().astype(int))
+    corners = np.concatenate(images)
+    (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
+    columns = 4
+    rows = int(np.ceil(len(picks) / columns))
+    figure = Figure(figsize=(4 * columns, rows * (4 * (y1 - y0) / (x1 - x0) + 0.4)), dpi=100)
+    FigureCanvasAgg(figure)
+    for n, frame in enumerate(picks):
+        ax = figure.add_subplot(rows, columns, n + 1)
+        for k, image in enumerate(images):
+            ax.fill(image[:, 0], image[:, 1], facecolor="#f2f2ea", edgecolor="#999999", linewidth=0.6, alpha=0.6)
+            cx, cy = image.mean(axis=0)
+            ax.text(cx, cy, str(k + 1), color="#bbbbbb", fontsize=14, ha="center", va="center")
+        drawers = []
+        for robot, (track, colour) in enumerate(zip(tracks, colours)):
+            at = min(int(frame), len(track.t) - 1)
+            dots = dots_on_floor(track.part(slice(at, at + 1)), layout)[0]
+            ax.scatter(dots[:, 0], dots[:, 1], s=max(dot_size / 6.0, 2.0), color=np.asarray(colour) / 255.0,
+                       edgecolors="black", linewidths=0.2)
+            drawers.append(f"{robot + 1}:{int(track.tile[at]) + 1}")
+        t = tracks[0].t[min(frame, len(tracks[0].t) - 1)]
+        when = f"t = {t / 3600:.2f} h" if t >= 3600 else f"t = {t:.1f} s"
+        ax.set_title(f"frame {frame}, {when}; robot:projector {' '.join(drawers)}", fontsize=7)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", metadata={"Software": "mslice"})
+    return buffer.getvalue()
