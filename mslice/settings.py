@@ -139,6 +139,9 @@ class ProjectorSettings:
     tile_homographies: tuple[tuple[tuple[float, float, float], ...], ...] = _key(
         (), "", "Floor (mm) to pixel matrix of each tile, 3 rows of 3, as `mslice projector fit` prints them; empty: "
         "each fitted to its tile's corners.")
+    blend_time: float = _key(1.0, "s", "How long two projectors cross-fade a robot's pattern handed from one to the "
+                             "other while the robot extrudes, so that it moves by their misregistration smoothly; 0: "
+                             "at once.", min=0.0, max=60.0)
     tile_margin: float = _key(10.0, "px", "Least distance inside a tile's edge at which a pattern is handed over to "
                               "the next tile, on top of the dots' own radius.", min=0.0, max=1000.0)
     dot_rendering: str = _key("anti-aliased", "", "How the video draws a dot: anti-aliased at its sub-pixel centre, or "

@@ -13,7 +13,7 @@ from shapely.geometry import box
 
 from mslice.profile import load_profile
 from mslice.projector import pattern_params
-from mslice.projector.tiles import Tiles, hand_overs
+from mslice.projector.tiles import Tiles, hand_overs, next_tiles
 
 from conftest import FAST, invoke, extrude, write_mesh
 
@@ -43,6 +43,21 @@ def test_a_hand_over_waits_for_the_robot_to_stop_extruding_within_the_overlap():
     # Extruding throughout: where the pattern is deepest inside both.
     tile = tiles().assign(reach, np.ones(11, dtype=bool))
     assert tile.tolist() == [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
+
+
+def test_a_hand_over_while_extruding_cross_fades_where_both_hold_the_pattern():
+    reach = np.column_stack([[-90, -80, -70, -60, -50, -40, -30, -20, 5, 20, 30],
+                             [30, 10, 5, -5, -20, -30, -40, -50, -60, -70, -80]]).astype(float)
+    fading = Tiles(tiles().homographies, (800, 600), 10.0, fade=3)
+    extruding = np.ones(11, dtype=bool)
+    tile = fading.assign(reach, extruding)
+    blend = fading.cross_fades(tile, reach, extruding)
+    # Handed over at frame 5; tile 1 holds the pattern from frame 3 only, so the fade takes two frames, not three.
+    assert blend.tolist() == pytest.approx([0, 0, 0, 1 / 3, 2 / 3, 0, 0, 0, 0, 0, 0])
+    assert next_tiles(tile, blend).tolist() == [-1, -1, -1, 1, 1, -1, -1, -1, -1, -1, -1]
+    # A hand-over that waits for an idle frame needs no fade.
+    idle = np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1], dtype=bool)
+    assert not fading.cross_fades(fading.assign(reach, idle), reach, idle).any()
 
 
 def test_a_frame_no_tile_holds_whole_is_drawn_by_none():
@@ -92,7 +107,7 @@ def test_a_pattern_crossing_a_seam_is_handed_over_whole(seam_job):
     assert result.exit_code == 0 and "all invariants hold" in result.output, result.output
     with open(seam_job / "robot1.pattern.csv") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0])[-1] == "tile"
+    assert list(rows[0])[-2:] == ["tile", "blend"]
     tile = np.array([int(r["tile"]) for r in rows])
     x = np.array([float(r["x"]) for r in rows])
     assert set(tile) == {0, 1}
@@ -112,6 +127,8 @@ def test_the_pattern_files_come_one_per_projector(seam_job, tmp_path):
     assert all((seam_job / name).stat().st_size > 0 for name in job["pattern"]["videos"])
     handed = job["pattern"]["hand_overs"]
     assert handed and all(h["robot"] == 1 and {h["from"], h["to"]} == {1, 2} for h in handed)
+    # Those while the robot extrudes cross-fade over a second (5 frames at these 5 Hz); the others need none.
+    assert all(h["cross_fade"] == (5 if h["extruding"] else 0) for h in handed)
     assert not (seam_job / "pattern.mp4").exists()
 
 
@@ -121,7 +138,7 @@ def test_a_track_naming_a_projector_the_profile_lacks_is_refused(seam_job, tmp_p
     job = tmp_path / "bad.job"
     shutil.copytree(seam_job, job)
     lines = (job / "robot1.pattern.csv").read_text().splitlines()
-    lines[5] = lines[5].rsplit(",", 1)[0] + ",7"
+    lines[5] = lines[5].rsplit(",", 2)[0] + ",7,0.0000"
     (job / "robot1.pattern.csv").write_text("\n".join(lines) + "\n")
     result = invoke("check", job)
     assert result.exit_code == 1

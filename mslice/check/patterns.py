@@ -12,6 +12,7 @@ from ..geometry import wrap_angle
 from ..motion.kinematics import Kinematics
 from ..motion.timing import Trajectory
 from ..projector.pattern import PatternParams, Track, base_pose_at, dots_on_floor, frame_count, image_pose, pattern_pose
+from ..projector.tiles import next_tiles
 from ..robot.identity import fleet
 from .report import CheckParams, Collector
 
@@ -83,6 +84,14 @@ def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, patt
             where = f"projector {drawn[i] + 1}'s image" if len(pattern.tiles) > 1 else "the projected image"
             out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], outside[i], "px",
                         f"a pattern dot leaves {where} (at pixel {u:.1f}, {v:.1f})", len(bad))
+        towards = np.repeat(next_tiles(part.tile, part.blend), count)
+        fading = np.flatnonzero(towards >= 0)
+        beyond = reach[fading, towards[fading]]
+        bad = fading[beyond > 0]
+        if len(bad):
+            i = bad[0]
+            out.add_one(7, robot, part.t[i // count], flat[i, 0], flat[i, 1], float(beyond.max()), "px",
+                        f"a pattern cross-fading to projector {towards[i] + 1} has a dot outside its image", len(bad))
         for other, pose in zip(fleet(len(poses)), poses):
             depth = radius - kin.body_distance(flat, tuple(np.repeat(a, count) for a in pose))
             covered = np.flatnonzero(depth > 0)

@@ -34,7 +34,7 @@ class Patterns:
     report: CheckReport
     hand_overs: tuple[dict, ...] = ()
     """Every hand-over of a robot's pattern from one projector to another: robot, frame, t (s), from and to (the
-    projectors, from 1), and whether the robot extrudes then."""
+    projectors, from 1), whether the robot extrudes then, and over how many frames the two cross-fade into it."""
 
     @property
     def frames(self) -> int:
@@ -54,9 +54,18 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[RobotId],
     colours = tuple(every[robot] for robot in robots)
     handed = tuple({"robot": robot.number, "frame": int(frame), "t": round(float(track.t[frame]), 6),
                     "from": int(track.tile[frame - 1]) + 1, "to": int(track.tile[frame]) + 1,
-                    "extruding": bool(_held(traj.extruding, traj.t, float(track.t[frame])))}
+                    "extruding": bool(_held(traj.extruding, traj.t, float(track.t[frame]))),
+                    "cross_fade": int(_fade(track.blend, frame))}
                    for robot, traj, track in zip(robots, trajectories, tracks) for frame in hand_overs(track.tile))
     return Patterns(pattern, tracks, colours, rate, report, handed)
+
+
+def _fade(blend: np.ndarray, frame: int) -> int:
+    """Frames over which the pattern cross-fades into the hand-over at ``frame``."""
+    start = frame
+    while start > 0 and blend[start - 1] > 0.0:
+        start -= 1
+    return frame - start
 
 
 def _held(values: np.ndarray, t: np.ndarray, at: float):

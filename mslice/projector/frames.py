@@ -15,6 +15,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from .homography import Homography
+from .tiles import next_tiles
 from .pattern import Track, dots_on_floor, drawn
 
 
@@ -57,28 +58,49 @@ def frame_pixels(tracks: Sequence[Track], layout: np.ndarray, homography: Homogr
         part = track.part(slice(start, stop))
         floor = dots_on_floor(part, layout)
         pixels = drawn(homography.to_pixels(floor.reshape(-1, 2)).reshape(floor.shape), rendering)
-        pixels[part.tile != tile] = OFF_IMAGE
+        pixels[_weights(part, tile) <= 0.0] = OFF_IMAGE
         out.append(pixels)
     return out
 
 
+def frame_weights(tracks: Sequence[Track], start: int, stop: int, tile: int = 0):
+    """The intensity (0 to 1) at which projector ``tile`` draws each robot's pattern in frames ``start`` to
+    ``stop`` (list of (frames,)), where a cross-fade between projectors dims it; None where none does."""
+    parts = [track.part(slice(start, stop)) for track in tracks]
+    if not any((p.blend > 0.0).any() for p in parts):
+        return None
+    return [_weights(p, tile) for p in parts]
+
+
+def _weights(part: Track, tile: int) -> np.ndarray:
+    """How much of each frame's pattern projector ``tile`` draws: all of it where it draws the frame alone, its
+    share where the pattern is cross-fading from it or to it."""
+    if not (part.blend > 0.0).any():
+        return (part.tile == tile).astype(np.float64)
+    return (part.tile == tile) * (1.0 - part.blend) + (next_tiles(part.tile, part.blend) == tile) * part.blend
+
+
 def render(pixels: Sequence[np.ndarray], index: int, colours: Sequence[tuple[int, int, int]], resolution: tuple[int, int],
-           stamp: np.ndarray, first: bool, radius: float) -> np.ndarray:
+           stamp: np.ndarray, first: bool, radius: float, weights=None) -> np.ndarray:
     """One frame (height, width, 3) uint8: robot k's dots at ``pixels[k][index]`` in ``colours[k]``, anti-aliased
-    discs of ``radius`` pixels at their sub-pixel centres, blended over the background robot by robot."""
+    discs of ``radius`` pixels at their sub-pixel centres (dimmed to ``weights[k][index]`` where given), blended
+    over the background robot by robot."""
     width, height = resolution
     image = np.full((height, width, 3), 255 if first else 0, dtype=np.uint8)
-    for dots, colour in zip(pixels, colours):
-        _blend(image, dots[index], colour, stamp, radius)
+    for k, (dots, colour) in enumerate(zip(pixels, colours)):
+        _blend(image, dots[index], colour, stamp, radius, 1.0 if weights is None else float(weights[k][index]))
     return image
 
 
-def _blend(image: np.ndarray, centres: np.ndarray, colour, stamp: np.ndarray, radius: float) -> np.ndarray:
-    """One robot's anti-aliased dots at ``centres`` blended over ``image`` (height, width, 3) in place; the pixels
-    drawn, as flat indices."""
+def _blend(image: np.ndarray, centres: np.ndarray, colour, stamp: np.ndarray, radius: float,
+           weight: float = 1.0) -> np.ndarray:
+    """One robot's anti-aliased dots at ``centres`` blended over ``image`` (height, width, 3) in place, at
+    ``weight`` of their full intensity; the pixels drawn, as flat indices."""
     height, width = image.shape[:2]
     flat = image.reshape(-1, 3)
     cells, share = coverage(centres, stamp, radius)
+    if weight != 1.0:
+        share = share * weight
     keep = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
     where, inverse = np.unique(cells[keep, 1] * width + cells[keep, 0], return_inverse=True)
     alpha = np.zeros(len(where))
@@ -113,10 +135,11 @@ class Canvas:
         next frame drawn there."""
         self.turn = 0
 
-    def frames(self, pixels, colours, stamp: np.ndarray, first: bool, radius: float) -> Iterator[np.ndarray]:
+    def frames(self, pixels, colours, stamp: np.ndarray, first: bool, radius: float,
+               weights=None) -> Iterator[np.ndarray]:
         """The planes of every frame of ``pixels`` (see :func:`render`) in turn, the first lit white if ``first``."""
         count = len(pixels[0]) if pixels else 0
-        where, values = _dots_of_block(pixels, colours, stamp, radius, self.width, self.height)
+        where, values = _dots_of_block(pixels, colours, stamp, radius, self.width, self.height, weights)
         black = _black_planes(self.width * self.height)
         for k in range(count):
             turn = self.turn
@@ -124,7 +147,7 @@ class Canvas:
             planes, drawn = self.planes[turn], self.drawn[turn]
             if first and k == 0:
                 self.drawn[turn] = self._whole(planes, render(pixels, k, colours, (self.width, self.height), stamp,
-                                                              True, radius))
+                                                              True, radius, weights))
             else:
                 planes[drawn] = black[drawn]
                 planes[where[k]] = values[k]
@@ -153,17 +176,19 @@ def _black_planes(size: int) -> np.ndarray:
                            np.full(size // 4, BLACK[2], np.uint8)])
 
 
-def _dots_of_block(pixels, colours, stamp: np.ndarray, radius: float, width: int,
-                   height: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def _dots_of_block(pixels, colours, stamp: np.ndarray, radius: float, width: int, height: int,
+                   weights=None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """For every frame of ``pixels``: where in the YUV 4:2:0 planes its dots make a difference (flat indices:
     luma of the pixels they touch, then Cb and Cr of the chroma blocks), and the values there. They are
     :func:`render`'s frame on black, robot over robot, converted as :func:`to_yuv` converts a frame."""
     count = len(pixels[0]) if pixels else 0
     size = width * height
     keys, rgb = np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.float64)
-    for dots, colour in zip(pixels, colours):
+    for k, (dots, colour) in enumerate(zip(pixels, colours)):
         frames, n = dots.shape[:2]
         cells, share = _cover(dots.reshape(-1, 2), stamp, radius)
+        if weights is not None:
+            share = share * np.repeat(weights[k], n * len(stamp))
         frame = np.repeat(np.arange(frames, dtype=np.int64), n * len(stamp))
         keep = (share > 0.0) & (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
         mine, inverse = np.unique(frame[keep] * size + cells[keep, 1] * width + cells[keep, 0], return_inverse=True)

@@ -63,7 +63,7 @@ class Track:
 
     frame, t (s); x, y (mm), theta (rad): the pattern centre and heading on the floor;
     u, v (px), angle (rad): the same in the image of the projector drawing it; tile: that projector (from 0, in the
-    profile's order; -1 where none holds the whole pattern), all 0 with one projector.
+    profile's order; -1 where none holds the whole pattern), all 0 with one projector; blend: see below.
     """
 
     frame: np.ndarray
@@ -75,10 +75,14 @@ class Track:
     v: np.ndarray
     angle: np.ndarray
     tile: np.ndarray | None = None
+    blend: np.ndarray | None = None
+    """The share of the frame's pattern drawn by the tile it is cross-fading to (0 to 1; 0 outside cross-fades)."""
 
     def __post_init__(self):
         if self.tile is None:
             object.__setattr__(self, "tile", np.zeros(len(self.frame), dtype=np.int64))
+        if self.blend is None:
+            object.__setattr__(self, "blend", np.zeros(len(self.frame)))
 
     def part(self, rows: slice) -> "Track":
         """The frames ``rows`` of the track."""
@@ -182,7 +186,8 @@ class PatternParams:
 def pattern_params(profile: Profile) -> PatternParams:
     """The projectors and servo pattern of a profile."""
     pr = profile.projector
-    return PatternParams(tiles=Tiles(tiles_for(pr), tuple(pr.resolution), pr.tile_margin),
+    return PatternParams(tiles=Tiles(tiles_for(pr), tuple(pr.resolution), pr.tile_margin,
+                                     int(round(pr.blend_time * pr.frame_rate))),
                          layout=dot_layout(pr.pattern_dots, pr.pattern_spacing), offset=tuple(pr.pattern_offset),
                          dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate, dot_rendering=pr.dot_rendering)
 
@@ -202,7 +207,9 @@ def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, job
         reach[start:start + len(part.t)] = pattern.tiles.beyond(dots, pattern.dot_size)[0].reshape(
             len(part.t), count, -1).max(axis=1)
     held = np.clip(np.searchsorted(traj.t, track.t, side="right") - 1, 0, len(traj.t) - 1)
-    tile = pattern.tiles.assign(reach, traj.extruding[held].astype(bool))
+    extruding = traj.extruding[held].astype(bool)
+    tile = pattern.tiles.assign(reach, extruding)
+    blend = pattern.tiles.cross_fades(tile, reach, extruding)
     u, v, angle = track.u.copy(), track.v.copy(), track.angle.copy()
     centre = np.column_stack([track.x, track.y])
     for k, homography in enumerate(pattern.tiles.homographies):
@@ -210,7 +217,7 @@ def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, job
         if len(rows):
             pixels, turned = image_pose(homography, centre[rows], track.theta[rows])
             u[rows], v[rows], angle[rows] = pixels[:, 0], pixels[:, 1], turned
-    return Track(track.frame, track.t, track.x, track.y, track.theta, u, v, angle, tile)
+    return Track(track.frame, track.t, track.x, track.y, track.theta, u, v, angle, tile, blend)
 
 
 TILE_CHUNK = 100_000

@@ -28,6 +28,8 @@ class Tiles:
     resolution: tuple[int, int]
     margin: float
     """px. Extra room inside a tile's edge that a pattern handed over keeps."""
+    fade: int = 0
+    """Frames over which two tiles cross-fade a pattern handed over while its robot extrudes (0: at once)."""
 
     def __len__(self) -> int:
         return len(self.homographies)
@@ -106,6 +108,35 @@ class Tiles:
             tile[switch:end] = best
             current, k = best, end
         return tile
+
+
+    def cross_fades(self, tile: np.ndarray, reach: np.ndarray, extruding: np.ndarray) -> np.ndarray:
+        """The share (0 to 1) of each frame's pattern drawn by the tile that takes it over next: a ramp over up to
+        ``fade`` frames before each hand-over that comes while the robot extrudes, where both tiles hold the
+        pattern whole; 0 elsewhere. A pattern cross-faded moves from where one projector draws it to where the other
+        does smoothly, not by a jump of their misregistration."""
+        blend = np.zeros(len(tile))
+        if self.fade <= 0:
+            return blend
+        for frame in hand_overs(tile):
+            if not extruding[frame]:
+                continue
+            before, after = tile[frame - 1], tile[frame]
+            start = frame
+            while start > max(frame - self.fade, 0) and tile[start - 1] == before and reach[start - 1, after] <= 0.0:
+                start -= 1
+            steps = frame - start
+            blend[start:frame] = np.arange(1, steps + 1) / (steps + 1)
+        return blend
+
+
+def next_tiles(tile: np.ndarray, blend: np.ndarray) -> np.ndarray:
+    """The tile each frame's pattern is cross-fading to (the tile of the next frame not in a cross-fade), or -1."""
+    plain = np.flatnonzero(blend <= 0.0)
+    at = np.searchsorted(plain, np.arange(len(tile)))
+    ahead = np.where(at < len(plain), tile[plain[np.minimum(at, len(plain) - 1)]], -1) if len(plain) else \
+        np.full(len(tile), -1)
+    return np.where(blend > 0.0, ahead, -1)
 
 
 def hand_overs(tile: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from ..constants import FLOOR_GUARD, NO_TURN
 from ..motion.kinematics import Kinematics
 from ..profile import Profile
 from ..projector.homography import Homography
+from ..projector.tiles import next_tiles
 from ..projector.pattern import Track, dots_on_floor, drawn
 from ..robot.kinematics import kinematics_for
 
@@ -165,16 +166,30 @@ def projected(track: Track, others: list[Track], layout: np.ndarray, tiles: Sequ
     frames = max([len(track.t)] + [len(o.t) for o in others])
     parts = []
     for tr in [track] + others:
-        floor = dots_on_floor(tr, layout)
+        designed = dots_on_floor(tr, layout)
+        floor = designed.copy()
+        fading = np.flatnonzero(tr.blend > 0.0)
+        towards = next_tiles(tr.tile, tr.blend)
         for k, homography in enumerate(tiles):
             rows = tr.tile == k
             if rows.any():
-                part = floor[rows]
-                part = homography.to_floor(drawn(homography.to_pixels(part.reshape(-1, 2)), rendering)).reshape(
-                    part.shape)
-                floor[rows] = wrong[k].apply(part) if k < len(wrong) and len(tiles) > 1 else part
+                floor[rows] = _drawn_by(homography, wrong[k] if len(tiles) > 1 else None, designed[rows], rendering)
+        for k, homography in enumerate(tiles):
+            ending = fading[towards[fading] == k]
+            if len(ending):
+                # A cross-fade: the camera sees each dot where the two projectors' images of it weigh in.
+                share = tr.blend[ending][:, None, None]
+                floor[ending] = (1.0 - share) * floor[ending] + share * _drawn_by(
+                    homography, wrong[k], designed[ending], rendering)
         parts.append(np.concatenate([floor, np.repeat(floor[-1:], frames - len(floor), axis=0)]))
     return Projected(frame_rate, np.concatenate(parts, axis=1), len(layout))
+
+
+def _drawn_by(homography: Homography, wrong: Misregistration | None, floor: np.ndarray, rendering: str) -> np.ndarray:
+    """Where a projector puts dots designed at ``floor`` (..., 2): through its pixels as drawn, and its
+    misregistration."""
+    placed = homography.to_floor(drawn(homography.to_pixels(floor.reshape(-1, 2)), rendering)).reshape(floor.shape)
+    return placed if wrong is None else wrong.apply(placed)
 
 
 VIEW_SPACING = 1.0

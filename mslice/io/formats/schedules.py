@@ -212,11 +212,12 @@ TRACK_COLUMNS = (("frame", 0), ("t", 6), ("x", 4), ("y", 4), ("theta", 7), ("u",
 """Pattern track columns and their decimals; with several projectors a last column, ``tile``, says which one draws
 the frame (from 0, in the profile's order)."""
 
-TILE_COLUMN = ("tile", 0)
+TILE_COLUMNS = (("tile", 0), ("blend", 4))
+"""With several projectors: the one drawing the frame, and the share drawn by the one it is cross-fading to."""
 
 
 def _track_columns(tiles: int) -> tuple[tuple[str, int], ...]:
-    return TRACK_COLUMNS + ((TILE_COLUMN,) if tiles > 1 else ())
+    return TRACK_COLUMNS + (TILE_COLUMNS if tiles > 1 else ())
 
 
 def track_csv(track: Track, tiles: int = 1, jobs: int = 1) -> Callable[[BinaryIO], None]:
@@ -241,9 +242,10 @@ def read_track(path: Path, frame_rate: float, tiles: int = 1) -> Track:
     first_bad(path, np.abs(t - frame / frame_rate) > TICK_SLACK,
                lambda i: f"t = {t[i]:.6f} s, but frame {i} shows at {i / frame_rate:.6f} s ({frame_rate:g} Hz)")
     if tiles > 1:
-        tile = data[:, -1]
+        tile, blend = data[:, -2], data[:, -1]
         first_bad(path, (tile != np.round(tile)) | (tile < 0) | (tile >= tiles),
                   lambda i: f"tile {tile[i]:g}: the profile has projectors 0 to {tiles - 1}")
-        return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names) - 1)),
-                     tile.astype(np.int64))
+        first_bad(path, (blend < 0) | (blend >= 1), lambda i: f"blend {blend[i]:g}: a share from 0 to below 1")
+        return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names) - 2)),
+                     tile.astype(np.int64), blend.copy())
     return Track(frame.astype(np.int64), *(data[:, i].copy() for i in range(1, len(names))))

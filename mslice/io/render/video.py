@@ -17,7 +17,7 @@ import numpy as np
 
 from ...pool import stream_in_order
 from ...progress import Progress
-from ...projector.frames import Canvas, dot_stamp, frame_pixels, render
+from ...projector.frames import Canvas, dot_stamp, frame_pixels, frame_weights, render
 from ...projector.homography import Homography
 from ...projector.pattern import Track
 
@@ -78,11 +78,12 @@ def _encode(path: str, job: tuple, start: int, stop: int, progress: Progress | N
         for first in range(start, stop, block):
             last = min(first + block, stop)
             pixels = frame_pixels(tracks, layout, homography, first, last, rendering, tile)
+            weights = frame_weights(tracks, first, last, tile)
             if canvas is None:
                 for k in range(last - first):
-                    encoder.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px))
+                    encoder.send(render(pixels, k, colours, resolution, stamp, first + k == 0, dot_radius_px, weights))
             else:
-                for planes in canvas.frames(pixels, colours, stamp, first == 0, dot_radius_px):
+                for planes in canvas.frames(pixels, colours, stamp, first == 0, dot_radius_px, weights):
                     encoder.send(planes)
             if progress is not None:
                 progress("rendering video", last, stop)
