@@ -202,3 +202,20 @@ def test_the_simulation_shows_what_a_misregistered_projector_does_at_the_seam(se
     off = simulated("--set", "sim.tile_offset=5", "--set", "sim.tile_rotation=0")
     assert off["nozzle_deviation"]["p95"] > 10 * exact["nozzle_deviation"]["p95"]
     assert off["seams"]["nozzle_near"]["max"] > 2.0
+
+
+def test_a_pattern_that_must_straddle_a_seam_is_refused_in_one_line(tmp_path):
+    # Two projectors overlapping by 20 mm, less than the pattern's width: crossing the seam, the pattern lies in
+    # neither whole.
+    mesh = write_mesh(tmp_path / "seam.stl", extrude(box(-700, -150, 700, 150), 1.0))
+    narrow = ("projector.tiles=[[[-1220, 910], [1220, 910], [1220, -910], [-1220, -910]], "
+              "[[1200, 910], [3640, 910], [3640, -910], [1200, -910]]]")
+    job = tmp_path / "narrow.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews", "--layer-height", "1", "--first-layer-height", "1",
+                  "--at", "1020,0", "--set", narrow, "--set",
+                  "fleet.homes=[[-800, -500, 1.570796], [2800, 500, -1.570796]]", *FAST).exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews")
+    assert result.exit_code == 1
+    error = [line for line in result.output.splitlines() if "error" in line]
+    assert len(error) == 1 and "invariant 7" in error[0] and "straddles a seam: none of the 2 projectors" in error[0]
+    assert not (job / "robot1.schedule.csv").exists() and not (job / "robot1.pattern.csv").exists()

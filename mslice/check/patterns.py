@@ -36,9 +36,12 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
         unheld = np.flatnonzero((track.tile < 0) | (track.tile >= len(pattern.tiles)))
         if len(unheld):
             i = unheld[0]
-            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], 1.0, "frames",
-                        f"pattern frame {int(track.frame[i])} is drawn by no projector: none of the "
-                        f"{len(pattern.tiles)} holds the whole pattern", len(unheld))
+            # How far the pattern reaches past the edge of the projector that comes nearest to holding it whole.
+            reach = pattern.tiles.beyond(dots_on_floor(track.part(slice(i, i + 1)), pattern.layout)[0],
+                                         pattern.dot_size)[0].max(axis=0).min()
+            out.add_one(7, robot, track.t[i], track.x[i], track.y[i], float(reach), "px",
+                        f"pattern frame {int(track.frame[i])} straddles a seam: none of the {len(pattern.tiles)} "
+                        "projectors holds the whole pattern, the nearest missing it", len(unheld))
         for off, slack, unit, what in (
                 (np.hypot(centre[:, 0] - track.x, centre[:, 1] - track.y), PATTERN_FLOOR_SLACK, "mm",
                  "is not where the schedule's pose puts it on the floor"),
