@@ -556,7 +556,7 @@ def test_split_refuses_a_plan_no_way_of_which_passes_the_checker_and_writes_noth
     assert messages[-1] == (f"mslice: error: {job}: refusing to write a plan that fails the checker: invariant 1 "
                             "(nozzle on the wall path) fails for robot 1 at t = 1.00 s, (10.0, 20.0) mm: planted by "
                             "3.5 mm (7 failing samples in all)")
-    assert messages[0].startswith("mslice: warning: with up to 2 robots on an island, in step: the plan fails the checker")
+    assert messages[0].startswith("mslice: warning: with up to 2 robots on an island, not in step: the plan fails the checker")
     assert {p.name: p.read_bytes() for p in job.iterdir()} == before
 
 

@@ -196,14 +196,19 @@ def test_layer_order_holds_at_every_junction(shared_box):
     assert checked >= len(walls) - 1
 
 
-def test_directions_alternate_and_robots_end_a_layer_where_they_start_the_next(shared_box):
+def test_robots_chase_each_other_round_and_end_a_layer_where_they_start_the_next(shared_box):
+    """Every pass runs the same way round (no robot turns back between passes), each robot running on from its
+    arc of one loop into the next robot's arc of the next."""
     walls, plan = shared_box
     for r in range(2):
-        for k in range(len(walls) - 1):
-            end = plan.partition.work[k][r][-1].end
-            start = plan.partition.work[k + 1][r][0].start
-            assert np.linalg.norm(end - start) < 3 * PROTOTYPE.fleet.junction_stagger
-            assert plan.partition.work[k][r][-1].side == -plan.partition.work[k + 1][r][0].side
+        passes = [p for k in range(len(walls)) for p in plan.partition.work[k][r]]
+        assert len({p.side for p in passes}) == 1
+        for one, two in zip(passes, passes[1:]):
+            assert np.linalg.norm(one.end - two.start) < 3 * PROTOTYPE.fleet.junction_stagger
+    # Each robot takes the other's arc of the loop before on the next.
+    for k in range(len(walls) - 1):
+        assert np.linalg.norm(plan.partition.work[k + 1][0][0].start - plan.partition.work[k][1][0].start) < \
+            3 * PROTOTYPE.fleet.junction_stagger
 
 
 def _crossing():
@@ -418,7 +423,8 @@ def test_robots_reach_the_next_wall_in_by_a_short_drive_either_way_round():
         assert len(paths) == 4 and len(hops) == 3
         times = []
         for hop, before, after in zip(hops, paths, paths[1:]):
-            if np.linalg.norm(after.start - before.end) < 1.5 * W:
+            # A robot chases on into the next robot's arc of the next wall in: a bead across, the overlap along.
+            if np.linalg.norm(after.start - before.end) < 3.0 * W:
                 lead = hop.moves[:next(k for k, m in enumerate(hop.moves) if m.extruding)]
                 times.append(time_moves(lead, limits).duration)
         # Two such hops each; the first may still turn a little to line up.
@@ -477,7 +483,7 @@ def test_robots_sharing_a_loop_start_each_pass_when_all_have_finished_the_one_be
     assert steps[1] == [((0, -1),), (), (), ((0, 2),)]
 
 
-def test_four_robots_share_a_ring_in_step():
+def test_four_robots_chase_each_other_round_a_ring():
     # Robots all round a ring 0.8 m across: a camera looking sideways would put their patterns, 310 mm out from
     # bases 200 mm out from the wall, beyond the 1.82 m floor; one looking backwards keeps them along the tracks.
     back = load_profile("prototype", BACK_CAMERA)
@@ -488,17 +494,14 @@ def test_four_robots_share_a_ring_in_step():
              (850.0, -540.0, math.radians(147.6)), (-850.0, 540.0, math.radians(-32.4))]
     plan = compile_plan(walls, W, back, robots=4, homes=homes)
     assert plan.report.ok, plan.report.violations[:3]
-    assert plan.notes == ()
+    assert plan.notes == () and plan.scheduled_as == "with up to 4 robots on an island, not in step"
     for k in range(len(walls)):
         assert all(plan.partition.work[k][r] for r in range(4)), f"layer {k} is not shared by all four"
-    assert any(w.reason.startswith("in step") for w in plan.waits)
-    # In step: all four start printing each pass (after lowering the nozzle) at the same time.
-    starts = []
-    for robot in plan.robots:
-        moves, t = robot.timed.moves, np.concatenate([[0.0], np.cumsum([p.duration for p in robot.timed.profiles])])
-        starts.append([t[k] for k in range(1, len(moves)) if moves[k].extruding and moves[k - 1].kind == MoveKind.LIFT])
-    assert all(len(s) == 2 * len(walls) for s in starts)
-    assert np.ptp(np.array(starts), axis=0).max() < 0.5
+    # Each robot runs on round the ring, the same way every pass, into the next robot's arc of the layer before.
+    for r in range(4):
+        passes = [p for k in range(len(walls)) for p in plan.partition.work[k][r]]
+        assert len(passes) == 2 * len(walls) and len({p.side for p in passes}) == 1
+    assert not any(w.reason.startswith("in step") for w in plan.waits)
     assert plan.makespan < 0.35 * plan.single_robot_time
 
 
@@ -507,11 +510,11 @@ SWORD = [(-100.5, 39.5), (-100.5, 149.5), (-129.5, 149.5), (-129.5, 24.5), (-399
 """The outer wall of the example sword (80 mm blade, 48 mm grip, a guard 300 mm across)."""
 
 
-def test_where_three_robots_must_cross_the_other_tries_are_skipped():
-    """On the sword, three or four robots running their arcs together cross each other's way even at the best
-    junctions the partition finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where the first try with three fails, the
-    tries that rescue a greedy search gone astray are skipped, and two robots share the blade. (With a camera
-    looking backwards: one looking sideways lets three robots share a layer of the sword.)"""
+def test_where_three_robots_would_meet_two_share_the_island():
+    """On the sword, three or four robots chasing each other round meet even at the best junctions the partition
+    finds (the blade is 80 mm wide, the arms reach 200 mm); two need not. Where three would meet, they are not
+    scheduled at all (the greedy search would take minutes to find out), and two robots share the blade. (With a
+    camera looking backwards: one looking sideways lets three robots share a layer of the sword.)"""
     from mslice.projector import pattern_params
 
     outer = shapely.Polygon(SWORD).buffer(0.5, join_style="mitre")
@@ -527,11 +530,12 @@ def test_where_three_robots_must_cross_the_other_tries_are_skipped():
     back = dataclasses.replace(back, robot=dataclasses.replace(back.robot, sample_rate=10.0))
     plan = compile_plan(walls[:1], W, back, robots=3)
     three = [n for n in plan.notes if n.startswith("with up to 3 robots on an island")]
-    assert three and not any("not in step" in n or "timed from their seams" in n for n in three)
+    assert len(three) == 1 and three[0].endswith("three or more robots chasing each other round would meet at the "
+                                                 "best junctions found")
     assert plan.report.ok and plan.robots[2].trajectory.duration == 0.0
     # Two robots, two junctions on each of the layer's two loops.
     assert [j.robots for j in plan.partition.junctions] == [(1, 2)] * 4
-    # On two workers the two-robot tries run beside the three-robot one: the same plan, said the same way.
+    # On two workers: the same plan, said the same way.
     beside = compile_plan(walls[:1], W, back, robots=3, jobs=2)
     assert beside.notes == plan.notes and beside.scheduled_as == plan.scheduled_as
     assert beside.makespan == plan.makespan and beside.waits == plan.waits
@@ -586,7 +590,8 @@ def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
     known: dict = {}
     alone = time_all(moves, limits, 1, known)
     shapes = {profile_key(m) for robot in moves for m in robot}
-    assert len(known) == len(shapes) < 0.6 * sum(map(len, moves))
+    # Robots chasing each other round wind their heading a turn a lap, so that few moves of a layer repeat another's.
+    assert len(known) == len(shapes) <= sum(map(len, moves))
     for timed, robot in zip(alone, plan.robots):
         assert timed.duration == pytest.approx(time_moves(robot.timed.moves, limits).duration, abs=1e-9)
     shared = time_all(moves, limits, 2)
@@ -703,7 +708,7 @@ def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monk
     plan = compile_plan(walls, W, FAST, robots=2)
     assert len(verdicts) == 2 and not verdicts[0].ok and verdicts[1].ok
     assert plan.report.ok and plan.scheduled_as.startswith("with up to 1 robots on an island")
-    assert plan.notes[0].startswith("with up to 2 robots on an island, in step: the plan fails the checker "
+    assert plan.notes[0].startswith("with up to 2 robots on an island, not in step: the plan fails the checker "
                                     "(invariant 1 (")
     assert plan.notes[0].endswith("fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm)")
     assert len(plan.partition.junctions) == 0 and all(r.print_length > 0 for r in plan.robots)

@@ -30,6 +30,14 @@ GRID_STEP = 1.0
 """Spacing (mm) of the positions considered for junctions along an island's outer loop."""
 
 
+PACE_SLACK = 0.15
+"""A junction at full pace prints at most this much slower (s/mm) than its loop's fastest stretch."""
+
+
+PACE_WINDOW = 10.0
+"""Half the stretch (mm) over which a loop's pace at a place is measured."""
+
+
 TimeProfile = Callable[[Loop], tuple[np.ndarray, np.ndarray]]
 """For a loop: distances along it from its seam (mm, non-decreasing) and the print time (s) reached at each."""
 
@@ -119,18 +127,38 @@ class Island:
         cb = np.interp(np.mod(b, self.length), self.grid, self.cumulative)
         return np.mod(cb - ca, self.cumulative[-1]) if self.cumulative[-1] > 0 else np.zeros_like(ca)
 
-    def admissible(self, corner_distance: float) -> np.ndarray:
-        """Grid positions where a junction may go on every loop that goes round: away from corners."""
+    def admissible(self, corner_distance: float, full_pace: bool = False) -> np.ndarray:
+        """Grid positions where a junction may go on every loop that goes round: away from corners; with
+        ``full_pace``, also where every such loop prints within PACE_SLACK of its fastest (no corner's turn spread
+        over the stretch, which a pass starting or ending there would have to make up standing)."""
         positions = self.grid[:-1]
-        ok = corner_distances(self.reference.points, positions) >= corner_distance
         xy = point_at(self.reference.points, positions)
-        for proj in self.projections:
-            if proj.loop is self.reference or not proj.wraps:
+        ok = np.ones(len(positions), dtype=bool)
+        for proj, profile in zip(self.projections, self.profiles):
+            if not proj.wraps:
                 continue
-            ring = shapely.linearrings(closed(proj.loop.points))
-            s = shapely.line_locate_point(ring, shapely.points(xy))
+            if proj.loop is self.reference:
+                s = positions
+            else:
+                s = shapely.line_locate_point(shapely.linearrings(closed(proj.loop.points)), shapely.points(xy))
             ok &= corner_distances(proj.loop.points, s) >= corner_distance
+            if full_pace:
+                pace = _pace(profile, s, proj.loop.length)
+                ok &= pace <= (1.0 + PACE_SLACK) * np.percentile(pace, 5.0)
         return ok
+
+
+def _pace(profile: tuple[np.ndarray, np.ndarray], s: np.ndarray, length: float) -> np.ndarray:
+    """Print time per mm of a closed loop around each distance ``s`` along it, over 2 PACE_WINDOW."""
+    along, t = profile
+    total = float(t[-1])
+
+    def at(u):
+        u = np.asarray(u, dtype=np.float64)
+        laps = np.floor(u / length)
+        return np.interp(u - laps * length, along, t) + laps * total
+
+    return (at(s + PACE_WINDOW) - at(s - PACE_WINDOW)) / (2.0 * PACE_WINDOW)
 
 
 def islands_of(lw: LayerWalls, times: TimeProfile) -> list[Island]:

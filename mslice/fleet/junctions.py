@@ -35,6 +35,11 @@ CROSSING_COST = 0.1
 that part them."""
 
 
+SLOW_COST = 0.05
+"""What a junction where its loops print slower than at full pace costs a junction set, as a share of a robot's
+time: a corner's turn spread over that stretch, which the robots ending and starting a pass there make standing."""
+
+
 @dataclass(frozen=True)
 class FleetShape:
     """What the partition needs to know about the robots and the junctions, in house units."""
@@ -112,7 +117,11 @@ def _costs(island: Island, cut_sets: np.ndarray, share: float, fleet: FleetShape
     imbalance = np.where(distinct, shares.max(axis=1) / max(share, DIVISOR_FLOOR) - 1.0, math.inf)
     finite = np.flatnonzero(np.isfinite(imbalance))
     cost = np.full(len(imbalance), math.inf)
-    cost[finite] = imbalance[finite] + np.where(apart(island, cut_sets[finite], fleet), 0.0, CROSSING_COST)
+    slow = ~island.admissible(fleet.corner_distance, full_pace=True)
+    step = island.length / (len(island.grid) - 1)
+    at = np.rint(np.mod(cut_sets[finite], island.length) / step).astype(int) % len(slow)
+    cost[finite] = (imbalance[finite] + np.where(apart(island, cut_sets[finite], fleet), 0.0, CROSSING_COST)
+                    + SLOW_COST * slow[at].sum(axis=1))
     return cost
 
 

@@ -152,7 +152,7 @@ def _sectors(island: Island, cuts: np.ndarray, crew: Sequence[int], here, overla
     ends = point_at(island.reference.points, cuts)
     best = None
     for shift in range(k):
-        for forward in (True, False):
+        for forward in (True,):
             cost = 0.0
             for j, r in enumerate(crew):
                 sector = (j + shift) % k
@@ -164,16 +164,18 @@ def _sectors(island: Island, cuts: np.ndarray, crew: Sequence[int], here, overla
     owner = {(j + shift) % k: r for j, r in enumerate(crew)}
     paths = {r: [] for r in crew}
     meets = []
-    for step, proj in enumerate(_pass_order(island, here[owner[0]])):
-        direction = forward if step % 2 == 0 else not forward
+    turn = 0
+    for proj in _pass_order(island, here[owner[0]]):
         if not proj.wraps:
-            paths[owner[_sector_of(island, cuts, proj)]].append(whole(proj.loop))
+            paths[owner[(_sector_of(island, cuts, proj) - turn) % k]].append(whole(proj.loop))
             continue
-        for sector, r in owner.items():
-            paths[r].append(_arc(proj, cuts[sector], cuts[(sector + 1) % k], island.length, direction, overlap))
+        held = {(sector + turn) % k: r for sector, r in owner.items()}
+        for sector, r in held.items():
+            paths[r].append(_arc(proj, cuts[sector], cuts[(sector + 1) % k], island.length, forward, overlap))
         for j in range(k):
             x, y = point_at(proj.loop.points, [_loop_distance(proj, cuts[j], island.length)])[0]
-            meets.append((x, y, tuple(sorted((owner[(j - 1) % k] + 1, owner[j] + 1)))))
+            meets.append((x, y, tuple(sorted((held[(j - 1) % k] + 1, held[j] + 1)))))
+        turn += 1 if forward else -1
     return {r: p for r, p in paths.items() if p}, meets
 
 

@@ -59,11 +59,11 @@ class _Try:
     how: str
 
 
-TRIES = (_Try(True, True, "in step"), _Try(True, False, "not in step"),
+TRIES = (_Try(True, False, "not in step"), _Try(True, True, "in step"),
          _Try(False, False, "not in step, without sidesteps"))
-"""The ways tried in turn. The scheduler's waits are found greedily, and a small change of timing can lead two
-robots into a spot neither can leave: where robots in step find no way, they go unsynchronised, then without
-sidesteps."""
+"""The ways tried in turn. Robots sharing a loop chase each other round it, each on its own time; the scheduler's
+waits are found greedily, and a small change of timing can lead two robots into a spot neither can leave: where
+they find no way on their own, they start each pass together, then travel without sidesteps."""
 
 
 def scheduled(walls: Sequence[LayerWalls], setup: Setup, robots: int, safety: float, report: Progress, jobs: int,
@@ -74,16 +74,16 @@ def scheduled(walls: Sequence[LayerWalls], setup: Setup, robots: int, safety: fl
 
     Robots that cannot be kept apart sharing islands share them less, down to
     one robot an island. At each share level the loops are timed for the
-    partition from a corner fixed by their shape, then (where that differs,
-    and no robots must cross) from their seams (see
-    :func:`~mslice.plan.times.loop_times`): the greedy schedule swings with
-    the junctions, so another partition may work where one does not. Each
-    partition goes through TRIES (one, for one robot) and yields the first
-    that works. Where robots must cross, the one try is
-    unlikely to work: on several workers the next share level's first tries
-    run beside it, and are used if it fails (the result is the same as one
-    level after the other). Raises :class:`MsliceError` listing every
-    failure where none works.
+    partition from a corner fixed by their shape, then (where that differs)
+    from their seams (see :func:`~mslice.plan.times.loop_times`): the greedy
+    schedule swings with the junctions, so another partition may work where
+    one does not. Each partition goes through TRIES (one, for one robot) and
+    yields the first that works. A level where three or more robots chasing
+    each other round an island would meet even at the best junctions found
+    (the partition's rough picture) is not scheduled: waits would have to part
+    them all the way round, and the greedy search would spend minutes finding
+    out whether any can. Raises :class:`MsliceError` listing every failure
+    where none works.
     """
     timings = [loop_times(setup.kin, setup.settings, setup.limits, known)]
     if robots > 1 and any(np.linalg.norm(corner_origin(loop) - loop.points[0]) > SAME_POINT
@@ -95,41 +95,24 @@ def scheduled(walls: Sequence[LayerWalls], setup: Setup, robots: int, safety: fl
     off_image: dict[str, PatternOffImage] = {}
     """The notes of ways dropped because a pattern leaves the image: where there are any, another placement may
     let those ways work."""
-    ahead: dict[int, tuple[Partition, _Moves]] = {}
-    """A share level's partition and first moves, prepared while the level before it was tried."""
-
-    def idle(split: Partition) -> None:
-        check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots, setup.fleet.dot_radius)
-
-    def prepare(share: int) -> _Moves | None:
-        report("partitioning the layers", 0, 1)
-        split = partition(walls, robots, timings[0], setup.fleet, starts, share)
-        try:
-            idle(split)
-        except MsliceError:
-            return None  # noted when the level is reached
-        moves = _moves(walls, setup, robots, split, _tries(robots, split)[0].rated, plain, report, jobs, known)
-        ahead[share] = split, moves
-        return moves
-
     for share in range(robots, 0, -1):
         for timed_from, times in zip(("corners", "seams"), timings):
             label = f"with up to {share} robots on an island" + ("" if len(timings) == 1 or share == 1 else
                                                                   f", loops timed from their {timed_from}")
-            split, first = ahead.pop(share) if timed_from == "corners" and share in ahead else (None, None)
-            if split is None:
-                report("partitioning the layers", 0, 1)
-                split = partition(walls, robots, times, setup.fleet, starts, share)
+            report("partitioning the layers", 0, 1)
+            split = partition(walls, robots, times, setup.fleet, starts, share)
+            if split.crossing:
+                notes.append(f"{label}: on {split.crossing} island(s) three or more robots chasing each other round "
+                             "would meet at the best junctions found")
+                break
             try:
-                idle(split)
+                check_idle(split, setup.poses, setup.outline, setup.kin, safety, setup.fleet.dots,
+                           setup.fleet.dot_radius)
             except MsliceError as exc:
                 notes.append(f"{label}: {exc}")
                 break
-            beside = functools.partial(prepare, share - 1) if split.crossing and share > 1 and jobs > 1 else None
-            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes, off_image, first,
-                              beside)
-            # Where robots must cross (the partition's picture), other cuts are no likelier to part them.
-            if share == 1 or split.crossing:
+            yield from _tried(walls, setup, robots, split, label, plain, report, jobs, known, notes, off_image)
+            if share == 1:
                 break
     refusal = "; ".join(dict.fromkeys(notes))
     if off_image:
@@ -139,25 +122,21 @@ def scheduled(walls: Sequence[LayerWalls], setup: Setup, robots: int, safety: fl
 
 @dataclass(eq=False)
 class _Moves:
-    """A partition's moves, planned with travel that sidesteps or not, and the tries that schedule them; their
-    ``outcomes`` (each a Schedule or the MsliceError it raised, in order up to the first that works) where they
-    were run ahead."""
+    """A partition's moves, planned with travel that sidesteps or not, and the tries that schedule them."""
 
     tries: list[_Try]
     blocks: list
     left_out: dict[int, float]
     timed: list
-    outcomes: list | None = None
 
     def works(self, setup: Setup) -> list[Callable[[], Schedule]]:
         return [functools.partial(schedule, self.blocks, self.timed, setup.poses, setup.shapes, setup.bead_width,
                                   in_step=attempt.in_step) for attempt in self.tries]
 
 
-def _tries(robots: int, split: Partition) -> tuple[_Try, ...]:
-    """The TRIES for ``split``: the other tries help where the greedy search went astray, not where robots must
-    cross."""
-    return TRIES[:1] if robots == 1 or split.crossing else TRIES
+def _tries(robots: int) -> tuple[_Try, ...]:
+    """The TRIES for ``robots`` robots: one robot needs no other."""
+    return TRIES[:1] if robots == 1 else TRIES
 
 
 def _moves(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partition, rated: bool,
@@ -168,21 +147,17 @@ def _moves(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partit
     report("timing moves", 0, 1)
     timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
     counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
-    return _Moves([attempt for attempt in _tries(robots, split) if attempt.rated == rated], blocks, left_out,
+    return _Moves([attempt for attempt in _tries(robots) if attempt.rated == rated], blocks, left_out,
                   [timed[a:b] for a, b in zip(counts[:-1], counts[1:])])
 
 
 def _tried(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partition, label: str,
            plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict, notes: list[str],
-           off_image: dict, first: _Moves | None = None, beside: Callable[[], _Moves | None] | None = None,
-           ) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
+           off_image: dict) -> Iterator[tuple[Partition, Schedule, dict[int, float], list[str], str]]:
     """The first of the tries that schedules ``split`` (none where none does, each failure noted, in ``off_image``
-    too where a pattern leaves the image). ``first``: its
-    first moves, prepared (and maybe tried) ahead; ``beside``: prepares the next level's first moves, whose tries
-    then run beside these."""
-    for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots, split)):
-        moves = first if first is not None and first.tries[0].rated == rated else \
-            _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
+    too where a pattern leaves the image)."""
+    for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots)):
+        moves = _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         try:
             patterns_on_image(moves.blocks, setup.pattern)
         except PatternOffImage as exc:
@@ -192,24 +167,13 @@ def _tried(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partit
                 notes.append(f"{label}: {exc}")
                 off_image[notes[-1]] = exc
             continue
-        found = None
-        if moves.outcomes is not None:
-            found = _first_works(moves, [functools.partial(_outcome, o) for o in moves.outcomes], split, label, notes)
-        else:
-            following = beside() if beside is not None else None
-            extra = following.works(setup) if following is not None else []
-            report("scheduling", 0, 1)
-            # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
-            with side_by_side(moves.works(setup) + extra, jobs) as results:
-                found = _first_works(moves, results[:len(moves.tries)], split, label, notes)
-                if found is None and following is not None:
-                    following.outcomes = _outcomes(results[len(moves.tries):])
+        report("scheduling", 0, 1)
+        # The tries of one plan of moves run side by side; the first in TRIES' order that works is taken.
+        with side_by_side(moves.works(setup), jobs) as results:
+            found = _first_works(moves, results, split, label, notes)
         if found is not None:
             yield found
             return
-    if split.crossing and robots > 1:
-        notes.append(f"{label}: on {split.crossing} island(s) three or more robots would cross each other's way at "
-                     "the best junctions found; the other tries skipped")
 
 
 def _first_works(moves: _Moves, results: Sequence[Callable[[], Schedule]], split: Partition, label: str,
@@ -223,22 +187,3 @@ def _first_works(moves: _Moves, results: Sequence[Callable[[], Schedule]], split
         except MsliceError as exc:
             notes.append(f"{how}: {exc}")
     return None
-
-
-def _outcomes(results: Sequence[Callable[[], Schedule]]) -> list:
-    """Each result in turn, a schedule or the MsliceError raised, up to the first schedule."""
-    outcomes: list = []
-    for result in results:
-        try:
-            outcomes.append(result())
-            break
-        except MsliceError as exc:
-            outcomes.append(exc)
-    return outcomes
-
-
-def _outcome(outcome):
-    """A result run ahead, as it came: the schedule, or its failure raised again."""
-    if isinstance(outcome, MsliceError):
-        raise outcome
-    return outcome
