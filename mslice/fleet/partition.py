@@ -11,11 +11,13 @@ no vertical seam forms. Print time is not length: corners cost the base long
 turns, so the split uses a time profile of every loop (time against distance
 along it) that the caller measures with the real motion planner.
 
-Robots sharing an island print it in a serpentine: every pass (one loop's
-arc) runs the other way round from the one before, all robots turning the
-same way at once, so that each robot ends a layer where it starts the next
-one and robots never meet head-on. Whole islands go to the robot for which
-they add least to the longest work, travel included.
+Robots sharing an island chase each other round it: every pass (one loop's
+arc) runs the same way round, and a robot that ends its arc of one loop runs
+on into the next robot's arc of the next, so that no robot turns back between
+passes (a half turn costs a minute) and robots never meet head-on; each
+prints every sector in turn, so their work evens out over the layers. Whole
+islands go to the robot for which they add least to the longest work, travel
+included.
 """
 
 from __future__ import annotations
@@ -136,13 +138,14 @@ def _robots_per_island(islands: Sequence[Island], robots: int, fleet: FleetShape
 
 
 def _sectors(island: Island, cuts: np.ndarray, crew: Sequence[int], here, overlap: float):
-    """Each crew robot's passes over its sector, and the junctions (x, y, (robot, robot)).
+    """Each crew robot's passes over the island, and the junctions (x, y, (robot, robot)).
 
-    Sector j runs from cut j to cut j + 1 round the reference. Robots take
-    sectors in the order they stand round the island (so that none has to
-    cross another's way to reach its own), all starting at the same end of
-    theirs (the assignment with least total distance from where they are);
-    passes then alternate direction.
+    Sector j runs from cut j to cut j + 1 round the reference, and every pass
+    runs that way. Robots take sectors in the order they stand round the
+    island (so that none has to cross another's way to reach its own), the
+    assignment with least total distance from where they are to their
+    sectors' starts; on each next loop each robot takes the sector after its
+    last, where its last arc ended.
     """
     k = len(cuts)
     ring = shapely.linearrings(closed(island.reference.points))
@@ -152,30 +155,24 @@ def _sectors(island: Island, cuts: np.ndarray, crew: Sequence[int], here, overla
     ends = point_at(island.reference.points, cuts)
     best = None
     for shift in range(k):
-        for forward in (True,):
-            cost = 0.0
-            for j, r in enumerate(crew):
-                sector = (j + shift) % k
-                start = ends[sector] if forward else ends[(sector + 1) % k]
-                cost += float(np.linalg.norm(here[r] - start))
-            if best is None or cost < best[0] - SAME_POINT:
-                best = (cost, shift, forward)
-    _, shift, forward = best
-    owner = {(j + shift) % k: r for j, r in enumerate(crew)}
+        cost = sum(float(np.linalg.norm(here[r] - ends[(j + shift) % k])) for j, r in enumerate(crew))
+        if best is None or cost < best[0] - SAME_POINT:
+            best = (cost, shift)
+    owner = {(j + best[1]) % k: r for j, r in enumerate(crew)}
     paths = {r: [] for r in crew}
     meets = []
     turn = 0
     for proj in _pass_order(island, here[owner[0]]):
-        if not proj.wraps:
-            paths[owner[(_sector_of(island, cuts, proj) - turn) % k]].append(whole(proj.loop))
-            continue
         held = {(sector + turn) % k: r for sector, r in owner.items()}
+        if not proj.wraps:
+            paths[held[_sector_of(island, cuts, proj)]].append(whole(proj.loop))
+            continue
         for sector, r in held.items():
-            paths[r].append(_arc(proj, cuts[sector], cuts[(sector + 1) % k], island.length, forward, overlap))
+            paths[r].append(_arc(proj, cuts[sector], cuts[(sector + 1) % k], island.length, overlap))
         for j in range(k):
             x, y = point_at(proj.loop.points, [_loop_distance(proj, cuts[j], island.length)])[0]
             meets.append((x, y, tuple(sorted((held[(j - 1) % k] + 1, held[j] + 1)))))
-        turn += 1 if forward else -1
+        turn += 1
     return {r: p for r, p in paths.items() if p}, meets
 
 
@@ -209,8 +206,9 @@ def _loop_distance(proj: Projection, ref_s: float, length: float) -> float:
     return float(np.interp(target, ref, cum))
 
 
-def _arc(proj: Projection, a: float, b: float, length: float, forward: bool, overlap: float) -> Path:
-    """The loop's stretch between reference distances a and b, in the pass direction, half the overlap past each end."""
+def _arc(proj: Projection, a: float, b: float, length: float, overlap: float) -> Path:
+    """The loop's stretch between reference distances a and b, the reference's way round, half the overlap past each
+    end."""
     loop = proj.loop
     total = proj.cum[-1]
     sa, sb = _loop_distance(proj, a, length), _loop_distance(proj, b, length)
@@ -220,11 +218,10 @@ def _arc(proj: Projection, a: float, b: float, length: float, forward: bool, ove
         sb += total
     half = 0.5 * overlap
     points = sub_path(loop.points, sa - half, sb + half)
-    # The stretch runs along the loop's own direction; a pass against the reference's turn runs it backwards.
-    along = proj.forward == forward
-    if not along:
+    # The stretch runs along the loop's own direction; a loop that turns against the reference's runs it backwards.
+    if not proj.forward:
         points = points[::-1]
-    side = (-1.0 if loop.hole else 1.0) * (1.0 if along else -1.0)
+    side = (-1.0 if loop.hole else 1.0) * (1.0 if proj.forward else -1.0)
     return Path(loop.layer, loop, points, False, side, half)
 
 

@@ -276,7 +276,9 @@ def junction_report(junctions: Sequence[dict], walls: Sequence[LayerWalls], plan
         entry = {"layer": j["layer"], "at": j["at"], "robots": j["robots"], "design_overlap": j["overlap"]}
         for name in ("plan", "simulated"):
             station, robot, low, high = crossings(st, near[name, k])
-            inside = (high > st.edge[station]) & (low < st.edge[station] + st.design[station])
+            # The bead that lays most of the junction's bead there: a neighbouring wall's brushes its edge.
+            edge, design = st.edge[station], st.design[station]
+            inside = np.minimum(high, edge + design) - np.maximum(low, edge) > 0.5 * design
             covered = np.zeros((len(st.start), 2), dtype=bool)
             for column, r in enumerate(j["robots"]):
                 covered[station[inside & (robot == r)], column] = True
