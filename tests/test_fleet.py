@@ -357,6 +357,34 @@ def _corner_weighted(loop):
     return np.append(s, s[-1]), np.append(t, t[-1])
 
 
+def test_junctions_go_where_the_loop_prints_at_full_pace():
+    """A 600 x 200 mm box whose time profile prints the first 300 mm of its long bottom side (a corner's turn spread
+    over it) at half the pace elsewhere: two robots' junctions keep off that stretch, where a pass starting
+    or ending would have to make the turn up standing."""
+    from mslice.fleet.islands import Island
+    from mslice.fleet.junctions import choose_cuts
+
+    def slowed(loop):
+        s, t = _corner_weighted(loop)  # the bottom side from its left corner first
+        at = int(np.searchsorted(s, 300.0))
+        s, t = np.insert(s, at, 300.0), np.insert(t, at, np.interp(300.0, s, t))
+        return s, t + np.minimum(s, 300.0) / 20.0
+
+    walls = walls_of(box(-300, -100, 300, 100), layers=1)
+    loop = dataclasses.replace(walls[0].loops[0], points=np.array([[-300.0, -100.0], [300.0, -100.0],
+                                                                   [300.0, 100.0], [-300.0, 100.0]]))
+    island = Island([loop], slowed)
+    fleet = FleetShape(KIN, SAFETY, overlap=2 * W, stagger=10.0, corner_distance=20.0, travel_speed=25.0)
+    slow = ~island.admissible(20.0, full_pace=True)
+    assert slow[(island.grid[:-1] > 25.0) & (island.grid[:-1] < 285.0)].all()
+    assert not slow[(island.grid[:-1] > 330.0) & (island.grid[:-1] < 570.0)].any()
+    cuts = choose_cuts(island, 2, fleet, None)
+    assert len(cuts) == 2 and not slow[np.searchsorted(island.grid[:-1], cuts)].any()
+    # Still about even: each sector within a fifth of half the loop's time.
+    shares = island.time_between(cuts, np.roll(cuts, -1))
+    assert shares.max() < 0.6 * island.cumulative[-1]
+
+
 @settings(max_examples=25, deadline=None)
 @given(star_parts(400.0, 700.0), st.integers(2, 4))
 def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overlaps(part, robots):
