@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import errno
 import functools
 import io
@@ -38,10 +39,20 @@ def pieces(count: int, jobs: int, per_worker: int = 4) -> list[range]:
     return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option (Linux): the signal a process gets when its parent dies."""
+
+
 def _worker_signals() -> None:
-    """Workers leave SIGINT and SIGTERM to the parent, which stops them all itself."""
+    """Workers leave SIGINT and SIGTERM to the parent, which stops them all itself, and die with it where it is
+    killed outright (SIGKILL leaves it no time to): else they work on, then print a broken pipe's traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    parent = os.getppid()
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 def map_in_order(work: Callable[[T], R], items: Sequence[T], jobs: int) -> list[R]:

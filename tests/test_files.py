@@ -12,6 +12,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -433,3 +434,34 @@ def test_huge_values_are_formatted_by_python_the_same():
     values = np.array([3.0e9, -1.25e11, 7.0])
     assert csv_text([fixed(values, 7), labelled(np.array([1, 0, 1]), ["print", "travel"])]) == \
         b"3000000000.0000000,travel\n-125000000000.0000000,print\n7.0000000,travel\n"
+
+
+def test_workers_die_with_a_parent_killed_outright(tmp_path):
+    """SIGKILL leaves the parent no time to stop its workers: they die with it, printing nothing (they worked on
+    and then printed a broken pipe's traceback)."""
+    marker = tmp_path / "worker"
+    script = (
+        "import os, sys, time\n"
+        "from mslice.pool import map_in_order\n"
+        "def work(k):\n"
+        f"    open({str(marker)!r} + str(os.getpid()), 'w').close()\n"
+        "    time.sleep(20)\n"
+        "    return k\n"
+        "map_in_order(work, list(range(4)), 2)\n"
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    for _ in range(100):
+        if len(list(tmp_path.glob("worker*"))) == 2:
+            break
+        time.sleep(0.1)
+    workers = [int(p.name[len("worker"):]) for p in tmp_path.glob("worker*")]
+    assert len(workers) == 2
+    process.kill()
+    _, stderr = process.communicate(timeout=30)
+    for _ in range(50):
+        alive = [pid for pid in workers if Path(f"/proc/{pid}").exists()
+                 and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"]
+        if not alive:
+            break
+        time.sleep(0.1)
+    assert alive == [] and stderr == ""
