@@ -59,8 +59,8 @@ class Partition:
     work: tuple[tuple[tuple[Path, ...], ...], ...]
     junctions: tuple[Junction, ...]
     crossing: int = 0
-    """Islands shared by three or more robots whose junctions, the best found, still have them cross each other's
-    way mid-pass (see :func:`mslice.fleet.junctions.apart`): waits must part them, if any can."""
+    """Islands shared by three or more robots whose junctions, the best found, still have them meet as they chase
+    each other round (see :func:`mslice.fleet.junctions.apart`): such a partition is not scheduled."""
 
     def overlap_by_layer(self) -> dict[int, float]:
         """Wall length (mm) printed twice at junctions, per layer index: declared extra material."""
