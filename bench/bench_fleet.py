@@ -20,7 +20,7 @@ over pi), the split's time and peak memory.
 Targets (issue 32, for the prototype): every part one robot can reach planned with one robot;
 every refusal within 30 s; sword speedup >= 1.85 / 2.4 / 2.9 for N = 2 / 3 /
 4; the single-robot sword <= 14.8 h; every makespan <= 1.15 of its bound;
-the four-robot sword split <= 3 min and < 2 GB.
+the four-robot sword split <= 3 min and < 2 GB; the two-robot sword clean under `mslice check --lag 2`.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ SINGLE_SWORD_H = 14.8
 OVER_BOUND = 1.15
 REFUSAL_S = 30.0
 SPLIT4_S, SPLIT4_MB = 180.0, 2048.0
+LAG = 2.0
 SMALL = ["--layer-height", "1", "--first-layer-height", "1"]
 UNREACHABLE = {"E"}
 """Parts no robot can print: the E's 100 mm notches take no base (its refusal says so, with the wall's length)."""
@@ -135,6 +136,12 @@ def main() -> int:
             if reference and name == "sword" and robots == 1:
                 verdicts.append((f"single-robot sword <= {SINGLE_SWORD_H} h", makespan / 3600 <= SINGLE_SWORD_H,
                                  f"{makespan / 3600:.2f} h"))
+            if reference and name == "sword" and robots == 2:
+                checked = work / f"{slug}-{robots}-lag.log"
+                measure(mslice + ["check", str(job), "--lag", str(LAG)] + workers, checked, refusals=(1,))
+                said = (checked.read_text().strip().splitlines() or ["(no message)"])[-1]
+                verdicts.append((f"two-robot sword clean with any robot up to {LAG:g} s late (mslice check --lag)",
+                                 "all invariants hold" in said, said))
             if reference and name == "sword" and robots == 4:
                 verdicts.append((f"four-robot sword split <= {SPLIT4_S:.0f} s, < {SPLIT4_MB:.0f} MB",
                                  seconds <= SPLIT4_S and peak < SPLIT4_MB, f"{seconds:.0f} s, {peak:.0f} MB"))
