@@ -619,7 +619,7 @@ def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
     alone = time_all(moves, limits, 1, known)
     shapes = {profile_key(m) for robot in moves for m in robot}
     # Robots chasing each other round wind their heading a turn a lap, so that few moves of a layer repeat another's.
-    assert len(known) == len(shapes) <= sum(map(len, moves))
+    assert len(known) == len(shapes)
     for timed, robot in zip(alone, plan.robots):
         assert timed.duration == pytest.approx(time_moves(robot.timed.moves, limits).duration, abs=1e-9)
     shared = time_all(moves, limits, 2)
