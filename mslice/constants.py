@@ -160,11 +160,17 @@ LIMIT_MARGIN = 0.97
 """Share of a limit a verified speed profile may reach on that grid: the schedule's own samples fall elsewhere
 than the grid, and jerk-limited profiles peak between samples by less than 3 %."""
 
+PLAN_SHARE = 0.95
+"""Share of the robot's limits (not the nozzle's speed cap) to which a blended print line's segments are planned:
+under LIMIT_MARGIN, because where rates vary along u the profile's base and turn rates peak a little above what
+its segments' bounds allow (by 0.3-1 % on the sword's guard), and a profile at its very limits would be slowed."""
+
 SLOWDOWN = 0.8
-"""Factor by which a speed profile's limits shrink at each try where it broke a limit on the grid."""
+"""Factor by which the limits of a speed profile's segments shrink at each try, where it broke a limit on the grid."""
 
 SLOWDOWN_TRIES = 12
-"""Tries of SLOWDOWN before speed planning gives up: 0.8^12 is under 7 % of the first speed."""
+"""Tries of SLOWDOWN before speed planning gives up: 0.8^12 is under 7 % of the first speed, where a limit breaks
+on every try."""
 
 PRINTED_STEP = 5.0
 """mm. Spacing of the nozzle positions along a block's printing moves from which the scheduler finds which blocks

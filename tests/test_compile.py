@@ -371,6 +371,25 @@ def test_a_blended_print_line_goes_slowly_only_where_the_base_swings_round():
     assert np.abs(np.diff(omega, 2)).max() / dt**2 <= PROTOTYPE.robot.max_angular_jerk
 
 
+def test_a_blended_print_line_is_slowed_only_where_it_breaks_a_limit():
+    from mslice.motion import PrintLine
+    from mslice.motion.timing import Limits, plan_profile
+
+    # The sword's blade edge, 441 mm along which the arm turns 45 deg to the guard's inner corner: its base and turn
+    # rates stay far below their limits but for the start and stop. Slowing the whole line for those (as speed
+    # planning did) printed all of it at 16 mm/s, 28.1 s; slowed where they are, it prints at the full 20 mm/s.
+    line = PrintLine(layer=1, start=np.array([339.5, -38.5]), direction=math.pi, length=441.0, alpha0=math.pi / 2,
+                     alpha1=3 * math.pi / 4, reach=REACH, z=0.8, feed_per_mm=0.03, theta_hint=0.0)
+    limits = Limits.from_profile(PROTOTYPE, kinematics_for(PROTOTYPE.robot))
+    profile = plan_profile(line, limits)
+    tau = np.linspace(0.0, profile.duration, 20001)
+    u, du, _ = profile.at(tau)
+    assert u[-1] == pytest.approx(441.0)
+    assert du.max() == pytest.approx(PROTOTYPE.print.print_speed)
+    assert (du > 0.995 * PROTOTYPE.print.print_speed).mean() > 0.9
+    assert profile.duration == pytest.approx(22.65, abs=0.1)  # 441 mm at 20 mm/s is 22.05 s, and the stops
+
+
 def test_travel_turns_the_way_that_keeps_the_pattern_in_the_image():
     from mslice.robot import kinematics_for
     from mslice.motion import Pose, PrintSettingsForMotion, travel_moves

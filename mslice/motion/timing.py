@@ -12,7 +12,7 @@ gives the speed at every junction between segments (as fast as both allow
 and the segments ahead can still slow down from), so that only the stretch
 that needs it goes slowly; ruckig then runs each segment from its junction
 state to the next. The whole profile is checked on a fine grid and slowed
-until it holds.
+where it breaks a limit (there only) until it holds.
 
 The sampled trajectory has one row per tick of the shared clock (the
 profile's ``robot.sample_rate``), plus the final instant.
@@ -30,7 +30,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory as RuckigTrajectory
 
 from ..constants import (DIVISOR_FLOOR, LIMIT_MARGIN, PROFILE_CHECK_POINTS, PROFILE_CHECK_STEP, RATE_FLOOR, RATE_GRID,
-                         SEGMENT_GRID, SLOWDOWN, SLOWDOWN_TRIES)
+                         PLAN_SHARE, SEGMENT_GRID, SLOWDOWN, SLOWDOWN_TRIES)
 from ..errors import MsliceError
 from ..pool import in_pieces, map_in_order
 from ..profile import Profile
@@ -153,12 +153,18 @@ MAX_SEGMENTS = 96
 """Most segments a move is cut into."""
 
 
-def _segmented(move: Move, limits: Limits, scale: float = 1.0) -> Profile1D:
-    """A rest-to-rest profile over segments of ``move``, each as fast as its own stretch allows (see module)."""
+def _segment_cuts(move: Move) -> np.ndarray:
+    """Where the speed-planning segments of ``move`` (a move whose rates vary) begin and end, along u."""
     count = int(min(MAX_SEGMENTS, max(1, math.ceil(move.length / SEGMENT_LENGTH))))
-    cuts = np.linspace(0.0, move.length, count + 1)
+    return np.linspace(0.0, move.length, count + 1)
+
+
+def _segmented(move: Move, limits: Limits, cuts: np.ndarray, scales: np.ndarray) -> Profile1D:
+    """A rest-to-rest profile over the segments ``cuts`` of ``move``, each as fast as its own stretch allows (see
+    module) with its limits shrunk by its share of ``scales``."""
+    count = len(cuts) - 1
     grid = cuts[:-1, None] + np.diff(cuts)[:, None] * np.linspace(0.0, 1.0, SEGMENT_GRID)[None, :]
-    bounds = np.column_stack(_span_limits(move, limits, grid, scale))
+    bounds = np.column_stack(_span_limits(move, limits, grid, PLAN_SHARE)) * scales[:, None]
     lengths = np.diff(cuts)
     speeds = np.zeros(count + 1)
     speeds[1:-1] = np.minimum(bounds[:-1, 0], bounds[1:, 0])
@@ -204,16 +210,17 @@ def _limit(value: float, rate: np.ndarray) -> np.ndarray:
     return np.where(rate > RATE_FLOOR, value / np.maximum(rate, DIVISOR_FLOOR), np.inf)
 
 
-def move_limits(move: Move, limits: Limits, scale: float = 1.0) -> tuple[float, float, float]:
+def move_limits(move: Move, limits: Limits) -> tuple[float, float, float]:
     """Largest speed, acceleration and jerk of u for which ``move`` keeps every limit (rates at their worst)."""
     grid = np.linspace(0.0, move.length, RATE_GRID) if move.rates_vary else np.zeros(1)
-    v, a, j = _span_limits(move, limits, grid[None, :], scale)
+    v, a, j = _span_limits(move, limits, grid[None, :])
     return float(v[0]), float(a[0]), float(j[0])
 
 
-def _span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.0
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Largest speed, acceleration and jerk of u over each row of u values in ``grid`` (rates at their worst there)."""
+def _span_limits(move: Move, limits: Limits, grid: np.ndarray, share: float = 1.0
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest speed, acceleration and jerk of u over each row of u values in ``grid`` (rates at their worst there),
+    at ``share`` of the robot's limits (the nozzle's speed cap whole)."""
     r = move.rates(grid.ravel())
     v, w, arm, z, nozzle = (np.abs(x).reshape(grid.shape).max(axis=1)
                             for x in (np.hypot(r.v, r.side), r.omega, r.phi, r.z, r.nozzle))
@@ -222,19 +229,20 @@ def _span_limits(move: Move, limits: Limits, grid: np.ndarray, scale: float = 1.
         cap = limits.first_layer_speed if move.layer == 0 else limits.print_speed
     else:
         cap = limits.travel_speed
-    v_max = np.minimum.reduce([_limit(limits.max_speed, v), _limit(limits.max_angular_speed, w),
-                               _limit(limits.max_wheel_speed, wheel), _limit(limits.max_arm_rate, arm),
-                               _limit(limits.max_z_speed, z), _limit(cap, nozzle)])
-    a_max = np.minimum.reduce([_limit(limits.max_accel, v), _limit(limits.max_angular_accel, w),
-                               _limit(limits.max_arm_accel, arm), _limit(limits.max_z_accel, z)])
-    j_max = np.minimum(_limit(limits.max_jerk, v), _limit(limits.max_angular_jerk, w))
+    v_max = np.minimum(share * np.minimum.reduce([
+        _limit(limits.max_speed, v), _limit(limits.max_angular_speed, w), _limit(limits.max_wheel_speed, wheel),
+        _limit(limits.max_arm_rate, arm), _limit(limits.max_z_speed, z)]), _limit(cap, nozzle))
+    a_max = share * np.minimum.reduce([_limit(limits.max_accel, v), _limit(limits.max_angular_accel, w),
+                                       _limit(limits.max_arm_accel, arm), _limit(limits.max_z_accel, z)])
+    j_max = share * np.minimum(_limit(limits.max_jerk, v), _limit(limits.max_angular_jerk, w))
     a_max = np.where(np.isinf(a_max), 10.0 * v_max, a_max)
     j_max = np.where(np.isinf(j_max), 10.0 * a_max, j_max)
-    return scale * v_max, scale * a_max, scale * j_max
+    return v_max, a_max, j_max
 
 
-def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
-    """Whether a profile over a move with varying rates breaks a speed or acceleration limit, on a fine grid."""
+def _broken(move: Move, profile: Profile1D, limits: Limits) -> np.ndarray:
+    """Where (values of u) a profile over a move with varying rates breaks a speed or acceleration limit, on a fine
+    grid: a rate read at a grid point, a change between neighbours at the first of them."""
     tau = np.linspace(0.0, profile.duration, max(PROFILE_CHECK_POINTS, int(profile.duration / PROFILE_CHECK_STEP) + 1))
     u, du, _ = profile.at(tau)
     r = move.rates(u)
@@ -249,7 +257,10 @@ def _violates(move: Move, profile: Profile1D, limits: Limits) -> bool:
     if len(tau) > 2:
         checks += [(np.hypot(np.diff(v, 2), np.diff(side, 2)) / dt**2, limits.max_jerk),
                    (np.abs(np.diff(w, 2)) / dt**2, limits.max_angular_jerk)]
-    return any(float(values.max(initial=0.0)) > LIMIT_MARGIN * limit for values, limit in checks)
+    over = np.zeros(len(tau), dtype=bool)
+    for values, limit in checks:
+        over[:len(values)] |= values > LIMIT_MARGIN * limit
+    return u[over]
 
 
 def hold(duration: float) -> Profile1D:
@@ -258,16 +269,27 @@ def hold(duration: float) -> Profile1D:
 
 
 def plan_profile(move: Move, limits: Limits) -> Profile1D:
-    """The fastest rest-to-rest profile for ``move`` that keeps every limit."""
+    """The fastest rest-to-rest profile for ``move`` that keeps every limit.
+
+    A move whose rates vary is slowed only where its profile breaks a limit: the segments there and round them
+    by SLOWDOWN at each try."""
     if move.unit == "s":
         return hold(move.length)
-    varying = move.rates_vary
-    scale = 1.0
-    for _ in range(SLOWDOWN_TRIES):
-        profile = _segmented(move, limits, scale) if varying else rest_to_rest(move.length, *move_limits(move, limits, scale))
-        if not varying or not _violates(move, profile, limits):
+    if not move.rates_vary:
+        return rest_to_rest(move.length, *move_limits(move, limits))
+    cuts = _segment_cuts(move)
+    scales = np.ones(len(cuts) - 1)
+    segment = np.arange(len(scales))
+    for attempt in range(SLOWDOWN_TRIES):
+        profile = _segmented(move, limits, cuts, scales)
+        broken = _broken(move, profile, limits)
+        if not len(broken):
             return profile
-        scale *= SLOWDOWN
+        # Slowing a stretch moves the sharp change of speed to its ends: each try slows twice as far round, to a
+        # step below the slowest segment that broke.
+        at = np.unique(np.searchsorted(cuts, broken, side="right") - 1)
+        near = np.abs(segment[:, None] - at[None, :]).min(axis=1) <= 2**attempt
+        scales[near] = np.minimum(scales[near], SLOWDOWN * scales[at].min())
     raise MsliceError(f"layer {move.layer}: no speed keeps the limits on a print line starting at "
                       f"({move.start[0]:.1f}, {move.start[1]:.1f}) mm")
 
