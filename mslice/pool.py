@@ -43,11 +43,20 @@ PR_SET_PDEATHSIG = 1
 """prctl(2) option (Linux): the signal a process gets when its parent dies."""
 
 
+STOPPING = {signal.SIGINT, signal.SIGTERM}
+"""The signals that stop a command (:mod:`mslice.cli` unwinds on them), held off while a worker is forked."""
+
+
 def _worker_signals() -> None:
     """Workers leave SIGINT and SIGTERM to the parent, which stops them all itself, and die with it where it is
-    killed outright (SIGKILL leaves it no time to): else they work on, then print a broken pipe's traceback."""
+    killed outright (SIGKILL leaves it no time to): else they work on, then print a broken pipe's traceback.
+
+    A worker is forked with those signals blocked (:func:`_forking`) and takes them only now, with its own
+    handling: one arriving sooner would run the parent's handler, and a worker unwinding the parent's command
+    would carry on as a second copy of it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOPPING)
     parent = os.getppid()
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
@@ -338,12 +347,18 @@ def _forked(work: Callable, workers: int):
 
 @contextlib.contextmanager
 def _forking() -> Iterator[None]:
-    """Forking without Python 3.12's warning at a fork while native threads (BLAS's) run: the workers only compute,
-    and numpy's BLAS re-initialises after a fork."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
-                                category=DeprecationWarning)
-        yield
+    """Forking with SIGINT and SIGTERM blocked, so that a worker takes them only once it handles them its own way
+    (:func:`_worker_signals`; this process takes one that came meanwhile as the block ends), and without Python
+    3.12's warning at a fork while native threads (BLAS's) run: the workers only compute, and numpy's BLAS
+    re-initialises after a fork."""
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, STOPPING)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                    category=DeprecationWarning)
+            yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 class _Failed:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import errno
 import io
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -62,6 +64,38 @@ def test_work_nobody_waits_for_is_ended_with_the_block(tmp_path):
         time.sleep(0.05)
     else:
         pytest.fail(f"worker {pid} still runs after the block")
+
+
+STOPPED_AS_FORKED = """
+import os, signal, sys, time
+from mslice.pool import side_by_side
+parent, ran = os.getpid(), sys.argv[1]
+
+def unwind(signum, frame):
+    if os.getpid() != parent:
+        open(ran, "w").write(str(os.getpid()))
+        os._exit(0)
+    raise InterruptedError
+
+signal.signal(signal.SIGTERM, unwind)
+for _ in range(150):
+    with side_by_side([lambda: time.sleep(30)] * 2, 2):
+        pass
+"""
+
+
+def test_a_worker_stopped_as_it_is_forked_never_runs_the_commands_handler(tmp_path):
+    # The CLI unwinds on SIGTERM. A worker ended by its block as it was being forked (`mslice view --check` ends
+    # work nobody waits for) took the signal with the parent's handler: it unwound the parent's command and carried
+    # on as a second copy of it (under pytest, a second test session), or hung the parent waiting for it.
+    ran = tmp_path / "ran"
+    try:
+        done = subprocess.run([sys.executable, "-c", STOPPED_AS_FORKED, str(ran)], capture_output=True, text=True,
+                              timeout=120)
+    except subprocess.TimeoutExpired:
+        pytest.fail("150 blocks ending their workers as they start took over 120 s: a worker never ended")
+    assert not ran.exists(), f"worker {ran.read_text()} ran the parent's SIGTERM handler"
+    assert done.returncode == 0 and done.stderr == "", done.stderr[-2000:]
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
