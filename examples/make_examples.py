@@ -10,6 +10,11 @@
 - ``rectangle.stl``: a 400 mm x 300 mm rectangle, a 2 mm wall one layer
   (0.4 mm) tall: the rectangular trajectory of the paper's trajectory and
   control accuracy experiment, for ``trajectory_experiment.py``.
+- ``pavilion.stl``: the room-scale example, the wall of a 2.4 m x 1.2 m
+  pavilion with corners rounded at 300 mm, 2 mm thick and 10 mm tall, for the
+  ``room`` profile's four projectors and four robots (``bench/bench_room.py``).
+  Its corners are tessellated finely (0.7 deg a facet, the chords within
+  0.006 mm of the circle) so that the robots print them as arcs.
 
 All are written as binary STL; the script is deterministic.
 
@@ -48,6 +53,12 @@ def sword_outline() -> Polygon:
     guard = box(-130, -150, -100, 150)
     grip = box(-400, -25, -130, 25)
     return shapely.union_all([blade, guard, grip]).normalize()
+
+
+def pavilion_outline() -> Polygon:
+    """A 2.4 m x 1.2 m rectangle with its corners rounded at 300 mm: room scale, across all four of the ``room``
+    profile's projectors."""
+    return box(-900, -300, 900, 300).buffer(300, quad_segs=128)
 
 
 def star(points: int = 6, outer: float = 400.0, inner: float = 220.0) -> Polygon:
@@ -90,6 +101,7 @@ def main() -> None:
     shell(box(-50, -30, 50, 30), 30.0).export(HERE / "cuboid.stl")
     shell(sword_outline(), 20.0).export(HERE / "sword.stl")
     shell(box(-200, -150, 200, 150), 0.4).export(HERE / "rectangle.stl")
+    shell(pavilion_outline().normalize(), 10.0).export(HERE / "pavilion.stl")
 
 
 if __name__ == "__main__":

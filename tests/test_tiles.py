@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from mslice.profile import load_profile
 from mslice.projector import pattern_params
 from mslice.projector.tiles import Tiles, hand_overs, next_tiles
 
-from conftest import FAST, invoke, extrude, write_mesh
+from conftest import EXAMPLES, FAST, invoke, extrude, write_mesh
 
 TWO_TILES = ("projector.tiles=[[[-1220, 910], [1220, 910], [1220, -910], [-1220, -910]], "
              "[[820, 910], [3260, 910], [3260, -910], [820, -910]]]")
@@ -129,6 +130,18 @@ def test_the_pattern_files_come_one_per_projector(seam_job, tmp_path):
     assert handed and all(h["robot"] == 1 and {h["from"], h["to"]} == {1, 2} for h in handed)
     # Those while the robot extrudes cross-fade over a second (5 frames at these 5 Hz); the others need none.
     assert all(h["cross_fade"] == (5 if h["extruding"] else 0) for h in handed)
+    # Each comes within the span both projectors hold the pattern, inside the 400 mm overlap; one while extruding
+    # only where the robot extrudes at every frame of that span (with the margin to spare), else at an idle one.
+    with open(seam_job / "robot1.pattern.csv") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t"]) for r in rows])
+    x = np.array([float(r["x"]) for r in rows])
+    assert any(h["extruding"] for h in handed)
+    for h in handed:
+        start, end = h["shared"]
+        assert start <= h["t"] <= end + 1e-6 and end - start < 60.0
+        assert all(820 < float(np.interp(at, t, x)) < 1220 for at in (start, end))
+        assert h["idle_frames"] == 0 or not h["extruding"]
     assert not (seam_job / "pattern.mp4").exists()
 
 
@@ -219,3 +232,25 @@ def test_a_pattern_that_must_straddle_a_seam_is_refused_in_one_line(tmp_path):
     error = [line for line in result.output.splitlines() if "error" in line]
     assert len(error) == 1 and "invariant 7" in error[0] and "straddles a seam: none of the 2 projectors" in error[0]
     assert not (job / "robot1.schedule.csv").exists() and not (job / "robot1.pattern.csv").exists()
+
+
+def test_four_robots_print_the_room_example_over_three_times_as_fast_as_one(tmp_path):
+    # The pavilion of the README's room example (2.4 m x 1.2 m, across all four of the room's projectors), two
+    # layers: the robots chase each other round its wall, each pattern handed between projectors as it goes.
+    sys.path.insert(0, str(EXAMPLES))
+    from make_examples import pavilion_outline, shell
+
+    mesh = write_mesh(tmp_path / "pavilion.stl", shell(pavilion_outline().normalize(), 2.0))
+    job = tmp_path / "pavilion.job"
+    result = invoke("slice", mesh, "-p", "room", "-o", job, "-q", "--no-previews", "--layer-height", "1",
+                    "--first-layer-height", "1", *FAST)
+    assert result.exit_code == 0, result.output
+    result = invoke("split", job, "-n", "4", "-q", "--no-previews")
+    assert result.exit_code == 0, result.output
+    plan = json.loads((job / "job.json").read_text())["plan"]
+    assert plan["robot_count"] == 4 and plan["speedup"] >= 3.0
+    tiles_used = set()
+    for robot in range(1, 5):
+        with open(job / f"robot{robot}.pattern.csv") as f:
+            tiles_used |= {int(r["tile"]) for r in csv.DictReader(f)}
+    assert tiles_used == {0, 1, 2, 3}

@@ -17,7 +17,8 @@ from ..check.checker import check_plan
 from ..check.report import CheckParams, CheckReport
 from ..motion.timing import Trajectory
 from ..profile import Profile
-from ..projector.pattern import PatternParams, Track, pattern_params, planned_track, robot_colours
+from ..projector.pattern import (PatternParams, Track, extruding_at, pattern_params, planned_track, robot_colours,
+                                 tile_reach)
 from ..projector.tiles import hand_overs
 from ..robot.identity import RobotId
 from ..slicing.walls import LayerWalls
@@ -34,7 +35,9 @@ class Patterns:
     report: CheckReport
     hand_overs: tuple[dict, ...] = ()
     """Every hand-over of a robot's pattern from one projector to another: robot, frame, t (s), from and to (the
-    projectors, from 1), whether the robot extrudes then, and over how many frames the two cross-fade into it."""
+    projectors, from 1), whether the robot extrudes then, over how many frames the two cross-fade into it, the span
+    (s) round it both hold the pattern whole, and at how many frames of it (with the tile margin to spare) the
+    robot does not extrude: none for a hand-over while extruding, which is why it comes then."""
 
     @property
     def frames(self) -> int:
@@ -54,10 +57,41 @@ def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[RobotId],
     colours = tuple(every[robot] for robot in robots)
     handed = tuple({"robot": robot.number, "frame": int(frame), "t": round(float(track.t[frame]), 6),
                     "from": int(track.tile[frame - 1]) + 1, "to": int(track.tile[frame]) + 1,
-                    "extruding": bool(_held(traj.extruding, traj.t, float(track.t[frame]))),
-                    "cross_fade": int(_fade(track.blend, frame))}
+                    "extruding": bool(extruding_at(traj, track.t[frame:frame + 1])[0]),
+                    "cross_fade": int(_fade(track.blend, frame)), **_shared(track, traj, pattern, frame)}
                    for robot, traj, track in zip(robots, trajectories, tracks) for frame in hand_overs(track.tile))
     return Patterns(pattern, tracks, colours, rate, report, handed)
+
+
+SHARED_SPAN = 300
+"""Frames either side of a hand-over (10 s at 30 Hz) first searched for how long both projectors hold the pattern;
+twice as many at each try where the span reaches the edge of those searched."""
+
+
+def _shared(track: Track, traj: Trajectory, pattern: PatternParams, frame: int) -> dict:
+    """Why a hand-over comes when it does: the span (s) round it in which both projectors hold the pattern whole,
+    and at how many of its frames where both hold it with the tile margin to spare the robot does not extrude (a
+    hand-over while extruding has none: it would have come at the first of them, :meth:`Tiles.assign`)."""
+    span = SHARED_SPAN
+    while True:
+        lo, hi = max(frame - span, 0), min(frame + span, len(track.t))
+        part = track.part(slice(lo, hi))
+        reach = tile_reach(part, pattern)[:, [track.tile[frame - 1], track.tile[frame]]]
+        both = (reach <= 0.0).all(axis=1)
+        # Both hold it at the hand-over's frame, or at the one before (or neither, handed over as one loses it).
+        at = frame - lo if both[frame - lo] else frame - 1 - lo
+        if not both[at]:
+            first, last = frame - lo, frame - lo + 1
+            break
+        apart = np.flatnonzero(~both)
+        first = int(apart[apart < at].max(initial=-1)) + 1
+        last = int(apart[apart > at].min(initial=len(part.t)))
+        if (first > 0 or lo == 0) and (last < len(part.t) or hi == len(track.t)):
+            break
+        span *= 2
+    roomy = (reach[first:last] <= -pattern.tiles.margin).all(axis=1)
+    idle = int((roomy & ~extruding_at(traj, part.t[first:last])).sum())
+    return {"shared": [round(float(part.t[first]), 6), round(float(part.t[last - 1]), 6)], "idle_frames": idle}
 
 
 def _fade(blend: np.ndarray, frame: int) -> int:
@@ -66,8 +100,3 @@ def _fade(blend: np.ndarray, frame: int) -> int:
     while start > 0 and blend[start - 1] > 0.0:
         start -= 1
     return frame - start
-
-
-def _held(values: np.ndarray, t: np.ndarray, at: float):
-    """A column that changes in steps, at time ``at``: the sample at or before it."""
-    return values[min(max(int(np.searchsorted(t, at, side="right")) - 1, 0), len(t) - 1)]

@@ -192,12 +192,9 @@ def pattern_params(profile: Profile) -> PatternParams:
                          dot_size=pr.pattern_dot_size, frame_rate=pr.frame_rate, dot_rendering=pr.dot_rendering)
 
 
-def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, jobs: int = 1) -> Track:
-    """The pattern at every projector frame to ``duration`` (the plan's makespan), each frame drawn by the projector
-    :meth:`Tiles.assign` gives it (the one projector, where there is one)."""
-    track = pattern_track(traj, pattern.homography, pattern.offset, pattern.frame_rate, duration, jobs)
-    if len(pattern.tiles) == 1:
-        return track
+def tile_reach(track: Track, pattern: PatternParams) -> np.ndarray:
+    """How far (px) the worst dot of each frame's pattern reaches past each tile's edge (frames, tiles): at most 0
+    where the tile holds the pattern whole."""
     frames = len(track.t)
     reach = np.empty((frames, len(pattern.tiles)))
     count = len(pattern.layout)
@@ -206,8 +203,23 @@ def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, job
         dots = dots_on_floor(part, pattern.layout).reshape(-1, 2)
         reach[start:start + len(part.t)] = pattern.tiles.beyond(dots, pattern.dot_size)[0].reshape(
             len(part.t), count, -1).max(axis=1)
-    held = np.clip(np.searchsorted(traj.t, track.t, side="right") - 1, 0, len(traj.t) - 1)
-    extruding = traj.extruding[held].astype(bool)
+    return reach
+
+
+def extruding_at(traj: Trajectory, t: np.ndarray) -> np.ndarray:
+    """Whether the robot extrudes at times ``t`` (its schedule's sample at or before each)."""
+    held = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, len(traj.t) - 1)
+    return traj.extruding[held].astype(bool)
+
+
+def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, jobs: int = 1) -> Track:
+    """The pattern at every projector frame to ``duration`` (the plan's makespan), each frame drawn by the projector
+    :meth:`Tiles.assign` gives it (the one projector, where there is one)."""
+    track = pattern_track(traj, pattern.homography, pattern.offset, pattern.frame_rate, duration, jobs)
+    if len(pattern.tiles) == 1:
+        return track
+    reach = tile_reach(track, pattern)
+    extruding = extruding_at(traj, track.t)
     tile = pattern.tiles.assign(reach, extruding)
     blend = pattern.tiles.cross_fades(tile, reach, extruding)
     u, v, angle = track.u.copy(), track.v.copy(), track.angle.copy()
