@@ -15,6 +15,7 @@ from shapely.geometry import MultiPolygon, box
 
 from mslice.check import pair_gaps
 from mslice.errors import MsliceError
+from mslice.geometry import closed
 from mslice.robot import RobotId, kinematics_for
 from mslice.fleet import Block
 from mslice.motion import Pose
@@ -383,6 +384,33 @@ def test_junctions_go_where_the_loop_prints_at_full_pace():
     # Still about even: each sector within a fifth of half the loop's time.
     shares = island.time_between(cuts, np.roll(cuts, -1))
     assert shares.max() < 0.6 * island.cumulative[-1]
+
+
+def test_junctions_at_full_pace_keep_off_the_edges_of_an_inner_corner():
+    """An L printed at one pace all round (short edges between corners print slower than long ones on the
+    prototype, from their stops, so pace alone cannot tell): along the two edges that meet at its inner corner the
+    arm blends towards the corner's bisector and the base turns as it prints, so no junction there is at full
+    pace; every other edge is, away from its corners."""
+    from mslice.fleet.islands import Island
+
+    points = np.array([[0.0, 0.0], [600.0, 0.0], [600.0, 200.0], [200.0, 200.0], [200.0, 500.0], [0.0, 500.0]])
+    loop = dataclasses.replace(walls_of(box(0, 0, 600, 500), layers=1)[0].loops[0], points=points)
+
+    def even(loop):
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed(loop.points), axis=0), axis=1))])
+        return s, s / 20.0
+
+    island = Island([loop], even)
+    grid = island.grid[:-1]
+    full = island.admissible(20.0, full_pace=True)
+    # Edges: 0-600 along the bottom, 600-800 up, 800-1200 back along y = 200 and 1200-1500 up x = 200 to the inner
+    # corner's other side (the inner corner at 1200), 1500-1700 the top, 1700-2200 down.
+    inner_edges = (grid > 800.0) & (grid < 1500.0)
+    assert not full[inner_edges].any()
+    away = np.isin(np.searchsorted([0.0, 600.0, 800.0, 1200.0, 1500.0, 1700.0], grid, side="right") - 1, [0, 1, 4, 5])
+    corners = np.array([0.0, 600.0, 800.0, 1200.0, 1500.0, 1700.0, 2200.0])
+    clear = np.abs(grid[:, None] - corners[None, :]).min(axis=1) >= 20.0
+    assert full[away & clear].all()
 
 
 @settings(max_examples=25, deadline=None)

@@ -30,7 +30,7 @@ GRID_STEP = 1.0
 """Spacing (mm) of the positions considered for junctions along an island's outer loop."""
 
 
-PACE_SLACK = 0.15
+PACE_SLACK = 0.35
 """A junction at full pace prints at most this much slower (s/mm) than its loop's fastest stretch."""
 
 
@@ -129,8 +129,9 @@ class Island:
 
     def admissible(self, corner_distance: float, full_pace: bool = False) -> np.ndarray:
         """Grid positions where a junction may go on every loop that goes round: away from corners; with
-        ``full_pace``, also where every such loop prints within PACE_SLACK of its fastest (no corner's turn spread
-        over the stretch, which a pass starting or ending there would have to make up standing)."""
+        ``full_pace``, also where every such loop prints within PACE_SLACK of its fastest and off the edges of
+        inner corners (no corner's turn spread over the stretch, which a pass starting or ending there would have
+        to make up standing)."""
         positions = self.grid[:-1]
         xy = point_at(self.reference.points, positions)
         ok = np.ones(len(positions), dtype=bool)
@@ -144,8 +145,19 @@ class Island:
             ok &= corner_distances(proj.loop.points, s) >= corner_distance
             if full_pace:
                 pace = _pace(profile, s, proj.loop.length)
-                ok &= pace <= (1.0 + PACE_SLACK) * np.percentile(pace, 5.0)
+                ok &= (pace <= (1.0 + PACE_SLACK) * np.percentile(pace, 5.0)) & ~_beside_inner_corner(proj.loop, s)
         return ok
+
+
+def _beside_inner_corner(loop: Loop, s: np.ndarray) -> np.ndarray:
+    """Whether each distance ``s`` along a closed loop lies on an edge that ends at a corner bulging away from the
+    base (an outer loop's inner corner; the base prints from outside the part): along such an edge the arm blends
+    towards the corner's bisector, and the base turns as it prints."""
+    turns = vertex_turns(loop.points)
+    inner = (-1.0 if loop.hole else 1.0) * turns < -CORNER_TURN
+    cum = cumulative(loop.points)
+    edge = np.clip(np.searchsorted(cum, np.mod(s, cum[-1]), side="right") - 1, 0, len(turns) - 1)
+    return inner[edge] | inner[(edge + 1) % len(turns)]
 
 
 def _pace(profile: tuple[np.ndarray, np.ndarray], s: np.ndarray, length: float) -> np.ndarray:
