@@ -119,6 +119,15 @@ TRACK_EDITS = {
 }
 
 
+def test_a_schedule_saved_with_windows_line_ends_is_refused_saying_so(plan):
+    path = plan / "robot1.schedule.csv"
+    path.write_bytes(path.read_bytes().replace(b"\n", b"\r\n"))
+    result = invoke("check", plan)
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines()[-1] == (f"mslice: error: {path}: not an mslice schedule: its lines end in "
+                                                      "CR LF (an editor or spreadsheet saved it); mslice writes LF")
+
+
 @pytest.mark.parametrize("edit", sorted(TRACK_EDITS))
 def test_check_refuses_a_tampered_pattern_track(plan, edit):
     change, message = TRACK_EDITS[edit]

@@ -122,6 +122,12 @@ def test_the_fit_command_prints_every_residual_and_names_the_outlier(tmp_path):
     assert [int(r[1]) for r in rows] == list(range(2, 14))
     assert rows[7][-3:] == ["outlier,", "left", "out"] and float(rows[7][6]) == pytest.approx(19.1, abs=0.1)
     assert f"{survey} line 9: the floor point" in result.stderr and "recovered: fitted to the other 11" in result.stderr
+    # Saved by a spreadsheet, its lines ending in CR LF: the same fit, the same residuals.
+    saved = tmp_path / "saved.csv"
+    saved.write_bytes(survey.read_bytes().replace(b"\n", b"\r\n"))
+    again = CliRunner().invoke(main, ["projector", "fit", "--points", str(saved)])
+    assert again.exit_code == 0, again.output
+    assert again.stdout == result.stdout
     # Too few points, points on one line, a pixel off the image, a cell that is no number: one line each, exit 1.
     for text, message in (("x,y,u,v\n0,0,0,0\n1,0,1,0\n0,1,0,1\n", "at least 4 measured points, got 3"),
                           ("x,y,u,v\n" + "".join(f"{k},0,{k},0\n" for k in range(6)), "do not define a projection"),

@@ -119,9 +119,10 @@ def read_schedule(path: Path, sample_rate: float, twist: Sequence[str]) -> Traje
                       move=np.zeros(len(t), dtype=np.int64), **values)
 
 
-def csv_rows(path: Path, names: Sequence[str], what: str) -> list[str]:
-    """The data rows of one of our CSV files, its header checked, every row holding every column."""
-    return _table(path, names, what).rows
+def csv_rows(path: Path, names: Sequence[str], what: str, crlf: bool = False) -> list[str]:
+    """The data rows of one of our CSV files, its header checked, every row holding every column. ``crlf``: a file
+    a person writes, whose lines may end in CR LF (as Windows editors and spreadsheets save them)."""
+    return _table(path, names, what, crlf).rows
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,12 +135,17 @@ class _Table:
     ends: np.ndarray
 
 
-def _table(path: Path, names: Sequence[str], what: str) -> _Table:
+def _table(path: Path, names: Sequence[str], what: str, crlf: bool = False) -> _Table:
     """:func:`csv_rows`, with where each row's last column is in the rows' text."""
     try:
         text = input_bytes(path, what).decode("ascii")
     except UnicodeDecodeError as exc:
         raise MsliceError(f"{path}: not an mslice {what}: byte {exc.start} is not text") from None
+    if crlf:
+        text = text.replace("\r\n", "\n")
+    elif "\r" in text.partition("\n")[0]:
+        raise MsliceError(f"{path}: not an mslice {what}: its lines end in CR LF (an editor or spreadsheet saved it); "
+                          "mslice writes LF")
     if not text.endswith("\n"):
         raise MsliceError(f"{path}: the last line is cut short (the file does not end with a newline)")
     header, _, body = text.partition("\n")

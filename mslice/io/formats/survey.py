@@ -15,8 +15,9 @@ SURVEY_NAMES = ("x", "y", "u", "v")
 
 def read_survey(path: Path, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """The survey's floor points (n, 2, mm) and pixels (n, 2, px): the header exactly ``x,y,u,v``, every value a
-    finite number, every pixel inside the ``resolution`` image. A refusal names the file and the line."""
-    rows = csv_rows(path, SURVEY_NAMES, "floor survey")
+    finite number, every pixel inside the ``resolution`` image; lines may end in LF or CR LF (a person writes it,
+    often with a spreadsheet). A refusal names the file and the line."""
+    rows = csv_rows(path, SURVEY_NAMES, "floor survey", crlf=True)
     numbers = csv_numbers(path, rows, SURVEY_NAMES, len(SURVEY_NAMES))
     csv_finite(path, numbers, SURVEY_NAMES)
     width, height = resolution
