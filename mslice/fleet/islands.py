@@ -31,7 +31,9 @@ GRID_STEP = 1.0
 
 
 PACE_SLACK = 0.35
-"""A junction at full pace prints at most this much slower (s/mm) than its loop's fastest stretch."""
+"""A junction at full pace prints at most this much slower (s/mm) than its loop's fastest stretch: wide, because a
+short edge between two corners prints slower than a long one from its stops alone and is still a good place; the
+stretches a corner's turn is spread over print at a half or less."""
 
 
 PACE_WINDOW = 10.0
