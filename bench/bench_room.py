@@ -9,7 +9,7 @@ in a child process, as a user types it (its wall time and peak memory
 measured): `mslice slice`, `mslice split -n 1` (the reference on the same
 floor) and `-n 4`, `mslice check`, `mslice pattern` (one video per
 projector), `mslice simulate` (each projector misregistered by the profile's
-`sim.tile_offset` and `tile_rotation`: 0.3 px) and `mslice view`. Then a
+`sim.tile_offset` and `tile_rotation`: at most 0.3 px) and `mslice view`. Then a
 tile's calibration: 12 pixels of each projector (a 4 x 3 grid reaching its
 image's edges) surveyed with 0.5 mm of tape error and one reading of projector 1 planted 20 mm off, fitted by
 `mslice projector fit`; the floor error of each fit, against the true
@@ -170,8 +170,9 @@ def main() -> int:
     rows.append(("simulate", seconds, peak))
     sim = json.loads((job / "sim.json").read_text())
     whole, near = sim["nozzle_deviation"]["p95"], sim["seams"]["nozzle_near"]["p95"]
-    offset = sim["settings"]["sim"]["tile_offset"]
-    verdicts.append((f"simulated nozzle deviation p95 <= {NOZZLE_P95} mm (each projector {offset} mm off, 0.3 px)",
+    wrong = sim["settings"]["sim"]
+    verdicts.append((f"simulated nozzle deviation p95 <= {NOZZLE_P95} mm (each projector shifted "
+                     f"{wrong['tile_offset']} mm and turned {wrong['tile_rotation']} rad: at most 0.3 px)",
                      whole <= NOZZLE_P95, f"{whole:.2f} mm"))
     verdicts.append((f"simulated nozzle deviation p95 within {sim['seams']['band']:.0f} mm of a seam <= {SEAM_P95} mm",
                      near <= SEAM_P95, f"{near:.2f} mm (elsewhere {sim['seams']['nozzle_elsewhere']['p95']:.2f} mm)"))

@@ -225,13 +225,14 @@ class SimSettings:
     slip: float = _key(0.0, "fraction", "Share of each wheel's speed lost to slip, steadily.", min=0.0, max=0.5)
     slip_noise: float = _key(0.005, "fraction", "Standard deviation of each wheel's slip, drawn afresh every motor "
                              "update (assumed for rubber tyres on paper; not measured).", min=0.0, max=0.5)
-    tile_offset: float = _key(0.9, "mm", "With several projectors: the standard deviation, along each axis, of how "
-                              "far each one truly draws the floor from where its fitted homography says (0.3 px, the "
-                              "seam tolerance `mslice projector fit` holds two projectors to); one projector's moves "
-                              "the whole print with it and is not drawn.", min=0.0, max=100.0)
-    tile_rotation: float = _key(0.00074, "rad", "With several projectors: the standard deviation of each one's "
-                                "rotation about its image's centre (0.9 mm at the edge of a 2.44 m image).", min=0.0,
-                                max=0.1)
+    tile_offset: float = _key(0.45, "mm", "With several projectors: how far each one truly draws the floor from where "
+                              "its fitted homography says, in a direction drawn from the seed (with `tile_rotation`, "
+                              "0.9 mm at most anywhere in a 2.44 m x 1.82 m image: 0.3 px, the seam tolerance "
+                              "`mslice projector fit` holds two projectors to); one projector's moves the whole print "
+                              "with it and is not drawn.", min=0.0, max=100.0)
+    tile_rotation: float = _key(0.0003, "rad", "With several projectors: how far each one is truly turned about its "
+                                "image's centre, either way as the seed draws (0.46 mm at the corner of a 2.44 m x "
+                                "1.82 m image).", min=0.0, max=0.1)
     hue_window: float = _key(0.04, "fraction", "Hue either side of a robot's own pattern colour its colour filter "
                              "passes, as a share of the colour wheel (about 15 deg).", min=0.0, max=0.5)
     give_up: float = _key(100.0, "mm", "How far a base may stray from where its plan puts it before the print counts as "

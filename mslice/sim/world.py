@@ -147,14 +147,19 @@ class Misregistration:
 
 def misregistrations(tiles: Sequence[Homography], resolution: tuple[int, int], offset: float, rotation: float,
                      seed: int) -> tuple[Misregistration, ...]:
-    """Each projector's misregistration, drawn from ``seed`` (``sim.tile_offset``, ``sim.tile_rotation``): none with
-    one projector, whose error moves the whole print with it."""
+    """Each projector's misregistration: a shift of ``offset`` (mm, ``sim.tile_offset``) and a turn of ``rotation``
+    (rad, ``sim.tile_rotation``), of those sizes exactly, their direction and sense drawn from ``seed``; none with one
+    projector, whose error moves the whole print with it."""
     if len(tiles) < 2:
         return (Misregistration(),)
     rng = np.random.default_rng([seed, len(tiles)])
     centre = np.array([[0.5 * resolution[0], 0.5 * resolution[1]]])
-    return tuple(Misregistration(tuple(map(float, rng.normal(0.0, offset, 2))), float(rng.normal(0.0, rotation)),
-                                 tuple(map(float, h.to_floor(centre)[0]))) for h in tiles)
+    wrong = []
+    for h in tiles:
+        heading, sense = rng.uniform(0.0, 2.0 * math.pi), rng.choice((-1.0, 1.0))
+        wrong.append(Misregistration((offset * math.cos(heading), offset * math.sin(heading)), float(sense * rotation),
+                                     tuple(map(float, h.to_floor(centre)[0]))))
+    return tuple(wrong)
 
 
 def projected(track: Track, others: list[Track], layout: np.ndarray, tiles: Sequence[Homography], rendering: str,
