@@ -19,12 +19,13 @@ from mslice.cli import main
 from mslice.io.readback import read_plan
 from mslice.io.formats.simulation import read_sim_run, sim_names
 from mslice.profile import load_profile, profile_from_dict
+from mslice.projector.homography import tiles_for
 from mslice.projector.pattern import Track, pattern_params
 from mslice.robot import RobotId
 from mslice.robot.kinematics import kinematics_for
 from mslice.sim import Controller, control_settings, flow_table, simulate_plan, simulate_robot
 from mslice.sim import deposit, metrics
-from mslice.sim.world import drive, wheels_for
+from mslice.sim.world import drive, misregistrations, wheels_for
 
 from conftest import EXAMPLES, extrude, invoke, probe_page, write_mesh
 
@@ -449,3 +450,20 @@ def test_the_simulated_robots_gap_is_measured_where_they_truly_are():
                                 nozzle_y=kin.nozzle(three.x, three.y, three.theta, np.full(30, math.pi / 2))[:, 1])
     least = metrics.robots_apart([one, three], kin)[0]
     assert least["least"] == pytest.approx(260.0 - 2 * 105.0) and least["t"] == pytest.approx(29 / 30.0)
+
+
+def test_each_projector_is_misregistered_by_the_stated_shift_and_turn_and_no_more():
+    profile = load_profile("room")
+    tiles = tiles_for(profile.projector)
+    offset, rotation = profile.sim.tile_offset, profile.sim.tile_rotation
+    wrong = misregistrations(tiles, tuple(profile.projector.resolution), offset, rotation, seed=3)
+    assert len(wrong) == 4 and len({w.shift for w in wrong}) == 4
+    width, height = profile.projector.resolution
+    corners = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
+    for h, w in zip(tiles, wrong):
+        assert math.hypot(*w.shift) == pytest.approx(offset) and abs(w.turn) == pytest.approx(rotation)
+        floor = h.to_floor(corners)
+        moved = np.linalg.norm(w.apply(floor) - floor, axis=1)
+        # 0.3 px (0.9 mm on the prototype's 3 mm pixels) at most, at the image's corners.
+        assert moved.max() <= 0.92 and moved.max() > offset
+    assert misregistrations(tiles[:1], tuple(profile.projector.resolution), offset, rotation, seed=3)[0].shift == (0, 0)
