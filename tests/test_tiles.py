@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import re
+import shutil
 import sys
 
 import numpy as np
@@ -16,7 +17,7 @@ from mslice.profile import load_profile
 from mslice.projector import pattern_params
 from mslice.projector.tiles import Tiles, hand_overs, next_tiles
 
-from conftest import EXAMPLES, FAST, invoke, extrude, write_mesh
+from conftest import EXAMPLES, FAST, invoke, extrude, probe_page, write_mesh
 
 TWO_TILES = ("projector.tiles=[[[-1220, 910], [1220, 910], [1220, -910], [-1220, -910]], "
              "[[820, 910], [3260, 910], [3260, -910], [820, -910]]]")
@@ -145,9 +146,43 @@ def test_the_pattern_files_come_one_per_projector(seam_job, tmp_path):
     assert not (seam_job / "pattern.mp4").exists()
 
 
-def test_a_track_naming_a_projector_the_profile_lacks_is_refused(seam_job, tmp_path):
-    import shutil
+def test_the_replay_shows_each_hand_over_and_the_projector_drawing_each_pattern(seam_job, tmp_path):
+    job = tmp_path / "seam.job"
+    shutil.copytree(seam_job, job)
+    assert invoke("pattern", job, "-q", "--no-video").exit_code == 0
+    page = tmp_path / "replay.html"
+    assert invoke("view", job, "-o", page, "-q").exit_code == 0
+    text = page.read_text()
+    data = json.loads(re.search(r'<script id="data" type="application/json">(.*?)</script>', text, re.S).group(1))
+    handed = json.loads((job / "job.json").read_text())["pattern"]["hand_overs"]
+    assert data["hand_overs"] == [{k: h[k] for k in ("robot", "t", "from", "to", "extruding")} for h in handed]
+    with open(job / "robot1.pattern.csv") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t"]) for r in rows])
+    tile = np.array([int(r["tile"]) for r in rows])
+    # Halfway between hand-overs, and just after each: the page names the projector the track says draws.
+    times = sorted({0.5 * (a["t"] + b["t"]) for a, b in zip(handed, handed[1:])} | {h["t"] + 0.5 for h in handed})
+    probe = probe_page(page, "probe=" + ",".join(f"{at:.3f}" for at in times))
+    assert probe["errors"] == []
+    for seen, at in zip(probe["times"], times):
+        frame = int(np.searchsorted(t, at, side="right")) - 1
+        assert seen["drawn"][0]["projector"] == tile[frame] + 1, at
 
+
+def test_a_hand_over_naming_no_robot_is_refused_in_one_line(seam_job, tmp_path):
+    job = tmp_path / "seam.job"
+    shutil.copytree(seam_job, job)
+    assert invoke("pattern", job, "-q", "--no-video").exit_code == 0
+    data = json.loads((job / "job.json").read_text())
+    data["pattern"]["hand_overs"][0]["robot"] = 3
+    (job / "job.json").write_text(json.dumps(data))
+    result = invoke("view", job, "-q")
+    assert result.exit_code == 1 and len(result.output.strip().splitlines()) == 1
+    assert "pattern.hand_overs[0].robot is 3, outside 1 .. 1" in result.output
+    assert not (job / "view.html").exists()
+
+
+def test_a_track_naming_a_projector_the_profile_lacks_is_refused(seam_job, tmp_path):
     job = tmp_path / "bad.job"
     shutil.copytree(seam_job, job)
     lines = (job / "robot1.pattern.csv").read_text().splitlines()

@@ -227,6 +227,11 @@ class Field:
             self.refuse(f"is {value}, outside {low} .. {high}")
         return value
 
+    def flag(self) -> bool:
+        if not isinstance(self.value, bool):
+            self.refuse(f"must be true or false, got {self.value!r}")
+        return self.value
+
     def text(self) -> str:
         if not isinstance(self.value, str):
             self.refuse(f"must be a string, got {self.value!r}")
@@ -280,8 +285,13 @@ def validate_job(data: Any, path: Path) -> None:
         _validate_plan(job, files, layer_count)
     if "pattern" in data:
         pattern = job["pattern"]
-        pattern["frames"].whole(1)
+        frames = pattern["frames"].whole(1)
         pattern["frame_rate"].number(0.0)
+        if "hand_overs" in data["pattern"]:
+            robots = len(data.get("robots", [])) or 2**31
+            _each(pattern["hand_overs"], lambda h: (h["robot"].whole(1, robots), h["frame"].whole(1, frames),
+                                                   h["t"].number(0.0), h["from"].whole(1), h["to"].whole(1),
+                                                   h["extruding"].flag()))
     if "simulation" in data:
         simulation = job["simulation"]
         simulation["report"].file(files)

@@ -35,9 +35,11 @@ SIM_ARRAYS = (("t", "f8"), ("x", "f4"), ("y", "f4"), ("theta", "f4"), ("nozzle_x
 
 
 def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict,
-              simulated: Sequence[SimulatedReplay] = (), simulation: dict | None = None) -> dict:
-    """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary; and,
-    where the job was simulated, each robot's simulated run and the simulation's summary."""
+              simulated: Sequence[SimulatedReplay] = (), simulation: dict | None = None,
+              hand_overs: Sequence[dict] = ()) -> dict:
+    """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary; where
+    the job was simulated, each robot's simulated run and the simulation's summary; and, with several projectors,
+    every hand-over of a pattern from one to another (job.json's ``pattern.hand_overs``)."""
     robots = []
     for k, (robot, colour) in enumerate(zip(replay.robots, colours)):
         packed = {name: {"type": dtype, "data": _packed(getattr(robot, name), dtype)} for name, dtype in ROBOT_ARRAYS}
@@ -56,6 +58,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         "gaps": [{"pair": [r.number for r in pair], "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
                  for pair, gap in replay.gaps.items()],
         "robots": robots, "waits": waits, "junctions": junctions, "check": check, "simulation": simulation,
+        "hand_overs": [{key: h[key] for key in ("robot", "t", "from", "to", "extruding")} for h in hand_overs],
     }
 
 

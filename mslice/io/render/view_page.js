@@ -167,6 +167,13 @@ function drawFloor() {
   }
   ctx.fill("nonzero");
   ctx.strokeStyle = "#bbb"; ctx.stroke();
+  if (D.floor.length > 1) {
+    ctx.fillStyle = "#999";
+    D.floor.forEach((image, k) => {
+      const cx = image.reduce((a, p) => a + p[0], 0) / image.length, cy = image.reduce((a, p) => a + p[1], 0) / image.length;
+      ctx.fillText("projector " + (k + 1), px(cx) - 28, py(cy));
+    });
+  }
   const layer = currentLayer(T);
   shownLayer = layer;
   if (faint.layer !== layer) drawFaint(layer);
@@ -198,8 +205,31 @@ function drawFloor() {
     ctx.beginPath(); ctx.moveTo(u - 5, v - 5); ctx.lineTo(u + 5, v + 5); ctx.moveTo(u - 5, v + 5); ctx.lineTo(u + 5, v - 5);
     ctx.stroke();
   }
+  drawHandOvers(ctx, layer);
   drawn = robots.map((r) => drawRobot(ctx, r, stateAt(r, T)));
   drawFindings(ctx);
+}
+
+// Where each robot's pattern passed from one projector to the next, so far in the layer shown: a square at the base.
+function drawHandOvers(ctx, layer) {
+  ctx.lineWidth = 1.5;
+  for (const h of D.hand_overs) {
+    const r = robots.find((q) => q.robot === h.robot);
+    if (!r || h.t > T) continue;
+    const at = stateAt(r, h.t);
+    if (at.layer !== layer) continue;
+    const u = px(at.x), v = py(at.y);
+    ctx.strokeStyle = r.colour; ctx.strokeRect(u - 5, v - 5, 10, 10);
+    ctx.fillStyle = "#000"; ctx.fillText(h.from + "\u2192" + h.to, u + 7, v - 6);
+  }
+}
+
+// The projector drawing a robot's pattern at time t, from its hand-overs (null for a robot never handed over).
+function projectorAt(robot, t) {
+  const mine = D.hand_overs.filter((h) => h.robot === robot);
+  if (!mine.length) return null;
+  const last = mine.filter((h) => h.t <= t).pop();
+  return last ? last.to : mine[0].from;
 }
 
 function drawRobot(ctx, r, s) {
@@ -235,7 +265,7 @@ function drawRobot(ctx, r, s) {
             off: Math.hypot(now.x - s.x, now.y - s.y) };
   }
   return { robot: r.robot, t: s.t, x: s.x, y: s.y, theta: s.theta, phi: s.phi, nozzle: [s.nozzle_x, s.nozzle_y],
-           layer: s.layer, motion: s.motion, dots, sim };
+           layer: s.layer, motion: s.motion, dots, sim, projector: projectorAt(r.robot, s.t) };
 }
 
 function drawFindings(ctx) {
@@ -273,6 +303,10 @@ function drawTimeline() {
     for (const w of D.waits) {
       if (w.robot !== r.robot || w.t + w.duration < t0 || w.t > t1) continue;
       ctx.strokeRect(u(Math.max(w.t, t0)), top, Math.max(1, u(Math.min(w.t + w.duration, t1)) - u(Math.max(w.t, t0))), row - 4);
+    }
+    ctx.fillStyle = "#06c";
+    for (const h of D.hand_overs) {
+      if (h.robot === r.robot && h.t >= t0 && h.t <= t1) ctx.fillRect(u(h.t) - 1, top - 3, 2, 5);
     }
     ctx.fillStyle = "#d00";
     for (const f of (D.check.findings || [])) {
@@ -371,7 +405,8 @@ function draw() {
     const sim = d.sim ? "; simulated: base " + d.sim.off.toFixed(2) + " mm off the plan" +
       (d.sim.deviation === null ? "" : ", nozzle " + d.sim.deviation.toFixed(2) + " mm off the wall") : "";
     return "robot " + d.robot + ": (" + d.x.toFixed(1) + ", " + d.y.toFixed(1) + ") mm, heading " + d.theta.toFixed(3) +
-      " rad, layer " + d.layer + ", " + d.motion + (wait ? " " + wait.duration.toFixed(1) + " s: " + wait.reason : "") + sim;
+      " rad, layer " + d.layer + ", " + d.motion + (d.projector ? ", projector " + d.projector : "") +
+      (wait ? " " + wait.duration.toFixed(1) + " s: " + wait.reason : "") + sim;
   }).join("\n");
   if (firstFrameMs === null) firstFrameMs = performance.now();
 }
@@ -442,8 +477,12 @@ timelineCanvas.addEventListener("mousemove", (e) => {
   if (!r || t < t0 || t > t1) { showTip(e, ""); return; }
   const run = r.runs.find(([a, b]) => a <= t && t <= b);
   const wait = D.waits.find((w) => w.robot === r.robot && w.t <= t && t <= w.t + w.duration);
+  const near = (t1 - t0) / (timelineCanvas.width - 48) * 3;
+  const hand = D.hand_overs.find((h) => h.robot === r.robot && Math.abs(h.t - t) <= near);
   showTip(e, run ? "robot " + r.robot + ": " + D.motions[run[2]] + " " + hms(run[0]) + " to " + hms(run[1]) +
-    (wait ? "\nwait " + wait.duration.toFixed(1) + " s: " + wait.reason : "") : "");
+    (wait ? "\nwait " + wait.duration.toFixed(1) + " s: " + wait.reason : "") +
+    (hand ? "\nhanded from projector " + hand.from + " to " + hand.to + " at " + hms(hand.t) +
+     (hand.extruding ? ", while extruding" : "") : "") : "");
 });
 timelineCanvas.addEventListener("click", (e) => {
   const rect = timelineCanvas.getBoundingClientRect(), [t0, t1] = windowOf();
