@@ -723,3 +723,28 @@ def test_a_moves_profile_key_holds_every_field_but_its_layer_and_height():
     assert {f.name for f in dataclasses.fields(line)} - set(changed) == {"layer", "z", "kind", "_grid"}
     for name, value in changed.items():
         assert profile_key(dataclasses.replace(line, **{name: value})) != profile_key(line), name
+
+
+def test_a_leg_past_a_notch_in_the_floor_is_driven_the_way_that_keeps_the_pattern_on_the_image():
+    from mslice.geometry import frame_to_floor
+    from mslice.motion.move import Pose
+    from mslice.motion.path import PrintSettingsForMotion
+    from mslice.motion.travel import states_along, travel_moves
+
+    # The pattern 310 mm to the base's right; a notch 200 mm wide reaches to 200 mm south of a leg driven east
+    # (a floor of two projectors, one shorter). Forwards, the pattern would cross the notch, though both ends of
+    # the leg see it on the image; backwards (the base facing west) it passes north of the leg.
+    dots = ((0.0, -310.0), (30.0, -310.0), (-30.0, -310.0))
+    image = box(-1000.0, -1000.0, 1000.0, 1000.0).difference(box(-100.0, -1000.0, 100.0, -200.0))
+    settings = PrintSettingsForMotion(bead_width=W, filament_area=1.0, z_hop=1.0, retract_length=1.0,
+                                      arc_tolerance=0.025, image=image, pattern_dots=dots)
+    kin = kinematics_for(PROTOTYPE.robot)
+    moves = travel_moves(0, Pose(-500.0, 0.0, 0.0, 0.5 * math.pi, 0.4), Pose(500.0, 0.0, 0.0, 0.5 * math.pi, 0.4),
+                         None, kin, settings, retract=False)
+    drives = [m for m in moves if m.kind == MoveKind.TRAVEL and m.unit == "mm" and m.length > 1.0]
+    assert len(drives) == 1 and drives[0].length == pytest.approx(1000.0)
+    assert np.allclose(np.cos(drives[0].state(np.array([0.0, 500.0])).theta), -1.0)
+    for move in moves:
+        state = states_along(move)
+        floor = frame_to_floor(state.x, state.y, state.theta, np.array(dots)).reshape(-1, 2)
+        assert shapely.contains_xy(image, floor[:, 0], floor[:, 1]).all(), move

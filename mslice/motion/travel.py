@@ -233,14 +233,19 @@ def leg_heading(raw: float, theta: float, start: np.ndarray, end: np.ndarray, la
 
 def drive_clear(start: np.ndarray, end: np.ndarray, heading: float, settings: PrintSettingsForMotion,
                 shade=None) -> bool:
-    """Whether the pattern dots stay off ``shade`` while the base drives from ``start`` to ``end`` at ``heading``."""
-    if shade is None or shade.is_empty or not settings.pattern_dots:
+    """Whether the pattern dots stay in the image, and off ``shade``, while the base drives from ``start`` to ``end``
+    at ``heading``."""
+    shaded = shade is not None and not shade.is_empty
+    if not settings.pattern_dots or (settings.image is None and not shaded):
         return True
     count = max(2, int(math.ceil(float(np.linalg.norm(end - start)) / SHADE_STEP)) + 1)
     share = np.linspace(0.0, 1.0, count)[:, None]
     base = start[None, :] + share * (end - start)[None, :]
     dots = frame_to_floor(base[:, 0], base[:, 1], np.full(count, heading), settings.pattern_dots)
-    return not shapely.intersects_xy(shade, dots[..., 0].ravel(), dots[..., 1].ravel()).any()
+    x, y = dots[..., 0].ravel(), dots[..., 1].ravel()
+    if settings.image is not None and not shapely.contains_xy(settings.image, x, y).all():
+        return False
+    return not shaded or not shapely.intersects_xy(shade, x, y).any()
 
 
 def pattern_clear(base: np.ndarray, theta0: float, theta1: float, settings: PrintSettingsForMotion, shade=None) -> bool:
