@@ -5,7 +5,7 @@
 
 Parts: the bundled sword (0.4 mm layers), the sword at twice its size
 (`--scale 2`, 1.6 m long), and the outlines of `examples/make_examples.py`
-PARTS (a T, a plus sign, a U, a comb, a six-point star, an E and a 0.8 m ring,
+PARTS (a T, a plus sign, a U, a comb, a six-point star, an E, an L, a box and a 0.8 m ring,
 2 mm walls 10 mm tall at 1 mm layers), each sliced with each profile named
 (`prototype`, the differential drive, and `omni`, the same robot on a
 mecanum base, unless `--profiles` says otherwise) and split by
@@ -81,7 +81,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     parser.add_argument("--robots", type=int, default=4, help="largest fleet tried")
-    parser.add_argument("--only", nargs="+", help="these parts only (sword, 'sword x2', T, plus, U, comb, star, E, ring)")
+    parser.add_argument("--only", nargs="+", help="these parts only (sword, 'sword x2', T, plus, U, comb, star, E, L, box, ring)")
     parser.add_argument("--profiles", nargs="+", default=["prototype", "omni"],
                         help="profiles each part is sliced with [default: prototype omni]")
     parser.add_argument("--jobs", type=int, help="worker processes of each split [default: every core]")

@@ -83,6 +83,10 @@ PARTS = {
     "star": star(),
     # An E whose 100 mm notches no base enters.
     "E": shapely.union_all([box(-200, -250, -100, 250)] + [box(-100, y - 50, 200, y + 50) for y in (-200, 0, 200)]),
+    # An L, arms 150 mm wide: one inner corner, the upright's end narrow.
+    "L": shapely.union_all([box(-300, -150, 300, 0), box(-300, -150, -150, 200)]),
+    # A 500 x 300 mm box.
+    "box": box(-250, -150, 250, 150),
     # A ring of 0.8 m outer diameter.
     "ring": Point(0, 0).buffer(400, quad_segs=128),
 }
