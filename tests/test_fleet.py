@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ from mslice.slicing import Layer
 from mslice.motion import Limits, sample, time_moves
 from mslice.slicing import plan_walls
 
-from conftest import BACK_CAMERA, extrude, invoke, star_parts, write_mesh
+from conftest import BACK_CAMERA, EXAMPLES, extrude, invoke, star_parts, write_mesh
 
 PROTOTYPE = load_profile("prototype")
 FAST = dataclasses.replace(PROTOTYPE, robot=dataclasses.replace(PROTOTYPE.robot, sample_rate=10.0))
@@ -768,3 +769,21 @@ def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monk
                                     "(invariant 1 (")
     assert plan.notes[0].endswith("fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm)")
     assert len(plan.partition.junctions) == 0 and all(r.print_length > 0 for r in plan.robots)
+
+
+def test_where_a_line_leaving_a_corner_hides_the_pattern_its_heading_is_chosen_by_both_its_ends(tmp_path):
+    # The sword's outline, two layers, its seam where seed 111 puts it: a line leaving a corner's bisector starts
+    # with the arm along its track, as near forwards as backwards; chosen by its start alone it left the arm on the
+    # wrong side all along the wall and the pattern over the part, and the split was refused (invariant 9).
+    sys.path.insert(0, str(EXAMPLES))
+    from make_examples import shell, sword_outline
+
+    mesh = write_mesh(tmp_path / "sword.stl", shell(sword_outline(), 2.0))
+    job = tmp_path / "sword.job"
+    quick = ["--set", "robot.sample_rate=10", "--set", "projector.frame_rate=5"]
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews", "--layer-height", "1", "--first-layer-height", "1",
+                  "--seam", "random", "--seam-seed", "111", *quick).exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews", "-n", "2")
+    assert result.exit_code == 0, result.output
+    plan = json.loads((job / "job.json").read_text())["plan"]
+    assert plan["check"]["ok"] and plan["speedup"] > 1.8

@@ -61,9 +61,11 @@ class Kinematics(Protocol):
         from heading ``current``: the arm angle alpha - heading near ``phi_preferred`` where the kind must choose."""
 
     def line(self, layer: int, start, direction: float, length: float, alpha0: float, alpha1: float, z: float,
-             feed: float, theta: float, phi_preferred: float, kind: MoveKind = MoveKind.PRINT) -> Move:
+             feed: float, theta: float, phi_preferred: float, kind: MoveKind = MoveKind.PRINT,
+             by_end: bool = False) -> Move:
         """The move that runs the nozzle straight from ``start`` along ``direction`` for ``length`` mm, the arm
-        direction blending from ``alpha0`` to ``alpha1``, coming from heading ``theta``."""
+        direction blending from ``alpha0`` to ``alpha1``, coming from heading ``theta``; ``by_end``: the heading
+        chosen by the arm angle at both ends, not at the start only."""
 
     def slide(self, layer: int, start, end, theta: float, phi: float, z: float) -> Move | None:
         """A move that takes the base straight from ``start`` to ``end`` holding heading ``theta`` and arm angle

@@ -177,24 +177,35 @@ class _Laying:
         self.preferred = edges.preferred
         """The arm angle (alpha - heading) driving wants: across the heading to the wall's side forwards, to the
         other side backwards; it changes sign where the base turns round."""
+        self.by_end = False
+        """Whether print lines take their heading by the arm at both ends (see :meth:`piece_in_sight`)."""
 
     def piece_in_sight(self, e: int, shade) -> int:
         """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
-        fall on ``shade`` or behind the arm, lay it again with the base turned round, either way, and keep the way
-        that hides fewest. Returns the vertex the piece ends at."""
+        fall on ``shade`` or behind the arm, lay it again with its lines' headings chosen by the arm at both their
+        ends (a line leaving a corner's bisector, the arm along its track, starts as near forwards as backwards),
+        then with the base turned round, either way, and keep the way that hides fewest. Returns the vertex the
+        piece ends at."""
         mark, state = len(self.moves), (self.theta, self.alpha, self.preferred)
         end = self._piece(e)
         hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
-        if hits == 0 or state[1] is None or mark == 0:
+        if hits == 0:
             return end
         best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
         first = 1.0 if state[2] > 0 else -1.0
-        for sign in (first, -first):
+        for sign in (0.0,) + ((first, -first) if state[1] is not None and mark > 0 else ()):
             del self.moves[mark:]
             self.theta, self.alpha, self.preferred = state
             try:
-                self._turn_round(self.path.points[e], sign)
-                end = self._piece(e)
+                if sign:
+                    self._turn_round(self.path.points[e], sign)
+                    end = self._piece(e)
+                else:
+                    self.by_end = True
+                    try:
+                        end = self._piece(e)
+                    finally:
+                        self.by_end = False
             except MsliceError:
                 continue
             hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
@@ -291,7 +302,7 @@ class _Laying:
         self._reach_vertex(path.points[e], pieces[0][2])
         for start, piece, alpha0, alpha1 in pieces:
             line = kin.line(path.layer, start, direction, piece, alpha0, alpha1, self.z, edges.feed, self.theta,
-                            self.preferred)
+                            self.preferred, by_end=self.by_end)
             if self.moves:
                 self._add(turn_in_place(path.layer, start, alpha0, self.theta,
                                         float(line.state(np.array([0.0])).theta[0]), kin, self.z))

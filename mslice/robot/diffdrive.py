@@ -39,12 +39,15 @@ class DiffDriveArm(DiscArm):
         return choose_heading(track, alpha, phi_preferred, current)
 
     def line(self, layer, start, direction, length, alpha0, alpha1, z, feed, theta, phi_preferred,
-             kind=MoveKind.PRINT) -> PrintLine:
-        """A print line, its heading following the base's track, starting on the branch :meth:`heading` picks."""
+             kind=MoveKind.PRINT, by_end: bool = False) -> PrintLine:
+        """A print line, its heading following the base's track, starting on the branch :meth:`heading` picks (or,
+        ``by_end``, the one with the arm nearest ``phi_preferred`` over both its ends)."""
         line = PrintLine(layer=layer, start=start, direction=direction, length=length, alpha0=alpha0, alpha1=alpha1,
                          reach=self.reach, z=z, feed_per_mm=feed, theta_hint=theta, kind=kind)
-        first = float(line.state(np.array([0.0])).theta[0])
-        best = self.heading(first, alpha0, phi_preferred, theta)
+        ends = line.state(np.array([0.0, length])).theta
+        first = float(ends[0])
+        best = (choose_heading(first, alpha0, phi_preferred, theta, alpha1, float(ends[1] - ends[0])) if by_end else
+                self.heading(first, alpha0, phi_preferred, theta))
         return line if abs(best - first) < STRAIGHT_TURN else replace(line, theta_hint=best)
 
     def slide(self, layer, start, end, theta, phi, z) -> None:

@@ -54,8 +54,9 @@ class OmniArm(DiscArm):
         return nearest_branch(alpha - phi_preferred, current, 2 * math.pi)
 
     def line(self, layer, start, direction, length, alpha0, alpha1, z, feed, theta, phi_preferred,
-             kind=MoveKind.PRINT) -> "HeldLine":
-        """A print line with the arm's angle held: the heading turns with the arm's direction, whatever the track."""
+             kind=MoveKind.PRINT, by_end: bool = False) -> "HeldLine":
+        """A print line with the arm's angle held: the heading turns with the arm's direction, whatever the track
+        (so that both ends have the arm at ``phi_preferred``, ``by_end`` or not)."""
         theta0 = self.heading(direction, alpha0, phi_preferred, theta)
         return HeldLine(layer=layer, start=np.asarray(start, dtype=np.float64), direction=direction, length=length,
                         alpha0=alpha0, alpha1=alpha1, reach=self.reach, z=z, feed_per_mm=feed, theta0=theta0, kind=kind)
