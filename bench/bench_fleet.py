@@ -35,7 +35,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from measure import measure, print_verdicts  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
@@ -151,10 +151,7 @@ def main() -> int:
           "half turns | split (s) | peak (MB) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
-    print_verdicts(verdicts)
-    if args.keep is None:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    return finish(verdicts, work, args.keep)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -37,7 +36,7 @@ import shapely
 import trimesh
 
 from bench_slice import ensure_peers, mslice_command, prusa_command, prusa_perimeters  # noqa: E402
-from measure import print_verdicts  # noqa: E402
+from measure import finish  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -320,10 +319,7 @@ def main() -> int:
             verdicts.append((f"{r['mesh']}: PrusaSlicer's loop count on every layer, areas within "
                              f"{100 * AREA_TOLERANCE:g} %", differ == 0 and area <= AREA_TOLERANCE,
                              f"{differ} of {count} layers differ, areas by {100 * area:.2f} % at most"))
-    print_verdicts(verdicts)
-    if args.keep is None:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    return finish(verdicts, work, args.keep)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from measure import measure, print_verdicts  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure, print_verdicts  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 PART = ROOT / "examples" / "pavilion.stl"
@@ -198,10 +198,7 @@ def main() -> int:
     print("\n".join(f"| {what} | {s:.1f} | {p:.0f} |" for what, s, p in rows))
     print(f"\nmakespan: one robot {one / 3600:.2f} h, {ROBOTS} robots {four / 3600:.2f} h "
           f"({plans[ROBOTS]['lower_bound'] / 3600:.2f} h lower bound); hand-overs {len(handed)}")
-    print_verdicts(verdicts)
-    if args.keep is None:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    return finish(verdicts, work, args.keep)
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from measure import measure, print_verdicts  # noqa: E402  (bench/measure.py, beside this script)
+from measure import finish, measure  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -232,10 +232,7 @@ def main() -> int:
             hm, hx, n = r["hausdorff"]
             verdicts.append((f"walls vs PrusaSlicer on {r['mesh']}: median <= 0.1 mm, worst <= 0.2 mm ({n} layers)",
                              hm <= 0.1 and hx <= 0.2, f"{hm:.3f} / {hx:.3f} mm"))
-    print_verdicts(verdicts)
-    if args.keep is None:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    return finish(verdicts, work, args.keep)
 
 
 if __name__ == "__main__":

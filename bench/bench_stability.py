@@ -30,7 +30,7 @@ from pathlib import Path
 
 import shapely
 
-from measure import measure, print_verdicts  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
@@ -106,10 +106,7 @@ def main() -> int:
     print("\n| part | seam seed | homes | plan | split (s) |")
     print("|---|---|---|---|---|")
     print("\n".join(rows))
-    print_verdicts(verdicts)
-    if args.keep is None:
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    return finish(verdicts, work, args.keep)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import threading
 import time
@@ -44,3 +45,12 @@ def print_verdicts(verdicts: Iterable[tuple[str, bool, str]]) -> None:
     print()
     for what, ok, value in verdicts:
         print(f"{'PASS' if ok else 'MISS'}  {what}: {value}")
+
+
+def finish(verdicts: Iterable[tuple[str, bool, str]], work: Path, keep: Path | None) -> int:
+    """Print the verdicts, remove the scratch folder ``work`` unless it is the one the user asked to ``keep``, and
+    return the script's exit status (0: the figures are printed, whatever they say)."""
+    print_verdicts(verdicts)
+    if keep is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
