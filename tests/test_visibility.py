@@ -74,6 +74,18 @@ def test_a_pattern_moved_under_a_wall_is_caught_at_that_frame(tiny_plan):
     centre = [v for v in on_wall if " dot 0 " in v.detail]
     assert centre and centre[0].amount == pytest.approx(6.0 + 0.5, abs=0.6)
     assert abs(heading) < 10 * math.pi
+    # The robot was on its way home then, and the message says so; moved while it lays the second layer, the
+    # message names that layer.
+    assert centre[0].layer == -1 and f"t = {centre[0].t:.2f} s while parking, (30.0, 0.0) mm" in str(centre[0])
+    traj = stored.trajectories[0]
+    laying = np.flatnonzero((traj.layer == 1) & (traj.extruding == 1))
+    frame = int(np.searchsorted(track.t, traj.t[laying[len(laying) // 2]]))
+    x, y = track.x.copy(), track.y.copy()
+    x[frame], y[frame] = 30.0, 0.0
+    report = check_plan(stored.trajectories, stored.walls, stored.params(), [dataclasses.replace(track, x=x, y=y)],
+                        pattern)
+    centre = [v for v in report.violations if v.invariant == 9 and f"at frame {frame} dot 0 " in v.detail]
+    assert centre and centre[0].layer == 1 and " s in layer 1, (30.0, 0.0) mm: " in str(centre[0])
 
 
 def _standing(x, y, theta, phi, seconds=2.0, rate=10.0):

@@ -17,6 +17,8 @@ import functools
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+import numpy as np
+
 from ..motion.timing import Trajectory
 from ..pool import map_in_order
 from ..projector.pattern import PatternParams, Track
@@ -142,14 +144,23 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
 
 
 def _merged(found: Sequence[Collector], trajectories: Sequence[Trajectory]) -> CheckReport:
-    """One report of the parts' findings, in order of invariant, robot and time."""
+    """One report of the parts' findings, in order of invariant, robot and time, each named with the layer its
+    robot was on."""
     violations, counts = [], {}
     for part in found:
-        violations += part.violations
+        violations += [dataclasses.replace(v, layer=_layer_at(trajectories[v.robot], v.t)) for v in part.violations]
         for invariant, count in part.counts.items():
             counts[invariant] = counts.get(invariant, 0) + count
     violations.sort(key=lambda v: (v.invariant, v.robot, v.t))
     return CheckReport(tuple(violations), dict(sorted(counts.items())), sum(len(t.t) for t in trajectories))
+
+
+def _layer_at(trajectory: Trajectory, t: float) -> int:
+    """The layer of the sample at or just before ``t`` (-1 off the layers)."""
+    if len(trajectory.t) == 0:
+        return -1
+    k = int(np.searchsorted(trajectory.t, t, side="right")) - 1
+    return int(trajectory.layer[max(k, 0)])
 
 
 def check_calibration_run(trajectory: Trajectory, params: CheckParams) -> CheckReport:

@@ -104,10 +104,14 @@ class Violation:
     amount: float
     unit: str
     detail: str
+    layer: int | None = None
+    """The layer the robot was on then (-1: travelling to or from its home), where known."""
 
     def __str__(self) -> str:
+        where = "" if self.layer is None else (" while parking" if self.layer < 0 else f" in layer {self.layer}")
         return (f"invariant {self.invariant} ({INVARIANTS[self.invariant]}) fails for {self.robot.name} at "
-                f"t = {self.t:.2f} s, ({self.x:.1f}, {self.y:.1f}) mm: {self.detail} by {self.amount:.4g} {self.unit}")
+                f"t = {self.t:.2f} s{where}, ({self.x:.1f}, {self.y:.1f}) mm: {self.detail} by {self.amount:.4g} "
+                f"{self.unit}")
 
 
 @dataclass(frozen=True)
