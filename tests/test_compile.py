@@ -115,12 +115,22 @@ def test_an_l_shape_pivots_with_compensation_at_its_inner_corner():
     gap = min(shapely.distance(shapely.Point(base[0]), w) for w in walls)
     assert KEEP <= gap <= REACH * math.sin(math.pi / 4) + 1e-6
     assert gap == pytest.approx(REACH * math.sin(math.pi / 4), abs=1e-6)
-    # The base backs out of the notch with its arm on its right, which would stand the pattern on the part beyond
-    # the 180 mm wall after it: it turns half round on the vertex first, clockwise, the pattern swinging through
-    # the notch's free quarter, and drives on forwards.
-    half_turns = [m for m in plan.robots[0].timed.moves
-                  if m.kind == MoveKind.PIVOT and abs(abs(m.turn) - math.pi) < 1e-9]
-    assert len(half_turns) == 1 and half_turns[0].turn < 0
+    # Blending the arm from the bisector to a right angle along the 180 mm wall after the notch would drive the base
+    # across its track and stand the pattern on the part; held on the bisector, the base drives out parallel to
+    # that wall, forwards, after a pivot that turns clockwise (the pattern swinging through the notch's free
+    # quarter), and no half turn is needed.
+    moves = plan.robots[0].timed.moves
+    assert not [m for m in moves if m.kind == MoveKind.PIVOT and abs(abs(m.turn) - math.pi) < 1e-9]
+    def on_vertex(move):
+        state = move.state(np.array([0.0]))
+        return np.allclose([state.nozzle_x[0], state.nozzle_y[0]], vertex, atol=1e-6)
+
+    k = next(k for k, m in enumerate(moves) if m.kind == MoveKind.PIVOT and m.layer == 0 and on_vertex(m))
+    assert moves[k].turn < 0
+    out = moves[k + 1].state(np.linspace(0.0, moves[k + 1].length, 20))
+    assert np.ptp(out.x) == pytest.approx(0, abs=1e-6) and np.ptp(out.theta) == pytest.approx(0, abs=1e-9)
+    assert math.remainder(float(out.theta[0]) - math.pi / 2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+    assert out.nozzle_y[-1] - out.nozzle_y[0] == pytest.approx(180.0)
 
 
 def test_a_corner_too_sharp_from_outside_is_refused_with_what_would_work():

@@ -787,3 +787,22 @@ def test_where_a_line_leaving_a_corner_hides_the_pattern_its_heading_is_chosen_b
     assert result.exit_code == 0, result.output
     plan = json.loads((job / "job.json").read_text())["plan"]
     assert plan["check"]["ok"] and plan["speedup"] > 1.8
+
+
+def test_where_the_base_leaving_a_notch_turns_the_pattern_onto_a_wall_the_arm_holds_the_corners_direction(tmp_path):
+    # An L with arms 150 mm wide, two layers, its seam where seed 945 puts it, for two robots. In the notch the base
+    # stands on the corner's bisector; blending the arm from there to a right angle along the upright's inner wall
+    # turns the base as it drives, until the pattern beside it lies across the upright's top wall, and turned round
+    # the arm hides it (invariant 9: refused). Held on the bisector, the base drives parallel to the wall, the
+    # pattern on the free floor beside it.
+    sys.path.insert(0, str(EXAMPLES))
+    from make_examples import PARTS, shell
+
+    mesh = write_mesh(tmp_path / "L.stl", shell(PARTS["L"], 2.0))
+    job = tmp_path / "L.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews", "--layer-height", "1", "--first-layer-height", "1",
+                  "--seam", "random", "--seam-seed", "945").exit_code == 0
+    result = invoke("split", job, "-q", "--no-previews", "-n", "2")
+    assert result.exit_code == 0, result.output
+    plan = json.loads((job / "job.json").read_text())["plan"]
+    assert plan["check"]["ok"] and plan["speedup"] > 1.9

@@ -179,13 +179,17 @@ class _Laying:
         other side backwards; it changes sign where the base turns round."""
         self.by_end = False
         """Whether print lines take their heading by the arm at both ends (see :meth:`piece_in_sight`)."""
+        self.hold = False
+        """Whether straight pieces keep the arm direction they start with (see :meth:`piece_in_sight`)."""
 
     def piece_in_sight(self, e: int, shade) -> int:
         """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
-        fall on ``shade`` or behind the arm, lay it again with its lines' headings chosen by the arm at both their
-        ends (a line leaving a corner's bisector, the arm along its track, starts as near forwards as backwards),
-        then with the base turned round, either way, and keep the way that hides fewest. Returns the vertex the
-        piece ends at."""
+        fall on ``shade`` or behind the arm, lay it again: with its lines' headings chosen by the arm at both their
+        ends (a line leaving a corner's bisector, the arm along its track, starts as near forwards as backwards);
+        with the arm held in the direction the edge starts with (blending it to a right angle drives the base across
+        its track, turning the pattern beside it, as out of a notch onto the notch's other wall); both; then with
+        the base turned round, either way (a half turn costs a minute, so last). The way that hides fewest is kept.
+        Returns the vertex the piece ends at."""
         mark, state = len(self.moves), (self.theta, self.alpha, self.preferred)
         end = self._piece(e)
         hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
@@ -193,21 +197,19 @@ class _Laying:
             return end
         best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
         first = 1.0 if state[2] > 0 else -1.0
-        for sign in (0.0,) + ((first, -first) if state[1] is not None and mark > 0 else ()):
+        for sign, by_end, hold in ((0.0, True, False), (0.0, False, True), (0.0, True, True)) + \
+                (((first, False, False), (-first, False, False)) if state[1] is not None and mark > 0 else ()):
             del self.moves[mark:]
             self.theta, self.alpha, self.preferred = state
             try:
                 if sign:
                     self._turn_round(self.path.points[e], sign)
-                    end = self._piece(e)
-                else:
-                    self.by_end = True
-                    try:
-                        end = self._piece(e)
-                    finally:
-                        self.by_end = False
+                self.by_end, self.hold = by_end, hold
+                end = self._piece(e)
             except MsliceError:
                 continue
+            finally:
+                self.by_end = self.hold = False
             hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
             if hits < best[0]:
                 best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
@@ -298,7 +300,7 @@ class _Laying:
             except MsliceError:
                 pieces = edge_pieces(*lay, None, self.alpha, kin, self.blocked)
         else:
-            pieces = edge_pieces(*lay, end_alpha, self.alpha, kin, self.blocked)
+            pieces = edge_pieces(*lay, end_alpha, self.alpha, kin, self.blocked, hold=self.hold)
         self._reach_vertex(path.points[e], pieces[0][2])
         for start, piece, alpha0, alpha1 in pieces:
             line = kin.line(path.layer, start, direction, piece, alpha0, alpha1, self.z, edges.feed, self.theta,
