@@ -125,10 +125,18 @@ class Segments:
         """Twice the signed area of the triangle from the segment to (px, py): positive on its left."""
         return self.abx * (py - self.ay) - self.aby * (px - self.ax)
 
+    def straddled_by(self, px, py, qx, qy) -> np.ndarray:
+        """Whether points p and q lie on either side of the segment's line, each farther from it than SAME_POINT:
+        ends on the line (as of collinear segments, whose sides are round-off) straddle nothing."""
+        reach = SAME_POINT * np.sqrt(self.span)  # a side is the distance from the line times the segment's length
+        p, q = self.side(px, py), self.side(qx, qy)
+        return (p * q < 0) & (np.abs(p) > reach) & (np.abs(q) > reach)
+
     def crossed_by(self, other: "Segments") -> np.ndarray:
-        """Whether the two segments cross (each one's ends strictly on either side of the other), row by row."""
-        return ((self.side(other.ax, other.ay) * self.side(other.bx, other.by) < 0)
-                & (other.side(self.ax, self.ay) * other.side(self.bx, self.by) < 0))
+        """Whether the two segments cross (each one's ends strictly on either side of the other), row by row;
+        segments that only touch, or lie on one line, do not (their distance is that of their ends)."""
+        return (self.straddled_by(other.ax, other.ay, other.bx, other.by)
+                & other.straddled_by(self.ax, self.ay, self.bx, self.by))
 
 
 def point_segment(p, a, b) -> np.ndarray:

@@ -272,3 +272,22 @@ def test_a_try_is_dropped_at_the_pattern_s_first_failure_and_a_passing_plan_is_c
     assert set(verdict.counts) == {3, 7, 9} and verdict.partial
     assert first.partial and set(first.counts) == {7, 9}
     assert [str(v) for v in first.violations] == [str(v) for v in whole.violations if v.invariant != 3]
+
+
+@given(st.floats(0.0, 2 * math.pi), st.tuples(st.floats(-1500, 1500), st.floats(-1500, 1500)), st.floats(1.0, 300.0))
+@settings(max_examples=30, deadline=None)
+def test_an_arm_in_line_with_the_camera_and_a_dot_beyond_them_hides_nothing(heading, base, gap):
+    """With the arm straight out to the left (phi = pi / 2), the camera on the right and the pattern's middle dot
+    on the robot's y axis, the arm and the line of sight lie on one line, apart: their round-off sides once made
+    segment_segment call them crossed (a dot hidden by its own arm, 20 mm, at one frame of an L's plan). Every
+    heading of many robots at once: the distance is the gap between their ends."""
+    from mslice.geometry import segment_segment
+
+    n = 2000
+    theta = heading + np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    right = np.column_stack([np.sin(theta), -np.cos(theta)])
+    centre = np.asarray(base)
+    nozzle, joint = centre - 200.0 * right, np.tile(centre, (n, 1))
+    camera = centre + gap * right
+    dot = centre + (gap + 210.0) * right
+    assert segment_segment(camera, dot, joint, nozzle) == pytest.approx(np.full(n, gap), abs=1e-6)
