@@ -25,7 +25,7 @@ DEVIATIONS = np.radians([0, 10, -10, 20, -20, 30, -30, 45, -45, 60, -60])
 
 
 def edge_pieces(layer, start, direction, length, alpha_start, perpendicular, alpha_end, alpha_before, kin, blocked,
-                 shares=BLEND_FRACTIONS, hold: bool = False):
+                 shares=BLEND_FRACTIONS, hold: str | None = None):
     """Split a straight piece of wall into print lines, (start, length, alpha0, alpha1) each.
 
     Along the piece alpha is at a right angle to the wall, turned by as little
@@ -33,15 +33,16 @@ def edge_pieces(layer, start, direction, length, alpha_start, perpendicular, alp
     away from the base, alpha must be the corner's bisector there (``alpha_start``,
     ``alpha_end``) and blends over as long a share of the piece as stays clear.
     The arc-around from ``alpha_before`` at the start vertex must stay clear too.
-    ``hold``: alpha first stays as the piece starts (a corner's bisector, or as it came) where that is within the
-    largest deviation, so that the base drives parallel to the wall from the corner instead of across its track.
+    ``hold``: alpha first stays all along the piece as it starts ("start": a corner's bisector, or as it came) or
+    as it ends ("end": the next corner's bisector), where that is within the largest deviation, so that the base
+    drives parallel to the wall over the piece, not across its track as alpha blends.
     """
     d = np.array([math.cos(direction), math.sin(direction)])
     # Where the start is free, alpha may also go on as it came and blend from there.
     starts = [None] if alpha_start is not None or alpha_before is None else [None, alpha_before]
     deviations = DEVIATIONS
-    held = alpha_start if alpha_start is not None else alpha_before
-    if hold and held is not None and abs(held - perpendicular) <= float(DEVIATIONS.max()) + NO_TURN:
+    held = {"start": alpha_start if alpha_start is not None else alpha_before, "end": alpha_end}.get(hold)
+    if held is not None and abs(held - perpendicular) <= float(DEVIATIONS.max()) + NO_TURN:
         deviations = np.concatenate([[held - perpendicular], DEVIATIONS])
     for deviation, carried in ((dev, c) for c in starts for dev in deviations):
         middle = perpendicular + float(deviation)

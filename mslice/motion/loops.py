@@ -42,6 +42,10 @@ nearly stops and its heading swings round (a 10 deg turn over 37 mm turned it by
 EXIT_BLEND = 40.0
 """Length (mm) of wall at an open path's end over which the arm turns by EXIT_TURN."""
 
+RELAYS = ((True, None), (False, "start"), (True, "start"), (False, "end"), (True, "end"))
+"""The ways a piece that hides pattern dots is laid again before the base is turned round, in turn: (whether its
+lines take their heading by the arm at both ends, which direction its straight pieces hold the arm in)."""
+
 ENTRY_TURN = 0.1
 """Turning (rad) on the way to an open path above which starting it with the arm turned is tried too."""
 
@@ -179,17 +183,17 @@ class _Laying:
         other side backwards; it changes sign where the base turns round."""
         self.by_end = False
         """Whether print lines take their heading by the arm at both ends (see :meth:`piece_in_sight`)."""
-        self.hold = False
-        """Whether straight pieces keep the arm direction they start with (see :meth:`piece_in_sight`)."""
+        self.hold: str | None = None
+        """Whether straight pieces keep the arm direction they start or end with (see :meth:`piece_in_sight`)."""
 
     def piece_in_sight(self, e: int, shade) -> int:
         """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
         fall on ``shade`` or behind the arm, lay it again: with its lines' headings chosen by the arm at both their
         ends (a line leaving a corner's bisector, the arm along its track, starts as near forwards as backwards);
-        with the arm held in the direction the edge starts with (blending it to a right angle drives the base across
-        its track, turning the pattern beside it, as out of a notch onto the notch's other wall); both; then with
-        the base turned round, either way (a half turn costs a minute, so last). The way that hides fewest is kept.
-        Returns the vertex the piece ends at."""
+        with the arm held in the direction the edge starts or ends with (blending it to a right angle drives the
+        base across its track, turning the pattern beside it, as out of a notch onto the notch's other wall); each
+        as RELAYS lists; then with the base turned round, either way (a half turn costs a minute, so last). The way
+        that hides fewest is kept. Returns the vertex the piece ends at."""
         mark, state = len(self.moves), (self.theta, self.alpha, self.preferred)
         end = self._piece(e)
         hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
@@ -197,8 +201,8 @@ class _Laying:
             return end
         best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
         first = 1.0 if state[2] > 0 else -1.0
-        for sign, by_end, hold in ((0.0, True, False), (0.0, False, True), (0.0, True, True)) + \
-                (((first, False, False), (-first, False, False)) if state[1] is not None and mark > 0 else ()):
+        for sign, by_end, hold in tuple((0.0, by_end, hold) for by_end, hold in RELAYS) + \
+                (((first, False, None), (-first, False, None)) if state[1] is not None and mark > 0 else ()):
             del self.moves[mark:]
             self.theta, self.alpha, self.preferred = state
             try:
@@ -209,7 +213,7 @@ class _Laying:
             except MsliceError:
                 continue
             finally:
-                self.by_end = self.hold = False
+                self.by_end, self.hold = False, None
             hits = unseen(self.moves[mark:], self.kin, self.settings, shade)
             if hits < best[0]:
                 best = (hits, self.moves[mark:], self.theta, self.alpha, self.preferred, end)
