@@ -105,7 +105,7 @@ class Violation:
     unit: str
     detail: str
     layer: int | None = None
-    """The layer the robot was on then (-1: travelling to or from its home), where known."""
+    """The layer the robot was on then (-1: parking, on its way home), where known."""
 
     def __str__(self) -> str:
         where = "" if self.layer is None else (" while parking" if self.layer < 0 else f" in layer {self.layer}")
