@@ -184,7 +184,7 @@ class _Laying:
         self.by_end = False
         """Whether print lines take their heading by the arm at both ends (see :meth:`piece_in_sight`)."""
         self.hold: str | None = None
-        """Whether straight pieces keep the arm direction they start or end with (see :meth:`piece_in_sight`)."""
+        """Which arm direction straight pieces keep all along ("start" or "end"), if any (see :meth:`piece_in_sight`)."""
 
     def piece_in_sight(self, e: int, shade) -> int:
         """Lay the piece from vertex ``e`` (a fitted arc, or a straight edge and its corner); where the pattern dots
