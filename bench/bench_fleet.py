@@ -122,17 +122,18 @@ def main() -> int:
                 continue
             makespan, bound = plan["makespan"], plan["lower_bound"]
             single = makespan if robots == 1 else single
-            speedup = single / makespan if single else plan["speedup"]
+            speedup = single / makespan if single else plan["speedup"]  # None: one robot alone cannot print it
+            shown = "-" if speedup is None else f"{speedup:.2f}"
             turns = half_turns(job)
             x, y = plan["pattern_offset"]
             rows.append(f"| {name} | {profile} | {robots} | planned | ({x:g}, {y:g}) | {makespan / 3600:.2f} | "
-                        f"{speedup:.2f} | {bound / 3600:.2f} | {makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | "
+                        f"{shown} | {bound / 3600:.2f} | {makespan / bound:.3f} | {turns:.0f} | {seconds:.0f} | "
                         f"{peak:.0f} |")
             verdicts.append((f"{name}, {profile}, N = {robots}: makespan over its lower bound <= {OVER_BOUND}",
                              makespan / bound <= OVER_BOUND, f"{makespan / bound:.3f}"))
             if reference and name == "sword" and robots in SWORD_SPEEDUP:
                 verdicts.append((f"sword speedup, N = {robots} >= {SWORD_SPEEDUP[robots]}",
-                                 speedup >= SWORD_SPEEDUP[robots], f"{speedup:.2f}"))
+                                 speedup is not None and speedup >= SWORD_SPEEDUP[robots], shown))
             if reference and name == "sword" and robots == 1:
                 verdicts.append((f"single-robot sword <= {SINGLE_SWORD_H} h", makespan / 3600 <= SINGLE_SWORD_H,
                                  f"{makespan / 3600:.2f} h"))

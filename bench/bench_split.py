@@ -58,8 +58,9 @@ def run(checkout: Path, work: Path, robots: int, jobs: int | None) -> dict:
         # Refused (the job was sliced afresh, so it holds no plan): the log's last line says why.
         return {"seconds": seconds, "memory": memory, "makespan": math.nan, "single": math.nan,
                 "refused": log.read_text().strip().splitlines()[-1]}
+    single = plan.get("single_robot_time", plan["makespan"])  # None: one robot alone cannot print it
     return {"seconds": seconds, "memory": memory, "makespan": plan["makespan"],
-            "single": plan.get("single_robot_time", plan["makespan"])}
+            "single": math.nan if single is None else single}
 
 
 def main() -> int:

@@ -93,9 +93,13 @@ def main() -> int:
             if list(job.glob("robot*.schedule.csv")):
                 plan = json.loads((job / "job.json").read_text())["plan"]
                 speedup = plan["speedup"]
-                good += speedup >= GOOD_SPEEDUP
-                said = f"{plan['makespan'] / 3600:.3f} h, {speedup:.2f}x" + (
-                    "" if speedup >= GOOD_SPEEDUP else f" (one robot does it all: {plan['notes'][0][:160]})")
+                if speedup is None:  # one robot alone cannot print it: two robots can, which is better still
+                    good += 1
+                    said = f"{plan['makespan'] / 3600:.3f} h, one robot alone refused"
+                else:
+                    good += speedup >= GOOD_SPEEDUP
+                    said = f"{plan['makespan'] / 3600:.3f} h, {speedup:.2f}x" + (
+                        "" if speedup >= GOOD_SPEEDUP else f" (one robot does it all: {plan['notes'][0][:160]})")
             else:
                 said = "refused: " + (log.read_text().strip().splitlines() or ["(no message)"])[-1][:200]
             rows.append(f"| {name} | {seam} | {placed} | {said} | {seconds:.0f} |")

@@ -636,6 +636,29 @@ def test_a_second_split_reuses_the_single_robot_time(tmp_path, monkeypatch):
     assert result.exit_code == 70 and "planned again" in result.output
 
 
+def test_walls_one_robot_cannot_print_alone_are_still_split_for_two(tmp_path, monkeypatch):
+    """One robot's plan is only the speedup's reference: where it is refused (planted here), the two-robot plan is
+    written all the same, job.json says why there is no speedup, and the split's last line too."""
+    import mslice.plan.compile as compile_module
+
+    def refused(*args):
+        raise MsliceError("layer 0 at (1.0, 2.0) mm: planted refusal of one robot alone")
+
+    mesh = write_mesh(tmp_path / "long.stl", extrude(box(-300, -75, 300, 75), 0.4))
+    job = tmp_path / "long.job"
+    assert invoke("slice", mesh, "-o", job, "-q", "--no-previews").exit_code == 0
+    monkeypatch.setattr(compile_module, "single_robot_time", refused)
+    result = invoke("split", job, "--no-previews", "--robots", "2")
+    assert result.exit_code == 0, result.output
+    plan = json.loads((job / "job.json").read_text())["plan"]
+    assert plan["check"]["ok"] and plan["robot_count"] == 2
+    assert plan["speedup"] is None and plan["single_robot_time"] is None and "single_robot" not in plan
+    assert plan["single_robot_refused"] == "layer 0 at (1.0, 2.0) mm: planted refusal of one robot alone"
+    last = result.output.strip().splitlines()[-1]
+    assert last.startswith(f"mslice: wrote {job}: 2 robot(s), makespan ") and \
+        "(one robot alone cannot print it: layer 0 at (1.0, 2.0) mm: planted refusal of one robot alone; " in last
+
+
 def test_moves_are_timed_once_per_shape_and_the_same_on_two_workers(shared_box):
     """Layers of a box repeat their moves but for the height: each shape is planned once, and two workers give
     the profiles one gives, to the bit."""

@@ -292,7 +292,9 @@ def split_command(jobdir, robots, homes, settings, preview_layer, no_previews, v
     write_job_dir(jobdir, files, replaced=job["files"])
     bound = f"{plan.makespan / plan.lower_bound:.2f}x its lower bound {plan.lower_bound / 3600:.2f} h"
     fleet = f" ({bound})"
-    if len(plan.robots) > 1:
+    if len(plan.robots) > 1 and plan.single_robot_time is None:
+        fleet = f" (one robot alone cannot print it: {plan.single_robot_refused}; {bound}, {len(plan.waits)} waits)"
+    elif len(plan.robots) > 1:
         fleet = (f" ({plan.single_robot_time / plan.makespan:.2f}x one robot's {plan.single_robot_time / 3600:.2f} h, "
                  f"{bound}, {len(plan.waits)} waits)")
     progress.message(f"wrote {jobdir}: {len(plan.robots)} robot(s), makespan {plan.makespan / 3600:.2f} h{fleet}, "

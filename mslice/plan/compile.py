@@ -74,7 +74,8 @@ class Plan:
     pattern: PatternParams | None = None
     partition: Partition | None = None
     waits: tuple[AddedWait, ...] = ()
-    single_robot_time: float = 0.0
+    single_robot_time: float | None = 0.0
+    """How long robot 1 alone would take (s), for the speedup; None where it cannot print the walls alone."""
     notes: tuple[str, ...] = ()
     """What the planner had to give up on the way, in words (e.g. fewer robots sharing an island)."""
     left_out: dict = field(default_factory=dict)
@@ -87,6 +88,8 @@ class Plan:
     """Time (s) no set of robots can print these walls in less, summed over the robots (:func:`least_work`)."""
     chosen_homes: str = ""
     """Where robots the profile and --homes give no home start and park, in words (empty: none such)."""
+    single_robot_refused: str = ""
+    """Why robot 1 alone cannot print the walls (``single_robot_time`` None), in the planner's words."""
 
     @property
     def makespan(self) -> float:
@@ -197,14 +200,18 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
         if refused is not None:
             split, sched, left_out, how, plans, verdict, params = refused
         makespan = max(r.trajectory.duration for r in plans)
-        single = makespan
+        single, alone_refused = makespan, ""
         if fresh:
             report("planning one robot alone, for the speedup", 0, 1)
-            single = single_robot()
+            try:
+                single = single_robot()
+            except MsliceError as exc:
+                # Walls one robot cannot print may be the reason for a fleet: the plan stands, without a speedup.
+                single, alone_refused, key = None, str(exc), ""
         elif robots > 1:
             single = known_single[1]
     return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
-                key, least_work(walls, setup.limits), setup.chosen_homes)
+                key, least_work(walls, setup.limits), setup.chosen_homes, alone_refused)
 
 
 def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],
