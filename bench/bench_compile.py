@@ -18,10 +18,9 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from measure import measure  # noqa: E402  (bench/measure.py, beside this script)
+from measure import measure, scratch  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_RATE = 1000.0
@@ -42,8 +41,7 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     parser.add_argument("--ring-layers", type=int, default=100, help="layers of the ring (100 in the target)")
     args = parser.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-compile-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "compile")
     ring = work / "ring.stl"
     make_ring(ring, args.ring_layers)
     mslice = [sys.executable, "-m", "mslice"]

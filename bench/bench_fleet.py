@@ -32,10 +32,9 @@ import math
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from measure import finish, measure  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure, scratch  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
@@ -87,8 +86,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, help="worker processes of each split [default: every core]")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds a split may take before it is stopped")
     args = parser.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-fleet-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "fleet")
     mslice = [sys.executable, "-m", "mslice"]
     workers = ["--jobs", str(args.jobs)] if args.jobs else []
     rows, verdicts = [], []

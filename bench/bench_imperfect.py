@@ -28,7 +28,6 @@ import argparse
 import json
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +35,7 @@ import shapely
 import trimesh
 
 from bench_slice import ensure_peers, mslice_command, prusa_command, prusa_perimeters  # noqa: E402
-from measure import finish  # noqa: E402
+from measure import finish, scratch  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -275,8 +274,7 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, help="keep the meshes and outputs in this directory")
     args = parser.parse_args()
     ensure_peers()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-imperfect-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "imperfect")
     rows, verdicts = [], []
     for k, (name, (faulty, clean)) in enumerate(MESHES.items()):
         clean_ours, clean_theirs, _ = slice_both(write(work / f"clean{k}.stl", *clean()), work)

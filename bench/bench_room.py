@@ -34,13 +34,12 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import shapely
 
-from measure import finish, measure, print_verdicts  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure, print_verdicts, scratch  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 PART = ROOT / "examples" / "pavilion.stl"
@@ -116,8 +115,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, help="worker processes of each command [default: every core]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the survey's tape error")
     args = parser.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-room-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "room")
     mslice = [sys.executable, "-m", "mslice"]
     workers = ["--jobs", str(args.jobs)] if args.jobs else []
     sliced = work / "pavilion.sliced"

@@ -30,10 +30,9 @@ import shutil
 import statistics
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from measure import finish, measure  # noqa: E402  (bench/measure.py, beside this script)
+from measure import finish, measure, scratch  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -185,8 +184,7 @@ def main() -> int:
     args = parser.parse_args()
     if not args.skip_peers:
         ensure_peers()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "slice")
     rows, verdicts = [], []
     for name, mesh in make_meshes(work):
         stem = mesh.stem

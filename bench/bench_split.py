@@ -26,10 +26,9 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from measure import measure, print_verdicts  # noqa: E402  (bench/measure.py, beside this script)
+from measure import measure, print_verdicts, scratch  # noqa: E402  (bench/measure.py, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_SECONDS = {1: 15.0, 2: 60.0, 3: 120.0}
@@ -70,8 +69,7 @@ def main() -> int:
     parser.add_argument("--baseline", type=Path, help="another mslice checkout to run beside this one")
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     args = parser.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-split-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "split")
     versions = [("this", ROOT)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results = {}
     for robots in args.robots:

@@ -25,12 +25,11 @@ import random
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import shapely
 
-from measure import finish, measure  # noqa: E402  (bench/, beside this script)
+from measure import finish, measure, scratch  # noqa: E402  (bench/, beside this script)
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
@@ -67,8 +66,7 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, help="keep the jobs in this directory")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds a split may take before it is stopped")
     args = parser.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="mslice-bench-stability-"))
-    work.mkdir(parents=True, exist_ok=True)
+    work = scratch(args.keep, "stability")
     mslice = [sys.executable, "-m", "mslice"]
     rng = random.Random(args.seed)
     rows, verdicts = [], []

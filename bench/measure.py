@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -45,6 +46,14 @@ def print_verdicts(verdicts: Iterable[tuple[str, bool, str]]) -> None:
     print()
     for what, ok, value in verdicts:
         print(f"{'PASS' if ok else 'MISS'}  {what}: {value}")
+
+
+def scratch(keep: Path | None, name: str) -> Path:
+    """The folder a script works in: the one the user asked to ``keep``, or a fresh one that :func:`finish`
+    removes."""
+    work = keep or Path(tempfile.mkdtemp(prefix=f"mslice-bench-{name}-"))
+    work.mkdir(parents=True, exist_ok=True)
+    return work
 
 
 def finish(verdicts: Iterable[tuple[str, bool, str]], work: Path, keep: Path | None) -> int:

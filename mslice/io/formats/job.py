@@ -103,7 +103,7 @@ def fleet_summary(plan: Plan, closest: dict | None) -> dict:
         "single_robot_time": None if single is None else round(single, 3),
         **alone,
         **({"single_robot": {"key": plan.single_robot_key, "time": single}} if plan.single_robot_key else {}),
-        "speedup": None if single is None else round(single / plan.makespan, 4) if plan.makespan > 0 else 0.0,
+        "speedup": None if single is None else (round(single / plan.makespan, 4) if plan.makespan > 0 else 0.0),
         "lower_bound": round(bound, 3),
         "over_lower_bound": round(plan.makespan / bound - 1.0, 4) if bound > 0 else 0.0,
         "closest_approach": closest,
