@@ -787,7 +787,7 @@ def test_a_shared_plan_the_checker_refuses_gives_way_to_one_robot_an_island(monk
     walls, _ = plan_walls([Layer(index=0, z=0.4, height=0.4, outline=outline)], bead_width=W, walls=1, seam="rear")
     plan = compile_plan(walls, W, FAST, robots=2)
     assert len(verdicts) == 2 and not verdicts[0].ok and verdicts[1].ok
-    assert plan.report.ok and plan.scheduled_as.startswith("with up to 1 robots on an island")
+    assert plan.report.ok and plan.scheduled_as.startswith("with up to 1 robot on an island")
     assert plan.notes[0].startswith("with up to 2 robots on an island, not in step: the plan fails the checker "
                                     "(invariant 1 (")
     assert plan.notes[0].endswith("fails for robot 2 at t = 12.00 s, (10.0, 20.0) mm: planted by 3.5 mm)")
@@ -829,3 +829,28 @@ def test_where_the_base_leaving_a_notch_turns_the_pattern_onto_a_wall_the_arm_ho
     assert result.exit_code == 0, result.output
     plan = json.loads((job / "job.json").read_text())["plan"]
     assert plan["check"]["ok"] and plan["speedup"] > 1.9
+
+
+def test_a_fleet_whose_pattern_must_leave_the_floor_is_refused_from_its_first_layer_without_planning_the_rest(
+        monkeypatch):
+    """A 0.8 m ring, eight layers, two robots, the pattern held where the profile puts it: printing the outer wall,
+    a pattern 310 mm beyond the base passes the image's edge in layer 0 whatever the timing. Each way of sharing the
+    ring is dropped at the first move that takes a pattern off the image; the seven layers above are never planned
+    (before, each way planned all eight for both robots: 32 paths, a minute and more for a 1.6 m sword)."""
+    from shapely.geometry import Point
+
+    from mslice.plan.placement import PatternOffImage
+
+    ring = Point(0, 0).buffer(400.0, quad_segs=64).difference(Point(0, 0).buffer(396.0, quad_segs=64))
+    walls = walls_of(ring, layers=8)
+    blocks = sys.modules["mslice.fleet.blocks"]
+    planned = []
+    real = blocks.reach_and_print
+    monkeypatch.setattr(blocks, "reach_and_print", lambda path, lw, *rest: planned.append(lw.layer.index)
+                        or real(path, lw, *rest))
+    held = dataclasses.replace(FAST, projector=dataclasses.replace(FAST.projector, pattern_search=0.0))
+    with pytest.raises(PatternOffImage, match=r"layer 0: robot [12]'s pattern would leave the projected image by "
+                                              r"[0-9.]+ px") as refused:
+        compile_plan(walls, W, held, robots=2)
+    assert planned and set(planned) == {0}, planned
+    assert len(refused.value.poses) >= 1

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ..motion.edgepass import PassLayer, edge_pass_moves, pass_groups
 from ..motion.footprint import TRAVEL_MARGIN, Footprint
@@ -45,8 +45,8 @@ class Block:
 
 
 def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: Kinematics,
-               settings: PrintSettingsForMotion, homes: Sequence[Pose],
-               jobs: int = 1) -> tuple[list[list[Block]], dict[int, float]]:
+               settings: PrintSettingsForMotion, homes: Sequence[Pose], jobs: int = 1,
+               watch: Callable[[int, Block], None] | None = None) -> tuple[list[list[Block]], dict[int, float]]:
     """Every move of every robot, as blocks: per robot, per layer one per path, then parking at its home; and the
     wall (mm) that edge passes leave out, per layer index.
 
@@ -57,9 +57,11 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
     of the same. With ``settings.edge_passes`` above 1, each run of that many
     layers with the same loops is printed loop by loop and edge by edge
     (:mod:`mslice.motion.edgepass`); the paths of its first layer stand for all.
-    Robots are planned apart (none waits for another here), on up to ``jobs`` processes.
+    Robots are planned apart (none waits for another here), on up to ``jobs`` processes. ``watch(r, block)``
+    (if given) sees each of robot r's blocks as soon as it is planned, and may raise to stop the planning there: a
+    refusal the moves alone decide comes before the rest of them are planned.
     """
-    planned = map_in_order(functools.partial(_robot_moves, walls, work, kin, settings, homes),
+    planned = map_in_order(functools.partial(_robot_moves, walls, work, kin, settings, homes, watch),
                            list(range(len(homes))), jobs)
     left_out: dict[int, float] = {}
     for _, gaps in planned:
@@ -69,10 +71,17 @@ def plan_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Pat
 
 
 def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[Path]]], kin: Kinematics,
-                 settings: PrintSettingsForMotion, homes: Sequence[Pose], r: int) -> tuple[list[Block], dict[int, float]]:
+                 settings: PrintSettingsForMotion, homes: Sequence[Pose], watch: Callable[[int, Block], None] | None,
+                 r: int) -> tuple[list[Block], dict[int, float]]:
     """Robot r's blocks, and the wall its edge passes leave out per layer index (see :func:`plan_moves`)."""
     here, printed = homes[r], False
     blocks: list[Block] = []
+
+    def add(block: Block) -> None:
+        if watch is not None:
+            watch(r, block)
+        blocks.append(block)
+
     left_out: dict[int, float] = {}
     footprint = Footprint(settings.bead_width, kin.keep_out + TRAVEL_MARGIN, settings.dot_radius)
     repeats: dict[tuple, tuple] = {}  # each path's travel and printing, by what they depend on but the layer
@@ -90,7 +99,7 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
         if not paths:
             trip = park_moves(lw.layer.index, here, homes[r], blocked, kin, settings, shade)
             if trip:
-                blocks.append(Block(position, tuple(trip), opens_layer=True))
+                add(Block(position, tuple(trip), opens_layer=True))
                 here = pose_after(trip[-1])
         for n, path in enumerate(paths):
             layer = lw.layer
@@ -107,12 +116,12 @@ def _robot_moves(walls: Sequence[LayerWalls], work: Sequence[Sequence[Sequence[P
                     left_out[index] = left_out.get(index, 0.0) + length
             shared = None if path.closed else (position, next(i for i, l in enumerate(lw.loops) if l is path.loop))
             for k, part in enumerate(_at_corners(travel + body)):
-                blocks.append(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
+                add(Block(position, part, opens_layer=n == 0 and k == 0, shared=shared))
             here = pose_after(body[-1])
             printed = True
     park = park_moves(-1, here, homes[r], footprint.blocked, kin, settings, footprint.shade)
     if park:
-        blocks.append(Block(-1, tuple(park)))
+        add(Block(-1, tuple(park)))
     return blocks, left_out
 
 

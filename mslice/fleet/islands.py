@@ -100,6 +100,7 @@ class Island:
         count = max(16, int(math.ceil(self.length / GRID_STEP)))
         self.grid = np.linspace(0.0, self.length, count + 1)
         self.cumulative = self._time_table()
+        self._admissible: dict[tuple[float, bool], np.ndarray] = {}
 
     def _time_table(self) -> np.ndarray:
         """Print time of all loops from reference distance 0 up to each grid position."""
@@ -133,7 +134,14 @@ class Island:
         """Grid positions where a junction may go on every loop that goes round: away from corners; with
         ``full_pace``, also where every such loop prints within PACE_SLACK of its fastest and off the edges of
         inner corners (no corner's turn spread over the stretch, which a pass starting or ending there would have
-        to make up standing)."""
+        to make up standing). Worked out once per island for each question (the partition asks it often)."""
+        key = (corner_distance, full_pace)
+        if key not in self._admissible:
+            self._admissible[key] = self._admissible_at(corner_distance, full_pace)
+            self._admissible[key].flags.writeable = False
+        return self._admissible[key]
+
+    def _admissible_at(self, corner_distance: float, full_pace: bool) -> np.ndarray:
         positions = self.grid[:-1]
         xy = point_at(self.reference.points, positions)
         ok = np.ones(len(positions), dtype=bool)

@@ -61,9 +61,15 @@ class FleetShape:
 
 
 def snap(targets: np.ndarray, positions: np.ndarray, length: float) -> np.ndarray:
-    """Each target moved to the nearest of ``positions`` along a loop of ``length`` (cyclic)."""
-    gap = np.abs(np.mod(targets[:, None] - positions[None, :] + 0.5 * length, length) - 0.5 * length)
-    return positions[np.argmin(gap, axis=1)]
+    """Each target moved to the nearest of ``positions`` (increasing, within one round) along a loop of ``length``
+    (cyclic), the first of them where two are as near. Only the positions either side of a target can be nearest,
+    so a few neighbours of its place in them are weighed, not all."""
+    count = len(positions)
+    place = np.searchsorted(positions, np.mod(targets, length))
+    near = np.mod(place[:, None] + np.arange(-2, 2)[None, :], count)
+    gap = cyclic_gap(targets[:, None], positions[near], length)
+    best = gap.min(axis=1, keepdims=True)
+    return positions[np.where(gap <= best, near, count).min(axis=1)]
 
 
 def cyclic_gap(a: np.ndarray, b: np.ndarray, length: float) -> np.ndarray:

@@ -25,7 +25,7 @@ from ..geometry import frame_to_floor
 from ..motion.travel import states_along
 from ..profile import Profile
 from ..projector.pattern import PatternParams, dot_layout
-from ..robot.identity import fleet
+from ..robot.identity import RobotId
 from ..robot.kinematics import kinematics_for
 
 STEP = 30.0
@@ -46,27 +46,29 @@ class PatternOffImage(MsliceError):
         super().__init__(message)
         self.poses = tuple(poses)
 
+    def __reduce__(self):
+        return type(self), (self.poses, str(self))
 
-def patterns_on_image(blocks, pattern: PatternParams) -> None:
-    """Refuse moves that take a robot's pattern off the projected image (invariant 7): where the bases go, which
-    no timing changes, so found before any scheduling."""
-    for robot, robot_blocks in zip(fleet(len(blocks)), blocks):
-        for move in (m for block in robot_blocks for m in block.moves):
-            state = states_along(move)
-            centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
-            beyond, _ = pattern.beyond_image(centres)
-            worst = int(np.argmax(beyond))
-            if beyond[worst] > 0:
-                x, y = centres[worst]
-                x0, y0, x1, y1 = pattern.floor().bounds
-                base = worst // len(pattern.dots)
-                when = f"layer {move.layer}" if move.layer >= 0 else "parking"
-                raise PatternOffImage(
-                    [(float(state.x[base]), float(state.y[base]), float(state.theta[base]))],
-                    f"{when}: {robot.name}'s pattern would leave the projected image by "
-                    f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
-                    f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
-                    f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
+
+def pattern_on_image(pattern: PatternParams, robot: int, block) -> None:
+    """Refuse a block of moves that takes robot ``robot``'s (from 0) pattern off the projected image (invariant 7):
+    where the base goes, which no timing changes, so found as the moves are planned, before any scheduling."""
+    for move in block.moves:
+        state = states_along(move)
+        centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
+        beyond, _ = pattern.beyond_image(centres)
+        worst = int(np.argmax(beyond))
+        if beyond[worst] > 0:
+            x, y = centres[worst]
+            x0, y0, x1, y1 = pattern.floor().bounds
+            base = worst // len(pattern.dots)
+            when = f"layer {move.layer}" if move.layer >= 0 else "parking"
+            raise PatternOffImage(
+                [(float(state.x[base]), float(state.y[base]), float(state.theta[base]))],
+                f"{when}: {RobotId(robot).name}'s pattern would leave the projected image by "
+                f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
+                f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
+                f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
 
 
 def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> bool:

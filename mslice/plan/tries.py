@@ -28,7 +28,7 @@ from ..progress import Progress
 from ..projector.pattern import PatternParams
 from ..slicing.walls import LayerWalls
 from .homes import check_idle
-from .placement import PatternOffImage, patterns_on_image
+from .placement import PatternOffImage, pattern_on_image
 from .times import corner_origin, loop_times
 
 
@@ -97,8 +97,9 @@ def scheduled(walls: Sequence[LayerWalls], setup: Setup, robots: int, safety: fl
     let those ways work."""
     for share in range(robots, 0, -1):
         for timed_from, times in zip(("corners", "seams"), timings):
-            label = f"with up to {share} robots on an island" + ("" if len(timings) == 1 or share == 1 else
-                                                                  f", loops timed from their {timed_from}")
+            label = f"with up to {share} robot{'s' if share > 1 else ''} on an island"
+            if len(timings) > 1 and share > 1:
+                label += f", loops timed from their {timed_from}"
             report("partitioning the layers", 0, 1)
             split = partition(walls, robots, times, setup.fleet, starts, share)
             if split.crossing:
@@ -141,9 +142,11 @@ def _tries(robots: int) -> tuple[_Try, ...]:
 
 def _moves(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partition, rated: bool,
            plain: PrintSettingsForMotion, report: Progress, jobs: int, known: dict) -> _Moves:
-    """``split``'s moves planned (travel that sidesteps if ``rated``) and timed, for its tries of that kind."""
+    """``split``'s moves planned (travel that sidesteps if ``rated``) and timed, for its tries of that kind; raises
+    :class:`PatternOffImage` at the first move that takes a pattern off the image, before the rest are planned."""
     report(f"planning moves for {robots} robot(s)", 0, 1)
-    blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs)
+    blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs,
+                                  watch=functools.partial(pattern_on_image, setup.pattern))
     report("timing moves", 0, 1)
     timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
     counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
@@ -157,9 +160,8 @@ def _tried(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partit
     """The first of the tries that schedules ``split`` (none where none does, each failure noted, in ``off_image``
     too where a pattern leaves the image)."""
     for rated in dict.fromkeys(attempt.rated for attempt in _tries(robots)):
-        moves = _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         try:
-            patterns_on_image(moves.blocks, setup.pattern)
+            moves = _moves(walls, setup, robots, split, rated, plain, report, jobs, known)
         except PatternOffImage as exc:
             if robots == 1:
                 raise
