@@ -213,8 +213,9 @@ def test_fixed_arm_sweeps_the_pattern_of_a_camera_looking_backwards_over_the_wal
 
 def test_the_pattern_is_drawn_elsewhere_where_its_place_alone_fails(fixed_arm_plan):
     """The same sweeps with the pattern free to move (projector.pattern_search, 60 mm by default): the profile's
-    placement fails invariant 9 alone, so the planner tries the others in the camera's view, nearest first, and
-    keeps the first that passes, saying where and why."""
+    placement fails invariant 9 alone, at the sweeps only, so the plan keeps it and draws the pattern elsewhere in
+    the camera's view over two stretches round them (the placements a whole plan would try next, nearest first,
+    are not needed), saying so and why."""
     from mslice.plan.placement import placements
 
     walls, _ = fixed_arm_plan
@@ -226,10 +227,17 @@ def test_the_pattern_is_drawn_elsewhere_where_its_place_alone_fails(fixed_arm_pl
     assert distance == sorted(distance) and distance[0] == 30.0
     plan = compiled(walls, back)
     assert plan.report.ok, plan.report.violations[:3]
-    assert plan.pattern.offset in tried[1:]
+    assert plan.pattern.offset == (-310.0, 0.0)
+    robot = plan.robots[0]
+    sweeps = [(start, start + profile.duration) for move, start, profile
+              in zip(robot.timed.moves, robot.timed.starts, robot.timed.profiles) if move.kind == MoveKind.SWEEP]
+    stretches = plan.pattern.robot_stretches(0)
+    assert len(stretches) == 2 and all(s.offset != (-310.0, 0.0) for s in stretches)
+    for s, (a, b) in zip(stretches, sweeps):
+        assert s.start < b and a < s.end and s.end - s.start <= 60.0, (s, a, b)
     note = plan.notes[0]
-    assert note.startswith(f"the pattern drawn at ({plan.pattern.offset[0]:g}, {plan.pattern.offset[1]:g}) mm from "
-                           "the base, not at the profile's (-310, 0) mm: there, invariant 9"), note
+    assert note.startswith("the pattern drawn elsewhere in the camera's view for 2 stretch(es), ") and \
+        "where at its place it fails: invariant 9" in note, note
 
 
 def test_the_checker_holds_a_fixed_arm_sweep_to_its_declaration(fixed_arm_plan):

@@ -29,7 +29,7 @@ from .lag import check_lag
 from .limits import check_limits, check_sideways
 from .material import Material, check_clearance, check_through, printed_material
 from .path import check_path
-from .patterns import check_patterns
+from .patterns import check_patterns, dots_where_seen
 from .report import CheckParams, CheckReport, Collector
 from .separation import check_separation
 from .visibility import check_visibility
@@ -141,6 +141,20 @@ def check_plan(trajectories: Sequence[Trajectory], walls: Sequence[LayerWalls], 
         todo = [p for p in todo if p[0] not in PATTERN_PARTS]
     report = _merged(found + map_in_order(functools.partial(_part, plan), todo, jobs), trajectories)
     return dataclasses.replace(report, partial=verdict_only and 9 in report.counts)
+
+
+def pattern_fails(trajectories: Sequence[Trajectory], tracks: Sequence[Track], robot: int, pattern: PatternParams,
+                  params: CheckParams, material: Material) -> bool:
+    """Whether robot ``robot``'s (from 0) pattern, over the frames its track holds (the others' tracks may hold
+    none), fails for where it is drawn: a dot unseen by its camera (invariant 9), off the image or on a robot
+    (invariant 7). The planner asks it of stretches of a plan; :func:`check_plan` decides."""
+    out = Collector()
+    if params.sight is not None:
+        check_visibility(out, trajectories, tracks, params.kinematics, pattern, params.sight, material,
+                         until_found=True)
+    if not out.violations:
+        dots_where_seen(out, trajectories, tracks, params.kinematics, pattern, slice(None))
+    return bool(out.violations)
 
 
 def _merged(found: Sequence[Collector], trajectories: Sequence[Trajectory]) -> CheckReport:

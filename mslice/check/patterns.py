@@ -31,7 +31,7 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
                         f"the pattern track has {len(track.t)} frames, the plan {frames} at {pattern.frame_rate:g} Hz",
                         1)
         x, y, theta = base_pose_at(traj, track.t)
-        centre, heading = pattern_pose(x, y, theta, pattern.offset)
+        centre, heading = pattern_pose(x, y, theta, pattern.offsets(robot, track.t))
         pixels, angle = _drawn_pose(pattern, track.tile, centre, heading)
         unheld = np.flatnonzero((track.tile < 0) | (track.tile >= len(pattern.tiles)))
         if len(unheld):
@@ -57,10 +57,10 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
                 out.add_one(7, robot, track.t[i], track.x[i], track.y[i], off[i] - slack, unit,
                             f"pattern frame {int(track.frame[i])} {what}", len(wrong))
     for start in range(0, max((len(tr.t) for tr in tracks), default=0), FRAME_CHUNK):
-        _dots_where_seen(out, trajectories, tracks, kin, pattern, slice(start, start + FRAME_CHUNK))
+        dots_where_seen(out, trajectories, tracks, kin, pattern, slice(start, start + FRAME_CHUNK))
 
 
-def _dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, pattern: PatternParams, rows: slice) -> None:
+def dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, pattern: PatternParams, rows: slice) -> None:
     """For the frames ``rows``: every dot inside the projected image and off every robot's body."""
     radius = 0.5 * pattern.dot_size
     poses = []

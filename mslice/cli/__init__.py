@@ -337,7 +337,8 @@ def _make_patterns(jobdir: Path, *, video: bool, progress: Progress, jobs: int) 
     stored = read_plan(jobdir, tracks=False, jobs=jobs)
     progress("checking the patterns", 0, 1)
     robots = [RobotId.numbered(entry["robot"]) for entry in stored.job["robots"]]
-    patterns = plan_patterns(stored.trajectories, robots, stored.walls, stored.profile, stored.params(), jobs)
+    patterns = plan_patterns(stored.trajectories, robots, stored.walls, stored.profile, stored.params(), jobs,
+                             stored.pattern.stretches)
     if not patterns.report.ok:
         raise MsliceError(f"{jobdir}: refusing to write patterns for a plan that fails the checker: "
                           f"{patterns.report.violations[0]}")

@@ -27,12 +27,11 @@ def check_command(jobdir, jobs, quiet, lag):
     from ..check.checker import check_plan
     from ..io.readback import read_plan
     from ..pool import cores
-    from ..projector.pattern import pattern_params
 
     stored = read_plan(jobdir, jobs=jobs or cores())
     if lag is None:
         lag = stored.profile.fleet.lag_margin if len(stored.trajectories) > 1 else 0.0
-    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, pattern_params(stored.profile),
+    report = check_plan(stored.trajectories, stored.walls, stored.params(), stored.tracks, stored.pattern,
                         jobs or cores(), lag=lag)
     for violation in report.violations:
         click.echo(str(violation))

@@ -30,13 +30,13 @@ def view_command(jobdir, output, run_check, quiet):
     import numpy as np
 
     from ..io.render.page import view_data, view_page
-    from ..projector import pattern_params, robot_colours
+    from ..projector import robot_colours
     from ..view import replay, simulated_replay
 
     progress = Progress(quiet)
     progress("reading the plan", 0, 1)
     stored = read_plan(jobdir, tracks=run_check, jobs=cores())
-    pattern = pattern_params(stored.profile)
+    pattern = stored.pattern
     plan = stored.job["plan"]
     check = dict(plan["check"])
     if run_check:

@@ -170,6 +170,8 @@ def plan_job_files(job: dict, walls, plan: Plan, profile: Profile, slice_files: 
         "sample_rate": profile.robot.sample_rate,
         "frame_rate": profile.projector.frame_rate,
         "pattern_offset": [float(v) for v in plan.pattern.offset],
+        "pattern_stretches": [[{"from": s.start, "to": s.end, "offset": [float(v) for v in s.offset]}
+                               for s in plan.pattern.robot_stretches(robot)] for robot in range(len(plan.robots))],
         "check": plan.report.summary(),
     }
     updated["files"] = sorted(set(files) | {"job.json"})

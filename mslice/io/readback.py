@@ -9,6 +9,7 @@ Every refusal is one line naming the file and what is wrong.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass
@@ -24,11 +25,12 @@ from ..errors import MsliceError
 from ..motion.timing import Trajectory
 from ..pool import map_in_order
 from ..profile import Profile, profile_from_dict
-from ..projector.pattern import Track
+from ..projector.pattern import PatternParams, Track, pattern_params
 from ..slicing.layers import Layer
 from ..slicing.walls import LayerWalls, Loop
 from .files import load_json
-from .formats.job import FORMAT_VERSION, JOB_FORMAT, WALLS_FORMAT, declared_overlap_of, planned_profile, validate_job
+from .formats.job import (FORMAT_VERSION, JOB_FORMAT, WALLS_FORMAT, declared_overlap_of, planned_profile,
+                          stretches_of, validate_job)
 from .formats.schedules import SCHEDULE_RESOLUTION, profile_twist, read_schedule, read_track
 
 TIME_SLACK = 1e-3
@@ -167,6 +169,13 @@ class StoredPlan:
     profile: Profile
     trajectories: tuple[Trajectory, ...]
     tracks: tuple[Track, ...] | None
+
+    @property
+    def pattern(self) -> PatternParams:
+        """The projectors and the servo pattern as the plan draws it: where job.json places it, with each robot's
+        stretches."""
+        return dataclasses.replace(pattern_params(self.profile),
+                                   stretches=stretches_of(self.job["plan"], len(self.trajectories)))
 
     def params(self) -> CheckParams:
         """The checker's parameters for this plan: its profile, the precision its schedules are written with, and

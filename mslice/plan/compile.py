@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 import shapely
 
 from ..check.checker import check_plan
+from ..check.material import printed_material
 from ..check.report import CheckParams, CheckReport, check_params, declared_overlap
 from ..errors import MsliceError
 from ..fleet.junctions import FleetShape
@@ -37,7 +38,8 @@ from ..robot.kinematics import kinematics_for
 from ..slicing.bead import filament_area
 from ..slicing.walls import LayerWalls
 from .homes import check_fleet, fill_homes, home_pose, part_outline
-from .placement import PatternOffImage, leaves_image, pattern_failure, placements
+from .placement import STRETCH_MOST, STRETCH_SEARCH, STRETCH_STEP, PatternOffImage, leaves_image, pattern_failure, placements
+from .stretches import restretch
 from .times import least_work, single_robot_key, single_robot_time
 from .tries import Setup, scheduled
 
@@ -188,17 +190,18 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                 if refused is None:
                     raise
                 break
-            plans, verdict, params = _checked(walls, split, sched, left_out, setup, profile, bead_width, resolution,
-                                              quantize, report, jobs, verdict_only, pattern_first)
+            plans, verdict, params, pattern = _checked(walls, split, sched, left_out, setup, profile, bead_width,
+                                                       resolution, quantize, report, jobs, notes, verdict_only,
+                                                       pattern_first)
             if verdict.ok or robots == 1:
                 refused = None
                 break
             # A plan the checker refuses may pass partitioned otherwise: the next way is tried, and the first refused
             # plan returned (with its report) where none passes.
             notes.append(f"{how}: the plan fails the checker ({verdict.violations[0]})")
-            refused = refused or (split, sched, left_out, how, plans, verdict, params)
+            refused = refused or (split, sched, left_out, how, plans, verdict, params, pattern)
         if refused is not None:
-            split, sched, left_out, how, plans, verdict, params = refused
+            split, sched, left_out, how, plans, verdict, params, pattern = refused
         makespan = max(r.trajectory.duration for r in plans)
         single, alone_refused = makespan, ""
         if fresh:
@@ -210,17 +213,19 @@ def _plan_placed(walls: Sequence[LayerWalls], bead_width: float, profile: Profil
                 single, alone_refused, key = None, str(exc), ""
         elif robots > 1:
             single = known_single[1]
-    return Plan(tuple(plans), verdict, params, setup.pattern, split, sched.waits, single, tuple(notes), left_out, how,
+    return Plan(tuple(plans), verdict, params, pattern, split, sched.waits, single, tuple(notes), left_out, how,
                 key, least_work(walls, setup.limits), setup.chosen_homes, alone_refused)
 
 
 def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, left_out: dict[int, float],
              setup: Setup, profile: Profile, bead_width: float, resolution: dict | None,
              quantize: Callable[[Trajectory], Trajectory] | None, report: Progress,
-             jobs: int, verdict_only: bool = False, pattern_first: bool = False
-             ) -> tuple[list[RobotPlan], CheckReport, CheckParams]:
+             jobs: int, notes: list[str], verdict_only: bool = False, pattern_first: bool = False
+             ) -> tuple[list[RobotPlan], CheckReport, CheckParams, PatternParams]:
     """Every robot's schedule sampled (and rounded by ``quantize``), with its pattern track; the checker's verdict on
-    them, and the parameters it checked with."""
+    them, the parameters it checked with, and the pattern they were checked with. Where the pattern fails only for
+    where it is, the stretches that fail draw it elsewhere (:mod:`mslice.plan.stretches`), kept (with a note in
+    ``notes``) if the plan then fails for nothing else."""
     plans = []
     for robot, robot_timed in zip(fleet(len(sched.timed)), sched.timed):
         report(f"{robot.name}: sampling", 0, 1)
@@ -228,12 +233,32 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
         plans.append(RobotPlan(robot, robot_timed, quantize(trajectory) if quantize is not None else trajectory))
     makespan = max(r.trajectory.duration for r in plans)
     pattern = setup.pattern
-    plans = [dataclasses.replace(r, track=planned_track(r.trajectory, pattern, makespan, jobs)) for r in plans]
+    plans = [dataclasses.replace(r, track=planned_track(r.trajectory, pattern, makespan, jobs, r.robot)) for r in plans]
     report("checking invariants", 0, 1)
     params = check_params(profile, bead_width, resolution, declared_overlap(split.overlap_by_layer(), left_out))
-    verdict = check_plan([r.trajectory for r in plans], walls, params, [r.track for r in plans], pattern, jobs,
+    trajectories = [r.trajectory for r in plans]
+    verdict = check_plan(trajectories, walls, params, [r.track for r in plans], pattern, jobs,
                          verdict_only=verdict_only, pattern_first=pattern_first)
-    return plans, verdict, params
+    if not verdict.ok and pattern_failure(verdict) and profile.projector.pattern_search > 0:
+        first_failure = str(verdict.violations[0])
+        report("drawing the pattern elsewhere where it fails", 0, 1)
+        mended = restretch(trajectories, [r.track for r in plans], pattern, params, printed_material(trajectories),
+                           placements(profile, STRETCH_SEARCH, STRETCH_MOST, STRETCH_STEP), makespan, jobs)
+        if mended is not None:
+            pattern, tracks = mended
+            report("checking invariants", 0, 1)
+            mended_verdict = check_plan(trajectories, walls, params, tracks, pattern, jobs, verdict_only=verdict_only,
+                                        pattern_first=pattern_first)
+            if mended_verdict.ok or not pattern_failure(mended_verdict):
+                plans = [dataclasses.replace(r, track=track) for r, track in zip(plans, tracks)]
+                verdict = mended_verdict
+                moved = [s for robot in pattern.stretches for s in robot]
+                notes.append(f"the pattern drawn elsewhere in the camera's view for {len(moved)} stretch(es), "
+                             f"{sum(s.end - s.start for s in moved):.0f} s in all, where at its place it fails: "
+                             f"{first_failure}")
+            else:
+                pattern = setup.pattern
+    return plans, verdict, params, pattern
 
 
 def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, robots: int,

@@ -8,6 +8,7 @@ colour, and the plan with those tracks must pass the checker.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -17,8 +18,8 @@ from ..check.checker import check_plan
 from ..check.report import CheckParams, CheckReport
 from ..motion.timing import Trajectory
 from ..profile import Profile
-from ..projector.pattern import (PatternParams, Track, extruding_at, pattern_params, planned_track, robot_colours,
-                                 tile_reach)
+from ..projector.pattern import (PatternParams, Stretch, Track, extruding_at, pattern_params, planned_track,
+                                 robot_colours, tile_reach)
 from ..projector.tiles import hand_overs
 from ..robot.identity import RobotId
 from ..slicing.walls import LayerWalls
@@ -45,13 +46,15 @@ class Patterns:
 
 
 def plan_patterns(trajectories: Sequence[Trajectory], robots: Sequence[RobotId], walls: Sequence[LayerWalls],
-                  profile: Profile, params: CheckParams, jobs: int = 1) -> Patterns:
+                  profile: Profile, params: CheckParams, jobs: int = 1,
+                  stretches: tuple[tuple[Stretch, ...], ...] = ()) -> Patterns:
     """The pattern tracks of ``robots`` with schedules ``trajectories``, from t = 0 to the
-    plan's end at the projector's frame rate, and the check of the plan with them."""
-    pattern = pattern_params(profile)
+    plan's end at the projector's frame rate, drawn where the profile and each robot's ``stretches`` put them, and
+    the check of the plan with them."""
+    pattern = dataclasses.replace(pattern_params(profile), stretches=stretches)
     makespan = max(t.duration for t in trajectories)
     rate = pattern.frame_rate
-    tracks = tuple(planned_track(t, pattern, makespan, jobs) for t in trajectories)
+    tracks = tuple(planned_track(t, pattern, makespan, jobs, robot) for robot, t in zip(robots, trajectories))
     report = check_plan(trajectories, walls, params, tracks, pattern, jobs)
     every = robot_colours(max(robots).number, profile.projector.pattern_colours)
     colours = tuple(every[robot] for robot in robots)

@@ -34,6 +34,16 @@ STEP = 30.0
 MOST = 8
 """Placements tried besides the profile's, at most: each is a whole plan."""
 
+STRETCH_SEARCH = 300.0
+"""mm. How far from the plan's placement, in x and in y, a stretch may draw the pattern (``pattern_search``'s
+largest value): anywhere the camera sees it whole, for a while."""
+
+STRETCH_STEP = 60.0
+"""mm between neighbouring places a stretch tries: twice as far apart as a plan's, over the camera's whole view."""
+
+STRETCH_MOST = 40
+"""Places a stretch tries, at most."""
+
 PATTERN_INVARIANTS = frozenset({7, 9})
 """The invariants where the pattern is (and not the moves or the timing) fails: those another placement may pass."""
 
@@ -79,11 +89,12 @@ def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> 
                for x, y, theta in poses)
 
 
-def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
-    """The pattern offsets (mm, robot frame) a plan tries: the profile's, then up to MOST others on a grid STEP
-    apart around it within ``projector.pattern_search`` in x and in y, nearest first, each with every dot inside
-    the camera's image by a dot's diameter, not behind the base's body and beyond the arm's sweep, seen from the
-    base at rest."""
+def placements(profile: Profile, search: float | None = None, most: int = MOST,
+               step: float = STEP) -> tuple[tuple[float, float], ...]:
+    """The pattern offsets (mm, robot frame) a plan tries: the profile's, then up to ``most`` others on a grid
+    ``step`` apart around it within ``search`` (default: ``projector.pattern_search``) in x and in y, nearest first, each
+    with every dot inside the camera's image by a dot's diameter, not behind the base's body and beyond the arm's
+    sweep, seen from the base at rest."""
     pr, robot = profile.projector, profile.robot
     camera = camera_for(profile.camera)
     kin = kinematics_for(robot)
@@ -91,19 +102,19 @@ def placements(profile: Profile) -> tuple[tuple[float, float], ...]:
     radius = 0.5 * pr.pattern_dot_size
     clear = kin.body_radius + radius
     first = (float(pr.pattern_offset[0]), float(pr.pattern_offset[1]))
-    rings = int(pr.pattern_search // STEP)
+    rings = int((pr.pattern_search if search is None else search) // step)
     steps = sorted((p for p in itertools.product(range(-rings, rings + 1), repeat=2) if p != (0, 0)),
                    key=lambda p: (math.hypot(*p), math.atan2(p[1], p[0])))
     found = [first]
     for i, j in steps:
-        offset = (first[0] + STEP * i, first[1] + STEP * j)
+        offset = (first[0] + step * i, first[1] + step * j)
         dots = layout + np.asarray(offset)
         if np.linalg.norm(dots, axis=1).min() < clear:
             continue
         pixels, seen = sees(camera, dots, kin.base_radius, robot.body_height)
         if seen.all() and (camera.in_image(pixels, dot_across(camera, dots, radius)) >= 0).all():
             found.append(offset)
-        if len(found) > MOST:
+        if len(found) > most:
             break
     return tuple(found)
 

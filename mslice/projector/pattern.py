@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import colorsys
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from ..constants import FLOOR_GUARD
+from ..constants import FLOOR_GUARD, SAME_TIME
 from ..errors import MsliceError
 from ..geometry import frame_to_floor
 from ..motion.timing import Trajectory
@@ -96,8 +97,15 @@ def base_pose_at(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def pattern_pose(x, y, theta, offset) -> tuple[np.ndarray, np.ndarray]:
-    """Pattern centres (n, 2) on the floor for base poses; the pattern heading is the base heading."""
-    return frame_to_floor(x, y, theta, [offset])[:, 0], theta
+    """Pattern centres (n, 2) on the floor for base poses, the pattern's centre at ``offset`` in the robot frame (one
+    (x, y), or one per pose (n, 2)); the pattern heading is the base heading."""
+    offset = np.asarray(offset, dtype=np.float64)
+    if offset.ndim == 1:
+        return frame_to_floor(x, y, theta, [offset])[:, 0], theta
+    theta = np.asarray(theta, dtype=np.float64)
+    c, s = np.cos(theta), np.sin(theta)
+    return np.column_stack([np.asarray(x) + c * offset[:, 0] - s * offset[:, 1],
+                            np.asarray(y) + s * offset[:, 0] + c * offset[:, 1]]), theta
 
 
 def frame_count(duration: float, frame_rate: float) -> int:
@@ -108,13 +116,14 @@ def frame_count(duration: float, frame_rate: float) -> int:
 def pattern_track(traj: Trajectory, homography: Homography, offset, frame_rate: float, duration: float,
                   jobs: int = 1) -> Track:
     """The pattern at every projector frame from t = 0 to ``duration`` (the plan's makespan), in pieces of frames on
-    up to ``jobs`` processes (the same track whatever their number)."""
+    up to ``jobs`` processes (the same track whatever their number); ``offset``: where it is drawn in the robot
+    frame, (x, y) throughout or, called with the frames' times, (n, 2) at each."""
 
     def rows(part: slice) -> tuple[np.ndarray, ...]:
         frames = np.arange(part.start, part.stop)
         t = frames / frame_rate
         x, y, theta = base_pose_at(traj, t)
-        centre, heading = pattern_pose(x, y, theta, offset)
+        centre, heading = pattern_pose(x, y, theta, offset(t) if callable(offset) else offset)
         pixels, angle = image_pose(homography, centre, heading)
         return frames, t, centre[:, 0], centre[:, 1], heading, pixels[:, 0], pixels[:, 1], angle
 
@@ -139,6 +148,44 @@ def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
     return frame_to_floor(track.x, track.y, track.theta, layout)
 
 
+GLIDE = 2.0
+"""s. How long a pattern takes to move between two places it is drawn at, linearly: the controller's wanted view of
+it follows on the same clock (see :class:`Stretch`)."""
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """A stretch of a robot's print (``start`` to ``end``, s, longer than GLIDE) with its pattern drawn at ``offset``
+    (robot frame), not where the plan draws it otherwise. The pattern glides there over the GLIDE s before
+    ``start`` (from the stretch before, where that ends at ``start``), and back over the GLIDE s after ``end``
+    (unless another stretch starts there): it never jumps under the camera. Stretches that do not touch are at
+    least two glides apart."""
+
+    start: float
+    end: float
+    offset: tuple[float, float]
+
+
+def stretch_offsets(offset: tuple[float, float], stretches: Sequence[Stretch], t: np.ndarray) -> np.ndarray:
+    """Where the pattern is drawn (robot frame, (n, 2)) at times ``t``: ``offset``, but in and round ``stretches``
+    (in order, see :class:`Stretch`)."""
+    t = np.asarray(t, dtype=np.float64)
+    base = np.asarray(offset, dtype=np.float64)
+    if not stretches:
+        return np.tile(base, (len(t), 1))
+    knots: list[tuple[float, np.ndarray]] = []
+    for k, stretch in enumerate(stretches):
+        here = np.asarray(stretch.offset, dtype=np.float64)
+        touching = k > 0 and abs(stretches[k - 1].end - stretch.start) < SAME_TIME
+        knots += [(stretch.start - GLIDE, np.asarray(stretches[k - 1].offset) if touching else base),
+                  (stretch.start, here)]
+        if k + 1 == len(stretches) or abs(stretches[k + 1].start - stretch.end) >= SAME_TIME:
+            knots += [(stretch.end, here), (stretch.end + GLIDE, base)]
+    at = np.array([k[0] for k in knots])
+    return np.column_stack([np.interp(t, at, [k[1][i] for k in knots], left=base[i], right=base[i])
+                            for i in (0, 1)])
+
+
 @dataclass(frozen=True, eq=False)
 class PatternParams:
     """The projectors and the servo pattern, in house units: what the pattern stage and invariant 7 need."""
@@ -149,6 +196,15 @@ class PatternParams:
     dot_size: float
     frame_rate: float = 30.0
     dot_rendering: str = "anti-aliased"
+    stretches: tuple[tuple[Stretch, ...], ...] = ()
+    """Each robot's stretches with the pattern drawn elsewhere than ``offset`` (robots past the end have none)."""
+
+    def robot_stretches(self, robot: int) -> tuple[Stretch, ...]:
+        return self.stretches[robot] if robot < len(self.stretches) else ()
+
+    def offsets(self, robot: int, t: np.ndarray) -> np.ndarray:
+        """Where robot ``robot``'s (from 0) pattern is drawn (robot frame, (n, 2)) at times ``t``."""
+        return stretch_offsets(self.offset, self.robot_stretches(robot), t)
 
     @property
     def homography(self) -> Homography:
@@ -212,10 +268,12 @@ def extruding_at(traj: Trajectory, t: np.ndarray) -> np.ndarray:
     return traj.extruding[held].astype(bool)
 
 
-def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, jobs: int = 1) -> Track:
-    """The pattern at every projector frame to ``duration`` (the plan's makespan), each frame drawn by the projector
-    :meth:`Tiles.assign` gives it (the one projector, where there is one)."""
-    track = pattern_track(traj, pattern.homography, pattern.offset, pattern.frame_rate, duration, jobs)
+def planned_track(traj: Trajectory, pattern: PatternParams, duration: float, jobs: int = 1, robot: int = 0) -> Track:
+    """Robot ``robot``'s (from 0) pattern at every projector frame to ``duration`` (the plan's makespan), drawn where
+    its stretches put it, each frame by the projector :meth:`Tiles.assign` gives it (the one projector, where there
+    is one)."""
+    offset = functools.partial(pattern.offsets, robot) if pattern.robot_stretches(robot) else pattern.offset
+    track = pattern_track(traj, pattern.homography, offset, pattern.frame_rate, duration, jobs)
     if len(pattern.tiles) == 1:
         return track
     reach = tile_reach(track, pattern)

@@ -22,7 +22,7 @@ from ..motion.kinematics import TWIST, Kinematics, rim
 from ..motion.timing import Trajectory
 from ..profile import Profile
 from ..progress import Progress, quiet
-from ..projector.pattern import Track, pattern_params, robot_colours
+from ..projector.pattern import Track, base_pose_at, pattern_params, robot_colours
 from ..robot.identity import RobotId
 from ..robot.kinematics import kinematics_for
 from .control import Controller, Interaction, Tracker, control_settings, flow_table
@@ -105,6 +105,23 @@ def _robot(robot: RobotId, tracks: list[Track], profile: Profile, interaction: I
         Tracker(desired, profile.sim.track_gate), wheels_for(profile), kin)
 
 
+MOVED = 0.01
+"""mm. How far the pattern's place in the robot frame moves before the controller's wanted view of it is redrawn."""
+
+
+def drawn_offsets(schedule: Trajectory, track: Track) -> tuple[np.ndarray, np.ndarray] | None:
+    """Where the pattern track draws the pattern in the frame of the base's scheduled pose at each projector frame
+    (times, (n, 2) offsets), as the robot's controller reads it off the track and its schedule; None where that
+    place never changes (the plan's one placement, no stretches)."""
+    x, y, theta = base_pose_at(schedule, track.t)
+    dx, dy = track.x - x, track.y - y
+    c, s = np.cos(theta), np.sin(theta)
+    offsets = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+    if np.ptp(offsets, axis=0).max() <= MOVED:
+        return None
+    return track.t, offsets
+
+
 def motor_updates(duration: float, period: float) -> int:
     """How many motor updates a run of a ``duration`` s schedule takes, one each ``period`` s from 0."""
     return int(math.floor(duration / period)) + 1
@@ -133,6 +150,9 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
     pose, rims = (float(schedule.x[0]), float(schedule.y[0]), float(schedule.theta[0])), (0.0,) * len(drives)
     count = r.shown.dots.shape[1]
     frame = tracked = in_view = 0
+    layout = pattern_params(profile).layout
+    wanted = drawn_offsets(schedule, tracks[robot])
+    placed = None
     for k in range(ticks):
         if (pose[0] - where[k][0]) ** 2 + (pose[1] - where[k][1]) ** 2 > give_up:
             break
@@ -146,6 +166,13 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
                 noise = (rng.standard_normal((BLOCK, count, 2)) * profile.camera.pixel_noise).tolist()
                 lost = (rng.uniform(size=(BLOCK, count)) < profile.camera.dropout).tolist()
             exposed = phase + frame * frame_period
+            if wanted is not None:
+                here = (float(np.interp(exposed, wanted[0], wanted[1][:, 0])),
+                        float(np.interp(exposed, wanted[0], wanted[1][:, 1])))
+                if placed is None or abs(here[0] - placed[0]) + abs(here[1] - placed[1]) > MOVED:
+                    placed = here
+                    r.controller.desired = r.tracker.desired = [
+                        tuple(map(float, d)) for d in dots_in_view(r.view.camera, layout + np.asarray(here))]
             i = int(exposed / period)
             f, j = exposed / period - i, min(i + 1, k)
             past = (xs[i] + f * (xs[j] - xs[i]), ys[i] + f * (ys[j] - ys[i]), ths[i] + f * (ths[j] - ths[i]))

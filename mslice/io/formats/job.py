@@ -17,11 +17,13 @@ import numpy as np
 from ... import __version__
 from ...check.feed import total_filament
 from ...check.report import declared_overlap
+from ...constants import SAME_TIME
 from ...errors import MsliceError
 from ...motion.corners import sweep_left_out
 from ...motion.move import MoveKind
 from ...plan.compile import Plan, RobotPlan
 from ...profile import Profile
+from ...projector.pattern import GLIDE, Stretch
 from ...slicing.bead import bead_area, filament_area, filament_length
 from ...slicing.job import SliceJob
 from ..files import plain_name
@@ -331,6 +333,8 @@ def _validate_plan(job: Field, files: set[str], layer_count: int) -> None:
     plan["frame_rate"].number(0.0)
     for value in plan["pattern_offset"].items(2):
         value.number()
+    if "pattern_stretches" in plan.table():
+        _check_stretches(plan["pattern_stretches"], len(robots), plan["makespan"].number(0.0))
     _each(plan["junctions"], lambda j: (j["layer"].whole(0, layer_count - 1), [v.number() for v in j["at"].items(2)],
                                         j["overlap"].number(0.0),
                                         [r.whole(1, len(robots)) for r in j["robots"].items(2)]))
@@ -340,6 +344,30 @@ def _validate_plan(job: Field, files: set[str], layer_count: int) -> None:
         if len(key) != 64 or any(c not in "0123456789abcdef" for c in key):
             plan["single_robot"]["key"].refuse("must be 64 hexadecimal digits")
         plan["single_robot"]["time"].number(0.0)
+
+
+def _check_stretches(field: Field, robots: int, makespan: float) -> None:
+    """``plan.pattern_stretches``: per robot, the stretches drawing its pattern elsewhere, each starting within the
+    plan and longer than a glide, in order, each touching the one before or two glides after it."""
+    per_robot = field.items(robots)
+    for stretches in per_robot:
+        end = -math.inf
+        for stretch in stretches.items():
+            start = stretch["from"].number(0.0, makespan)
+            if start < end - SAME_TIME or (start - end > SAME_TIME and start - end < 2 * GLIDE - SAME_TIME):
+                stretch["from"].refuse(f"is {start:g} s: a stretch starts where the one before ends ({end:g} s) or "
+                                       f"at least {2 * GLIDE:g} s after it")
+            end = stretch["to"].number(start + GLIDE)
+            for value in stretch["offset"].items(2):
+                value.number()
+
+
+def stretches_of(plan: dict, robots: int) -> tuple[tuple[Stretch, ...], ...]:
+    """The stretches ``plan.pattern_stretches`` lists (validated), none for each robot where it lists none (a plan
+    written before stretches existed)."""
+    listed = plan.get("pattern_stretches") or [[] for _ in range(robots)]
+    return tuple(tuple(Stretch(float(s["from"]), float(s["to"]), (float(s["offset"][0]), float(s["offset"][1])))
+                       for s in stretches) for stretches in listed)
 
 
 def _each(field: Field, check: Callable[[Field], Any]) -> None:
