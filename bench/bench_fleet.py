@@ -4,7 +4,9 @@
                                 [--timeout S]
 
 Parts: the bundled sword (0.4 mm layers), the sword at twice its size
-(`--scale 2`, 1.6 m long), and the outlines of `examples/make_examples.py`
+(`--scale 2`, 1.6 m long; where the floor does not hold it with room for the patterns, one robot's split
+refusing it for a pattern off the image, the largest scale in steps of 0.1 that one robot plans), and the
+outlines of `examples/make_examples.py`
 PARTS (a T, a plus sign, a U, a comb, a six-point star, an E, an L, a box and a 0.8 m ring,
 2 mm walls 10 mm tall at 1 mm layers), each sliced with each profile named
 (`prototype`, the differential drive, and `omni`, the same robot on a
@@ -55,9 +57,32 @@ def jobs_to_run(work: Path, only: list[str] | None) -> list[tuple[str, Path, lis
     """(name, mesh, slice options) of every part benched."""
     subprocess.run([sys.executable, str(ROOT / "examples" / "make_examples.py"), "--parts", str(work)], check=True)
     sword = ROOT / "examples" / "sword.stl"
-    found = [("sword", sword, []), ("sword x2", sword, ["--scale", "2"])]
+    found = [("sword", sword, []), ("sword x2", sword, ["--scale", "2"])]  # x2: shrunk to fit (largest_fitting)
     found += [(name, work / f"{name}.stl", SMALL) for name in PARTS]
     return [j for j in found if only is None or j[0] in only]
+
+
+SHRINK = 0.1
+"""Step (of scale) by which a part the floor does not hold is made smaller, down to its own size."""
+
+
+def largest_fitting(mslice: list[str], name: str, mesh: Path, options: list[str], profile: str, work: Path,
+                    workers: list[str]) -> tuple[str, list[str]]:
+    """The scale option of the largest copy of ``mesh`` (from ``options``' --scale down by SHRINK, to 1) that one
+    robot's split does not refuse for a pattern off the projected image, and the part's name at that scale."""
+    scale = float(options[options.index("--scale") + 1])
+    while True:
+        scaled = options[:options.index("--scale")] + ["--scale", f"{scale:g}"]
+        probe = work / f"fit-{scale:g}.job"
+        shutil.rmtree(probe, ignore_errors=True)
+        subprocess.run(mslice + ["slice", str(mesh), "-o", str(probe), "-q", "--no-previews", "--profile", profile]
+                       + scaled, check=True)
+        split = subprocess.run(mslice + ["split", str(probe), "-q", "--no-previews"] + workers, capture_output=True,
+                               text=True)
+        shutil.rmtree(probe, ignore_errors=True)
+        if split.returncode == 0 or "projected image" not in split.stderr or scale <= 1.0 + 1e-9:
+            return f"{name.split(' x')[0]} x{scale:g}", scaled
+        scale = round(scale - SHRINK, 6)
 
 
 def half_turns(job: Path) -> float:
@@ -92,6 +117,8 @@ def main() -> int:
     rows, verdicts = [], []
     for (name, mesh, options), profile in ((part, profile) for part in jobs_to_run(work, args.only)
                                            for profile in args.profiles):
+        if "--scale" in options:
+            name, options = largest_fitting(mslice, name, mesh, options, profile, work, workers)
         slug = f"{name.replace(' ', '')}-{profile}"
         sliced = work / f"{slug}.sliced"
         shutil.rmtree(sliced, ignore_errors=True)

@@ -660,12 +660,16 @@ def test_a_robot_the_homes_leave_out_gets_a_home_and_split_says_where(tmp_path):
 
 def test_a_ring_no_placement_keeps_on_the_floor_is_refused_saying_what_was_tried(tmp_path):
     """A ring 0.9 m across: its outer wall's pattern is 50 mm past the image's edge, farther than the 30 mm the
-    pattern may move here: refused, naming the profile's placement and how many others were tried."""
+    pattern may move here, and no place a stretch could draw it at (the camera looks outwards) keeps it on the
+    image: refused, naming the profile's placement, the places a stretch tried, and how many other placements
+    were tried."""
     job = _ring_job(tmp_path, 450.0)
     result = run("split", job, "-q", "--no-previews", "--set", "projector.pattern_search=30")
     assert result.exit_code == 1
     message = result.output.strip().splitlines()[-1]
-    assert re.search(r"robot 1's pattern would leave the projected image by [0-9.]+ px .*; of the 8 other places "
+    assert re.search(r"robot 1's pattern would leave the projected image by [0-9.]+ px at \(-?[0-9.]+, -?[0-9.]+\) "
+                     r"mm and at every other place within 300 mm where the camera would see it \([0-9]+ tried\), "
+                     r"its base at .*; of the 8 other places "
                      r"within 30 mm of it where the camera sees the whole pattern, 1 planned fail too, and 7 would put "
                      r"it off the image where those did$",
                      message), message

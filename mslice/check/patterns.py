@@ -63,16 +63,15 @@ def check_patterns(out: Collector, trajectories: Sequence[Trajectory], tracks: S
 def dots_where_seen(out: Collector, trajectories, tracks, kin: Kinematics, pattern: PatternParams, rows: slice) -> None:
     """For the frames ``rows``: every dot inside the projected image and off every robot's body."""
     radius = 0.5 * pattern.dot_size
-    poses = []
-    for traj, track in zip(trajectories, tracks):
-        t = track.t[rows]
-        x, y, theta = base_pose_at(traj, t)
-        phi = np.interp(np.clip(t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
-        poses.append((x, y, theta, phi))
     for robot, track in zip(fleet(len(tracks)), tracks):
         part = track.part(rows)
         if len(part.t) == 0:
             continue
+        poses = []  # every robot where it is at the frames' times
+        for traj in trajectories:
+            x, y, theta = base_pose_at(traj, part.t)
+            phi = np.interp(np.clip(part.t, traj.t[0], traj.t[-1]), traj.t, traj.phi)
+            poses.append((x, y, theta, phi))
         dots = dots_on_floor(part, pattern.layout)
         frames, count = dots.shape[:2]
         flat = dots.reshape(-1, 2)

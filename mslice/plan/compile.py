@@ -239,11 +239,11 @@ def _checked(walls: Sequence[LayerWalls], split: Partition, sched: Schedule, lef
     trajectories = [r.trajectory for r in plans]
     verdict = check_plan(trajectories, walls, params, [r.track for r in plans], pattern, jobs,
                          verdict_only=verdict_only, pattern_first=pattern_first)
-    if not verdict.ok and pattern_failure(verdict) and profile.projector.pattern_search > 0:
+    if not verdict.ok and pattern_failure(verdict) and setup.elsewhere:
         first_failure = str(verdict.violations[0])
         report("drawing the pattern elsewhere where it fails", 0, 1)
         mended = restretch(trajectories, [r.track for r in plans], pattern, params, printed_material(trajectories),
-                           placements(profile, STRETCH_SEARCH, STRETCH_MOST, STRETCH_STEP), makespan, jobs)
+                           setup.elsewhere, makespan, jobs)
         if mended is not None:
             pattern, tracks = mended
             report("checking invariants", 0, 1)
@@ -284,9 +284,10 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
     fleet = FleetShape(kinematics=kin, safety=f.safety_distance, overlap=f.junction_overlap * bead_width,
                        stagger=f.junction_stagger, corner_distance=f.junction_corner_distance,
                        travel_speed=p.travel_speed, dots=pattern.dots, dot_radius=0.5 * pattern.dot_size)
+    elsewhere = placements(profile, STRETCH_SEARCH, STRETCH_MOST, STRETCH_STEP) if profile.projector.pattern_search else ()
     return Setup(kin, motion_settings(profile, bead_width, pattern), Limits.from_profile(profile, kin), pattern, outline,
                   poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius, f.lag_margin), bead_width,
-                  _chosen(homes[len(given):], len(given)))
+                  _chosen(homes[len(given):], len(given)), elsewhere)
 
 
 def _chosen(homes: Sequence[tuple[float, float, float]], before: int) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -60,25 +61,40 @@ class PatternOffImage(MsliceError):
         return type(self), (self.poses, str(self))
 
 
-def pattern_on_image(pattern: PatternParams, robot: int, block) -> None:
-    """Refuse a block of moves that takes robot ``robot``'s (from 0) pattern off the projected image (invariant 7):
-    where the base goes, which no timing changes, so found as the moves are planned, before any scheduling."""
+def pattern_on_image(pattern: PatternParams, robot: int, block, elsewhere: Sequence[tuple[float, float]] = ()) -> None:
+    """Refuse a block of moves that takes robot ``robot``'s (from 0) pattern off the projected image (invariant 7)
+    where it is drawn and at every place of ``elsewhere`` (where a stretch may draw it instead): where the base goes,
+    which no timing changes, so found as the moves are planned, before any scheduling."""
     for move in block.moves:
         state = states_along(move)
-        centres = frame_to_floor(state.x, state.y, state.theta, pattern.dots).reshape(-1, 2)
-        beyond, _ = pattern.beyond_image(centres)
-        worst = int(np.argmax(beyond))
-        if beyond[worst] > 0:
-            x, y = centres[worst]
+        beyond = _beyond(pattern, state, pattern.offset)
+        leaving = np.flatnonzero(beyond.max(axis=1) > 0)
+        for offset in elsewhere:
+            if not len(leaving):
+                break
+            leaving = leaving[_beyond(pattern, state, offset, leaving).max(axis=1) > 0]
+        if len(leaving):
+            k = int(leaving[np.argmax(beyond[leaving].max(axis=1))])
+            dot = int(np.argmax(beyond[k]))
+            x, y = frame_to_floor(state.x[k], state.y[k], state.theta[k], pattern.dots[dot:dot + 1])[0, 0]
             x0, y0, x1, y1 = pattern.floor().bounds
-            base = worst // len(pattern.dots)
             when = f"layer {move.layer}" if move.layer >= 0 else "parking"
+            anywhere = (f" and at every other place within {STRETCH_SEARCH:g} mm where the camera would see it "
+                        f"({len(elsewhere)} tried)") if elsewhere else ""
             raise PatternOffImage(
-                [(float(state.x[base]), float(state.y[base]), float(state.theta[base]))],
+                [(float(state.x[k]), float(state.y[k]), float(state.theta[k]))],
                 f"{when}: {RobotId(robot).name}'s pattern would leave the projected image by "
-                f"{beyond[worst]:.2f} px at ({x:.1f}, {y:.1f}) mm, its base at ({state.x[base]:.1f}, "
-                f"{state.y[base]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
+                f"{beyond[k, dot]:.2f} px at ({x:.1f}, {y:.1f}) mm{anywhere}, its base at ({state.x[k]:.1f}, "
+                f"{state.y[k]:.1f}) mm, whatever the timing (the projector lights {x0:.0f}..{x1:.0f} x "
                 f"{y0:.0f}..{y1:.0f} mm; move the part or the homes, or the pattern nearer the base)")
+
+
+def _beyond(pattern: PatternParams, state, offset, rows=slice(None)) -> np.ndarray:
+    """How far (px) each dot of the pattern drawn at ``offset`` reaches past the image from the base states ``rows``
+    of ``state`` (states, dots)."""
+    dots = np.asarray(pattern.layout) + np.asarray(offset)
+    centres = frame_to_floor(state.x[rows], state.y[rows], state.theta[rows], dots)
+    return pattern.beyond_image(centres.reshape(-1, 2))[0].reshape(len(centres), len(dots))
 
 
 def leaves_image(pattern: PatternParams, offset: tuple[float, float], poses) -> bool:

@@ -48,6 +48,9 @@ class Setup:
     bead_width: float
     chosen_homes: str = ""
     """Where robots the profile and --homes give no home start and park, in words (empty: none such)."""
+    elsewhere: tuple[tuple[float, float], ...] = ()
+    """The places a stretch of the print may draw the pattern at instead (:mod:`mslice.plan.stretches`; none where
+    the profile holds it in place)."""
 
 
 @dataclass(frozen=True)
@@ -146,7 +149,7 @@ def _moves(walls: Sequence[LayerWalls], setup: Setup, robots: int, split: Partit
     :class:`PatternOffImage` at the first move that takes a pattern off the image, before the rest are planned."""
     report(f"planning moves for {robots} robot(s)", 0, 1)
     blocks, left_out = plan_moves(walls, split.work, setup.kin, setup.settings if rated else plain, setup.poses, jobs,
-                                  watch=functools.partial(pattern_on_image, setup.pattern))
+                                  watch=functools.partial(pattern_on_image, setup.pattern, elsewhere=setup.elsewhere))
     report("timing moves", 0, 1)
     timed = time_all([b.moves for robot_blocks in blocks for b in robot_blocks], setup.limits, jobs, known)
     counts = np.cumsum([0] + [len(robot_blocks) for robot_blocks in blocks])
