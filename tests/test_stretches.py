@@ -113,3 +113,24 @@ def test_a_plan_drawn_at_one_place_gives_the_controller_no_stretches(two_robot_p
     assert stored.pattern.stretches == ((), ())
     assert all(drawn_offsets(s, t) is None for s, t in zip(stored.trajectories, stored.tracks))
     assert not math.isnan(stored.pattern.offset[0])
+
+
+def test_the_view_draws_the_pattern_where_the_stretches_put_it(u_job, tmp_path):
+    """In the middle of a stretch and halfway through its glide in, the page's dots are the pattern track's."""
+    from conftest import probe_page
+    from mslice.io.readback import read_plan
+    from mslice.projector.pattern import dots_on_floor
+
+    job, _ = u_job
+    page = tmp_path / "u.html"
+    assert invoke("view", job, "-o", page, "-q").exit_code == 0
+    stored = read_plan(job)
+    stretch = stored.pattern.robot_stretches(0)[0]
+    track = stored.tracks[0]
+    times = [0.5 * (stretch.start + stretch.end), stretch.start - 0.5 * GLIDE, stretch.start - 2 * GLIDE]
+    probe = probe_page(page, "probe=" + ",".join(f"{t:.3f}" for t in times))
+    assert probe["errors"] == []
+    for seen, t in zip(probe["times"], times):
+        frame = int(round(t * stored.pattern.frame_rate))
+        expected = dots_on_floor(track.part(slice(frame, frame + 1)), stored.pattern.layout)[0]
+        assert np.array(seen["drawn"][0]["dots"]) == pytest.approx(expected, abs=1.5), t

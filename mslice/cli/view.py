@@ -57,7 +57,7 @@ def view_command(jobdir, output, run_check, quiet):
     data = view_data(shown, f"{stored.job['source']['file']}: {count} robot(s), {shown.makespan / 3600:.2f} h",
                      robot_colours(count, stored.profile.projector.pattern_colours),
                      plan["waits"]["list"], plan["junctions"], check, simulated, summary,
-                     stored.job.get("pattern", {}).get("hand_overs", []))
+                     stored.job.get("pattern", {}).get("hand_overs", []), pattern.offset, pattern.stretches)
     target = output or jobdir / "view.html"
     progress("writing the page", 0, 1)
     write_file(target, view_page(data))

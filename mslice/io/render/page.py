@@ -16,6 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from ...motion.move import MoveKind
+from ...projector.pattern import GLIDE, Stretch
 from ...view import Replay, SimulatedReplay
 
 
@@ -36,7 +37,8 @@ SIM_ARRAYS = (("t", "f8"), ("x", "f4"), ("y", "f4"), ("theta", "f4"), ("nozzle_x
 
 def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict,
               simulated: Sequence[SimulatedReplay] = (), simulation: dict | None = None,
-              hand_overs: Sequence[dict] = ()) -> dict:
+              hand_overs: Sequence[dict] = (), pattern_offset: Sequence[float] = (0.0, 0.0),
+              stretches: Sequence[Sequence[Stretch]] = ()) -> dict:
     """What the page reads: the replay's arrays packed, and the plan's waits, junctions and checker summary; where
     the job was simulated, each robot's simulated run and the simulation's summary; and, with several projectors,
     every hand-over of a pattern from one to another (job.json's ``pattern.hand_overs``)."""
@@ -44,7 +46,8 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
     for k, (robot, colour) in enumerate(zip(replay.robots, colours)):
         packed = {name: {"type": dtype, "data": _packed(getattr(robot, name), dtype)} for name, dtype in ROBOT_ARRAYS}
         packed["runs"] = {"type": "f8", "data": _packed(robot.runs.ravel(), "f8")}
-        entry = {"robot": robot.robot.number, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed}
+        entry = {"robot": robot.robot.number, "colour": "#%02x%02x%02x" % tuple(colour), "arrays": packed,
+                 "stretches": [[s.start, s.end, *s.offset] for s in (stretches[k] if k < len(stretches) else ())]}
         if k < len(simulated):
             entry["sim"] = {name: {"type": dtype, "data": _packed(getattr(simulated[k], name), dtype)}
                             for name, dtype in SIM_ARRAYS}
@@ -54,6 +57,7 @@ def view_data(replay: Replay, title: str, colours, waits, junctions, check: dict
         "motions": [kind.label for kind in MoveKind], "safety": replay.safety, "base_radius": replay.base_radius, "reach": replay.reach,
         "arm_width": replay.arm_width, "pivot": list(replay.pivot), "dots": replay.dots.round(3).tolist(),
         "dot_size": replay.dot_size, "floor": replay.floor.round(3).tolist(),
+        "pattern_offset": [float(v) for v in pattern_offset], "glide": GLIDE,
         "gap_t": {"type": "f8", "data": _packed(replay.gap_t, "f8")},
         "gaps": [{"pair": [r.number for r in pair], "data": {"type": "f4", "data": _packed(np.minimum(gap, 1e6), "f4")}}
                  for pair, gap in replay.gaps.items()],

@@ -24,7 +24,7 @@ const robots = D.robots.map((r) => {
   for (const [name, packed] of Object.entries(r.arrays)) a[name] = unpack(packed);
   const runs = [];
   for (let k = 0; k < a.runs.length; k += 3) runs.push([a.runs[k], a.runs[k + 1], a.runs[k + 2]]);
-  const robot = { robot: r.robot, colour: r.colour, a, runs, strokes: strokesOf(a) };
+  const robot = { robot: r.robot, colour: r.colour, a, runs, strokes: strokesOf(a), stretches: r.stretches };
   if (r.sim) {
     // The simulated run (mslice simulate): the true base and nozzle, drawn over the plan.
     const s = {};
@@ -232,6 +232,21 @@ function projectorAt(robot, t) {
   return last ? last.to : mine[0].from;
 }
 
+// How far robot r's pattern is drawn from the plan's place at time t: its stretches, gliding in and out
+// (mslice.projector.pattern.stretch_offsets).
+function stretchShift(r, t) {
+  const base = D.pattern_offset, knots = [], list = r.stretches;
+  list.forEach(([start, end, x, y], k) => {
+    const touching = k > 0 && Math.abs(list[k - 1][1] - start) < 1e-9;
+    knots.push([start - D.glide, touching ? [list[k - 1][2], list[k - 1][3]] : base], [start, [x, y]]);
+    if (k + 1 === list.length || Math.abs(list[k + 1][0] - end) >= 1e-9) knots.push([end, [x, y]], [end + D.glide, base]);
+  });
+  if (!knots.length || t <= knots[0][0] || t >= knots[knots.length - 1][0]) return [0, 0];
+  const i = knots.findIndex(([at]) => at > t), [t0, a] = knots[i - 1], [t1, b] = knots[i];
+  const f = t1 > t0 ? (t - t0) / (t1 - t0) : 1;
+  return [a[0] + f * (b[0] - a[0]) - base[0], a[1] + f * (b[1] - a[1]) - base[1]];
+}
+
 function drawRobot(ctx, r, s) {
   const c = Math.cos(s.theta), n = Math.sin(s.theta);
   const joint = [s.x + c * D.pivot[0] - n * D.pivot[1], s.y + n * D.pivot[0] + c * D.pivot[1]];
@@ -247,7 +262,8 @@ function drawRobot(ctx, r, s) {
   ctx.fillStyle = s.extruding ? "#000" : "#fff";
   ctx.beginPath(); ctx.arc(px(s.nozzle_x), py(s.nozzle_y), 3, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
   ctx.fillStyle = r.colour;
-  const dots = D.dots.map(([dx, dy]) => [s.x + c * dx - n * dy, s.y + n * dx + c * dy]);
+  const [sx, sy] = stretchShift(r, s.t);
+  const dots = D.dots.map(([dx, dy]) => [s.x + c * (dx + sx) - n * (dy + sy), s.y + n * (dx + sx) + c * (dy + sy)]);
   for (const [x, y] of dots) {
     ctx.beginPath(); ctx.arc(px(x), py(y), Math.max(2, 0.5 * D.dot_size * scale), 0, 2 * Math.PI); ctx.fill();
   }
