@@ -21,7 +21,7 @@ def test_a_pattern_glides_into_a_stretch_holds_there_hands_over_to_the_next_and_
     """Two touching stretches, then one 20 s later: the place before, halfway through each glide, held, and after."""
     first, second, third = (Stretch(10.0, 20.0, (-60.0, -370.0)), Stretch(20.0, 30.0, (60.0, -370.0)),
                             Stretch(50.0, 60.0, (0.0, -430.0)))
-    t = np.array([0.0, 10.0 - GLIDE, 10.0 - GLIDE / 2, 10.0, 15.0, 20.0 - GLIDE / 2, 20.0, 25.0, 30.0 + GLIDE / 2,
+    t = np.array([0.0, 10.0 - GLIDE, 10.0 - GLIDE / 2, 10.0, 20.0 - GLIDE, 20.0 - GLIDE / 2, 20.0, 25.0, 30.0 + GLIDE / 2,
                   30.0 + GLIDE, 40.0, 50.0 - GLIDE / 2, 55.0, 60.0 + GLIDE / 2, 70.0])
     at = stretch_offsets(BASE, (first, second, third), t)
     assert at == pytest.approx(np.array([

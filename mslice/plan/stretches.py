@@ -22,7 +22,7 @@ from ..check.report import CheckParams
 from ..motion.timing import Trajectory
 from ..projector.pattern import GLIDE, PatternParams, Stretch, Track, planned_track
 
-WINDOW = 5.0
+WINDOW = 8.0
 """s. The grain of a stretch: the print is looked at in windows this long, and a stretch spans whole ones."""
 
 CHUNK = 40
@@ -91,6 +91,13 @@ def _stretches(trajectories, tracks, robot: int, pattern: PatternParams, params:
     drawn: dict[tuple[float, float], Track] = {}
     glide = int(math.ceil(GLIDE * pattern.frame_rate))
     windows = len(bad)
+    # Stretches that do not touch are two glides apart: shorter gaps between failing windows are covered too.
+    apart = int(math.ceil(2 * GLIDE / WINDOW))
+    failing = np.flatnonzero(bad)
+    bad = bad.copy()
+    for a, b in zip(failing[:-1], failing[1:]):
+        if b - a - 1 < apart:
+            bad[a:b] = True
 
     def passes(offset, first: int, stop: int) -> bool:
         if offset not in drawn:

@@ -148,9 +148,11 @@ def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
     return frame_to_floor(track.x, track.y, track.theta, layout)
 
 
-GLIDE = 2.0
+GLIDE = 8.0
 """s. How long a pattern takes to move between two places it is drawn at, linearly: the controller's wanted view of
-it follows on the same clock (see :class:`Stretch`)."""
+it follows on the same clock (see :class:`Stretch`). The simulated prototype's nozzle strays 2.1 mm from the wall
+while its pattern glides the farthest a stretch takes it (240 mm) over 8 s, 7.2 mm over 2 s (the U of
+``examples/make_examples.py --parts``, `mslice simulate`), against 0.6 mm at worst elsewhere on that print."""
 
 
 @dataclass(frozen=True)
