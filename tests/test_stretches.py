@@ -74,7 +74,7 @@ def test_the_pattern_track_draws_each_stretch_where_job_json_says_and_the_contro
     ox, oy = stretch.offset
     assert track.x[rows] == pytest.approx(x + ox * np.cos(theta) - oy * np.sin(theta), abs=2e-3)
     assert track.y[rows] == pytest.approx(y + ox * np.sin(theta) + oy * np.cos(theta), abs=2e-3)
-    times, offsets = drawn_offsets(schedule, track)
+    times, offsets = track.t, drawn_offsets(schedule, track)
     inside = (times >= stretch.start) & (times <= stretch.end)
     assert offsets[inside] == pytest.approx(np.tile(stretch.offset, (inside.sum(), 1)), abs=2e-3)
     assert offsets[times < stored.pattern.robot_stretches(0)[0].start - GLIDE] == pytest.approx(

@@ -150,9 +150,9 @@ def dots_on_floor(track: Track, layout: np.ndarray) -> np.ndarray:
 
 GLIDE = 8.0
 """s. How long a pattern takes to move between two places it is drawn at, linearly: the controller's wanted view of
-it follows on the same clock (see :class:`Stretch`). The simulated prototype's nozzle strays 2.1 mm from the wall
-while its pattern glides the farthest a stretch takes it (240 mm) over 8 s, 7.2 mm over 2 s (the U of
-``examples/make_examples.py --parts``, `mslice simulate`), against 0.6 mm at worst elsewhere on that print."""
+it follows on the same clock, frame by frame (see :class:`Stretch`). On the U of ``examples/make_examples.py
+--parts`` the simulated prototype's nozzle strays 0.62 mm at worst with 8 s glides and 0.64 mm with 2 s ones (the
+farthest a stretch takes the pattern, 240 mm); slow glides keep the pattern's motion under the camera small."""
 
 
 @dataclass(frozen=True)

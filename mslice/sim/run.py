@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import SAME_TIME
+from ..constants import FLOOR_GUARD, SAME_TIME
 from ..camera.model import camera_for, dots_in_view
 from ..motion.kinematics import TWIST, Kinematics, rim
 from ..motion.timing import Trajectory
@@ -109,17 +109,17 @@ MOVED = 0.01
 """mm. How far the pattern's place in the robot frame moves before the controller's wanted view of it is redrawn."""
 
 
-def drawn_offsets(schedule: Trajectory, track: Track) -> tuple[np.ndarray, np.ndarray] | None:
+def drawn_offsets(schedule: Trajectory, track: Track) -> np.ndarray | None:
     """Where the pattern track draws the pattern in the frame of the base's scheduled pose at each projector frame
-    (times, (n, 2) offsets), as the robot's controller reads it off the track and its schedule; None where that
-    place never changes (the plan's one placement, no stretches)."""
+    ((n, 2) offsets), as the robot's controller reads it off the track and its schedule; None where that place
+    never changes (the plan's one placement, no stretches)."""
     x, y, theta = base_pose_at(schedule, track.t)
     dx, dy = track.x - x, track.y - y
     c, s = np.cos(theta), np.sin(theta)
     offsets = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
     if np.ptp(offsets, axis=0).max() <= MOVED:
         return None
-    return track.t, offsets
+    return offsets
 
 
 def motor_updates(duration: float, period: float) -> int:
@@ -167,8 +167,10 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
                 lost = (rng.uniform(size=(BLOCK, count)) < profile.camera.dropout).tolist()
             exposed = phase + frame * frame_period
             if wanted is not None:
-                here = (float(np.interp(exposed, wanted[0], wanted[1][:, 0])),
-                        float(np.interp(exposed, wanted[0], wanted[1][:, 1])))
+                # The place of the frame the projector shows at the exposure, as the camera sees it, not one
+                # between frames: a glide moves the pattern a frame's worth at a time.
+                shown = min(max(int(math.floor(exposed * r.shown.frame_rate + FLOOR_GUARD)), 0), len(wanted) - 1)
+                here = (float(wanted[shown, 0]), float(wanted[shown, 1]))
                 if placed is None or abs(here[0] - placed[0]) + abs(here[1] - placed[1]) > MOVED:
                     placed = here
                     r.controller.desired = r.tracker.desired = [
