@@ -134,3 +134,18 @@ def test_the_view_draws_the_pattern_where_the_stretches_put_it(u_job, tmp_path):
         frame = int(round(t * stored.pattern.frame_rate))
         expected = dots_on_floor(track.part(slice(frame, frame + 1)), stored.pattern.layout)[0]
         assert np.array(seen["drawn"][0]["dots"]) == pytest.approx(expected, abs=1.5), t
+
+
+def test_the_simulated_robot_follows_its_pattern_through_every_glide(u_job, tmp_path):
+    """The U's robot simulated through its stretches: the nozzle stays within 1 mm of the wall all print long, as
+    without them (the controller reading its wanted view between projector frames ran up to a frame's glide ahead
+    of what its camera saw, and strayed 2.1 mm in the farthest glide)."""
+    import shutil
+
+    job, _ = u_job
+    copy = tmp_path / "U.job"
+    shutil.copytree(job, copy)
+    assert invoke("simulate", copy, "-q").exit_code == 0
+    robot = json.loads((copy / "sim.json").read_text())["robots"][0]
+    assert robot["tracking"]["losses"] == 0
+    assert robot["nozzle_deviation"]["max"] < 1.0, robot["nozzle_deviation"]
