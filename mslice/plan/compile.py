@@ -284,7 +284,8 @@ def _setup(walls: Sequence[LayerWalls], bead_width: float, profile: Profile, rob
     fleet = FleetShape(kinematics=kin, safety=f.safety_distance, overlap=f.junction_overlap * bead_width,
                        stagger=f.junction_stagger, corner_distance=f.junction_corner_distance,
                        travel_speed=p.travel_speed, dots=pattern.dots, dot_radius=0.5 * pattern.dot_size)
-    elsewhere = placements(profile, STRETCH_SEARCH, STRETCH_MOST, STRETCH_STEP) if profile.projector.pattern_search else ()
+    # The places a stretch may draw the pattern at: every other one in the camera's view (none: held in place).
+    elsewhere = placements(profile, STRETCH_SEARCH, STRETCH_MOST, STRETCH_STEP)[1:] if profile.projector.pattern_search else ()
     return Setup(kin, motion_settings(profile, bead_width, pattern), Limits.from_profile(profile, kin), pattern, outline,
                   poses, fleet, Shapes(kin, f.safety_distance, fleet.dots, fleet.dot_radius, f.lag_margin), bead_width,
                   _chosen(homes[len(given):], len(given)), elsewhere)

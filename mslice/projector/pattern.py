@@ -99,10 +99,8 @@ def base_pose_at(traj: Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def pattern_pose(x, y, theta, offset) -> tuple[np.ndarray, np.ndarray]:
     """Pattern centres (n, 2) on the floor for base poses, the pattern's centre at ``offset`` in the robot frame (one
     (x, y), or one per pose (n, 2)); the pattern heading is the base heading."""
-    offset = np.asarray(offset, dtype=np.float64)
-    if offset.ndim == 1:
-        return frame_to_floor(x, y, theta, [offset])[:, 0], theta
     theta = np.asarray(theta, dtype=np.float64)
+    offset = np.broadcast_to(np.asarray(offset, dtype=np.float64), (len(theta), 2))
     c, s = np.cos(theta), np.sin(theta)
     return np.column_stack([np.asarray(x) + c * offset[:, 0] - s * offset[:, 1],
                             np.asarray(y) + s * offset[:, 0] + c * offset[:, 1]]), theta
