@@ -414,6 +414,40 @@ def test_junctions_at_full_pace_keep_off_the_edges_of_an_inner_corner():
     assert full[away & clear].all()
 
 
+def test_where_every_even_split_of_the_sword_costs_a_crossing_a_skewed_one_keeps_its_robots_apart(tmp_path, monkeypatch):
+    """The sword's first layer for two robots: of the 720 equal-time junction sets, those that keep the robots
+    apart put a junction where the loop prints slowly or are uneven, and the best has the robots cross. A set whose
+    first sector is a few per cent longer keeps them apart for less."""
+    from mslice.fleet import junctions
+    from mslice.fleet.islands import islands_of
+    from mslice.io import read_walls
+    from mslice.plan.compile import _setup
+    from mslice.plan.times import loop_times
+
+    assert invoke("slice", EXAMPLES / "sword.stl", "-o", tmp_path / "sword.job", "-q", "--no-previews").exit_code == 0
+    walls, bead = read_walls(tmp_path / "sword.job" / "walls.json")
+    setup = _setup(walls[:1], bead, PROTOTYPE, 2, None)
+    island = islands_of(walls[0], loop_times(setup.kin, setup.settings, setup.limits))[0]
+    fleet = setup.fleet
+    slow = ~island.admissible(fleet.corner_distance, full_pace=True)
+    step = island.length / (len(island.grid) - 1)
+
+    def weighed(cuts):
+        at = np.rint(np.mod(cuts, island.length) / step).astype(int) % len(slow)
+        shares = island.time_between(cuts, np.roll(cuts, -1)) / (0.5 * island.cumulative[-1])
+        return bool(junctions.apart(island, cuts[None, :], fleet)[0]), int(slow[at].sum()), float(shares.max())
+
+    skewed = junctions.choose_cuts(island, 2, fleet, None)
+    monkeypatch.setattr(junctions, "SKEWS", ())
+    even = junctions.choose_cuts(island, 2, fleet, None)
+    apart_even, slow_even, longest_even = weighed(even)
+    assert not apart_even and slow_even == 0 and longest_even < 1.01
+    apart_skewed, slow_skewed, longest_skewed = weighed(skewed)
+    assert apart_skewed and slow_skewed <= 1 and 1.01 < longest_skewed < 1.06
+    # The skewed set costs less than the best even one, which pays for the crossing.
+    assert longest_skewed - 1.0 + junctions.SLOW_COST * slow_skewed < junctions.CROSSING_COST
+
+
 @settings(max_examples=25, deadline=None)
 @given(star_parts(400.0, 700.0), st.integers(2, 4))
 def test_random_parts_split_into_arcs_that_cover_every_loop_once_plus_the_overlaps(part, robots):

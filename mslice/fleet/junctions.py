@@ -35,6 +35,13 @@ CROSSING_COST = 0.1
 that part them."""
 
 
+SKEWS = (0.01, -0.01, 0.02, -0.02, 0.03, -0.03, 0.05, -0.05, 0.08, -0.08)
+"""Shares of a robot's time by which the first of two robots' sectors may be longer (the other's shorter), where
+even the cheapest equal-time cut set costs a crossing. On a long thin loop two robots half a loop apart pass each
+other on its two edges; started a little out of step, they pass where it is wide (the sword's guard), and the
+few per cent of imbalance evens out, each robot printing both sectors in turn."""
+
+
 SLOW_COST = 0.05
 """What a junction where its loops print slower than at full pace costs a junction set, as a share of a robot's
 time: a corner's turn spread over that stretch, which the robots ending and starting a pass there make standing."""
@@ -97,14 +104,13 @@ def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray |
     share = total / k
     phases = np.linspace(0.0, share, PHASES, endpoint=False)
     wanted = phases[:, None] + share * np.arange(k)[None, :]
-    cuts = np.interp(wanted, island.cumulative, island.grid)
-    snapped = snap(cuts.reshape(-1), positions, island.length).reshape(cuts.shape)
-    snapped = np.sort(snapped, axis=1)
-    key = (island.reference.points.tobytes(), island.reference.hole, island.cumulative.tobytes(), snapped.tobytes())
     memo = {} if memo is None else memo
-    if key not in memo:
-        memo[key] = _costs(island, snapped, share, fleet)
-    cost = memo[key]
+    snapped, cost = _weighed(island, wanted, positions, share, fleet, memo)
+    if k == 2 and cost.min() >= CROSSING_COST:
+        skewed = [_weighed(island, wanted + share * np.array([0.0, skew]), positions, share, fleet, memo,
+                           below=float(cost.min())) for skew in SKEWS]
+        snapped = np.concatenate([snapped] + [found[0] for found in skewed])
+        cost = np.concatenate([cost] + [found[1] for found in skewed])
     allowed = np.flatnonzero(cost <= cost.min() + BALANCE_SLACK)
     if targets is None or len(targets) != k:
         return snapped[allowed[int(np.argmin(cost[allowed]))]]
@@ -115,19 +121,38 @@ def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray |
     return snapped[allowed[int(np.argmin(near))]]
 
 
-def _costs(island: Island, cut_sets: np.ndarray, share: float, fleet: FleetShape) -> np.ndarray:
+def _weighed(island: Island, wanted: np.ndarray, positions: np.ndarray, share: float, fleet: FleetShape,
+             memo: dict, below: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The cut sets at print times ``wanted`` (sets by k), each cut moved to the nearest of ``positions``, and
+    their costs (:func:`_costs`; kept in ``memo`` by the island and the sets)."""
+    cuts = np.interp(np.mod(wanted, island.cumulative[-1]), island.cumulative, island.grid)
+    snapped = np.sort(snap(cuts.reshape(-1), positions, island.length).reshape(cuts.shape), axis=1)
+    key = (island.reference.points.tobytes(), island.reference.hole, island.cumulative.tobytes(), snapped.tobytes(),
+           below)
+    if key not in memo:
+        memo[key] = _costs(island, snapped, share, fleet, below)
+    return snapped, memo[key]
+
+
+def _costs(island: Island, cut_sets: np.ndarray, share: float, fleet: FleetShape, below: float = math.inf) -> np.ndarray:
     """Each cut set's cost: its imbalance (longest sector over ``share``, less one; infinite where two cuts
-    coincide) plus CROSSING_COST where its robots would cross each other's way."""
+    coincide) plus SLOW_COST per junction at a slow stretch, plus CROSSING_COST where its robots would cross each
+    other's way. Sets that cost ``below`` or more before the crossing is weighed are not weighed further (infinite):
+    whether robots cross is the dear part."""
     shares = island.time_between(cut_sets, np.roll(cut_sets, -1, axis=1))
     distinct = np.all(cyclic_gap(cut_sets, np.roll(cut_sets, -1, axis=1), island.length) > SHORTEST_PIECE, axis=1)
     imbalance = np.where(distinct, shares.max(axis=1) / max(share, DIVISOR_FLOOR) - 1.0, math.inf)
     finite = np.flatnonzero(np.isfinite(imbalance))
-    cost = np.full(len(imbalance), math.inf)
     slow = ~island.admissible(fleet.corner_distance, full_pace=True)
     step = island.length / (len(island.grid) - 1)
     at = np.rint(np.mod(cut_sets[finite], island.length) / step).astype(int) % len(slow)
-    cost[finite] = (imbalance[finite] + np.where(apart(island, cut_sets[finite], fleet), 0.0, CROSSING_COST)
-                    + SLOW_COST * slow[at].sum(axis=1))
+    slowed = SLOW_COST * slow[at].sum(axis=1)
+    weighed = imbalance[finite] + slowed < below
+    chosen = finite[weighed]
+    cost = np.full(len(imbalance), math.inf)
+    if len(chosen):
+        cost[chosen] = (imbalance[chosen] + np.where(apart(island, cut_sets[chosen], fleet), 0.0, CROSSING_COST)
+                        + slowed[weighed])
     return cost
 
 
