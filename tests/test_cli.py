@@ -700,3 +700,29 @@ def test_check_with_robots_running_late(two_robot_plan):
     assert re.search(r"^invariant 8 .* lays a bead over robot \d's of the layer below less than 120 s after it", early.stdout,
                      re.M)
     assert run("check", two_robot_plan, "--lag", -1).exit_code == 2
+
+
+def test_a_comb_whose_arm_would_wind_past_its_range_is_refused_saying_by_how_much(tmp_path):
+    """The comb of examples/make_examples.py: in each of its two channels the base turns round while the wall turns
+    the other way, so the arm winds 12.15 rad relative to the base over the loop. Its range spans 12.57 rad, but no
+    whole turn of the arm fits the winding inside it: refused in one line with both numbers, nothing written."""
+    from conftest import write_mesh
+
+    sys.path.insert(0, str(EXAMPLES))
+    from make_examples import PARTS, shell
+
+    job = tmp_path / "comb.job"
+    mesh = write_mesh(tmp_path / "comb.stl", shell(PARTS["comb"], 1.0))
+    assert run("slice", mesh, "-o", job, "-q", "--no-previews", "--layer-height", "1",
+               "--first-layer-height", "1").exit_code == 0
+    result = CliRunner().invoke(main, ["split", str(job), "-q", "--no-previews"])
+    assert result.exit_code == 1
+    line = result.output.strip()
+    assert "\n" not in line
+    match = re.search(r"layer 0 at \(.+\) mm: the arm would turn from (-?[\d.]+) to (-?[\d.]+) rad printing this loop, "
+                      r"outside phi_min..phi_max \(-6.28318..6.28318\): a span of ([\d.]+) rad, which the range's "
+                      r"12.57 holds at no whole turn of the arm$", line)
+    assert match, line
+    low, high, span = map(float, match.groups())
+    assert span == pytest.approx(high - low, abs=0.01) and 12.0 < span < 12.57
+    assert sorted(os.listdir(job)) == ["job.json", "walls.gcode", "walls.json"]

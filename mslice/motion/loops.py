@@ -85,8 +85,12 @@ def loop_moves(path: Path, z: float, height: float, kin: Kinematics, settings: P
             if low_turned >= kin.phi_min and high_turned <= kin.phi_max:
                 return turned_moves
     x, y = path.start
+    span, room = high - low, kin.phi_max - kin.phi_min
+    why = (f"a span of {span:.2f} rad, more than the range's {room:.2f}" if span > room else
+           f"a span of {span:.2f} rad, which the range's {room:.2f} holds at no whole turn of the arm")
     raise MsliceError(f"layer {path.layer} at ({x:.1f}, {y:.1f}) mm: the arm would turn from {low:.2f} to "
-                      f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g})")
+                      f"{high:.2f} rad printing this loop, outside phi_min..phi_max ({kin.phi_min:g}..{kin.phi_max:g}): "
+                      f"{why}")
 
 
 def _phi_span(moves: Sequence[Move]) -> tuple[float, float]:
