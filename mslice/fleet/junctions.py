@@ -90,7 +90,9 @@ def choose_cuts(island: Island, k: int, fleet: FleetShape, targets: np.ndarray |
     Of the equal-time sets (one per phase), each junction moved to the nearest
     admissible position, each costs its imbalance (longest share over the
     mean, less one) plus CROSSING_COST if its robots would come too close
-    mid-pass (see :func:`apart`). Of those within BALANCE_SLACK of the least
+    mid-pass (see :func:`apart`) and SLOW_COST per junction at a slow
+    stretch. For two robots, where even the cheapest costs a crossing, the
+    sets skewed by SKEWS are weighed too. Of those within BALANCE_SLACK of the least
     cost, the one nearest ``targets`` (reference distances the junctions
     should be near) is taken, or the cheapest; the targets themselves, where
     they cost no more than that, so that the stagger is the configured one. ``memo``: costs of cut sets worked out

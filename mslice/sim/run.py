@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import FLOOR_GUARD, SAME_TIME
+from ..constants import SAME_TIME
 from ..camera.model import camera_for, dots_in_view
 from ..motion.kinematics import TWIST, Kinematics, rim
 from ..motion.timing import Trajectory
@@ -169,7 +169,7 @@ def simulate_robot(robot: RobotId, schedules: list[Trajectory], tracks: list[Tra
             if wanted is not None:
                 # The place of the frame the projector shows at the exposure, as the camera sees it, not one
                 # between frames: a glide moves the pattern a frame's worth at a time.
-                shown = min(max(int(math.floor(exposed * r.shown.frame_rate + FLOOR_GUARD)), 0), len(wanted) - 1)
+                shown = min(r.shown.frame(exposed), len(wanted) - 1)
                 here = (float(wanted[shown, 0]), float(wanted[shown, 1]))
                 if placed is None or abs(here[0] - placed[0]) + abs(here[1] - placed[1]) > MOVED:
                     placed = here

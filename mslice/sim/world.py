@@ -123,10 +123,13 @@ class Projected:
     dots: np.ndarray
     own: int
 
+    def frame(self, t: float) -> int:
+        """The frame the projector shows at time ``t`` (s, its clock)."""
+        return min(max(int(math.floor(t * self.frame_rate + FLOOR_GUARD)), 0), len(self.dots) - 1)
+
     def at(self, t: float) -> list[list[float]]:
         """The dots on the floor while the projector shows time ``t`` (s, its clock)."""
-        frame = min(max(int(math.floor(t * self.frame_rate + FLOOR_GUARD)), 0), len(self.dots) - 1)
-        return self.dots[frame].tolist()
+        return self.dots[self.frame(t)].tolist()
 
 
 @dataclass(frozen=True)
